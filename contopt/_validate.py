@@ -1,0 +1,102 @@
+"""Argument checks shared by the public entry points (never on the hot path)."""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from .exceptions import InputError
+
+FloatArray = NDArray[np.float64]
+
+
+def _describe(a: np.ndarray) -> str:
+    return f"array of shape {a.shape} and dtype {a.dtype}"
+
+
+def as_matrix(x: ArrayLike, name: str, rows: int | None = None, cols: int | None = None) -> FloatArray:
+    """Return ``x`` as a finite float 2-D array, checking its shape."""
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(name, "a real 2-D array", type(x).__name__) from exc
+    if a.ndim != 2:
+        raise InputError(name, "a 2-D array", _describe(a))
+    if rows is not None and a.shape[0] != rows:
+        raise InputError(name, f"{rows} rows", _describe(a))
+    if cols is not None and a.shape[1] != cols:
+        raise InputError(name, f"{cols} columns", _describe(a))
+    if not np.isfinite(a).all():
+        raise InputError(name, "finite entries (no NaN or inf)", "non-finite entries")
+    return a
+
+
+def as_vector(x: ArrayLike, name: str, size: int | None = None) -> FloatArray:
+    """Return ``x`` as a finite float 1-D array, checking its size."""
+    try:
+        a = np.asarray(x, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(name, "a real 1-D array", type(x).__name__) from exc
+    if a.ndim == 0:
+        a = a.reshape(1)
+    if a.ndim != 1:
+        raise InputError(name, "a 1-D array", _describe(a))
+    if size is not None and a.shape[0] != size:
+        raise InputError(name, f"{size} entries", _describe(a))
+    if not np.isfinite(a).all():
+        raise InputError(name, "finite entries (no NaN or inf)", "non-finite entries")
+    return a
+
+
+def as_activation(x: ArrayLike, name: str, size: int) -> FloatArray:
+    """Return an activation vector with entries in [0, 1]."""
+    a = as_vector(x, name, size)
+    if a.size and (a.min() < 0.0 or a.max() > 1.0):
+        raise InputError(
+            name, "activations in [0, 1]", f"values in [{a.min():.6g}, {a.max():.6g}]"
+        )
+    return a
+
+
+def as_positive(x: float, name: str, allow_zero: bool = False) -> float:
+    """Return a finite positive scalar."""
+    try:
+        v = float(x)
+    except (TypeError, ValueError) as exc:
+        raise InputError(name, "a real number", type(x).__name__) from exc
+    if not np.isfinite(v) or v < 0.0 or (v == 0.0 and not allow_zero):
+        raise InputError(name, "a finite number " + (">= 0" if allow_zero else "> 0"), repr(v))
+    return v
+
+
+def as_symmetric_activation(
+    W: ArrayLike, name: str, size: int, sym_tol: float, eig_tol: float
+) -> tuple[FloatArray, FloatArray | None, FloatArray]:
+    """Check a symmetric activation matrix and return ``(W, U, sigma)``.
+
+    ``U`` is ``None`` when ``W`` is diagonal (then ``sigma = diag(W)`` and the
+    eigenbasis is the canonical one, chosen so that the operator stays continuous
+    along diagonal paths even where eigenvalues cross). Otherwise ``W = U diag(sigma) U^T``.
+    Eigenvalues within ``eig_tol`` outside [0, 1] are clipped; beyond it, an error.
+    """
+    a = as_matrix(W, name, size, size)
+    scale = max(1.0, float(np.abs(a).max(initial=0.0)))
+    asym = float(np.abs(a - a.T).max(initial=0.0))
+    if asym > sym_tol * scale:
+        raise InputError(name, f"a symmetric matrix (tolerance {sym_tol:g})", f"asymmetry {asym:.3g}")
+    off = a - np.diag(np.diag(a))
+    if not off.any():
+        sigma = np.diag(a).copy()
+        U = None
+    else:
+        a = 0.5 * (a + a.T)
+        sigma, U = np.linalg.eigh(a)
+    lo, hi = float(sigma.min(initial=0.0)), float(sigma.max(initial=0.0))
+    if lo < -eig_tol or hi > 1.0 + eig_tol:
+        raise InputError(
+            name,
+            f"eigenvalues in [0, 1] (tolerance {eig_tol:g})",
+            f"eigenvalues in [{lo:.6g}, {hi:.6g}]",
+        )
+    np.clip(sigma, 0.0, 1.0, out=sigma)
+    return a, U, sigma

@@ -1,0 +1,117 @@
+r"""The C-infinity transition (eq. (34)) and the activation of bounded quantities (eq. (33)).
+
+.. math::
+
+    f_\beta(x) = \tfrac12\Big(1 + \tanh\big(\tfrac{1}{1 - x/\beta} - \tfrac{\beta}{x}\big)\Big),
+    \quad x \in (0, \beta),
+
+with :math:`f_\beta = 0` for :math:`x \le 0` and :math:`f_\beta = 1` for :math:`x \ge \beta`.
+The two terms of the argument swap under :math:`x \mapsto \beta - x`, so
+:math:`f_\beta(\beta - x) = 1 - f_\beta(x)` and :math:`f_\beta(\beta/2) = 1/2`; every
+derivative vanishes at both ends (the argument tends to :math:`\mp\infty`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ._validate import FloatArray, as_positive, as_vector
+from .exceptions import InputError
+
+
+def transition(x: ArrayLike, beta: float) -> FloatArray:
+    r"""Smooth step :math:`f_\beta(x)` of eq. (34), vectorised, exact 0 / 1 outside (0, beta).
+
+    Parameters
+    ----------
+    x : array_like
+        Points where to evaluate (any shape). NaN is refused.
+    beta : float
+        Width of the transition, > 0.
+    """
+    b = as_positive(beta, "beta")
+    xa = np.asarray(x, dtype=float)
+    if np.isnan(xa).any():
+        raise InputError("x", "no NaN entries", "NaN")
+    out = np.where(xa >= b, 1.0, 0.0)
+    inside = (xa > 0.0) & (xa < b)
+    if inside.any():
+        xi = xa[inside]
+        arg = 1.0 / (1.0 - xi / b) - b / xi
+        out[inside] = 0.5 * (1.0 + np.tanh(arg))
+    return out if out.ndim else out.reshape(())
+
+
+def bound_activations(
+    e: ArrayLike, lower: ArrayLike, upper: ArrayLike, buffer: ArrayLike
+) -> tuple[FloatArray, FloatArray]:
+    r"""Activations of the lower and upper sides of ``lower <= e <= upper``.
+
+    Each side rises from 0 at ``buffer`` inside its bound to 1 at the bound, through
+    :math:`f_\beta` (eq. (34)), and stays 1 beyond the bound; this is eq. (33) written in
+    the units of ``e``. Infinite bounds give a side that never activates.
+
+    Returns
+    -------
+    (h_lower, h_upper) : tuple of arrays of shape (m,)
+    """
+    ev = as_vector(e, "e")
+    m = ev.size
+    lo = _bound(lower, "lower", m)
+    up = _bound(upper, "upper", m)
+    buf = np.broadcast_to(np.asarray(buffer, dtype=float), (m,)).astype(float)
+    if not np.isfinite(buf).all() or (buf <= 0).any():
+        raise InputError("buffer", "finite widths > 0", repr(buf))
+    if (lo > up).any():
+        raise InputError("lower/upper", "lower <= upper", "swapped bounds")
+    return side_activations(ev, lo, up, buf)
+
+
+def side_activations(
+    e: FloatArray, lower: FloatArray, upper: FloatArray, buffer: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`bound_activations` without argument checks (hot path)."""
+    h_lo = _unit_transition(1.0 - (e - lower) / buffer)
+    h_up = _unit_transition(1.0 - (upper - e) / buffer)
+    return h_lo, h_up
+
+
+def _unit_transition(x: FloatArray) -> FloatArray:
+    """f_1(x) without checks; NaN (from infinite bounds) maps to 0."""
+    out = np.where(x >= 1.0, 1.0, 0.0)
+    inside = (x > 0.0) & (x < 1.0)
+    if inside.any():
+        xi = x[inside]
+        out[inside] = 0.5 * (1.0 + np.tanh(1.0 / (1.0 - xi) - 1.0 / xi))
+    return out
+
+
+def _bound(x: ArrayLike, name: str, m: int) -> FloatArray:
+    a = np.broadcast_to(np.asarray(x, dtype=float), (m,)).astype(float)
+    if np.isnan(a).any():
+        raise InputError(name, "no NaN entries (use +/-inf for no bound)", "NaN")
+    return a
+
+
+def joint_limit_activation(
+    q: ArrayLike, q_min: ArrayLike, q_max: ArrayLike, beta: float
+) -> FloatArray:
+    r"""Activation :math:`h_i` of eq. (33) on the normalised joint state.
+
+    :math:`q^N_i = 2 (q_i - q^{min}_i)/(q^{max}_i - q^{min}_i) - 1 \in [-1, 1]`;
+    :math:`h_i = 1` outside [-1, 1], :math:`f_\beta(\beta - 1 - q^N_i)` on [-1, -1 + beta],
+    :math:`f_\beta(\beta - 1 + q^N_i)` on [1 - beta, 1], 0 elsewhere. ``beta`` is the width
+    of the transition band in normalised units (the whole range has width 2), in (0, 1].
+    """
+    qv = as_vector(q, "q")
+    n = qv.size
+    lo = as_vector(np.broadcast_to(np.asarray(q_min, dtype=float), (n,)), "q_min", n)
+    hi = as_vector(np.broadcast_to(np.asarray(q_max, dtype=float), (n,)), "q_max", n)
+    if (hi <= lo).any():
+        raise InputError("q_min/q_max", "q_min < q_max for every joint", "an empty or swapped range")
+    b = as_positive(beta, "beta")
+    if b > 1.0:
+        raise InputError("beta", "a band width in (0, 1] (normalised units)", repr(b))
+    qn = 2.0 * (qv - lo) / (hi - lo) - 1.0
+    return np.maximum(transition(b - 1.0 - qn, b), transition(b - 1.0 + qn, b))

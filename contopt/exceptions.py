@@ -1,0 +1,63 @@
+"""Exceptions of contopt, all under one root, :class:`ContoptError`."""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+class ContoptError(Exception):
+    """Root of every error raised by contopt."""
+
+
+class InputError(ContoptError, ValueError):
+    """An argument has the wrong shape, value or type.
+
+    The message names the argument and what was expected.
+    """
+
+    def __init__(self, argument: str, expected: str, got: str | None = None) -> None:
+        self.argument = argument
+        self.expected = expected
+        self.got = got
+        msg = f"{argument}: expected {expected}"
+        if got is not None:
+            msg += f", got {got}"
+        super().__init__(msg)
+
+
+class SolverNotAvailable(ContoptError, LookupError):
+    """A solver was asked for that is not registered or not installed."""
+
+
+class EnumerationTooLarge(ContoptError):
+    """The continuous inverse would need more subset factorisations than allowed."""
+
+
+class SolverError(ContoptError):
+    """A solver failed; ``problem`` keeps what is needed to debug it."""
+
+    def __init__(self, message: str, problem: Any = None, result: Any = None) -> None:
+        super().__init__(message)
+        self.problem = problem
+        self.result = result
+
+
+class InfeasibleProblem(SolverError):
+    """A level of a hierarchy (or a weighted QP) has no feasible point.
+
+    ``level`` is the index (0 = highest priority) of the level that failed.
+    """
+
+    def __init__(
+        self, message: str, level: int | None = None, problem: Any = None, result: Any = None
+    ) -> None:
+        super().__init__(message, problem=problem, result=result)
+        self.level = level
+
+
+class ScenarioError(ContoptError):
+    """A scenario file is missing or malformed (names the file and the field)."""
+
+
+class SimulationDiverged(ContoptError):
+    """The simulation produced non-finite values or left the model's range of sense."""

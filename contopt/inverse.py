@@ -1,0 +1,443 @@
+r"""The continuous inverse of Mansard & Khatib (ICRA 2008), eqs. (7)-(14).
+
+Definition (eqs. (7)-(8)). For :math:`J \in \mathbb{R}^{m\times n}` and
+:math:`h \in [0,1]^m`, with :math:`J_{\mathcal P} = H_{\mathcal P} J` (rows outside
+:math:`\mathcal P` zeroed) and the coupling matrices
+:math:`X_{\mathcal P} = J_{\mathcal P}^+ - \sum_{\mathcal Q \subsetneq \mathcal P} X_{\mathcal Q}`,
+
+.. math:: J^{H\oplus} = \sum_{\mathcal P} \Big(\prod_{i\in\mathcal P} h_i\Big) X_{\mathcal P}.
+
+Möbius inversion of (8) gives :math:`X_{\mathcal P} = \sum_{\mathcal Q\subseteq\mathcal P}
+(-1)^{|\mathcal P|-|\mathcal Q|} J_{\mathcal Q}^+`, and substituting in (7):
+
+.. math::
+
+    J^{H\oplus} = \sum_{\mathcal Q} w_{\mathcal Q}(h)\, J_{\mathcal Q}^+, \qquad
+    w_{\mathcal Q}(h) = \prod_{i\in\mathcal Q} h_i \prod_{j\notin\mathcal Q} (1-h_j).
+
+This is the form computed here. The weights are those of independent Bernoulli
+draws: a subset missing a row with :math:`h_i = 1`, or holding one with
+:math:`h_i = 0`, has weight 0, so only the :math:`2^k` subsets of the :math:`k`
+partially active rows are formed (rows at 1 are always in, rows at 0 never).
+When the active rows split into groups with mutually orthogonal row spaces, every
+:math:`J_{\mathcal Q}^+` is the concatenation of the groups' pseudo-inverses and the
+weights of each group sum to 1, so the sum factorises into a sum over groups: the
+cost is :math:`\sum_g 2^{k_g}`, not :math:`2^{\sum_g k_g}`. A group made of one row
+:math:`j` gives :math:`h_j j^\top/\|j\|^2`: orthonormal rows make the inverse linear in h.
+
+Non-diagonal activations (eqs. (12)-(14)). For a symmetric
+:math:`W = U\,\mathrm{diag}(\sigma)\,U^\top` with :math:`\sigma\in[0,1]`,
+:math:`(WQ)^+W = (S Q_u)^+ S U^\top` with :math:`Q_u = U^\top Q`; eq. (12) prints the
+last factor as :math:`U`, which is a typesetting error (it is :math:`U^\top`; the
+check is :func:`contopt.verification.properties.check_left_projector`). Hence
+:math:`Q^{\oplus W} = Q_u^{S\oplus}\,U^\top` (eq. (13), same correction) and the
+column form :math:`J^{W\oplus} = ((J^\top)^{\oplus W})^\top =
+\sum_{\mathcal Q} w_{\mathcal Q}(\sigma)\, U (J U D_{\mathcal Q})^+` (eq. (14)).
+
+Departure, documented: where :math:`W` has a *repeated* eigenvalue strictly inside
+(0, 1), the sum depends on the basis chosen inside that eigenspace (the paper's
+definition is not a function of W there), so it is not continuous in W across
+eigenvalue crossings. A diagonal W always uses the canonical basis, so paths of
+diagonal activations (joint limits) stay continuous.
+
+Rank tolerance. Every subset pseudo-inverse treats singular values below
+``rcond * ||J||_F`` as zero. The threshold uses the Frobenius norm of the whole
+matrix, not of the subset, so the rank decisions do not depend on h (a threshold
+that moved with h would itself create jumps). ``damping = lam > 0`` replaces each
+:math:`1/s` by :math:`s/(s^2+\lambda^2)`, the singularity-robust (damped
+least-squares) inverse; at binary h it equals :math:`(HJ)^\top(HJJ^\top H +
+\lambda^2 I)^{-1} H`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from ._validate import FloatArray, as_activation, as_matrix, as_symmetric_activation
+from .exceptions import EnumerationTooLarge, InputError
+
+#: Default relative rank tolerance (of ``||J||_F``) of every subset pseudo-inverse.
+RCOND = 1e-10
+#: Default tolerance on the symmetry of an activation matrix W (relative to max|W|).
+SYM_TOL = 1e-9
+#: Default tolerance on the eigenvalues of W outside [0, 1] before clipping.
+EIG_TOL = 1e-9
+#: Eigenvalues of W within this distance of 0 or 1 are taken as exactly 0 or 1.
+SNAP_TOL = 1e-10
+#: Default cap on the number of subsets one inverse may enumerate.
+MAX_SUBSETS = 1 << 16
+#: Two rows are treated as orthogonal when |<a, b>| <= COUPLING_TOL * |a| |b|.
+COUPLING_TOL = 1e-12
+
+
+@dataclass(frozen=True)
+class InverseOptions:
+    """Numerical options shared by every continuous inverse.
+
+    Attributes
+    ----------
+    rcond : float
+        Singular values below ``rcond * ||J||_F`` are treated as zero.
+    damping : float
+        Damping :math:`\\lambda \\ge 0` of the singularity-robust inverse (0: none).
+    max_subsets : int
+        Largest number of subset factorisations allowed in one call.
+    """
+
+    rcond: float = RCOND
+    damping: float = 0.0
+    max_subsets: int = MAX_SUBSETS
+
+    def __post_init__(self) -> None:
+        for name in ("rcond", "damping"):
+            v = getattr(self, name)
+            if not (isinstance(v, int | float) and np.isfinite(v) and v >= 0):
+                raise InputError(name, "a finite number >= 0", repr(v))
+        if not (isinstance(self.max_subsets, int) and self.max_subsets >= 1):
+            raise InputError("max_subsets", "an integer >= 1", repr(self.max_subsets))
+
+
+DEFAULT = InverseOptions()
+
+
+# --------------------------------------------------------------------------- kernels
+
+
+def batched_pinv(M: FloatArray, tol: float, damping: float) -> FloatArray:
+    """Pseudo-inverses of a stack ``M`` of shape (..., r, c), returned as (..., c, r).
+
+    Singular values ``<= tol`` are dropped; ``damping > 0`` filters the others as
+    ``s / (s^2 + damping^2)``.
+    """
+    u, s, vt = np.linalg.svd(M, full_matrices=False)
+    if damping > 0.0:
+        inv = np.where(s > tol, s / (s * s + damping * damping), 0.0)
+    else:
+        with np.errstate(divide="ignore"):
+            inv = np.where(s > tol, 1.0 / np.where(s > tol, s, 1.0), 0.0)
+    return np.matmul(np.swapaxes(vt, -1, -2) * inv[..., None, :], np.swapaxes(u, -1, -2))
+
+
+def subset_masks(k: int) -> FloatArray:
+    """Matrix of shape (2^k, k) whose row s holds the bits of s (1 = in the subset)."""
+    s = np.arange(1 << k)[:, None]
+    return ((s >> np.arange(k)[None, :]) & 1).astype(float)
+
+
+def subset_weights(masks: FloatArray, h: FloatArray) -> FloatArray:
+    r"""Weights :math:`\prod_{i\in Q} h_i \prod_{j\notin Q}(1-h_j)` of every subset."""
+    return np.prod(np.where(masks > 0, h[None, :], 1.0 - h[None, :]), axis=1)
+
+
+def coupling_components(C: FloatArray) -> np.ndarray:
+    """Label the rows of ``C`` by connected component of the coupling graph.
+
+    Rows ``i`` and ``j`` are coupled when ``|<c_i, c_j>| > COUPLING_TOL |c_i| |c_j|``;
+    rows in different components have mutually orthogonal spans. Returns an integer
+    label per row (the smallest row index of its component).
+    """
+    r = C.shape[0]
+    if r <= 1:
+        return np.zeros(r, dtype=int)
+    G = C @ C.T
+    d = np.sqrt(np.diag(G))
+    R = np.abs(G) > COUPLING_TOL * np.outer(d, d)
+    R |= np.eye(r, dtype=bool)
+    # transitive closure by repeated squaring: ceil(log2 r) boolean products
+    for _ in range(int(np.ceil(np.log2(r))) + 1):
+        R2 = (R.astype(np.uint8) @ R.astype(np.uint8)) > 0
+        if (R2 == R).all():
+            break
+        R = R2
+    return np.argmax(R, axis=1)
+
+
+def _row_mixture(
+    C: FloatArray, h: FloatArray, tol: float, opts: InverseOptions, want_proj: bool
+) -> tuple[FloatArray, FloatArray | None]:
+    r"""Row-activated mixture of ``C`` (r, c) by ``h`` (r,).
+
+    Returns ``X = sum_Q w_Q pinv(D_Q C)`` of shape (c, r) and, if ``want_proj``,
+    ``Y = sum_Q w_Q (D_Q C) pinv(D_Q C)`` of shape (r, r) (the mixture of the
+    projectors onto the column spaces of the subset matrices).
+    """
+    r, c = C.shape
+    X = np.zeros((c, r))
+    Y = np.zeros((r, r)) if want_proj else None
+    active = np.flatnonzero(h > 0.0)
+    if active.size == 0:
+        return X, Y
+    Ca = C[active]
+    ha = h[active]
+    partial = ha < 1.0
+    if not partial.any():
+        Xa = batched_pinv(Ca, tol, opts.damping)
+        X[:, active] = Xa
+        if Y is not None:
+            Y[np.ix_(active, active)] = Ca @ Xa
+        return X, Y
+    labels = coupling_components(Ca)
+    comps = np.unique(labels)
+    # components without partial rows: one pinv for all of them together (they are
+    # mutually orthogonal, so the pinv of their stack is the concatenation)
+    has_partial = np.zeros(active.size, dtype=bool)
+    for lab in comps:
+        sel = labels == lab
+        if partial[sel].any():
+            has_partial[sel] = True
+    fixed = np.flatnonzero(~has_partial)
+    if fixed.size:
+        Xf = batched_pinv(Ca[fixed], tol, opts.damping)
+        X[:, active[fixed]] = Xf
+        if Y is not None:
+            Y[np.ix_(active[fixed], active[fixed])] = Ca[fixed] @ Xf
+    # single partial rows forming a component alone: closed form h c^T / |c|^2
+    sizes = np.bincount(labels, minlength=active.size)
+    single = has_partial & (sizes[labels] == 1)
+    if single.any():
+        idx = np.flatnonzero(single)
+        rows = Ca[idx]
+        n2 = np.einsum("ij,ij->i", rows, rows)
+        if opts.damping > 0.0:
+            g = np.where(np.sqrt(n2) > tol, 1.0 / (n2 + opts.damping**2), 0.0)
+        else:
+            g = np.where(np.sqrt(n2) > tol, 1.0 / np.where(n2 > 0, n2, 1.0), 0.0)
+        X[:, active[idx]] = rows.T * (ha[idx] * g)
+        if Y is not None:
+            Y[active[idx], active[idx]] = ha[idx] * g * n2
+    # coupled components with partial rows: enumerate the partial rows of each
+    for lab in comps:
+        sel = np.flatnonzero(labels == lab)
+        if not has_partial[sel[0]] or sel.size == 1:
+            continue
+        loc_partial = partial[sel]
+        k = int(loc_partial.sum())
+        if (1 << k) > opts.max_subsets:
+            raise EnumerationTooLarge(
+                f"{k} coupled partially active rows need 2^{k} subsets "
+                f"(max_subsets={opts.max_subsets}); use damping or fewer partial rows"
+            )
+        masks = subset_masks(k)  # (2^k, k)
+        hp = ha[sel][loc_partial]
+        w = subset_weights(masks, hp)
+        rowmask = np.ones((1 << k, sel.size))
+        rowmask[:, loc_partial] = masks
+        M = rowmask[:, :, None] * Ca[sel][None, :, :]  # (2^k, r_c, c)
+        P = batched_pinv(M, tol, opts.damping)  # (2^k, c, r_c)
+        X[:, active[sel]] = np.tensordot(w, P, axes=1)
+        if Y is not None:
+            Y[np.ix_(active[sel], active[sel])] = np.tensordot(w, M @ P, axes=1)
+    return X, Y
+
+
+def _joint_mixture(
+    B: FloatArray,
+    hr: FloatArray,
+    hc: FloatArray,
+    tol: float,
+    opts: InverseOptions,
+) -> tuple[FloatArray, FloatArray]:
+    r"""Rows and columns both activated.
+
+    ``X = sum_{R,S} w_R(hr) w_S(hc) pinv(D_R B D_S)`` of shape (c, r) and
+    ``Z = sum w pinv(M) M`` of shape (c, c) with ``M = D_R B D_S``.
+    """
+    r, c = B.shape
+    pr = np.flatnonzero((hr > 0) & (hr < 1))
+    pc = np.flatnonzero((hc > 0) & (hc < 1))
+    k = pr.size + pc.size
+    if (1 << k) > opts.max_subsets:
+        raise EnumerationTooLarge(
+            f"{pr.size} partial rows and {pc.size} partial columns need 2^{k} subsets "
+            f"(max_subsets={opts.max_subsets}); use damping or fewer partial rows"
+        )
+    masks = subset_masks(k)
+    w = subset_weights(masks, np.concatenate([hr[pr], hc[pc]]))
+    keep = w > 0.0
+    masks, w = masks[keep], w[keep]
+    rm = np.broadcast_to((hr >= 1.0).astype(float), (masks.shape[0], r)).copy()
+    rm[:, pr] = masks[:, : pr.size]
+    cm = np.broadcast_to((hc >= 1.0).astype(float), (masks.shape[0], c)).copy()
+    cm[:, pc] = masks[:, pr.size :]
+    M = rm[:, :, None] * B[None, :, :] * cm[:, None, :]
+    P = batched_pinv(M, tol, opts.damping)
+    X = np.tensordot(w, P, axes=1)
+    Z = np.tensordot(w, P @ M, axes=1)
+    return X, Z
+
+
+def activated_inverse(
+    B: FloatArray,
+    h_rows: FloatArray | None,
+    h_cols: FloatArray | None,
+    opts: InverseOptions = DEFAULT,
+    scale: float | None = None,
+    want_proj: bool = True,
+) -> tuple[FloatArray, FloatArray | None]:
+    r"""Doubly activated continuous inverse, without argument checks (hot path).
+
+    With :math:`D_R` the row selection of subset R (weights from ``h_rows``) and
+    :math:`D_S` the column selection of subset S (weights from ``h_cols``),
+
+    .. math::
+
+        X = \sum_{R,S} w_R w_S\, (D_R B D_S)^+, \qquad
+        Z = \sum_{R,S} w_R w_S\, (D_R B D_S)^+ (D_R B D_S).
+
+    ``X`` (c, r) is the inverse; ``Z`` (c, c) the mixture of the row-space projectors,
+    symmetric with ``0 <= Z <= diag(h_cols)`` (each projector lies under its
+    :math:`D_S`, and :math:`\sum_S w_S D_S = \mathrm{diag}(h_{cols})`).
+    ``None`` stands for all ones. ``scale`` is the norm the rank tolerance is relative
+    to (default ``||B||_F``).
+    """
+    r, c = B.shape
+    tol = opts.rcond * (float(np.sqrt(np.einsum("ij,ij->", B, B))) if scale is None else scale)
+    col_partial = h_cols is not None and bool(((h_cols > 0) & (h_cols < 1)).any())
+    row_partial = h_rows is not None and bool(((h_rows > 0) & (h_rows < 1)).any())
+    if col_partial and row_partial:
+        assert h_rows is not None and h_cols is not None
+        return _joint_mixture(B, h_rows, h_cols, tol, opts)
+    if col_partial:
+        assert h_cols is not None
+        Bm = B if h_rows is None else B * (h_rows >= 1.0)[:, None]
+        # columns activated: transpose, row-activate, transpose back
+        Xt, Y = _row_mixture(Bm.T, h_cols, tol, opts, want_proj=want_proj)
+        return Xt.T, Y
+    Bm = B if h_cols is None else B * (h_cols >= 1.0)[None, :]
+    hr = np.ones(r) if h_rows is None else h_rows
+    X, _ = _row_mixture(Bm, hr, tol, opts, want_proj=False)
+    return X, (X @ Bm if want_proj else None)
+
+
+# --------------------------------------------------------------------------- public API
+
+
+def _options(rcond: float | None, damping: float, max_subsets: int | None) -> InverseOptions:
+    return InverseOptions(
+        rcond=RCOND if rcond is None else rcond,
+        damping=damping,
+        max_subsets=MAX_SUBSETS if max_subsets is None else max_subsets,
+    )
+
+
+def continuous_inverse(
+    J: ArrayLike,
+    h: ArrayLike,
+    *,
+    rcond: float | None = None,
+    damping: float = 0.0,
+    max_subsets: int | None = None,
+) -> FloatArray:
+    r"""Continuous inverse :math:`J^{H\oplus}` of eq. (7), activated by ``diag(h)``.
+
+    Parameters
+    ----------
+    J : array_like, shape (m, n)
+    h : array_like, shape (m,)
+        Activations in [0, 1].
+    rcond : float, optional
+        Relative rank tolerance (of ``||J||_F``) of every subset pseudo-inverse
+        (default :data:`RCOND`).
+    damping : float
+        Damping of the singularity-robust inverse (default 0: exact pseudo-inverses).
+    max_subsets : int, optional
+        Cap on the number of subset factorisations (default :data:`MAX_SUBSETS`).
+
+    Returns
+    -------
+    ndarray, shape (n, m)
+        Equal to ``pinv(diag(h) @ J) @ diag(h)`` when h is binary, continuous in h.
+    """
+    Jm = as_matrix(J, "J")
+    hv = as_activation(h, "h", Jm.shape[0])
+    X, _ = activated_inverse(Jm, hv, None, _options(rcond, damping, max_subsets), want_proj=False)
+    return X
+
+
+def continuous_inverse_left(
+    Q: ArrayLike,
+    W: ArrayLike,
+    *,
+    rcond: float | None = None,
+    damping: float = 0.0,
+    max_subsets: int | None = None,
+    sym_tol: float = SYM_TOL,
+    eig_tol: float = EIG_TOL,
+) -> FloatArray:
+    r"""Inverse of ``Q`` (m, n) activated on its rows by a symmetric ``W`` (m, m), eq. (13).
+
+    :math:`Q^{\oplus W} = (U^\top Q)^{S\oplus}\,U^\top` with :math:`W = U S U^\top`
+    (the printed eq. (12)-(13) has :math:`U` for :math:`U^\top`; see the module notes).
+    Equal to ``pinv(W @ Q) @ W`` when W is an orthogonal projector. W must be symmetric
+    within ``sym_tol`` and have eigenvalues in [0, 1] within ``eig_tol``.
+
+    Returns
+    -------
+    ndarray, shape (n, m)
+    """
+    Qm = as_matrix(Q, "Q")
+    _, U, sigma = as_symmetric_activation(W, "W", Qm.shape[0], sym_tol, eig_tol)
+    opts = _options(rcond, damping, max_subsets)
+    scale = float(np.linalg.norm(Qm))
+    if U is None:
+        X, _ = activated_inverse(Qm, sigma, None, opts, scale=scale, want_proj=False)
+        return X
+    sigma = snap(sigma)
+    X, _ = activated_inverse(U.T @ Qm, sigma, None, opts, scale=scale, want_proj=False)
+    return X @ U.T
+
+
+def continuous_inverse_right(
+    J: ArrayLike,
+    W: ArrayLike,
+    *,
+    rcond: float | None = None,
+    damping: float = 0.0,
+    max_subsets: int | None = None,
+    sym_tol: float = SYM_TOL,
+    eig_tol: float = EIG_TOL,
+) -> FloatArray:
+    r"""Inverse of ``J`` (m, n) activated on its columns by a symmetric ``W`` (n, n), eq. (14).
+
+    :math:`J^{W\oplus} = ((J^\top)^{\oplus W})^\top = \sum_S w_S(\sigma)\,U (J U D_S)^+`.
+    Equal to ``W @ pinv(J @ W)`` when W is an orthogonal projector; with a diagonal W it
+    activates the columns of J directly.
+
+    Returns
+    -------
+    ndarray, shape (n, m)
+    """
+    Jm = as_matrix(J, "J")
+    _, U, sigma = as_symmetric_activation(W, "W", Jm.shape[1], sym_tol, eig_tol)
+    opts = _options(rcond, damping, max_subsets)
+    scale = float(np.linalg.norm(Jm))
+    if U is None:
+        X, _ = activated_inverse(Jm, None, sigma, opts, scale=scale, want_proj=False)
+        return X
+    sigma = snap(sigma)
+    X, _ = activated_inverse(Jm @ U, None, sigma, opts, scale=scale, want_proj=False)
+    return U @ X
+
+
+def snap(sigma: FloatArray, tol: float = SNAP_TOL) -> FloatArray:
+    """Eigenvalues within ``tol`` of 0 or 1 set to exactly 0 or 1 (round-off of eigh)."""
+    out = np.where(sigma < tol, 0.0, sigma)
+    return np.where(out > 1.0 - tol, 1.0, out)
+
+
+def null_space_projector(
+    J: ArrayLike, h: ArrayLike, *, rcond: float | None = None, damping: float = 0.0
+) -> FloatArray:
+    r""":math:`P_\oplus = I - J^{H\oplus} J` of eq. (10): symmetric, eigenvalues in [0, 1].
+
+    It is the convex combination :math:`\sum_Q w_Q (I - J_Q^+ J_Q)` of the null-space
+    projectors of the subset matrices.
+    """
+    Jm = as_matrix(J, "J")
+    hv = as_activation(h, "h", Jm.shape[0])
+    X, _ = activated_inverse(Jm, hv, None, _options(rcond, damping, None), want_proj=False)
+    P = np.eye(Jm.shape[1]) - X @ Jm
+    return 0.5 * (P + P.T)
