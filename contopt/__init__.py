@@ -16,6 +16,10 @@ from .exceptions import (
     SolverError,
     SolverNotAvailable,
 )
+from .solution import Solution
+from .stack import solve_torque, solve_velocity
+from .tasks import Inequality, Task
+from .solvers import available_solvers as _available_solvers, make_solver
 from .inverse import (
     InverseOptions,
     continuous_inverse,
@@ -26,21 +30,34 @@ from .inverse import (
 
 __version__ = "0.1.0"
 
+
+def available_solvers() -> list[str]:
+    """Names of the solvers that really work in this installation."""
+    return _available_solvers()
+
+
 __all__ = [
     "ContoptError",
     "EnumerationTooLarge",
     "InfeasibleProblem",
+    "Inequality",
     "InputError",
     "InverseOptions",
     "ScenarioError",
     "SimulationDiverged",
+    "Solution",
     "SolverError",
     "SolverNotAvailable",
+    "Task",
+    "available_solvers",
     "bound_activations",
     "continuous_inverse",
     "continuous_inverse_left",
     "continuous_inverse_right",
     "joint_limit_activation",
+    "make_solver",
     "null_space_projector",
+    "solve_torque",
+    "solve_velocity",
     "transition",
 ]

@@ -1,0 +1,95 @@
+"""Base class of the stack solvers and the helpers they share."""
+
+from __future__ import annotations
+
+import time
+from typing import ClassVar
+
+import numpy as np
+from scipy.linalg import cho_factor, solve_triangular
+
+from contopt._validate import FloatArray, as_matrix, as_vector
+from contopt.exceptions import InputError, SolverError
+from contopt.solution import Solution
+from contopt.tasks import CompiledLevel, Level, StackEntry, compile_stack
+
+
+class StackSolver:
+    """A control law for a prioritised stack.
+
+    Subclasses implement :meth:`velocity` (and :meth:`torque` when ``supports_torque``):
+    they receive compiled levels and return a :class:`~contopt.solution.Solution`.
+    An instance keeps state between calls (warm starts, solver objects): create it once
+    and call it every control step.
+    """
+
+    name: ClassVar[str] = ""
+    family: ClassVar[str] = ""
+    supports_torque: ClassVar[bool] = True
+
+    def velocity(self, levels: list[CompiledLevel]) -> Solution:
+        raise NotImplementedError
+
+    def torque(
+        self, levels: list[CompiledLevel], L: FloatArray, bias: FloatArray
+    ) -> Solution:
+        """``L`` is the lower Cholesky factor of the inertia ``A = L L^T``."""
+        raise SolverError(f"solver {self.name!r} has no torque-level variant")
+
+    # public entry points ---------------------------------------------------------
+    def solve_velocity(self, tasks: list[StackEntry]) -> Solution:
+        t0 = time.perf_counter()
+        levels = compile_stack(tasks, "velocity")
+        sol = self.velocity(levels)
+        sol.time_s = time.perf_counter() - t0
+        _check_finite(sol, self.name)
+        return sol
+
+    def solve_torque(
+        self, tasks: list[StackEntry], inertia: FloatArray, bias: FloatArray | None = None
+    ) -> Solution:
+        t0 = time.perf_counter()
+        levels = compile_stack(tasks, "torque")
+        n = levels[0].J.shape[1]
+        A = as_matrix(inertia, "inertia", n, n)
+        b = np.zeros(n) if bias is None else as_vector(bias, "bias", n)
+        if not self.supports_torque:
+            raise SolverError(f"solver {self.name!r} has no torque-level variant")
+        L = inertia_factor(A)
+        sol = self.torque(levels, L, b)
+        sol.time_s = time.perf_counter() - t0
+        _check_finite(sol, self.name)
+        return sol
+
+    def __repr__(self) -> str:
+        return f"<{type(self).__name__} {self.name!r}>"
+
+
+def inertia_factor(A: FloatArray) -> FloatArray:
+    """Lower Cholesky factor of a symmetric positive definite inertia matrix."""
+    if np.abs(A - A.T).max() > 1e-9 * max(1.0, np.abs(A).max()):
+        raise InputError("inertia", "a symmetric matrix", "an asymmetric one")
+    try:
+        c, _ = cho_factor(A, lower=True, check_finite=False)
+    except np.linalg.LinAlgError as exc:
+        raise InputError("inertia", "a positive definite matrix", "a non positive definite one") from exc
+    return np.tril(c)
+
+
+def normalise(J: FloatArray, L: FloatArray) -> FloatArray:
+    """``J L^{-T}``: the Jacobian in the mass-normalised coordinates ``u = L^T qdd``."""
+    return solve_triangular(L, J.T, lower=True, check_finite=False).T
+
+
+def from_normalised(u: FloatArray, L: FloatArray) -> FloatArray:
+    """``qdd = L^{-T} u``."""
+    return solve_triangular(L.T, u, lower=False, check_finite=False)
+
+
+def _check_finite(sol: Solution, name: str) -> None:
+    if not sol.is_finite():
+        raise SolverError(
+            f"solver {name!r} returned a non-finite command (NaN or inf in the inputs or "
+            "the factorisations); it is not passed on",
+            result=sol,
+        )

@@ -1,0 +1,94 @@
+r"""The classical laws the paper compares against (``pinv``).
+
+* eq. (3): a unilateral row is in the task (h = 1) as soon as it enters its band
+  (continuous activation > 0) and out otherwise, :math:`\dot q = (HJ)^+H\dot e^*`;
+  row activations given explicitly to a :class:`~contopt.tasks.Task` are used as they
+  are, which is the operator ``pinv(diag(h) J) diag(h)``;
+* eq. (6), the recursive hierarchy of Siciliano and Slotine,
+  :math:`\dot q_i = \dot q_{i-1} + (H_iJ_iP_{i-1})^+H_i(\dot e_i^* - J_i\dot q_{i-1})`,
+  :math:`P_i = P_{i-1} - (H_iJ_iP_{i-1})^+(H_iJ_iP_{i-1})`. Eq. (5) prints
+  :math:`J_1\dot e_1^*` and :math:`J_2J_1\dot e_1^*` where :math:`J_1^+` is meant;
+* eqs. (21)-(22), the operational-space hierarchy, computed as the same recursion on
+  :math:`J_iL^{-\top}` with :math:`A = LL^\top` (the corrected (21):
+  :math:`\tau_i = \tau_{i-1} + N_{i-1}^\top J_i^\top\Lambda_{i|i-1}(\ddot e_i^* + b_i -
+  J_iA^{-1}\tau_{i-1})` with :math:`\Omega_{i|i-1} = J_iA^{-1}N_{i-1}^\top J_i^\top`;
+  the printed form drops the :math:`N_{i-1}^\top` in front of :math:`J_i^\top`, the
+  transpose on the last :math:`J_i` of :math:`\Omega_{i|i-1}`, and the index of
+  :math:`b_i`; the verification suite checks the two computations agree).
+
+Rank decisions use the same tolerance as the continuous law (``rcond * ||J||_F``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from contopt._validate import FloatArray
+from contopt.inverse import DEFAULT, InverseOptions, batched_pinv
+from contopt.solution import Solution
+from contopt.tasks import CompiledLevel
+
+from .base import StackSolver, from_normalised, normalise
+
+
+def binary_activation(lv: CompiledLevel) -> FloatArray | None:
+    """Activation of eq. (3): unilateral rows are 1 inside their band, 0 outside."""
+    if lv.h is None:
+        return None
+    return np.where(lv.unilateral, (lv.h > 0.0).astype(float), lv.h)
+
+
+def pinv_hierarchy(
+    Js: list[FloatArray],
+    refs: list[FloatArray],
+    hs: list[FloatArray | None],
+    opts: InverseOptions = DEFAULT,
+    keep_projectors: bool = True,
+) -> tuple[FloatArray, list[FloatArray]]:
+    """Recursive pseudo-inverse hierarchy (eq. (6)) with row activations (eq. (3))."""
+    n = Js[0].shape[1]
+    dq = np.zeros(n)
+    P = np.eye(n)
+    projectors = []
+    for J, ref, h in zip(Js, refs, hs, strict=True):
+        tol = opts.rcond * float(np.sqrt(np.einsum("ij,ij->", J, J)))
+        HJ = J if h is None else h[:, None] * J
+        M = HJ @ P
+        Mp = batched_pinv(M, tol, opts.damping)
+        r = ref - J @ dq
+        dq = dq + Mp @ (r if h is None else h * r)
+        P = P - Mp @ M
+        P = 0.5 * (P + P.T)
+        if keep_projectors:
+            projectors.append(P.copy())
+    return dq, projectors
+
+
+class PinvSolver(StackSolver):
+    """Classical pseudo-inverse laws (``pinv``)."""
+
+    name = "pinv"
+    family = "pinv"
+
+    def __init__(self, options: InverseOptions = DEFAULT, keep_projectors: bool = True) -> None:
+        self.options = options
+        self.keep_projectors = keep_projectors
+
+    def velocity(self, levels: list[CompiledLevel]) -> Solution:
+        hs = [binary_activation(lv) for lv in levels]
+        dq, projs = pinv_hierarchy(
+            [lv.J for lv in levels], [lv.ref for lv in levels], hs, self.options,
+            self.keep_projectors,
+        )
+        return Solution(solver=self.name, level="velocity", dq=dq, projectors=projs, activations=hs)
+
+    def torque(self, levels: list[CompiledLevel], L: FloatArray, bias: FloatArray) -> Solution:
+        hs = [binary_activation(lv) for lv in levels]
+        u, projs = pinv_hierarchy(
+            [normalise(lv.J, L) for lv in levels], [lv.ref for lv in levels], hs,
+            self.options, self.keep_projectors,
+        )
+        return Solution(
+            solver=self.name, level="torque", tau=L @ u + bias, qdd=from_normalised(u, L),
+            projectors=projs, activations=hs,
+        )
