@@ -1,0 +1,90 @@
+"""Command line: ``contopt verify | bench | run | report``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from .exceptions import ContoptError
+
+
+def _verify(args: argparse.Namespace) -> int:
+    from contopt.verification.runner import run_verify
+
+    return run_verify(out=args.out, profile=args.profile, robustness=args.robustness)
+
+
+def _bench(args: argparse.Namespace) -> int:
+    from . import bench
+
+    return bench.main(args.what, out=args.out, repeat=args.repeat)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from . import simulation
+
+    return simulation.main_run(args)
+
+
+def _report(args: argparse.Namespace) -> int:
+    from . import report
+
+    return report.main_report(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="contopt", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    v = sub.add_parser("verify", help="run the property suite and write its report")
+    v.add_argument("--out", default="reports/verify", help="output folder (default reports/verify)")
+    v.add_argument(
+        "--profile", default=None, help="hypothesis profile: ci (default) or thorough"
+    )
+    v.add_argument("--robustness", action="store_true", help="also run the robustness suite")
+    v.set_defaults(func=_verify)
+
+    b = sub.add_parser("bench", help="benchmarks (inverse, stack, scaling, runs)")
+    b.add_argument(
+        "what", nargs="*", default=[], help="which benchmarks (default: all of them)"
+    )
+    b.add_argument("--out", default="reports/bench", help="output folder (default reports/bench)")
+    b.add_argument("--repeat", type=int, default=None, help="timing repetitions per case")
+    b.set_defaults(func=_bench)
+
+    r = sub.add_parser("run", help="simulate one scenario with one solver in MuJoCo")
+    r.add_argument("scenario", help="built-in scenario name or path to a TOML file")
+    r.add_argument("--solver", default="continuous")
+    r.add_argument("--level", choices=["velocity", "torque"], default=None)
+    r.add_argument("--out", default=None, help="output folder")
+    r.add_argument("--duration", type=float, default=None, help="override the duration [s]")
+    r.set_defaults(func=_run)
+
+    rep = sub.add_parser("report", help="comparison report across scenarios and solvers")
+    rep.add_argument("--scenarios", nargs="*", default=None)
+    rep.add_argument("--solvers", nargs="*", default=None)
+    rep.add_argument("--level", nargs="*", choices=["velocity", "torque"], default=None)
+    rep.add_argument("--jobs", type=int, default=1)
+    rep.add_argument("--quick", action="store_true", help="short scenarios, main solvers")
+    rep.add_argument("--out", default="reports/latest")
+    rep.add_argument("--no-verify", action="store_true", help="skip the verification summary")
+    rep.set_defaults(func=_report)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ContoptError as exc:
+        print(f"contopt {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"contopt {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
