@@ -1,0 +1,547 @@
+r"""One robot description read by both engines: Pinocchio for control, MuJoCo for simulation.
+
+:class:`RobotModel` loads a single MJCF (or URDF) file with
+``pinocchio.buildModelFromMJCF`` / ``buildModelFromUrdf`` and
+``mujoco.MjModel.from_xml_path`` and checks at load time, instead of assuming, that the
+two engines read the same robot: the same joints in the same order, one configuration
+variable per degree of freedom (``nq == nv``), the same joint limits, armatures and
+gravity, and the same placement of every named body and site at two configurations
+(this catches pin 4.1.0's MJCF loader ignoring ``pos`` / ``quat`` of the top-level body).
+
+Kinematic quantities come from Pinocchio and are cached per configuration: the first
+call with a new ``q`` runs ``computeJointJacobians`` and ``updateFramePlacements``
+once, and every later call with the same ``q`` bytes (any frame) reuses them. Dynamics
+(``crba``, ``rnea``) and the Jacobian drift work on their own ``pinocchio.Data`` so that
+they never invalidate that cache. The ``mj_*`` methods are the MuJoCo mirror used by the
+tests.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from dataclasses import dataclass
+from importlib.resources import as_file, files
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+from numpy.typing import ArrayLike
+
+from .._validate import FloatArray, as_vector
+from ..exceptions import InputError
+
+_REFERENCES = {
+    "local_world_aligned": pin.ReferenceFrame.LOCAL_WORLD_ALIGNED,
+    "world": pin.ReferenceFrame.WORLD,
+    "local": pin.ReferenceFrame.LOCAL,
+}
+# Frame types tried in this order when several pinocchio frames share a name.
+_FRAME_PREFERENCE = (
+    pin.FrameType.OP_FRAME,
+    pin.FrameType.BODY,
+    pin.FrameType.JOINT,
+    pin.FrameType.FIXED_JOINT,
+    pin.FrameType.SENSOR,
+)
+_PLACEMENT_TOL = 1e-6  # [m] load-time agreement of body / site placements
+
+
+@dataclass(frozen=True)
+class Capsule:
+    """A collision capsule rigidly attached to a robot frame.
+
+    Parameters
+    ----------
+    frame : str
+        Name of the pinocchio frame (a body) carrying the capsule.
+    a, b : ndarray, shape (3,)
+        End points of the capsule's axis segment in that frame [m] (``a == b`` for a
+        sphere).
+    radius : float
+        Radius [m].
+    name : str
+        Label (the MuJoCo geom name when read from the model).
+    """
+
+    frame: str
+    a: FloatArray
+    b: FloatArray
+    radius: float
+    name: str = ""
+
+
+class RobotModel:
+    """A fixed-base robot with revolute / prismatic joints, in Pinocchio and MuJoCo.
+
+    Build it with :meth:`from_mjcf`, :meth:`from_urdf` or :meth:`pa10`. All methods take
+    numpy arrays and return new numpy arrays; ``n`` is the number of joints
+    (``nq == nv == n``, checked at load).
+
+    Attributes
+    ----------
+    path : Path
+        The file both engines read.
+    pin_model : pinocchio.Model
+    mj_model : mujoco.MjModel
+    joint_names : list of str
+        Joint names in configuration order (the same in both engines).
+    q_min, q_max : ndarray, shape (n,)
+        Joint limits read from the model [rad or m]; ``-inf`` / ``inf`` for an
+        unlimited joint.
+    """
+
+    def __init__(self, pin_model: pin.Model, mj_model: mujoco.MjModel, path: Path) -> None:
+        self.path = Path(path)
+        self.pin_model = pin_model
+        self.mj_model = mj_model
+        self.joint_names, self.q_min, self.q_max = _check_agreement(pin_model, mj_model, self.path)
+        self.n = int(pin_model.nv)
+        self._data_kin = pin_model.createData()
+        self._data_dyn = pin_model.createData()
+        self._data_acc = pin_model.createData()
+        self._mj_data = mujoco.MjData(mj_model)
+        self._kin_key: bytes | None = None
+        self._acc_key: bytes | None = None
+        self._frame_ids: dict[str, int] = {}
+        self._zeros = np.zeros(self.n)
+        _check_placements(self, self.path)
+
+    # ------------------------------------------------------------------ loading
+    @classmethod
+    def from_mjcf(cls, path: str | Path) -> RobotModel:
+        """Load an MJCF file in both engines.
+
+        Parameters
+        ----------
+        path : str or Path
+            The ``.xml`` file. Its top-level body should be an identity body (pin
+            4.1.0 ignores its ``pos`` / ``quat``); a mismatch is detected and refused.
+
+        Raises
+        ------
+        InputError
+            If the file cannot be read, has a joint with ``nq != nv`` (free, ball,
+            ...), or the two engines disagree.
+        """
+        p = _existing(path)
+        try:
+            mj_model = mujoco.MjModel.from_xml_path(str(p))
+        except ValueError as exc:
+            raise InputError(f"model file {p}", "an MJCF file MuJoCo can compile", str(exc)) from exc
+        _check_mj_joints(mj_model, p)
+        try:
+            pin_model = pin.buildModelFromMJCF(str(p))
+        except (RuntimeError, ValueError) as exc:
+            raise InputError(f"model file {p}", "an MJCF file Pinocchio can read", str(exc)) from exc
+        return cls(pin_model, mj_model, p)
+
+    @classmethod
+    def from_urdf(cls, path: str | Path) -> RobotModel:
+        """Load a URDF file in both engines (MuJoCo compiles URDF natively).
+
+        Parameters
+        ----------
+        path : str or Path
+            The ``.urdf`` file. ``continuous`` joints are refused (Pinocchio makes them
+            ``nq = 2, nv = 1``): give them limits and type ``revolute``.
+
+        Raises
+        ------
+        InputError
+            As :meth:`from_mjcf`.
+        """
+        p = _existing(path)
+        try:
+            pin_model = pin.buildModelFromUrdf(str(p))
+        except (RuntimeError, ValueError) as exc:
+            raise InputError(f"model file {p}", "a URDF file Pinocchio can read", str(exc)) from exc
+        _check_pin_joints(pin_model, p)
+        try:
+            mj_model = mujoco.MjModel.from_xml_path(str(p))
+        except ValueError as exc:
+            raise InputError(f"model file {p}", "a URDF file MuJoCo can compile", str(exc)) from exc
+        return cls(pin_model, mj_model, p)
+
+    @classmethod
+    def pa10(cls) -> RobotModel:
+        """The bundled 7-joint Mitsubishi PA-10 (``contopt/models/pa10.xml``)."""
+        with as_file(files("contopt") / "models" / "pa10.xml") as p:
+            return cls.from_mjcf(p)
+
+    # ------------------------------------------------------------------ helpers
+    def frame_id(self, frame: str) -> int:
+        """Pinocchio frame id of ``frame`` (a site / OP_FRAME first, then a body, ...).
+
+        Raises
+        ------
+        InputError
+            If no frame has that name.
+        """
+        fid = self._frame_ids.get(frame)
+        if fid is None:
+            fid = _resolve_frame(self.pin_model, frame, self.path)
+            self._frame_ids[frame] = fid
+        return fid
+
+    def check_q(self, q: ArrayLike, name: str = "q") -> FloatArray:
+        """Return ``q`` as a finite float array of shape (n,) (raises InputError)."""
+        return as_vector(q, name, self.n)
+
+    def neutral(self) -> FloatArray:
+        """Middle of the joint ranges (0 for unlimited joints), shape (n,)."""
+        lo = np.where(np.isfinite(self.q_min), self.q_min, 0.0)
+        hi = np.where(np.isfinite(self.q_max), self.q_max, 0.0)
+        return 0.5 * (lo + hi)
+
+    def random_configuration(
+        self, rng: np.random.Generator, margin: float = 0.0
+    ) -> FloatArray:
+        """Uniform configuration inside the limits, shrunk by ``margin`` of each range.
+
+        Unlimited joints are drawn in [-pi, pi]. Returns shape (n,).
+        """
+        lo = np.where(np.isfinite(self.q_min), self.q_min, -np.pi)
+        hi = np.where(np.isfinite(self.q_max), self.q_max, np.pi)
+        pad = margin * (hi - lo)
+        return rng.uniform(lo + pad, hi - pad)
+
+    def _kinematics(self, q: FloatArray) -> pin.Data:
+        key = q.tobytes()
+        if key != self._kin_key:
+            pin.computeJointJacobians(self.pin_model, self._data_kin, q)
+            pin.updateFramePlacements(self.pin_model, self._data_kin)
+            self._kin_key = key
+        return self._data_kin
+
+    # ------------------------------------------------------------------ pinocchio
+    def frame_jacobian(
+        self, q: FloatArray, frame: str, reference: str = "local_world_aligned"
+    ) -> FloatArray:
+        """Frame Jacobian, shape (6, n), rows [linear; angular].
+
+        Parameters
+        ----------
+        q : ndarray, shape (n,)
+        frame : str
+            A site, body or joint name.
+        reference : {"local_world_aligned", "world", "local"}
+            Pinocchio's reference frame. ``"local_world_aligned"`` (default): velocity of
+            the frame origin and angular velocity, both in world axes; it equals MuJoCo's
+            ``[jacp; jacr]`` of ``mj_jacSite`` / ``mj_jacBody``.
+        """
+        try:
+            ref = _REFERENCES[reference]
+        except KeyError:
+            raise InputError("reference", f"one of {sorted(_REFERENCES)}", repr(reference)) from None
+        fid = self.frame_id(frame)
+        data = self._kinematics(q)
+        return pin.getFrameJacobian(self.pin_model, data, fid, ref)
+
+    def frame_placement(self, q: FloatArray, frame: str) -> tuple[FloatArray, FloatArray]:
+        """World placement of a frame: ``(R, p)`` with R (3, 3) and p (3,) [m]."""
+        fid = self.frame_id(frame)
+        M = self._kinematics(q).oMf[fid]
+        return np.array(M.rotation), np.array(M.translation)
+
+    def frame_velocity(self, q: FloatArray, dq: FloatArray, frame: str) -> FloatArray:
+        """``J(q) dq`` in LOCAL_WORLD_ALIGNED, shape (6,) [linear; angular]."""
+        return self.frame_jacobian(q, frame) @ dq
+
+    def mass_matrix(self, q: FloatArray) -> FloatArray:
+        """Joint-space mass matrix from ``crba``, armature included, shape (n, n).
+
+        ``crba`` fills the upper triangle only; the result is symmetrised.
+        """
+        M = pin.crba(self.pin_model, self._data_dyn, q)
+        return np.triu(M) + np.triu(M, 1).T
+
+    def bias(self, q: FloatArray, dq: FloatArray) -> FloatArray:
+        """Gravity + Coriolis/centrifugal torques ``rnea(q, dq, 0)``, shape (n,).
+
+        Equals MuJoCo's ``qfrc_bias``; joint damping and other passive forces are not
+        included (MuJoCo keeps them in ``qfrc_passive``).
+        """
+        return np.array(pin.rnea(self.pin_model, self._data_dyn, q, dq, self._zeros))
+
+    def gravity(self, q: FloatArray) -> FloatArray:
+        """Gravity torques ``g(q)``, shape (n,)."""
+        return np.array(pin.computeGeneralizedGravity(self.pin_model, self._data_dyn, q))
+
+    def jacobian_time_variation_times_dq(
+        self, q: FloatArray, dq: FloatArray, frame: str
+    ) -> FloatArray:
+        r""":math:`\dot J \dot q` of the LOCAL_WORLD_ALIGNED Jacobian, shape (6,).
+
+        The frame's classical acceleration at zero joint acceleration: linear part
+        :math:`\ddot p - J_v \ddot q`, angular part :math:`\dot\omega - J_\omega\ddot q`,
+        so that ``J qdd + dJ dq`` is the frame's acceleration [m/s^2; rad/s^2].
+        """
+        fid = self.frame_id(frame)
+        data = self._accelerations(q, dq)
+        a = pin.getFrameClassicalAcceleration(
+            self.pin_model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )
+        return np.array(a.vector)
+
+    def _accelerations(self, q: FloatArray, dq: FloatArray) -> pin.Data:
+        key = q.tobytes() + dq.tobytes()
+        if key != self._acc_key:
+            pin.forwardKinematics(self.pin_model, self._data_acc, q, dq, self._zeros)
+            self._acc_key = key
+        return self._data_acc
+
+    def frame_spatial_velocity_acceleration(
+        self, q: FloatArray, dq: FloatArray, frame: str
+    ) -> tuple[FloatArray, FloatArray]:
+        """``(J dq, dJ dq)`` of a frame in LOCAL_WORLD_ALIGNED, each shape (6,)."""
+        fid = self.frame_id(frame)
+        data = self._accelerations(q, dq)
+        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        v = pin.getFrameVelocity(self.pin_model, data, fid, lwa)
+        a = pin.getFrameClassicalAcceleration(self.pin_model, data, fid, lwa)
+        return np.array(v.vector), np.array(a.vector)
+
+    # ------------------------------------------------------------------ geometry
+    def collision_capsules(self, bodies: Iterable[str] | None = None) -> list[Capsule]:
+        """The moving capsule and sphere geoms of the MuJoCo model, as :class:`Capsule`.
+
+        Parameters
+        ----------
+        bodies : iterable of str, optional
+            Keep only geoms of these bodies (default: every body that moves).
+
+        Returns
+        -------
+        list of Capsule
+            End points in the body frame (also a pinocchio BODY frame of the same name).
+        """
+        m = self.mj_model
+        wanted = None if bodies is None else set(bodies)
+        out: list[Capsule] = []
+        for g in range(m.ngeom):
+            gtype = int(m.geom_type[g])
+            if gtype not in (int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_SPHERE)):
+                continue
+            body = int(m.geom_bodyid[g])
+            if int(m.body_weldid[body]) == 0:  # welded to the world: never moves
+                continue
+            bname = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, body)
+            if wanted is not None and bname not in wanted:
+                continue
+            if bname is None or not _has_frame(self.pin_model, bname):
+                raise InputError(
+                    f"model file {self.path}",
+                    f"a pinocchio frame for the body of geom {g}",
+                    f"body {bname!r} is not a pinocchio frame",
+                )
+            pos = np.array(m.geom_pos[g])
+            R = np.empty(9)
+            mujoco.mju_quat2Mat(R, m.geom_quat[g])
+            half = float(m.geom_size[g, 1]) if gtype == int(mujoco.mjtGeom.mjGEOM_CAPSULE) else 0.0
+            axis = R.reshape(3, 3)[:, 2]
+            gname = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
+            out.append(
+                Capsule(bname, pos - half * axis, pos + half * axis, float(m.geom_size[g, 0]), gname)
+            )
+        if wanted is not None:
+            found = {c.frame for c in out}
+            missing = sorted(wanted - found)
+            if missing:
+                raise InputError("bodies", "bodies that carry capsule or sphere geoms", repr(missing))
+        return out
+
+    # ------------------------------------------------------------------ mujoco mirror
+    def _mj_forward(self, q: FloatArray, dq: FloatArray | None = None) -> mujoco.MjData:
+        d = self._mj_data
+        d.qpos[:] = q
+        d.qvel[:] = 0.0 if dq is None else dq
+        mujoco.mj_forward(self.mj_model, d)
+        return d
+
+    def _mj_object(self, name: str) -> tuple[str, int]:
+        sid = mujoco.mj_name2id(self.mj_model, mujoco.mjtObj.mjOBJ_SITE, name)
+        if sid >= 0:
+            return "site", sid
+        bid = mujoco.mj_name2id(self.mj_model, mujoco.mjtObj.mjOBJ_BODY, name)
+        if bid >= 0:
+            return "body", bid
+        raise InputError("frame", f"a MuJoCo site or body of {self.path.name}", repr(name))
+
+    def mj_frame_jacobian(self, q: FloatArray, name: str) -> FloatArray:
+        """MuJoCo ``[jacp; jacr]`` of a site (``mj_jacSite``) or body (``mj_jacBody``), (6, n)."""
+        kind, i = self._mj_object(name)
+        d = self._mj_forward(q)
+        jacp = np.zeros((3, self.mj_model.nv))
+        jacr = np.zeros((3, self.mj_model.nv))
+        if kind == "site":
+            mujoco.mj_jacSite(self.mj_model, d, jacp, jacr, i)
+        else:
+            mujoco.mj_jacBody(self.mj_model, d, jacp, jacr, i)
+        return np.vstack([jacp, jacr])
+
+    def mj_frame_placement(self, q: FloatArray, name: str) -> tuple[FloatArray, FloatArray]:
+        """MuJoCo world placement ``(R (3, 3), p (3,))`` of a site or body."""
+        kind, i = self._mj_object(name)
+        d = self._mj_forward(q)
+        if kind == "site":
+            return d.site_xmat[i].reshape(3, 3).copy(), d.site_xpos[i].copy()
+        return d.xmat[i].reshape(3, 3).copy(), d.xpos[i].copy()
+
+    def mj_mass_matrix(self, q: FloatArray) -> FloatArray:
+        """MuJoCo dense mass matrix (``mj_fullM(m, d, dst)``, MuJoCo 4 API), (n, n)."""
+        d = self._mj_forward(q)
+        M = np.zeros((self.mj_model.nv, self.mj_model.nv))
+        mujoco.mj_fullM(self.mj_model, d, M)
+        return M
+
+    def mj_bias(self, q: FloatArray, dq: FloatArray) -> FloatArray:
+        """MuJoCo ``qfrc_bias`` (gravity + Coriolis, no damping), shape (n,)."""
+        return self._mj_forward(q, dq).qfrc_bias.copy()
+
+    def __repr__(self) -> str:
+        return f"RobotModel({self.path.name!r}, n={self.n}, joints={self.joint_names})"
+
+
+# ---------------------------------------------------------------------- load-time checks
+def _existing(path: str | Path) -> Path:
+    p = Path(path)
+    if not p.is_file():
+        raise InputError("path", "an existing model file", str(p))
+    return p
+
+
+def _check_mj_joints(m: mujoco.MjModel, path: Path) -> None:
+    ok = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
+    for j in range(m.njnt):
+        if int(m.jnt_type[j]) not in ok:
+            name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"#{j}"
+            kind = mujoco.mjtJoint(int(m.jnt_type[j])).name
+            raise InputError(
+                f"model file {path}",
+                "hinge or slide joints only (nq == nv, a fixed base)",
+                f"joint {name!r} of type {kind}",
+            )
+
+
+def _check_pin_joints(model: pin.Model, path: Path) -> None:
+    for j in range(1, model.njoints):
+        jm = model.joints[j]
+        if jm.nq != jm.nv or jm.nv != 1:
+            raise InputError(
+                f"model file {path}",
+                "one-degree-of-freedom joints with nq == nv (revolute / prismatic with limits)",
+                f"joint {model.names[j]!r} ({jm.shortname()}, nq={jm.nq}, nv={jm.nv})",
+            )
+
+
+def _check_agreement(
+    pm: pin.Model, mm: mujoco.MjModel, path: Path
+) -> tuple[list[str], FloatArray, FloatArray]:
+    _check_pin_joints(pm, path)
+    _check_mj_joints(mm, path)
+    pin_names = [str(pm.names[j]) for j in range(1, pm.njoints)]
+    mj_names = [mujoco.mj_id2name(mm, mujoco.mjtObj.mjOBJ_JOINT, j) or "" for j in range(mm.njnt)]
+    if pin_names != mj_names:
+        raise InputError(
+            f"model file {path}",
+            "the same joints in the same order in Pinocchio and MuJoCo",
+            f"pinocchio {pin_names}, mujoco {mj_names}",
+        )
+    n = len(pin_names)
+    if not (pm.nq == pm.nv == mm.nq == mm.nv == n):
+        raise InputError(
+            f"model file {path}",
+            "nq == nv == number of joints in both engines",
+            f"pinocchio nq={pm.nq} nv={pm.nv}, mujoco nq={mm.nq} nv={mm.nv}, {n} joints",
+        )
+    idx = np.arange(n)
+    pin_q = np.array([pm.joints[j].idx_q for j in range(1, pm.njoints)])
+    if not (
+        np.array_equal(pin_q, idx)
+        and np.array_equal(mm.jnt_qposadr, idx)
+        and np.array_equal(mm.jnt_dofadr, idx)
+    ):
+        raise InputError(f"model file {path}", "joint i at configuration index i in both engines")
+    limited = np.asarray(mm.jnt_limited, dtype=bool)
+    q_min = np.where(limited, mm.jnt_range[:, 0], -np.inf)
+    q_max = np.where(limited, mm.jnt_range[:, 1], np.inf)
+    for i in np.flatnonzero(limited):
+        pin_lim = (pm.lowerPositionLimit[i], pm.upperPositionLimit[i])
+        if abs(pin_lim[0] - q_min[i]) > 1e-9 or abs(pin_lim[1] - q_max[i]) > 1e-9:
+            raise InputError(
+                f"model file {path}",
+                "the same joint limits in both engines",
+                f"joint {pin_names[i]!r}: pinocchio [{pin_lim[0]:.9g}, {pin_lim[1]:.9g}], "
+                f"mujoco [{q_min[i]:.9g}, {q_max[i]:.9g}]",
+            )
+    arm_pin = np.asarray(pm.armature, dtype=float)
+    arm_mj = np.asarray(mm.dof_armature, dtype=float)
+    bad = np.flatnonzero(np.abs(arm_pin - arm_mj) > 1e-12)
+    if bad.size:
+        i = int(bad[0])
+        raise InputError(
+            f"model file {path}",
+            "the same armature (rotor inertia) in both engines",
+            f"joint {pin_names[i]!r}: pinocchio {arm_pin[i]:g}, mujoco {arm_mj[i]:g}",
+        )
+    # MuJoCo's <option gravity> is the reference; Pinocchio's MJCF loader does not read it.
+    pm.gravity = pin.Motion(np.asarray(mm.opt.gravity, dtype=float), np.zeros(3))
+    return pin_names, q_min.astype(float), q_max.astype(float)
+
+
+def _has_frame(model: pin.Model, name: str) -> bool:
+    return any(f.name == name for f in model.frames)
+
+
+def _frame_of_type(model: pin.Model, name: str, ftype: pin.FrameType) -> int:
+    for i, f in enumerate(model.frames):
+        if f.name == name and f.type == ftype:
+            return i
+    return -1
+
+
+def _resolve_frame(model: pin.Model, name: str, path: Path) -> int:
+    candidates = [(f.type, i) for i, f in enumerate(model.frames) if f.name == name]
+    if not candidates:
+        raise InputError("frame", f"a frame (site, body or joint) of {path.name}", repr(name))
+    for t in _FRAME_PREFERENCE:
+        for ft, i in candidates:
+            if ft == t:
+                return i
+    return candidates[0][1]
+
+
+def _check_placements(robot: RobotModel, path: Path) -> None:
+    """Compare every named MuJoCo body and site with the pinocchio frame of that name."""
+    m = robot.mj_model
+    pm = robot.pin_model
+    names: list[tuple[str, int, int, int]] = []  # (name, mj body, mj site, pin frame)
+    for b in range(1, m.nbody):
+        nm = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b)
+        fid = _frame_of_type(pm, nm, pin.FrameType.BODY) if nm else -1
+        if fid >= 0:
+            names.append((nm, b, -1, fid))
+    for s in range(m.nsite):
+        nm = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_SITE, s)
+        fid = _frame_of_type(pm, nm, pin.FrameType.OP_FRAME) if nm else -1
+        if fid >= 0:
+            names.append((nm, -1, s, fid))
+    rng = np.random.default_rng(0)
+    for q in (robot.neutral(), robot.random_configuration(rng, 0.1)):
+        d = robot._mj_forward(q)
+        data = robot._kinematics(q)
+        for nm, b, s, fid in names:
+            p_mj = d.xpos[b] if b >= 0 else d.site_xpos[s]
+            R_mj = (d.xmat[b] if b >= 0 else d.site_xmat[s]).reshape(3, 3)
+            M = data.oMf[fid]
+            err = max(
+                float(np.abs(M.translation - p_mj).max()), float(np.abs(M.rotation - R_mj).max())
+            )
+            if err > _PLACEMENT_TOL:
+                raise InputError(
+                    f"model file {path}",
+                    f"Pinocchio and MuJoCo to place {nm!r} identically",
+                    f"a difference of {err:.3g} (pin 4.1.0's MJCF loader ignores pos/quat of the "
+                    "top-level body: wrap it in an identity body)",
+                )
