@@ -128,12 +128,16 @@ class RobotModel:
         try:
             mj_model = mujoco.MjModel.from_xml_path(str(p))
         except ValueError as exc:
-            raise InputError(f"model file {p}", "an MJCF file MuJoCo can compile", str(exc)) from exc
+            raise InputError(
+                f"model file {p}", "an MJCF file MuJoCo can compile", str(exc)
+            ) from exc
         _check_mj_joints(mj_model, p)
         try:
             pin_model = pin.buildModelFromMJCF(str(p))
         except (RuntimeError, ValueError) as exc:
-            raise InputError(f"model file {p}", "an MJCF file Pinocchio can read", str(exc)) from exc
+            raise InputError(
+                f"model file {p}", "an MJCF file Pinocchio can read", str(exc)
+            ) from exc
         return cls(pin_model, mj_model, p)
 
     @classmethod
@@ -194,9 +198,7 @@ class RobotModel:
         hi = np.where(np.isfinite(self.q_max), self.q_max, 0.0)
         return 0.5 * (lo + hi)
 
-    def random_configuration(
-        self, rng: np.random.Generator, margin: float = 0.0
-    ) -> FloatArray:
+    def random_configuration(self, rng: np.random.Generator, margin: float = 0.0) -> FloatArray:
         """Uniform configuration inside the limits, shrunk by ``margin`` of each range.
 
         Unlimited joints are drawn in [-pi, pi]. Returns shape (n,).
@@ -233,7 +235,9 @@ class RobotModel:
         try:
             ref = _REFERENCES[reference]
         except KeyError:
-            raise InputError("reference", f"one of {sorted(_REFERENCES)}", repr(reference)) from None
+            raise InputError(
+                "reference", f"one of {sorted(_REFERENCES)}", repr(reference)
+            ) from None
         fid = self.frame_id(frame)
         data = self._kinematics(q)
         return pin.getFrameJacobian(self.pin_model, data, fid, ref)
@@ -342,13 +346,17 @@ class RobotModel:
             axis = R.reshape(3, 3)[:, 2]
             gname = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_GEOM, g) or f"geom{g}"
             out.append(
-                Capsule(bname, pos - half * axis, pos + half * axis, float(m.geom_size[g, 0]), gname)
+                Capsule(
+                    bname, pos - half * axis, pos + half * axis, float(m.geom_size[g, 0]), gname
+                )
             )
         if wanted is not None:
             found = {c.frame for c in out}
             missing = sorted(wanted - found)
             if missing:
-                raise InputError("bodies", "bodies that carry capsule or sphere geoms", repr(missing))
+                raise InputError(
+                    "bodies", "bodies that carry capsule or sphere geoms", repr(missing)
+                )
         return out
 
     # ------------------------------------------------------------------ mujoco mirror
