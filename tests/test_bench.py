@@ -1,0 +1,115 @@
+"""The benchmark code runs on a tiny configuration and writes its files (no timing checks)."""
+
+from __future__ import annotations
+
+import csv
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import contopt
+from contopt import bench
+from contopt.bench_common import BenchConfig, Cell, Table
+from contopt.bench_inverse import case_activation, case_matrix
+from contopt.bench_stack import joint_setup, make_stack, run_stack
+from contopt.cli import main as cli_main
+from contopt.exceptions import InputError
+
+TINY = BenchConfig.tiny()
+
+
+@pytest.fixture
+def no_simulation(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Make ``import contopt.simulation`` fail, whether or not the module exists."""
+    monkeypatch.setitem(sys.modules, "contopt.simulation", None)
+
+
+def test_all_benchmarks_write_their_files(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], no_simulation: None
+) -> None:
+    assert bench.main([], out=str(tmp_path), repeat=2, config=TINY) == 0
+    for name in ("inverse", "stack", "scaling"):
+        for ext in ("csv", "md", "png"):
+            assert (tmp_path / f"{name}.{ext}").stat().st_size > 0, (name, ext)
+        with (tmp_path / f"{name}.csv").open() as fh:
+            assert len(list(csv.DictReader(fh))) > 0
+    readme = (tmp_path / "README.md").read_text()
+    for link in ("(inverse.md)", "(stack.csv)", "(scaling.png)"):
+        assert link in readme
+    for field in ("seed: 20080519", "numpy", "BLAS", "OPENBLAS_CORETYPE", "contopt bench"):
+        assert field in readme
+    assert "runs**: skipped: no simulation module" in readme
+    out = capsys.readouterr().out
+    assert "skipped: no simulation module" in out
+    assert "PASS" in out and "FAIL" not in out
+
+
+def test_inverse_rows_per_form(tmp_path: Path) -> None:
+    bench.main(["inverse"], out=str(tmp_path), config=TINY)
+    with (tmp_path / "inverse.csv").open() as fh:
+        rows = list(csv.DictReader(fh))
+    m = TINY.inverse_ms[0]
+    ks = min(TINY.inverse_kmax, m) + 1
+    assert len(rows) == len(TINY.inverse_ms) * 2 * ks * 3
+    assert {r["form"] for r in rows} == {"library", "literal", "pinv"}
+    assert max(float(r["rel_err_library_vs_literal"]) for r in rows) < 1e-8
+
+
+def test_unknown_benchmark_is_an_input_error(tmp_path: Path) -> None:
+    with pytest.raises(InputError, match="nope"):
+        bench.main(["inverse", "nope"], out=str(tmp_path), config=TINY)
+    assert not (tmp_path / "inverse.csv").exists()
+    with pytest.raises(InputError):
+        bench.main(["inverse"], out=str(tmp_path), repeat=0, config=TINY)
+
+
+def test_cli_reports_unknown_benchmark(capsys: pytest.CaptureFixture[str]) -> None:
+    assert cli_main(["bench", "nope"]) == 2
+    err = capsys.readouterr().err
+    assert "error" in err and "nope" in err and len(err.strip().splitlines()) == 1
+
+
+def test_failing_solver_is_recorded_not_raised() -> None:
+    cfg = BenchConfig(**{**TINY.__dict__, "solvers": ("continuous", "no-such-solver")})
+    res = run_stack(cfg)
+    table = res.tables[0][1]
+    row = next(r for r in table.rows if r[0] == "no-such-solver")
+    assert all(c.startswith("error:") for c in row[1:])
+    assert any(r["solver"] == "continuous" and r["status"] == "ok" for r in res.records)
+
+
+def test_runs_skipped_without_simulation(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], no_simulation: None
+) -> None:
+    assert bench.main(["runs"], out=str(tmp_path), config=TINY) == 0
+    assert "skipped: no simulation module" in capsys.readouterr().out
+    assert (tmp_path / "README.md").exists()
+
+
+@pytest.mark.parametrize("k", [0, 2, 4])
+def test_stack_setup_puts_k_joints_in_their_bands(k: int) -> None:
+    joints = joint_setup(7, k, np.random.default_rng(k))
+    for t in (0, 50, 150):
+        ineq = make_stack(joints, [], t, "velocity")[0]
+        assert isinstance(ineq, contopt.Inequality)
+        h = np.concatenate(ineq.activations())
+        assert int(((h > 0) & (h < 1)).sum()) == k and not (h >= 1).any()
+
+
+def test_inverse_cases() -> None:
+    rng = np.random.default_rng(0)
+    J = case_matrix(14, 7, "orthogonal", rng)
+    G = J @ J.T
+    i, j = np.nonzero(np.abs(G) > 1e-12)
+    assert set((i % 7 == j % 7).tolist()) == {True}  # only rows i, i + 7 are coupled
+    h = case_activation(14, 3, np.full(14, 0.5))
+    assert (h[:3] == 0.5).all() and h[3:].sum() == (14 - 3) // 2
+
+
+def test_table_and_cell_rendering() -> None:
+    t = Table(["a", "b"], [["x|y", Cell.of([1e-6, 2e-6, 3e-6]).text()]])
+    md = t.markdown().splitlines()
+    assert len(md) == 3 and "x/y" in md[2] and "2.00" in md[2]
+    assert Cell("error", message="error: " + "z" * 100).text(20).endswith("...")
