@@ -3,9 +3,20 @@
 :class:`RobotModel` loads one MJCF or URDF file in Pinocchio and MuJoCo and checks that
 they agree; the task builders (:class:`JointLimits`, :class:`Posture`,
 :class:`FramePosition`, :class:`FramePose`, :class:`ObstacleAvoidance`) turn it into
-:class:`contopt.Task` / :class:`contopt.Inequality` entries at velocity or torque level.
+:class:`contopt.Task` / :class:`contopt.Inequality` entries at velocity level
+(``builder.velocity(q)``) or torque level (``builder.torque(q, dq)``).
 """
 
 from .model import Capsule, RobotModel
+from .obstacles import ObstacleAvoidance
+from .tasks import FramePose, FramePosition, JointLimits, Posture
 
-__all__ = ["Capsule", "RobotModel"]
+__all__ = [
+    "Capsule",
+    "FramePose",
+    "FramePosition",
+    "JointLimits",
+    "ObstacleAvoidance",
+    "Posture",
+    "RobotModel",
+]
