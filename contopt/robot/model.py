@@ -240,7 +240,8 @@ class RobotModel:
             ) from None
         fid = self.frame_id(frame)
         data = self._kinematics(q)
-        return pin.getFrameJacobian(self.pin_model, data, fid, ref)
+        # eigenpy returns a 6 x 1 matrix as a 1-D array: restore (6, n) for n = 1.
+        return pin.getFrameJacobian(self.pin_model, data, fid, ref).reshape(6, self.n)
 
     def frame_placement(self, q: FloatArray, frame: str) -> tuple[FloatArray, FloatArray]:
         """World placement of a frame: ``(R, p)`` with R (3, 3) and p (3,) [m]."""
