@@ -405,3 +405,27 @@ def test_bad_arguments(pa10: RobotModel) -> None:
         ObstacleAvoidance(pa10, [])
     with pytest.raises(InputError, match="path"):
         RobotModel.from_mjcf("/nonexistent/robot.xml")
+
+
+def test_two_joints_in_one_body_are_refused(tmp_path: Path) -> None:
+    xml = """<mujoco model="composite">
+      <worldbody><body name="mount"><body name="b">
+        <joint name="ja" axis="0 0 1" range="-1 1"/>
+        <joint name="jb" axis="0 1 0" range="-1 1"/>
+        <geom type="capsule" fromto="0 0 0 0.3 0 0" size="0.03"/>
+      </body></body></worldbody>
+    </mujoco>"""
+    path = tmp_path / "composite.xml"
+    path.write_text(xml)
+    with pytest.raises(InputError, match="one joint per body"):
+        RobotModel.from_mjcf(path)
+
+
+def test_own_model_example_runs(capsys: pytest.CaptureFixture[str]) -> None:
+    import runpy
+
+    root = Path(__file__).resolve().parents[1] / "examples"
+    mod = runpy.run_path(str(root / "own_model.py"))
+    dq = mod["main"](root / "three_link.xml")
+    assert dq.shape == (3,) and np.isfinite(dq).all()
+    assert "dq [rad/s]" in capsys.readouterr().out

@@ -436,6 +436,13 @@ def _check_mj_joints(m: mujoco.MjModel, path: Path) -> None:
 def _check_pin_joints(model: pin.Model, path: Path) -> None:
     for j in range(1, model.njoints):
         jm = model.joints[j]
+        if jm.shortname() == "JointModelComposite":
+            raise InputError(
+                f"model file {path}",
+                "one joint per body (Pinocchio merges the joints of one MJCF body into a "
+                "composite joint that MuJoCo does not have): give each joint its own body",
+                f"composite joint {model.names[j]!r} with nq={jm.nq}, nv={jm.nv}",
+            )
         if jm.nq != jm.nv or jm.nv != 1:
             raise InputError(
                 f"model file {path}",
