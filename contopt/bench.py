@@ -24,7 +24,7 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from .bench_common import BenchConfig, BenchResult, machine_info, write_result
+from .bench_common import BenchConfig, BenchResult, blas_threads, machine_info, write_result
 from .exceptions import InputError
 
 NAMES = ("inverse", "stack", "scaling", "runs")
@@ -88,15 +88,17 @@ def main(
     header = [f"command: `{command}`", f"date: {date}", f"seed: {cfg.seed}"]
     ran: list[BenchResult] = []
     skipped: dict[str, str] = {}
-    for name in names:
-        res, why = _run_one(name, cfg, repeat)
-        if res is None:
-            skipped[name] = why
-            print(f"\n## {name}: skipped: {why}")
-            continue
-        write_result(res, folder, header)
-        ran.append(res)
-    write_readme(folder, command, date, cfg.seed, ran, skipped)
+    with blas_threads(cfg.blas_threads) as threads:
+        header.append(f"BLAS threads while timing: {threads}")
+        for name in names:
+            res, why = _run_one(name, cfg, repeat)
+            if res is None:
+                skipped[name] = why
+                print(f"\n## {name}: skipped: {why}")
+                continue
+            write_result(res, folder, header)
+            ran.append(res)
+    write_readme(folder, header, ran, skipped)
     print(f"\n(report: {folder / 'README.md'})")
     return 0
 
@@ -122,21 +124,14 @@ def _run_one(name: str, cfg: BenchConfig, repeat: int | None) -> tuple[BenchResu
 
 
 def write_readme(
-    folder: Path,
-    command: str,
-    date: str,
-    seed: int,
-    ran: list[BenchResult],
-    skipped: dict[str, str],
+    folder: Path, header: list[str], ran: list[BenchResult], skipped: dict[str, str]
 ) -> Path:
     """``<folder>/README.md``: this run's benchmarks, the machine, and earlier results."""
     folder.mkdir(parents=True, exist_ok=True)
     lines = [
         "# Benchmarks",
         "",
-        f"- command: `{command}`",
-        f"- date: {date}",
-        f"- seed: {seed}",
+        *[f"- {h}" for h in header],
         f"- python: `{sys.executable}`",
         "",
         "Times are medians in microseconds after warm-up (time.perf_counter around each "

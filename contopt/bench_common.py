@@ -9,7 +9,9 @@ in microseconds after warm-up calls that are not timed.
 
 from __future__ import annotations
 
+import contextlib
 import csv
+import ctypes
 import gc
 import importlib.metadata
 import os
@@ -17,7 +19,7 @@ import platform
 import subprocess
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -70,6 +72,7 @@ class BenchConfig:
     runs_duration: float | None = 1.0
     runs_repeat: int = 1
     solvers: tuple[str, ...] | None = None
+    blas_threads: int | None = 1
 
     @classmethod
     def tiny(cls) -> BenchConfig:
@@ -214,6 +217,72 @@ class Progress:
 
 
 # ------------------------------------------------------------------ machine and files
+
+_OPENBLAS_SET = (
+    "openblas_set_num_threads",
+    "openblas_set_num_threads64_",
+    "scipy_openblas_set_num_threads",
+    "scipy_openblas_set_num_threads64_",
+)
+
+
+def _openblas_libraries() -> list[tuple[str, Any, Any]]:
+    """``(path, set, get)`` of every OpenBLAS loaded in this process (Linux only)."""
+    try:
+        with open("/proc/self/maps") as fh:
+            paths = sorted(
+                {ln.split()[-1] for ln in fh if "openblas" in ln.lower() and ".so" in ln}
+            )
+    except OSError:
+        return []
+    out = []
+    for path in paths:
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        for name in _OPENBLAS_SET:
+            setter = getattr(lib, name, None)
+            getter = getattr(lib, name.replace("_set_", "_get_"), None)
+            if setter is not None and getter is not None:
+                out.append((path, setter, getter))
+                break
+    return out
+
+
+@contextlib.contextmanager
+def blas_threads(n: int | None) -> Iterator[str]:
+    """Limit the BLAS thread pools to ``n`` threads inside the block (``None``: leave them).
+
+    At the sizes benchmarked here (n <= 56) threads do not pay, and with the cores
+    shared with other work a multi-threaded OpenBLAS call can take milliseconds instead
+    of microseconds (seen here: 20 ms against 0.6 ms per torque step under load): the
+    benchmarks time one-thread BLAS, like a control loop pinned to one core. Uses
+    threadpoolctl when installed, else OpenBLAS's own ``*_set_num_threads`` through
+    ctypes. Yields a description of what was done, for the report.
+    """
+    if n is None:
+        yield "left as found"
+        return
+    try:
+        from threadpoolctl import threadpool_limits  # type: ignore[import-not-found]
+    except ImportError:
+        threadpool_limits = None
+    if threadpool_limits is not None:
+        with threadpool_limits(limits=n, user_api="blas"):
+            yield f"limited to {n} (threadpoolctl)"
+        return
+    libs = _openblas_libraries()
+    before = [int(get()) for _, _, get in libs]
+    for _, setter, _ in libs:
+        setter(ctypes.c_int(n))
+    try:
+        names = ", ".join(Path(p).name for p, _, _ in libs) or "no OpenBLAS found"
+        was = "/".join(str(b) for b in before) or "?"
+        yield f"limited to {n} (was {was}; openblas_set_num_threads on {names})"
+    finally:
+        for (_, setter, _), b in zip(libs, before, strict=True):
+            setter(ctypes.c_int(b))
 
 
 def blas_description() -> str:

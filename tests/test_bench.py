@@ -38,7 +38,7 @@ def test_all_benchmarks_write_their_files(
     readme = (tmp_path / "README.md").read_text()
     for link in ("(inverse.md)", "(stack.csv)", "(scaling.png)"):
         assert link in readme
-    for field in ("seed: 20080519", "numpy", "BLAS", "OPENBLAS_CORETYPE", "contopt bench"):
+    for field in ("seed: 20080519", "numpy", "BLAS threads", "OPENBLAS_CORETYPE", "contopt bench"):
         assert field in readme
     assert "runs**: skipped: no simulation module" in readme
     out = capsys.readouterr().out
@@ -113,3 +113,15 @@ def test_table_and_cell_rendering() -> None:
     md = t.markdown().splitlines()
     assert len(md) == 3 and "x/y" in md[2] and "2.00" in md[2]
     assert Cell("error", message="error: " + "z" * 100).text(20).endswith("...")
+
+
+def test_blas_threads_are_restored() -> None:
+    from contopt.bench_common import _openblas_libraries, blas_threads
+
+    before = [int(get()) for _, _, get in _openblas_libraries()]
+    with blas_threads(1) as desc:
+        assert "1" in desc
+        assert all(int(get()) == 1 for _, _, get in _openblas_libraries())
+    assert [int(get()) for _, _, get in _openblas_libraries()] == before
+    with blas_threads(None) as desc:
+        assert desc == "left as found"
