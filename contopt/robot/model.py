@@ -249,6 +249,31 @@ class RobotModel:
         M = self._kinematics(q).oMf[fid]
         return np.array(M.rotation), np.array(M.translation)
 
+    def frames_placements_jacobians(
+        self, q: FloatArray, frames: list[str]
+    ) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """Placements and LOCAL_WORLD_ALIGNED Jacobians of several frames at once.
+
+        Returns
+        -------
+        R : ndarray, shape (k, 3, 3)
+        p : ndarray, shape (k, 3)
+        J : ndarray, shape (k, 6, n)
+        """
+        k = len(frames)
+        R = np.empty((k, 3, 3))
+        p = np.empty((k, 3))
+        J = np.empty((k, 6, self.n))
+        data = self._kinematics(q)
+        lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        for i, f in enumerate(frames):
+            fid = self.frame_id(f)
+            M = data.oMf[fid]
+            R[i] = M.rotation
+            p[i] = M.translation
+            J[i] = pin.getFrameJacobian(self.pin_model, data, fid, lwa).reshape(6, self.n)
+        return R, p, J
+
     def frame_velocity(self, q: FloatArray, dq: FloatArray, frame: str) -> FloatArray:
         """``J(q) dq`` in LOCAL_WORLD_ALIGNED, shape (6,) [linear; angular]."""
         return self.frame_jacobian(q, frame) @ dq

@@ -150,13 +150,7 @@ class ObstacleAvoidance:
     # ------------------------------------------------------------------ geometry
     def _frames_state(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
         """Per capsule: frame origin o (k, 3), rotation R (k, 3, 3), Jv, Jw (k, 3, n)."""
-        nf = len(self._frames)
-        o = np.empty((nf, 3))
-        R = np.empty((nf, 3, 3))
-        J = np.empty((nf, 6, self.model.n))
-        for i, f in enumerate(self._frames):
-            R[i], o[i] = self.model.frame_placement(q, f)
-            J[i] = self.model.frame_jacobian(q, f)
+        R, o, J = self.model.frames_placements_jacobians(q, self._frames)
         idx = self._frame_of
         return o[idx], R[idx], J[idx, :3], J[idx, 3:]
 
@@ -198,7 +192,7 @@ class ObstacleAvoidance:
         ok = D > _D_MIN
         n_vec = np.where(ok[..., None], w / np.where(ok, D, 1.0)[..., None], 0.0)  # (k, o, 3)
         r = p - o[:, None, :]  # (k, o, 3)
-        J = np.matmul(n_vec, Jv) + np.matmul(np.cross(r, n_vec), Jw)  # (k, o, n)
+        J = np.matmul(n_vec, Jv) + np.matmul(_cross(r, n_vec), Jw)  # (k, o, n)
         d = D - self._rc[:, None] - self._radii[None, :]
         m = d.size
         return d.reshape(m), J.reshape(m, self.model.n), (o, u, t, w, D, interior, n_vec, r, Jv, Jw)
@@ -221,9 +215,9 @@ class ObstacleAvoidance:
         v_o, om = vel[idx, :3], vel[idx, 3:]  # (k, 3)
         a_o, al = acc[idx, :3], acc[idx, 3:]
         omk = om[:, None, :]
-        v_p = v_o[:, None, :] + np.cross(omk, r)  # (k, o, 3)
-        a_p = a_o[:, None, :] + np.cross(al[:, None, :], r) + np.cross(omk, np.cross(omk, r))
-        du = np.cross(om, u)  # (k, 3)
+        v_p = v_o[:, None, :] + _cross(omk, r)  # (k, o, 3)
+        a_p = a_o[:, None, :] + _cross(al[:, None, :], r) + _cross(omk, _cross(omk, r))
+        du = _cross(om, u)  # (k, 3)
         uu = np.einsum("ki,ki->k", u, u)
         safe = np.where(uu > 0.0, uu, 1.0)
         t_dot = -(np.einsum("koi,ki->ko", v_p, u) + np.einsum("koi,ki->ko", w, du)) / safe[:, None]
@@ -266,6 +260,13 @@ class ObstacleAvoidance:
             drift=self._drift(qv, dqv, extra),
             name=self.name,
         )
+
+
+def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
+    """Cross product over the last axis, with broadcasting (np.cross costs ~20 us a call)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
 def _state(model: RobotModel, q: ArrayLike, name: str = "q") -> FloatArray:
