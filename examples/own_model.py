@@ -28,11 +28,17 @@ def main(path: Path, frame: str = "tip") -> np.ndarray:
     reach = FramePosition(robot, frame, target=p + [0.10, 0.05, -0.10], gain=1.0)
     posture = Posture(robot, q_ref=robot.neutral(), gain=0.1)
 
-    stack = [limits.velocity(q), reach.velocity(q), posture.velocity(q)]
+    target_velocity = reach.velocity(q)
+    stack: list[contopt.Task | contopt.Inequality] = [
+        limits.velocity(q),
+        target_velocity,
+        posture.velocity(q),
+    ]
     sol = contopt.solve_velocity(stack, "continuous")
+    assert sol.dq is not None
     J = robot.frame_jacobian(q, frame)[:3]
     print("dq [rad/s]:", sol.dq)
-    print("achieved tip velocity:", J @ sol.dq, "desired:", stack[1].ref)
+    print("achieved tip velocity:", J @ sol.dq, "desired:", target_velocity.ref)
     return sol.dq
 
 

@@ -249,6 +249,7 @@ def test_obstacle_drift_matches_finite_differences(pa10: RobotModel, states: lis
         np.testing.assert_allclose(vel, fd1, rtol=0, atol=TOL["fd_first"])
         np.testing.assert_allclose(drift, fd2, rtol=TOL["fd_second"], atol=TOL["fd_second"])
         ineq = obs.torque(q, dq)
+        assert ineq.drift is not None
         np.testing.assert_allclose(ineq.drift, drift)
     assert sliding > 0
 
@@ -269,9 +270,8 @@ def test_stack_solves_with_limits_and_obstacles_on_top(pa10: RobotModel, states:
     obs = ObstacleAvoidance(pa10, _obstacles_near(pa10, q), margin=0.01, buffer=0.1, gain=2.0)
     pos = FramePosition(pa10, "camera", [0.4, 0.2, 0.7], gain=1.0)
     post = Posture(pa10, pa10.neutral(), gain=0.1)
-    sol = contopt.solve_velocity(
-        [[limits.velocity(q), obs.velocity(q)], pos.velocity(q), post.velocity(q)], "continuous"
-    )
+    stack: list = [[limits.velocity(q), obs.velocity(q)], pos.velocity(q), post.velocity(q)]
+    sol = contopt.solve_velocity(stack, "continuous")
     assert sol.dq is not None and sol.dq.shape == (7,) and sol.is_finite()
 
 

@@ -208,7 +208,14 @@ class RobotModel:
         pad = margin * (hi - lo)
         return rng.uniform(lo + pad, hi - pad)
 
-    def _kinematics(self, q: FloatArray) -> pin.Data:
+    def _vec(self, x: ArrayLike, name: str = "q") -> FloatArray:
+        a = np.asarray(x, dtype=float)
+        if a.shape != (self.n,):
+            raise InputError(name, f"an array of shape ({self.n},)", f"shape {a.shape}")
+        return a
+
+    def _kinematics(self, q: ArrayLike) -> pin.Data:
+        q = self._vec(q)
         key = q.tobytes()
         if key != self._kin_key:
             pin.computeJointJacobians(self.pin_model, self._data_kin, q)
@@ -218,7 +225,7 @@ class RobotModel:
 
     # ------------------------------------------------------------------ pinocchio
     def frame_jacobian(
-        self, q: FloatArray, frame: str, reference: str = "local_world_aligned"
+        self, q: ArrayLike, frame: str, reference: str = "local_world_aligned"
     ) -> FloatArray:
         """Frame Jacobian, shape (6, n), rows [linear; angular].
 
@@ -243,14 +250,14 @@ class RobotModel:
         # eigenpy returns a 6 x 1 matrix as a 1-D array: restore (6, n) for n = 1.
         return pin.getFrameJacobian(self.pin_model, data, fid, ref).reshape(6, self.n)
 
-    def frame_placement(self, q: FloatArray, frame: str) -> tuple[FloatArray, FloatArray]:
+    def frame_placement(self, q: ArrayLike, frame: str) -> tuple[FloatArray, FloatArray]:
         """World placement of a frame: ``(R, p)`` with R (3, 3) and p (3,) [m]."""
         fid = self.frame_id(frame)
         M = self._kinematics(q).oMf[fid]
         return np.array(M.rotation), np.array(M.translation)
 
     def frames_placements_jacobians(
-        self, q: FloatArray, frames: list[str]
+        self, q: ArrayLike, frames: list[str]
     ) -> tuple[FloatArray, FloatArray, FloatArray]:
         """Placements and LOCAL_WORLD_ALIGNED Jacobians of several frames at once.
 
@@ -274,32 +281,33 @@ class RobotModel:
             J[i] = pin.getFrameJacobian(self.pin_model, data, fid, lwa).reshape(6, self.n)
         return R, p, J
 
-    def frame_velocity(self, q: FloatArray, dq: FloatArray, frame: str) -> FloatArray:
+    def frame_velocity(self, q: ArrayLike, dq: ArrayLike, frame: str) -> FloatArray:
         """``J(q) dq`` in LOCAL_WORLD_ALIGNED, shape (6,) [linear; angular]."""
-        return self.frame_jacobian(q, frame) @ dq
+        return self.frame_jacobian(q, frame) @ self._vec(dq, "dq")
 
-    def mass_matrix(self, q: FloatArray) -> FloatArray:
+    def mass_matrix(self, q: ArrayLike) -> FloatArray:
         """Joint-space mass matrix from ``crba``, armature included, shape (n, n).
 
         ``crba`` fills the upper triangle only; the result is symmetrised.
         """
-        M = pin.crba(self.pin_model, self._data_dyn, q)
+        M = pin.crba(self.pin_model, self._data_dyn, self._vec(q))
         return np.triu(M) + np.triu(M, 1).T
 
-    def bias(self, q: FloatArray, dq: FloatArray) -> FloatArray:
+    def bias(self, q: ArrayLike, dq: ArrayLike) -> FloatArray:
         """Gravity + Coriolis/centrifugal torques ``rnea(q, dq, 0)``, shape (n,).
 
         Equals MuJoCo's ``qfrc_bias``; joint damping and other passive forces are not
         included (MuJoCo keeps them in ``qfrc_passive``).
         """
-        return np.array(pin.rnea(self.pin_model, self._data_dyn, q, dq, self._zeros))
+        qv, dqv = self._vec(q), self._vec(dq, "dq")
+        return np.array(pin.rnea(self.pin_model, self._data_dyn, qv, dqv, self._zeros))
 
-    def gravity(self, q: FloatArray) -> FloatArray:
+    def gravity(self, q: ArrayLike) -> FloatArray:
         """Gravity torques ``g(q)``, shape (n,)."""
-        return np.array(pin.computeGeneralizedGravity(self.pin_model, self._data_dyn, q))
+        return np.array(pin.computeGeneralizedGravity(self.pin_model, self._data_dyn, self._vec(q)))
 
     def jacobian_time_variation_times_dq(
-        self, q: FloatArray, dq: FloatArray, frame: str
+        self, q: ArrayLike, dq: ArrayLike, frame: str
     ) -> FloatArray:
         r""":math:`\dot J \dot q` of the LOCAL_WORLD_ALIGNED Jacobian, shape (6,).
 
@@ -314,7 +322,8 @@ class RobotModel:
         )
         return np.array(a.vector)
 
-    def _accelerations(self, q: FloatArray, dq: FloatArray) -> pin.Data:
+    def _accelerations(self, q: ArrayLike, dq: ArrayLike) -> pin.Data:
+        q, dq = self._vec(q), self._vec(dq, "dq")
         key = q.tobytes() + dq.tobytes()
         if key != self._acc_key:
             pin.forwardKinematics(self.pin_model, self._data_acc, q, dq, self._zeros)
@@ -322,7 +331,7 @@ class RobotModel:
         return self._data_acc
 
     def frame_spatial_velocity_acceleration(
-        self, q: FloatArray, dq: FloatArray, frame: str
+        self, q: ArrayLike, dq: ArrayLike, frame: str
     ) -> tuple[FloatArray, FloatArray]:
         """``(J dq, dJ dq)`` of a frame in LOCAL_WORLD_ALIGNED, each shape (6,)."""
         fid = self.frame_id(frame)
@@ -386,10 +395,10 @@ class RobotModel:
         return out
 
     # ------------------------------------------------------------------ mujoco mirror
-    def _mj_forward(self, q: FloatArray, dq: FloatArray | None = None) -> mujoco.MjData:
+    def _mj_forward(self, q: ArrayLike, dq: ArrayLike | None = None) -> mujoco.MjData:
         d = self._mj_data
-        d.qpos[:] = q
-        d.qvel[:] = 0.0 if dq is None else dq
+        d.qpos[:] = self._vec(q)
+        d.qvel[:] = 0.0 if dq is None else self._vec(dq, "dq")
         mujoco.mj_forward(self.mj_model, d)
         return d
 
@@ -402,7 +411,7 @@ class RobotModel:
             return "body", bid
         raise InputError("frame", f"a MuJoCo site or body of {self.path.name}", repr(name))
 
-    def mj_frame_jacobian(self, q: FloatArray, name: str) -> FloatArray:
+    def mj_frame_jacobian(self, q: ArrayLike, name: str) -> FloatArray:
         """MuJoCo ``[jacp; jacr]`` of a site (``mj_jacSite``) or body (``mj_jacBody``), (6, n)."""
         kind, i = self._mj_object(name)
         d = self._mj_forward(q)
@@ -414,7 +423,7 @@ class RobotModel:
             mujoco.mj_jacBody(self.mj_model, d, jacp, jacr, i)
         return np.vstack([jacp, jacr])
 
-    def mj_frame_placement(self, q: FloatArray, name: str) -> tuple[FloatArray, FloatArray]:
+    def mj_frame_placement(self, q: ArrayLike, name: str) -> tuple[FloatArray, FloatArray]:
         """MuJoCo world placement ``(R (3, 3), p (3,))`` of a site or body."""
         kind, i = self._mj_object(name)
         d = self._mj_forward(q)
@@ -422,14 +431,14 @@ class RobotModel:
             return d.site_xmat[i].reshape(3, 3).copy(), d.site_xpos[i].copy()
         return d.xmat[i].reshape(3, 3).copy(), d.xpos[i].copy()
 
-    def mj_mass_matrix(self, q: FloatArray) -> FloatArray:
+    def mj_mass_matrix(self, q: ArrayLike) -> FloatArray:
         """MuJoCo dense mass matrix (``mj_fullM(m, d, dst)``, MuJoCo 4 API), (n, n)."""
         d = self._mj_forward(q)
         M = np.zeros((self.mj_model.nv, self.mj_model.nv))
         mujoco.mj_fullM(self.mj_model, d, M)
         return M
 
-    def mj_bias(self, q: FloatArray, dq: FloatArray) -> FloatArray:
+    def mj_bias(self, q: ArrayLike, dq: ArrayLike) -> FloatArray:
         """MuJoCo ``qfrc_bias`` (gravity + Coriolis, no damping), shape (n,)."""
         return self._mj_forward(q, dq).qfrc_bias.copy()
 
@@ -520,11 +529,11 @@ def _check_agreement(
     arm_mj = np.asarray(mm.dof_armature, dtype=float)
     bad = np.flatnonzero(np.abs(arm_pin - arm_mj) > 1e-12)
     if bad.size:
-        i = int(bad[0])
+        k = int(bad[0])
         raise InputError(
             f"model file {path}",
             "the same armature (rotor inertia) in both engines",
-            f"joint {pin_names[i]!r}: pinocchio {arm_pin[i]:g}, mujoco {arm_mj[i]:g}",
+            f"joint {pin_names[k]!r}: pinocchio {arm_pin[k]:g}, mujoco {arm_mj[k]:g}",
         )
     # MuJoCo's <option gravity> is the reference; Pinocchio's MJCF loader does not read it.
     pm.gravity = pin.Motion(np.asarray(mm.opt.gravity, dtype=float), np.zeros(3))

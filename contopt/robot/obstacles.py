@@ -156,7 +156,7 @@ class ObstacleAvoidance:
 
     def _witness(
         self, o: FloatArray, R: FloatArray
-    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, np.ndarray]:
         """Closest points: u (k, 3), t (k, o), p (k, o, 3), w (k, o, 3), D (k, o), interior."""
         A = o + np.einsum("kij,kj->ki", R, self._a)
         B = o + np.einsum("kij,kj->ki", R, self._b)
