@@ -148,7 +148,7 @@ def write_readme(
             if (folder / f"{res.name}.{ext}").exists()
         )
         lines.append(f"- **{res.name}**: {res.title} ({files})")
-        lines += [f"  - {n}" for n in res.notes if "PASS" in n or "FAIL" in n]
+        lines += [f"  - {n}" for n in res.notes]
     for name, why in skipped.items():
         lines.append(f"- **{name}**: skipped: {why}")
     earlier = [n for n in NAMES if n not in {r.name for r in ran} and (folder / f"{n}.md").exists()]

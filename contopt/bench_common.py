@@ -73,6 +73,7 @@ class BenchConfig:
     runs_repeat: int = 1
     solvers: tuple[str, ...] | None = None
     blas_threads: int | None = 1
+    stall_timeout: float = 30.0
 
     @classmethod
     def tiny(cls) -> BenchConfig:
@@ -88,6 +89,7 @@ class BenchConfig:
             scaling_steps=3,
             warmup=1,
             runs_duration=0.05,
+            stall_timeout=5.0,
         )
 
 

@@ -6,13 +6,11 @@ the bottom. ``q`` moves a little at every step (a sinusoid of 0.01 rad, period 2
 steps of 1 ms) so that warm-started solvers see a realistic sequence, and the joints
 chosen to be in their bands stay inside them (checked at every step). Each solver is
 built once per level (stack) or per size (scaling) and the solvers are timed in turn at
-each step, so that a drift of the machine's speed affects them all alike.
+each step (:mod:`contopt.bench_guard`, which also survives a solver that never returns).
 """
 
 from __future__ import annotations
 
-import gc
-import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from functools import partial
@@ -21,19 +19,17 @@ from typing import Any
 import numpy as np
 
 import contopt
-from contopt.exceptions import SolverError
 from contopt.tasks import Inequality, StackEntry, Task
 
 from .bench_common import (
     BenchConfig,
     BenchResult,
     Cell,
-    Progress,
     Table,
-    error_text,
     fmt_ratio,
     new_figure,
 )
+from .bench_guard import Case, run_cases
 
 BUFFER = 0.2  # [rad] band width inside each joint limit
 GAIN = 10.0  # [1/s] inequality gain
@@ -130,62 +126,6 @@ def inertia(n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
     return M @ M.T / n + 0.5 * np.eye(n), rng.standard_normal(n)
 
 
-def build_solvers(names: Sequence[str]) -> dict[str, Any]:
-    """``name -> solver``, or ``name -> Cell`` (error) when it cannot be built."""
-    out: dict[str, Any] = {}
-    for name in names:
-        try:
-            out[name] = contopt.make_solver(name)
-        except Exception as exc:  # noqa: BLE001  (recorded in the table)
-            out[name] = Cell("error", message=error_text(exc))
-    return out
-
-
-def _failure(solver: Any, exc: Exception, level: str) -> Cell:
-    if (
-        level == "torque"
-        and isinstance(exc, SolverError)
-        and (not getattr(solver, "supports_torque", True) or "torque" in str(exc).lower())
-    ):
-        return Cell("n/a", message=str(exc))
-    return Cell("error", message=error_text(exc))
-
-
-def time_interleaved(
-    solvers: dict[str, Any],
-    calls: list[Callable[[Any], object]],
-    warmup: int,
-    level: str,
-    prog: Progress,
-) -> dict[str, Cell]:
-    """Run ``calls[t](solver)`` for every step t and every solver in turn; time the
-    steps after ``warmup``. A solver that raises is recorded and dropped from the case."""
-    alive = {k: s for k, s in solvers.items() if not isinstance(s, Cell)}
-    cells: dict[str, Cell] = {k: s for k, s in solvers.items() if isinstance(s, Cell)}
-    times: dict[str, list[float]] = {k: [] for k in alive}
-    enabled = gc.isenabled()
-    gc.disable()
-    try:
-        for t, call in enumerate(calls):
-            for name in list(alive):
-                t0 = time.perf_counter()
-                try:
-                    call(alive[name])
-                except Exception as exc:  # noqa: BLE001  (recorded in the table)
-                    cells[name] = _failure(alive.pop(name), exc, level)
-                    continue
-                dt = time.perf_counter() - t0
-                if t >= warmup:
-                    times[name].append(dt)
-            prog.step()
-    finally:
-        if enabled:
-            gc.enable()
-    for name in alive:
-        cells[name] = Cell.of(times[name])
-    return {k: cells[k] for k in solvers}
-
-
 def _calls(
     stacks: list[list[StackEntry]], level: str, A: np.ndarray, b: np.ndarray
 ) -> list[Callable[[Any], object]]:
@@ -253,7 +193,7 @@ def _plot(
     ax.set_yscale("log")
     if loglog:
         ax.set_xscale("log", base=2)
-        ax.set_xticks(list(cols), [str(c) for c in cols])
+    ax.set_xticks(list(cols), [str(c) for c in cols])
     ax.set_xlabel(xlabel)
     ax.set_ylabel("median time per step [us]")
     ax.set_title(title)
@@ -279,18 +219,18 @@ def run_stack(config: BenchConfig, repeat: int | None = None) -> BenchResult:
     mid = MidTask.random(3, n, rng)
     A, b = inertia(n, rng)
     levels = ("velocity", "torque")
-    solvers = {lv: build_solvers(names) for lv in levels}
-    cells: dict[str, dict[int, dict[str, Cell]]] = {lv: {} for lv in levels}
-    total = len(config.stack_ks) * len(levels) * (steps + config.warmup)
-    prog = Progress(f"bench stack ({len(names)} solvers)", total)
+    cases: list[Case] = []
     for k in config.stack_ks:
         joints = joint_setup(n, k, np.random.default_rng([config.seed, 2, k]))
         for lv in levels:
             stacks = [make_stack(joints, [mid], t, lv) for t in range(config.warmup + steps)]
-            cells[lv][k] = time_interleaved(
-                solvers[lv], _calls(stacks, lv, A, b), config.warmup, lv, prog
-            )
-    prog.close()
+            cases.append(Case(f"k={k} {lv}", lv, lv, _calls(stacks, lv, A, b)))
+    label = f"bench stack ({len(names)} solvers)"
+    timed = iter(run_cases(cases, names, config.warmup, label, config.stall_timeout))
+    cells: dict[str, dict[int, dict[str, Cell]]] = {lv: {} for lv in levels}
+    for k in config.stack_ks:
+        for lv in levels:
+            cells[lv][k] = next(timed)
     ks = list(config.stack_ks)
     tables = [
         (f"### {lv} level: median time per step [us]", _table(ks, cells[lv], names, "k="))
@@ -324,7 +264,9 @@ def run_stack(config: BenchConfig, repeat: int | None = None) -> BenchResult:
         f"per (k, level): {config.warmup} warm-up steps then {steps} timed steps; the "
         "solvers are timed in turn at each step; one solver instance per level, built once "
         "with contopt.make_solver(name); time = solve_velocity / solve_torque call",
-        "n/a: the solver has no torque variant (SolverError); error: message of what it raised",
+        "n/a: the solver has no torque variant (SolverError); error: message of what it "
+        f"raised, or that it gave no answer within {config.stall_timeout:g} s (then killed "
+        "and not timed further)",
         f"seed {config.seed} (default_rng([seed, 2]) for the task and inertia, "
         "default_rng([seed, 2, k]) for the joints)",
     ]
@@ -343,19 +285,18 @@ def run_scaling(config: BenchConfig, repeat: int | None = None) -> BenchResult:
     """Velocity step of every solver on synthetic chains of n joints."""
     steps = repeat or config.scaling_steps
     names = list(config.solvers or contopt.available_solvers())
-    cells: dict[int, dict[str, Cell]] = {}
     ns = list(config.scaling_ns)
-    prog = Progress(f"bench scaling ({len(names)} solvers)", len(ns) * (steps + config.warmup))
+    cases: list[Case] = []
     for n in ns:
         rng = np.random.default_rng([config.seed, 3, n])
         mids = [MidTask.random(3, n, rng), MidTask.random(6, n, rng)]
         joints = joint_setup(n, min(config.scaling_in_band, n), rng)
         stacks = [make_stack(joints, mids, t, "velocity") for t in range(config.warmup + steps)]
         A, b = np.eye(n), np.zeros(n)
-        cells[n] = time_interleaved(
-            build_solvers(names), _calls(stacks, "velocity", A, b), config.warmup, "velocity", prog
-        )
-    prog.close()
+        cases.append(Case(f"n={n}", n, "velocity", _calls(stacks, "velocity", A, b)))
+    label = f"bench scaling ({len(names)} solvers)"
+    timed = run_cases(cases, names, config.warmup, label, config.stall_timeout)
+    cells: dict[int, dict[str, Cell]] = dict(zip(ns, timed, strict=True))
     fig, axes = new_figure(1, width=7.0, height=5.0)
     _plot(
         axes[0],

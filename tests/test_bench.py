@@ -3,11 +3,14 @@
 from __future__ import annotations
 
 import csv
+import os
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
+from contopt.solvers import StackSolver
 
 import contopt
 from contopt import bench
@@ -16,8 +19,14 @@ from contopt.bench_inverse import case_activation, case_matrix
 from contopt.bench_stack import joint_setup, make_stack, run_stack
 from contopt.cli import main as cli_main
 from contopt.exceptions import InputError
+from contopt.solution import Solution
 
-TINY = BenchConfig.tiny()
+#: The solvers every installation has, and one QP solver when registered (the test checks
+#: the benchmark code, not the backends: all of them would make it slow).
+SOLVERS = ("continuous", "pinv") + tuple(
+    s for s in ("hqp-daqp", "wqp-daqp") if s in contopt.available_solvers()
+)
+TINY = BenchConfig(**{**BenchConfig.tiny().__dict__, "solvers": SOLVERS})
 
 
 @pytest.fixture
@@ -125,3 +134,37 @@ def test_blas_threads_are_restored() -> None:
     assert [int(get()) for _, _, get in _openblas_libraries()] == before
     with blas_threads(None) as desc:
         assert desc == "left as found"
+
+
+class _Stuck(StackSolver):
+    """Never returns from a step (like a backend stuck in compiled code) or kills the process."""
+
+    name = "stuck"
+
+    def __init__(self, how: str) -> None:
+        self.how = how
+
+    def solve_velocity(self, tasks: list) -> Solution:
+        if self.how == "die":
+            os._exit(3)
+        time.sleep(600)
+        raise AssertionError("unreachable")
+
+
+def test_stuck_and_dying_solvers_are_recorded(monkeypatch: pytest.MonkeyPatch) -> None:
+    real = contopt.make_solver
+
+    def make(name: str, **kw: object) -> StackSolver:
+        return _Stuck(name) if name in ("hang", "die") else real(name, **kw)
+
+    monkeypatch.setattr(contopt, "make_solver", make)
+    names = ("continuous", "hang", "pinv", "die")
+    cfg = BenchConfig(**{**TINY.__dict__, "solvers": names, "stall_timeout": 1.0})
+    t0 = time.monotonic()
+    res = run_stack(cfg)
+    assert time.monotonic() - t0 < 20
+    vel = {r[0]: r[1:] for r in res.tables[0][1].rows}
+    assert all("no answer within 1 s" in c for c in vel["hang"])
+    assert all("process died" in c for c in vel["die"])
+    ok = [r for r in res.records if r["solver"] in ("continuous", "pinv")]
+    assert ok and all(r["status"] == "ok" for r in ok)
