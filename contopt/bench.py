@@ -1,12 +1,14 @@
 """``contopt bench [what ...] [--out DIR] [--repeat N]``: timing benchmarks and their report.
 
-Benchmarks (all measured in one process, with fixed seeds):
+Benchmarks (all measured in one run, with fixed seeds, BLAS limited to one thread):
 
 * ``inverse`` (:mod:`contopt.bench_inverse`): the continuous inverse in its library
   form, the literal :math:`2^m` sum of eq. (7) and ``pinv(diag(h) J) diag(h)``,
   against the number k of partially active rows, for coupled and orthogonal rows;
 * ``stack`` (:mod:`contopt.bench_stack`): one control step of every registered solver
-  on the 7-joint stack (joint limits, a 3-row task, posture), velocity and torque level;
+  on the 7-joint stack (joint limits, a 3-row task, posture), velocity and torque level
+  (timed in a watched child process, :mod:`contopt.bench_guard`, so that a solver that
+  never returns is recorded as an error instead of stopping the benchmark);
 * ``scaling``: the same against the number of joints (7 to 56);
 * ``runs`` (:mod:`contopt.bench_runs`): whole simulated runs, when
   :mod:`contopt.simulation` exists.

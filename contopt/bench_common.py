@@ -152,6 +152,27 @@ class Cell:
         return msg if len(msg) <= width else msg[: width - 3] + "..."
 
 
+class Footnotes:
+    """Error cells shown as ``error [i]``, their messages listed once under the tables."""
+
+    def __init__(self) -> None:
+        self.items: dict[tuple[str, str], int] = {}
+
+    def cell(self, solver: str, cell: Cell, ok: Callable[[Cell], str] | None = None) -> str:
+        if cell.status == "ok":
+            return ok(cell) if ok is not None else cell.text()
+        if cell.status != "error":
+            return cell.text()
+        msg = " ".join(cell.message.split())
+        return f"error [{self.items.setdefault((solver, msg), len(self.items) + 1)}]"
+
+    def notes(self, width: int = 400) -> list[str]:
+        return [
+            f"[{i}] {solver}: {msg if len(msg) <= width else msg[: width - 3] + '...'}"
+            for (solver, msg), i in self.items.items()
+        ]
+
+
 def fmt_us(x: float) -> str:
     """A time in microseconds with three significant figures or so."""
     if not np.isfinite(x):

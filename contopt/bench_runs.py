@@ -23,7 +23,16 @@ import numpy as np
 
 import contopt
 
-from .bench_common import BenchConfig, BenchResult, Cell, Progress, Table, error_text, new_figure
+from .bench_common import (
+    BenchConfig,
+    BenchResult,
+    Cell,
+    Footnotes,
+    Progress,
+    Table,
+    error_text,
+    new_figure,
+)
 
 
 def load_simulation() -> tuple[ModuleType | None, str]:
@@ -84,13 +93,11 @@ def run_runs(config: BenchConfig, repeat: int | None, simulation: ModuleType) ->
                     cells[scen][name] = Cell.of(times)
     prog.close()
     table = Table(["scenario"] + names)
+    foot = Footnotes()
     for scen in scenarios:
         table.rows.append(
             [scen]
-            + [
-                f"{c.median_us / 1e3:.0f}" if c.status == "ok" else c.text(32)
-                for c in (cells[scen][n] for n in names)
-            ]
+            + [foot.cell(n, cells[scen][n], lambda c: f"{c.median_us / 1e3:.0f}") for n in names]
         )
     fig, axes = new_figure(1, width=8.0, height=4.5)
     ax = axes[0]
@@ -126,7 +133,7 @@ def run_runs(config: BenchConfig, repeat: int | None, simulation: ModuleType) ->
             "in process: simulation.main_run(args) with stdout captured",
         ],
         tables=[("### median wall-clock time per run [ms]", table)],
-        notes=[],
+        notes=foot.notes(),
         records=records,
         figure=fig,
     )

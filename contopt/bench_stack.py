@@ -25,6 +25,7 @@ from .bench_common import (
     BenchConfig,
     BenchResult,
     Cell,
+    Footnotes,
     Table,
     fmt_ratio,
     new_figure,
@@ -202,11 +203,15 @@ def _plot(
 
 
 def _table(
-    cols: Sequence[Any], cells: dict[Any, dict[str, Cell]], names: Sequence[str], prefix: str
+    cols: Sequence[Any],
+    cells: dict[Any, dict[str, Cell]],
+    names: Sequence[str],
+    prefix: str,
+    foot: Footnotes,
 ) -> Table:
     t = Table(["solver"] + [f"{prefix}{c}" for c in cols])
     for name in names:
-        t.rows.append([name] + [cells[c][name].text() for c in cols])
+        t.rows.append([name] + [foot.cell(name, cells[c][name]) for c in cols])
     return t
 
 
@@ -232,13 +237,15 @@ def run_stack(config: BenchConfig, repeat: int | None = None) -> BenchResult:
         for lv in levels:
             cells[lv][k] = next(timed)
     ks = list(config.stack_ks)
+    foot = Footnotes()
     tables = [
-        (f"### {lv} level: median time per step [us]", _table(ks, cells[lv], names, "k="))
+        (f"### {lv} level: median time per step [us]", _table(ks, cells[lv], names, "k=", foot))
         for lv in levels
     ]
     notes = [f"{len(names)} solvers from contopt.available_solvers(): {', '.join(names)}"]
     for lv in levels:
         notes += _ratio_notes(lv, ks, cells[lv], names)
+    notes += foot.notes()
     fig, axes = new_figure(2)
     for ax, lv in zip(axes, levels, strict=True):
         _plot(
@@ -315,12 +322,14 @@ def run_scaling(config: BenchConfig, repeat: int | None = None) -> BenchResult:
         "solvers built once per n and timed in turn at each step",
         f"seed {config.seed} (default_rng([seed, 3, n]))",
     ]
-    notes = _ratio_notes("velocity", ns, cells, names)
+    foot = Footnotes()
+    table = _table(ns, cells, names, "n=", foot)
+    notes = _ratio_notes("velocity", ns, cells, names) + foot.notes()
     return BenchResult(
         name="scaling",
         title="Scaling: velocity step against the number of joints",
         setup=setup,
-        tables=[("### median time per step [us]", _table(ns, cells, names, "n="))],
+        tables=[("### median time per step [us]", table)],
         notes=notes,
         records=_records("scaling", "n", cells),
         figure=fig,

@@ -85,7 +85,8 @@ def test_failing_solver_is_recorded_not_raised() -> None:
     res = run_stack(cfg)
     table = res.tables[0][1]
     row = next(r for r in table.rows if r[0] == "no-such-solver")
-    assert all(c.startswith("error:") for c in row[1:])
+    assert set(row[1:]) == {"error [1]"}
+    assert any(n.startswith("[1] no-such-solver: error: SolverNotAvailable") for n in res.notes)
     assert any(r["solver"] == "continuous" and r["status"] == "ok" for r in res.records)
 
 
@@ -163,8 +164,10 @@ def test_stuck_and_dying_solvers_are_recorded(monkeypatch: pytest.MonkeyPatch) -
     t0 = time.monotonic()
     res = run_stack(cfg)
     assert time.monotonic() - t0 < 20
-    vel = {r[0]: r[1:] for r in res.tables[0][1].rows}
-    assert all("no answer within 1 s" in c for c in vel["hang"])
-    assert all("process died" in c for c in vel["die"])
+    for _, table in res.tables:
+        rows = {r[0]: r[1:] for r in table.rows}
+        assert all(c.startswith("error [") for c in rows["hang"] + rows["die"])
+    assert any(n.startswith("[1] hang: error: no answer within 1 s") for n in res.notes)
+    assert any("die: error: the process died (exit code 3)" in n for n in res.notes)
     ok = [r for r in res.records if r["solver"] in ("continuous", "pinv")]
     assert ok and all(r["status"] == "ok" for r in ok)
