@@ -6,6 +6,7 @@ import csv
 import os
 import sys
 import time
+import types
 from pathlib import Path
 
 import numpy as np
@@ -171,3 +172,25 @@ def test_stuck_and_dying_solvers_are_recorded(monkeypatch: pytest.MonkeyPatch) -
     assert any("die: error: the process died (exit code 3)" in n for n in res.notes)
     ok = [r for r in res.records if r["solver"] in ("continuous", "pinv")]
     assert ok and all(r["status"] == "ok" for r in ok)
+
+
+def test_runs_with_a_simulation_module(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    fake = types.ModuleType("contopt.simulation")
+    calls: list[tuple[str, str]] = []
+
+    def main_run(args: object) -> int:
+        calls.append((args.scenario, args.solver))  # type: ignore[attr-defined]
+        print("noise on stdout")
+        if args.solver == "pinv":  # type: ignore[attr-defined]
+            raise RuntimeError("boom")
+        return 0
+
+    fake.main_run = main_run  # type: ignore[attr-defined]
+    fake.list_scenarios = lambda: ["reach", "limits"]  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, "contopt.simulation", fake)
+    cfg = BenchConfig(**{**TINY.__dict__, "solvers": ("continuous", "pinv")})
+    assert bench.main(["runs"], out=str(tmp_path), config=cfg) == 0
+    assert set(calls) == {(s, n) for s in ("reach", "limits") for n in ("continuous", "pinv")}
+    md = (tmp_path / "runs.md").read_text()
+    assert "error [1]" in md and "boom" in md
+    assert (tmp_path / "runs.png").exists() and (tmp_path / "runs.csv").exists()
