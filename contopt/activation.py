@@ -38,7 +38,8 @@ def transition(x: ArrayLike, beta: float) -> FloatArray:
     inside = (xa > 0.0) & (xa < b)
     if inside.any():
         xi = xa[inside]
-        arg = 1.0 / (1.0 - xi / b) - b / xi
+        with np.errstate(over="ignore", divide="ignore"):
+            arg = 1.0 / (1.0 - xi / b) - b / xi
         out[inside] = 0.5 * (1.0 + np.tanh(arg))
     return out if out.ndim else out.reshape(())
 
@@ -83,7 +84,8 @@ def _unit_transition(x: FloatArray) -> FloatArray:
     inside = (x > 0.0) & (x < 1.0)
     if inside.any():
         xi = x[inside]
-        out[inside] = 0.5 * (1.0 + np.tanh(1.0 / (1.0 - xi) - 1.0 / xi))
+        with np.errstate(over="ignore", divide="ignore"):
+            out[inside] = 0.5 * (1.0 + np.tanh(1.0 / (1.0 - xi) - 1.0 / xi))
     return out
 
 

@@ -101,10 +101,15 @@ def literal_right(J: FloatArray, W: FloatArray, rcond: float = RCOND) -> FloatAr
     return literal_left(J.T, W, rcond).T
 
 
-def pinv_activated(J: FloatArray, h: FloatArray, rcond: float = 1e-15) -> FloatArray:
-    """The classical operator of eq. (3), ``pinv(diag(h) J) diag(h)``: discontinuous."""
-    H = np.diag(h)
-    return np.linalg.pinv(H @ J, rcond=rcond) @ H
+def pinv_activated(J: FloatArray, h: FloatArray, rcond: float = RCOND) -> FloatArray:
+    """The classical operator of eq. (3), ``pinv(diag(h) J) diag(h)``: discontinuous.
+
+    Its rank tolerance is the library's (``rcond * ||J||_F``), so that a comparison
+    isolates the discontinuity and not numpy's default cut-off (which on a row of
+    1e-84 returns entries of 1e84).
+    """
+    HJ = h[:, None] * J
+    return batched_pinv(HJ, rcond * float(np.linalg.norm(J)), 0.0) * h[None, :]
 
 
 def binary_reference(J: FloatArray, h: FloatArray, rcond: float = RCOND) -> FloatArray:

@@ -1,0 +1,405 @@
+"""The property suite: which property is run on which operator, and how.
+
+:func:`cases` lists every (property, operator) pair with the strategy that draws its
+instances and the expected outcome: ``pass`` for the library's forms, ``fail`` for
+the known-bad operators (the plain pseudo-inverse, the printed equations) so that
+the suite shows it can fail. :func:`run_case` runs one pair under hypothesis and
+returns the examples tried and the shrunk counterexample, if any. The tests and
+``contopt verify`` both go through these two functions.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+from hypothesis import HealthCheck, Phase, example, given, settings
+from hypothesis import strategies as st
+
+import contopt
+from contopt.inverse import (
+    InverseOptions,
+    continuous_inverse,
+    continuous_inverse_left,
+    continuous_inverse_right,
+)
+
+from . import hierarchy as hy
+from . import properties as pr
+from . import reference as ref
+from . import strategies as sg
+
+PROFILES = {
+    "ci": dict(derandomize=True, deadline=None, database=None, max_examples=30, print_blob=False,
+               report_multiple_bugs=False),
+    "thorough": dict(derandomize=False, deadline=None, max_examples=400, print_blob=True,
+                     report_multiple_bugs=False),
+}
+
+
+def hypothesis_settings(profile: str | None = None) -> settings:
+    """Settings of a named profile (``CONTOPT_PROFILE`` env var, default ``ci``)."""
+    name = profile or os.environ.get("CONTOPT_PROFILE", "ci")
+    if name not in PROFILES:
+        raise contopt.InputError("profile", f"one of {sorted(PROFILES)}", repr(name))
+    return settings(
+        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
+                               HealthCheck.filter_too_much],
+        **PROFILES[name],
+    )
+
+
+@dataclass
+class Case:
+    prop: str
+    operator: str
+    expect: str  # "pass" or "fail"
+    strategy: st.SearchStrategy
+    body: Callable[[Any], dict]
+    equation: str
+    description: str
+    max_examples: int | None = None
+    examples: list = field(default_factory=list)  # explicit instances, always tried first
+    shrink: bool = True  # False for costly bodies: the first counterexample is reported
+
+
+@dataclass
+class CaseResult:
+    prop: str
+    operator: str
+    expect: str
+    held: bool
+    examples: int
+    seconds: float
+    counterexample: str | None = None
+    message: str | None = None
+    figures: dict = field(default_factory=dict)
+
+    @property
+    def as_expected(self) -> bool:
+        return self.held == (self.expect == "pass")
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["as_expected"] = self.as_expected
+        return d
+
+
+def run_case(case: Case, profile: str | None = None) -> CaseResult:
+    """Run one case under hypothesis; a failure is shrunk and recorded, not raised."""
+    holder: dict[str, Any] = {"n": 0, "last": None, "msg": None, "figures": {}}
+    base = hypothesis_settings(profile)
+    if case.max_examples is not None:
+        base = settings(base, max_examples=min(base.max_examples, case.max_examples))
+    if not case.shrink:
+        base = settings(base, phases=[Phase.explicit, Phase.reuse, Phase.generate])
+
+    def run(x: Any) -> None:
+        holder["n"] += 1
+        try:
+            figs = case.body(x)
+        except pr.PropertyFailure as exc:
+            holder["last"] = repr(x)
+            holder["msg"] = str(exc)
+            raise
+        except Exception as exc:  # an operator that crashes fails its property
+            holder["last"] = repr(x)
+            holder["msg"] = f"{type(exc).__name__}: {exc}"
+            raise pr.PropertyFailure(holder["msg"]) from exc
+        if figs:
+            for k, v in figs.items():
+                if isinstance(v, int | float):
+                    holder["figures"][k] = max(float(v), holder["figures"].get(k, -np.inf))
+
+    test = given(case.strategy)(run)
+    for ex in case.examples:
+        test = example(ex)(test)
+    test = base(test)
+    t0 = time.perf_counter()
+    try:
+        test()
+        held = True
+    except pr.PropertyFailure:
+        held = False
+    return CaseResult(
+        prop=case.prop, operator=case.operator, expect=case.expect, held=held,
+        examples=holder["n"], seconds=time.perf_counter() - t0,
+        counterexample=None if held else holder["last"],
+        message=None if held else holder["msg"], figures=holder["figures"],
+    )
+
+
+# ------------------------------------------------------------------ operators
+def _lib(J: np.ndarray, h: np.ndarray) -> np.ndarray:
+    return continuous_inverse(J, h)
+
+
+def _lit(J: np.ndarray, h: np.ndarray) -> np.ndarray:
+    return ref.literal_continuous_inverse(J, h)
+
+
+def _bad(J: np.ndarray, h: np.ndarray) -> np.ndarray:
+    return ref.pinv_activated(J, h)
+
+
+OPERATORS: dict[str, Callable[[np.ndarray, np.ndarray], np.ndarray]] = {
+    "continuous_inverse": _lib,
+    "literal (7)-(8)": _lit,
+    "pinv(HJ)H": _bad,
+}
+
+
+# ------------------------------------------------------------------ stack strategies
+@st.composite
+def stacks(draw: st.DrawFn, act_kind: str = "binary", lower_activations: bool = False,
+           posture: bool | None = None, max_n: int = 5) -> hy.Stack:
+    """A 3-4 level stack: an activated top level, two random levels, maybe a posture."""
+    n = draw(st.integers(3, max_n))
+    m1 = draw(st.integers(1, n))
+    Js = [draw(sg.jacobians("well", rows=m1, cols=n))]
+    hs = [draw(sg.activations(m1, act_kind))]
+    for _ in range(2):
+        m = draw(st.integers(1, 3))
+        Js.append(draw(sg.jacobians(draw(st.sampled_from(["well", "rank_deficient"])), rows=m, cols=n)))
+        hs.append(draw(sg.activations(m, act_kind)) if lower_activations else np.ones(m))
+    if posture if posture is not None else draw(st.booleans()):
+        Js.append(np.eye(n))
+        hs.append(np.ones(n))
+    refs = [np.array(draw(st.lists(st.floats(-1, 1), min_size=J.shape[0], max_size=J.shape[0])))
+            for J in Js]
+    V = draw(sg.orthogonal_matrices(n))
+    lam = np.array(draw(st.lists(st.floats(0.5, 5.0), min_size=n, max_size=n)))
+    A = (V * lam) @ V.T
+    return hy.Stack(Js, refs, hs, 0.5 * (A + A.T))
+
+
+@st.composite
+def stack_paths(draw: st.DrawFn) -> hy.Stack:
+    """A stack whose top activation will move from ``hs[0]`` (a row at 0) to interior."""
+    s = draw(stacks("mixed", posture=True))
+    h0 = s.hs[0].copy()
+    h0[draw(st.integers(0, h0.size - 1))] = 0.0
+    s.hs[0] = h0
+    s.hs.append(draw(sg.activations(h0.size, "interior")))  # path end, popped by the check
+    return s
+
+
+def _split_path(s: hy.Stack) -> tuple[hy.Stack, np.ndarray, np.ndarray]:
+    end = s.hs[-1]
+    base = hy.Stack(s.Js, s.refs, s.hs[:-1], s.A)
+    return base, base.hs[0], end
+
+
+def _velocity(name: str, **options: Any) -> hy.VelocitySolve:
+    solver = contopt.make_solver(name, **options)
+
+    def solve(stack: hy.Stack) -> tuple[np.ndarray, list[np.ndarray]]:
+        sol = solver.solve_velocity(stack.tasks())
+        assert sol.dq is not None
+        return sol.dq, sol.projectors
+
+    return solve
+
+
+def _torque(name: str, **options: Any) -> Callable[[hy.Stack, np.ndarray], np.ndarray]:
+    solver = contopt.make_solver(name, **options)
+
+    def solve(stack: hy.Stack, A: np.ndarray) -> np.ndarray:
+        sol = solver.solve_torque(stack.tasks(), A)
+        assert sol.tau is not None
+        return sol.tau
+
+    return solve
+
+
+def _path_body(kind: str, solve: Callable) -> Callable[[hy.Stack], dict]:
+    def body(s: hy.Stack) -> dict:
+        base, h0, h1 = _split_path(s)
+        if kind == "velocity":
+            return pr.check_continuity_refinement(lambda t: solve(base.with_h(0, h0 + t * (h1 - h0)))[0])
+        return pr.check_continuity_refinement(
+            lambda t: solve(base.with_h(0, h0 + t * (h1 - h0)), base.A))
+    return body
+
+
+@st.composite
+def _projector_pairs(draw: st.DrawFn, side: str) -> sg.Instance:
+    J = draw(sg.jacobians(None, 5, 5))
+    size = J.shape[0] if side == "left" else J.shape[1]
+    W = draw(sg.symmetric_activations(size, "projector"))
+    return sg.Instance(J=J, h=np.zeros(J.shape[0]), W=W)
+
+
+@st.composite
+def _interior_pairs(draw: st.DrawFn, side: str) -> sg.Instance:
+    J = draw(sg.jacobians(None, 4, 4))
+    size = J.shape[0] if side == "left" else J.shape[1]
+    W = draw(sg.symmetric_activations(size, draw(st.sampled_from(["interior", "mixed"])), distinct=True))
+    return sg.Instance(J=J, h=np.zeros(J.shape[0]), W=W)
+
+
+def _gravity_case() -> st.SearchStrategy:
+    @st.composite
+    def draw_case(draw: st.DrawFn) -> tuple:
+        s = draw(stacks("binary"))
+        J = draw(sg.jacobians("well", rows=draw(st.integers(1, s.n)), cols=s.n))
+        g = np.array(draw(st.lists(st.floats(1, 10), min_size=s.n, max_size=s.n)))
+        edd = np.array(draw(st.lists(st.floats(-1, 1), min_size=J.shape[0], max_size=J.shape[0])))
+        return (J, s.A, g, edd)
+    return draw_case()
+
+
+#: Damping of the continuous law in the continuity cases of whole stacks.
+DAMPING = 0.05
+
+#: A path found by the suite: along it an eigen-direction u_j of P_1 with a fractional
+#: eigenvalue becomes orthogonal to J_2 (J_2 u_j crosses 0), so the subset matrix
+#: J_2 U D_{j} loses its rank and its pseudo-inverse has a pole. The paper assumes every
+#: subset matrix keeps a constant rank (section III-A); without damping the law is then
+#: unbounded near such points, exactly as the plain pseudo-inverse at a singularity.
+RANK_LOSS_PATH = hy.Stack(
+    Js=[np.array([[-0.74476543, 1.11534357, -1.01205604, 0.05204009],
+                  [-0.634442, -0.30736783, 0.81988339, -0.31267625],
+                  [-0.62776143, -0.68627032, 0.44089905, 0.44725707],
+                  [1.254473, 0.38082821, 0.25142945, 0.31515286]]),
+        np.array([[0.00243437, 0.0, 0.0, -1.80556944]]), np.zeros((1, 4)), np.eye(4)],
+    refs=[np.zeros(4), np.array([-0.53222774]), np.zeros(1), np.zeros(4)],
+    hs=[np.array([0.0, 0.0, 0.0, 1.0]), np.ones(1), np.ones(1), np.ones(4),
+        np.array([0.001, 0.999, 0.37996597, 0.43842078])],
+    A=np.eye(4),
+)
+
+
+def cases() -> list[Case]:
+    """Every (property, operator) pair of the suite."""
+    out: list[Case] = []
+    binary = sg.instances(act_kind="binary")
+    mixed = sg.instances()
+    for name, op in OPERATORS.items():
+        out.append(Case("binary_equality", name, "pass", binary,
+                        lambda x, op=op: pr.check_binary_equality(op, x.J, x.h), "(3), (7)",
+                        "at binary h the inverse is (HJ)^+ H, and J^+ at H = I"))
+    for name, op, exp in [("continuous_inverse", _lib, "pass"), ("pinv(HJ)H", _bad, "fail")]:
+        out.append(Case("matches_literal", name, exp, mixed,
+                        lambda x, op=op: pr.check_matches_literal(op, x.J, x.h), "(7)-(8)",
+                        "equals the literal sum over all 2^m subsets of the coupling matrices"))
+    for name, op in OPERATORS.items():
+        out.append(Case("continuity_in_h", name, "fail" if name == "pinv(HJ)H" else "pass",
+                        sg.path_instances(),
+                        lambda x, op=op: pr.check_continuity(op, x.J, x.h, x.h2), "(7)",
+                        "||X(h) - X(h')|| <= L ||h - h'||_1 along a path through a rank change, "
+                        "L = max_S,i ||J+_{S+i} - J+_S||"))
+    out.append(Case("left_at_projector", "continuous_inverse_left", "pass", _projector_pairs("left"),
+                    lambda x: pr.check_left_projector(continuous_inverse_left, x.J, x.W), "(12)-(13)",
+                    "Q^{(+)W} = pinv(W Q) W at an orthogonal projector W"))
+    out.append(Case("left_at_projector", "printed (12)-(13) (U for U^T)", "fail", _projector_pairs("left"),
+                    lambda x: pr.check_left_projector(ref.literal_left_as_printed, x.J, x.W), "(12)-(13)",
+                    "Q^{(+)W} = pinv(W Q) W at an orthogonal projector W"))
+    out.append(Case("right_at_projector", "continuous_inverse_right", "pass", _projector_pairs("right"),
+                    lambda x: pr.check_right_projector(continuous_inverse_right, x.J, x.W), "(14)",
+                    "J^{W(+)} = W pinv(J W) at an orthogonal projector W"))
+
+    def left_lit(x: sg.Instance) -> dict:
+        err = float(np.abs(continuous_inverse_left(x.J, x.W) - ref.literal_left(x.J, x.W)).max())
+        tol = 1e-9 * pr.inverse_scale(x.J) ** 3 * 10
+        if err > tol:
+            raise pr.PropertyFailure(f"left form differs from literal (13) (err={err:.3g})")
+        return {"err": err}
+
+    out.append(Case("left_matches_literal", "continuous_inverse_left", "pass", _interior_pairs("left"),
+                    left_lit, "(13)", "equals eq. (13) summed over all subsets (distinct eigenvalues)"))
+    for name, op in [("continuous_inverse", _lib), ("literal (7)-(8)", _lit)]:
+        out.append(Case("projector_spectrum", name, "pass", mixed,
+                        lambda x, op=op: pr.check_projector(op, x.J, x.h), "(10)",
+                        "P = I - J^{H(+)} J is symmetric with eigenvalues in [0, 1]"))
+    out.append(Case("realisation", "continuous_inverse", "pass", sg.instances(act_kind="near_ends"),
+                    lambda x: pr.check_realisation(_lib, x.J, x.h, x.v), "(9)",
+                    "rows at h = 1 realised exactly, rows at h = 0 ignored"))
+
+    def damped(x: sg.Instance) -> dict:
+        lam = 0.1
+        hb = (x.h > 0.5).astype(float)
+        H = np.diag(hb)
+        HJ = H @ x.J
+        refd = HJ.T @ np.linalg.solve(HJ @ HJ.T + lam**2 * np.eye(x.J.shape[0]), H)
+        err = float(np.abs(continuous_inverse(x.J, hb, damping=lam) - refd).max())
+        if err > 1e-9 / lam**2:
+            raise pr.PropertyFailure(f"damped inverse differs from (HJ)^T(HJJ^TH + l^2 I)^-1 H (err={err:.3g})")
+        return {"err": err}
+
+    out.append(Case("damped_binary", "continuous_inverse(damping=0.1)", "pass", binary, damped, "(7)",
+                    "the singularity-robust option equals damped least squares at binary h"))
+    out.append(Case("transition", "transition", "pass",
+                    st.tuples(st.floats(0.01, 10.0), st.lists(st.floats(-20, 20), min_size=1, max_size=30)),
+                    lambda x: pr.check_transition(x[0], np.array(x[1]) * x[0] / 10), "(34)",
+                    "bounds, exact ends, monotone, f(b/2) = 1/2, symmetric, flat at both ends"))
+
+    # ---------------------------------------------------------------- hierarchies
+    printed = hy.printed_recursion_velocity
+    for name, solve, exp in [("continuous", _velocity("continuous"), "pass"),
+                             ("pinv", _velocity("pinv"), "pass"),
+                             ("printed (16) recursion", printed, "fail")]:
+        out.append(Case("hierarchy_binary", name, exp, stacks("binary"),
+                        lambda s, f=solve: hy.check_binary_agreement(f, s), "(6), (16)",
+                        "at binary activations: equals the stacked-Jacobian reference, dq and projectors",
+                        max_examples=20))
+    for name, solve, exp in [("continuous", _velocity("continuous"), "pass"),
+                             ("printed (16) recursion", printed, "fail")]:
+        out.append(Case("hierarchy_projectors", name, exp, stacks("mixed", lower_activations=True),
+                        lambda s, f=solve: hy.check_projectors(f, s), "(16)",
+                        "every level's projector symmetric, eigenvalues in [0, 1], 0 <= P_i <= P_i-1",
+                        max_examples=20))
+    for name in ("continuous", "pinv"):
+        out.append(Case("strict_priority", name, "pass", stacks("binary"),
+                        lambda s, f=_velocity(name): hy.check_strict_priority(f, s), "(6), (16)",
+                        "a level's result does not depend on the levels below; feasible levels met",
+                        max_examples=15))
+    damped = {"options": InverseOptions(damping=DAMPING)}
+    for name, opts, exp, exs in [
+        (f"continuous(damping={DAMPING})", damped, "pass", []),
+        ("continuous", {}, "fail", [RANK_LOSS_PATH]),
+        ("pinv", {}, "fail", []),
+    ]:
+        solver = name.split("(")[0]
+        out.append(Case("stack_continuity", name, exp, stack_paths(),
+                        _path_body("velocity", _velocity(solver, **opts)), "(16)",
+                        "dq continuous along a path of activations of the top level "
+                        "(undamped: only while every subset matrix keeps its rank)",
+                        max_examples=8, examples=exs, shrink=False))
+        if exs:
+            continue
+        out.append(Case("torque_continuity", name, exp, stack_paths(),
+                        _path_body("torque", _torque(solver, **opts)), "(31)",
+                        "tau continuous along a path of activations of the top level",
+                        max_examples=8, shrink=False))
+    for name, solve, exp in [("continuous", _torque("continuous"), "pass"),
+                             ("pinv", _torque("pinv"), "pass"),
+                             ("printed (21)", hy.printed_osc, "fail")]:
+        out.append(Case("osc_agreement", name, exp, stacks("binary"),
+                        lambda s, f=solve: hy.check_osc_agreement(f, s, s.A), "(21), (31)",
+                        "at binary activations: equals the classical operational-space hierarchy",
+                        max_examples=15))
+        out.append(Case("dynamic_consistency", name, exp, stacks("binary"),
+                        lambda s, f=solve: hy.check_dynamic_consistency(f, s, s.A), "(21), (31)",
+                        "a lower level's torque does not change a higher level's task acceleration",
+                        max_examples=15))
+    for name, law, exp in [("corrected (24): +b", hy.corrected_osc_sign, "pass"),
+                           ("printed (22)-(24): -b", hy.printed_osc_sign, "fail")]:
+        out.append(Case("task_acceleration", name, exp, _gravity_case(),
+                        lambda x, law=law: hy.check_task_acceleration(law, *x), "(17), (22)-(24)",
+                        "with b = J A^-1 g folded in, the law realises the desired task acceleration",
+                        max_examples=15))
+    # every installed hierarchical QP, on equality-only stacks
+    for name in contopt.available_solvers():
+        if name.startswith("hqp-"):
+            out.append(Case("hqp_equality_agreement", name, "pass", stacks("binary", posture=True),
+                            lambda s, f=_velocity(name): hy.check_binary_agreement(
+                                f, hy.Stack(s.Js, s.refs, [np.ones_like(h) for h in s.hs], s.A),
+                                tol=1e-4), "(6)",
+                            "on equality-only stacks the HQP equals the pseudo-inverse hierarchy",
+                            max_examples=8))
+    return out
