@@ -1,0 +1,73 @@
+r"""cvxpy backend: each slot's ``cvxpy.Problem`` is built once with ``Parameter`` data.
+
+The problem :math:`\min_z \|Fz - f\|^2` s.t. :math:`A_{eq}z = b_{eq}`,
+:math:`G_l z \ge l`, :math:`G_u z \le u` (the rows whose bound is finite) is DPP, so
+cvxpy compiles it on the first call and later steps only assign the parameters'
+values and re-solve. It is rebuilt when the shapes or the pattern of finite bounds
+change. The conic solver is chosen by ``solver`` (default Clarabel).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import cvxpy as cp
+import numpy as np
+
+from .qpdata_ import Backend, LevelQP, QPResult
+
+
+class _Model:
+    __slots__ = ("problem", "z", "params")
+
+    def __init__(self, nz: int, mf: int, meq: int, kl: int, ku: int) -> None:
+        self.z = z = cp.Variable(nz)
+        F, f = cp.Parameter((mf, nz)), cp.Parameter(mf)
+        self.params: list[cp.Parameter] = [F, f]
+        cons = []
+        for rows, sense in ((meq, "eq"), (kl, "ge"), (ku, "le")):
+            if rows:
+                M, v = cp.Parameter((rows, nz)), cp.Parameter(rows)
+                self.params += [M, v]
+                if sense == "eq":
+                    cons.append(M @ z == v)
+                else:
+                    cons.append(M @ z >= v if sense == "ge" else M @ z <= v)
+        self.problem = cp.Problem(cp.Minimize(cp.sum_squares(F @ z - f)), cons)
+
+
+class CvxpyBackend(Backend):
+    """cvxpy with a parametrised problem per slot (``solver`` default ``"CLARABEL"``)."""
+
+    name = "cvxpy"
+
+    def __init__(self, solver: str = "CLARABEL", **settings: Any) -> None:
+        super().__init__()
+        self.solver = solver
+        self.settings = settings
+
+    def solve(self, slot: Any, qp: LevelQP) -> QPResult:
+        fl, fu = np.isfinite(qp.l), np.isfinite(qp.u)
+        nz, mf, meq = qp.F.shape[1], qp.F.shape[0], qp.Aeq.shape[0]
+        key = (slot, nz, mf, meq, fl.tobytes(), fu.tobytes())
+        model: _Model | None = self._cached(key)
+        if model is None:
+            model = _Model(nz, mf, meq, int(fl.sum()), int(fu.sum()))
+            self._store(key, model)
+        values = [qp.F, qp.f]
+        if meq:
+            values += [qp.Aeq, qp.beq]
+        if fl.any():
+            values += [qp.G[fl], qp.l[fl]]
+        if fu.any():
+            values += [qp.G[fu], qp.u[fu]]
+        for p, v in zip(model.params, values, strict=True):
+            p.value = v
+        model.problem.solve(solver=self.solver, warm_start=True, **self.settings)
+        status = str(model.problem.status)
+        x = model.z.value
+        z = None if x is None else np.array(x, dtype=float)
+        stats = model.problem.solver_stats
+        it = None if stats is None or stats.num_iters is None else int(stats.num_iters)
+        infeasible = status in (cp.INFEASIBLE, cp.INFEASIBLE_INACCURATE)
+        return QPResult(z, status == cp.OPTIMAL, infeasible, it, status, stats)

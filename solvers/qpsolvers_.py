@@ -1,0 +1,82 @@
+r"""Backends reached through ``qpsolvers.solve_problem``: quadprog, Clarabel, HiGHS, SCS.
+
+These keep no solver object between calls (qpsolvers builds one per call); SCS gets the
+previous step's point of the same slot and shape as ``initvals``. Two-sided rows
+:math:`l \le Gz \le u` become :math:`Gz \le u`, :math:`-Gz \le -l` on their finite
+sides. quadprog needs :math:`H \succ 0`: it gets :math:`H + 10^{-12}\max(1, \max_i H_{ii})
+I` (the only regularisation of the cascade; it leaves the level's optimum unchanged up
+to that relative amount). Sparse backends get CSC matrices (qpsolvers warns otherwise).
+A QP without constraints gets one vacuous row so that the backend is really called.
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any
+
+import numpy as np
+import qpsolvers
+import scipy.sparse as sp
+
+from .qpdata_ import Backend, LevelQP, QPResult, quadratic
+
+#: Relative regularisation added to the Hessian for backends that need it positive definite.
+REGULARISATION = 1e-12
+
+_DEFAULTS: dict[str, dict[str, Any]] = {
+    "quadprog": {},
+    "clarabel": {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10},
+    # HiGHS 1.16: tighter feasibility tolerances than the default 1e-7 make its QP solver
+    # cycle until the time limit on the cascade's semidefinite levels
+    "highs": {"output_flag": False, "time_limit": 1.0},
+    "scs": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 20_000},
+}
+_NEEDS_PD = {"quadprog"}
+_SPARSE = {"clarabel", "highs", "scs"}
+_WARM = {"scs"}
+
+
+class QpsolversBackend(Backend):
+    """One qpsolvers backend, called through :func:`qpsolvers.solve_problem`."""
+
+    def __init__(self, solver: str, **settings: Any) -> None:
+        super().__init__()
+        self.name = solver
+        self.settings = {**_DEFAULTS.get(solver, {}), **settings}
+
+    def solve(self, slot: Any, qp: LevelQP) -> QPResult:
+        H, g = quadratic(qp)
+        nz = H.shape[0]
+        if self.name in _NEEDS_PD:
+            H = H + REGULARISATION * max(1.0, float(H.diagonal().max())) * np.eye(nz)
+        fu, fl = np.isfinite(qp.u), np.isfinite(qp.l)
+        G = np.vstack([qp.G[fu], -qp.G[fl]])
+        h = np.concatenate([qp.u[fu], -qp.l[fl]])
+        A, b = (qp.Aeq, qp.beq) if qp.Aeq.shape[0] else (None, None)
+        if G.shape[0] == 0 and A is None:
+            # one vacuous row 0 <= 1: without constraints qpsolvers bypasses the backend
+            # for its own least squares, which rejects a nearly singular P as unbounded
+            G, h = np.zeros((1, nz)), np.ones(1)
+        Gm: Any = G if G.shape[0] else None
+        Hm: Any = H
+        if self.name in _SPARSE:
+            Hm = sp.csc_matrix(H)
+            Gm = None if Gm is None else sp.csc_matrix(G)
+            A = None if A is None else sp.csc_matrix(A)
+        problem = qpsolvers.Problem(Hm, g, Gm, h if Gm is not None else None, A, b)
+        key = (slot, nz, qp.Aeq.shape[0], G.shape[0])
+        x0 = self._cached(key) if self.name in _WARM else None
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            sol = qpsolvers.solve_problem(problem, solver=self.name, initvals=x0, **self.settings)
+        z = None if sol.x is None else np.array(sol.x, dtype=float)
+        if z is not None and self.name in _WARM:
+            self._store(key, z)
+        extras = sol.extras or {}
+        it = extras.get("iterations", extras.get("iter"))
+        if isinstance(it, np.ndarray):
+            it = int(it.ravel()[0])
+        default = "found" if sol.found else "not found"
+        status = str(extras.get("status", extras.get("status_val", default)))
+        return QPResult(z, bool(sol.found), "infeas" in status.lower(),
+                        None if it is None else int(it), status, sol)

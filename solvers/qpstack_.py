@@ -1,0 +1,171 @@
+r"""What the QP stack solvers (``hqp-*``, ``wqp-*``) share: the rows of a stack, their
+costs, the active rows, and one guarded call into a backend.
+
+Level :math:`k` gives equality rows :math:`E_k = \mathrm{diag}(w)A_k`,
+:math:`e_k = \mathrm{diag}(w)b_k` (``w`` the task activations, all ones when ``None``)
+and inequality rows :math:`lo_k \le C_kx \le up_k`; rows of ``C`` with both bounds
+infinite are dropped. The cost of a level at :math:`x` is
+
+.. math::
+
+    \rho_k(x)^2 = \|E_kx - e_k\|^2 + \|\max(0,\ lo_k - C_kx,\ C_kx - up_k)\|^2.
+
+All rows of a step are stacked once, :math:`W = [E_0; \dots; E_K; C_0; \dots; C_K]`,
+so that every level's cost comes from one product :math:`Wx` (at these sizes each numpy
+call costs microseconds; fewer calls is what makes a step fast).
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+
+from contopt._validate import FloatArray
+from contopt.exceptions import ContoptError, SolverError
+from contopt.tasks import CompiledLevel
+
+from .base import StackSolver
+from .qpdata_ import TOLERANCES, Backend, LevelQP, QPResult, diagnose, primal_error
+
+
+class StackRows:
+    """The QP rows of every level of a stack, stacked.
+
+    Attributes
+    ----------
+    W : ndarray (me + mc, n)
+        ``[E_0; ...; E_K; C_0; ...; C_K]``; ``E`` and ``C`` are views of its two blocks.
+    lo, up : ndarray (me + mc,)
+        Bounds of the rows of ``W``: ``e`` for equality rows, ``lo``/``up`` for the others.
+    e_off, c_off : list of int
+        Offsets of each level's rows in ``E`` and in ``C``.
+    keep : list
+        For each level, the mask of the rows of ``CompiledLevel.C`` kept (None: all).
+    """
+
+    __slots__ = ("n", "W", "E", "C", "lo", "up", "e_off", "c_off", "keep", "me", "levels")
+
+    def __init__(self, levels: list[CompiledLevel]) -> None:
+        self.levels = levels
+        self.n = n = levels[0].J.shape[1]
+        Es: list[FloatArray] = []
+        es: list[FloatArray] = []
+        Cs: list[FloatArray] = []
+        los: list[FloatArray] = []
+        ups: list[FloatArray] = []
+        self.keep: list[np.ndarray | None] = []
+        e_off, c_off = [0], [0]
+        for lv in levels:
+            if lv.w is None:
+                Es.append(lv.A)
+                es.append(lv.b)
+            else:
+                Es.append(lv.w[:, None] * lv.A)
+                es.append(lv.w * lv.b)
+            C, lo, up, keep = lv.C, lv.lo, lv.up, None
+            if C.shape[0]:
+                fin = np.isfinite(lo) | np.isfinite(up)
+                if not fin.all():
+                    keep, C, lo, up = fin, C[fin], lo[fin], up[fin]
+            Cs.append(C)
+            los.append(lo)
+            ups.append(up)
+            self.keep.append(keep)
+            e_off.append(e_off[-1] + lv.A.shape[0])
+            c_off.append(c_off[-1] + C.shape[0])
+        self.me = me = e_off[-1]
+        self.W = np.vstack(Es + Cs) if me + c_off[-1] else np.zeros((0, n))
+        self.E, self.C = self.W[:me], self.W[me:]
+        self.lo = np.concatenate(es + los)
+        self.up = np.concatenate(es + ups)
+        self.e_off, self.c_off = e_off, c_off
+
+    def level(self, k: int) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``(E_k, e_k, C_k, lo_k, up_k)`` (views)."""
+        e0, e1 = self.e_off[k], self.e_off[k + 1]
+        c0, c1 = self.me + self.c_off[k], self.me + self.c_off[k + 1]
+        return self.E[e0:e1], self.lo[e0:e1], self.W[c0:c1], self.lo[c0:c1], self.up[c0:c1]
+
+    def evaluate(
+        self, x: FloatArray, tol: float
+    ) -> tuple[FloatArray, FloatArray, FloatArray, list[FloatArray | None]]:
+        """Per level at ``x``: ``(||E x - e||, ||violation||, scale, activations)``.
+
+        ``scale`` is what a tolerance on a level's cost is relative to,
+        ``sqrt(rows) * (1 + |W x|_inf)``; the activations are 1.0 for each row of
+        ``CompiledLevel.C`` at (or beyond) a bound within ``tol``, else 0.0 (None for a
+        level without inequality rows).
+        """
+        R = self.W @ x
+        lo, up = self.lo, self.up
+        gap = np.minimum(R - lo, up - R)  # < 0: violated, ~0: at a bound
+        cs = np.concatenate([[0.0], np.cumsum(np.square(np.minimum(gap, 0.0)))])
+        e_idx = np.asarray(self.e_off)
+        c_idx = self.me + np.asarray(self.c_off)
+        eq = np.sqrt(np.maximum(cs[e_idx[1:]] - cs[e_idx[:-1]], 0.0))
+        vi = np.sqrt(np.maximum(cs[c_idx[1:]] - cs[c_idx[:-1]], 0.0))
+        absR = np.abs(R)
+        scale = np.sqrt(np.diff(e_idx) + np.diff(c_idx)) * (1.0 + float(absR.max(initial=0.0)))
+        acts: list[FloatArray | None] = [None] * len(self.levels)
+        if self.C.shape[0]:
+            m = self.me
+            act = (gap[m:] <= tol * (1.0 + absR[m:])).astype(float)
+            for k, lv in enumerate(self.levels):
+                if lv.C.shape[0] == 0:
+                    continue
+                a = act[self.c_off[k] : self.c_off[k + 1]]
+                keep = self.keep[k]
+                if keep is not None:
+                    a, full = np.zeros(lv.C.shape[0]), a
+                    a[keep] = full
+                acts[k] = a
+        return eq, vi, scale, acts
+
+
+class QPStackSolver(StackSolver):
+    """Base of the QP stack solvers: a backend object kept between steps, a tolerance.
+
+    Parameters
+    ----------
+    tolerance : float, optional
+        Relative tolerance of contopt's checks; default ``TOLERANCES[backend]``.
+    **settings
+        Passed to the backend (e.g. ``eps_abs`` for ProxQP or OSQP).
+    """
+
+    backend_name: ClassVar[str] = ""
+
+    def __init__(self, tolerance: float | None = None, **settings: Any) -> None:
+        from .hqp_ import make_backend
+
+        self.backend: Backend = make_backend(self.backend_name, **settings)
+        self.tol = TOLERANCES[self.backend_name] if tolerance is None else float(tolerance)
+
+    def _solve_qp(self, slot: Any, qp: LevelQP, level: int | None, what: str) -> QPResult:
+        """Solve one QP and check its answer; raise a contopt error on any failure."""
+        try:
+            res = self.backend.solve(slot, qp)
+        except ContoptError:
+            raise
+        except Exception as exc:
+            raise SolverError(
+                f"{self.name}: {what}: backend {self.backend.name!r} raised "
+                f"{type(exc).__name__}: {exc}",
+                problem=qp.as_dict(), result=exc,
+            ) from exc
+        z = res.z
+        finite = z is not None and bool(np.isfinite(z).all())
+        if not res.ok or not finite:
+            reason = f"backend status {res.status!r}" + (
+                "" if finite or z is None else " with a non-finite point"
+            )
+            raise diagnose(f"{self.name}: {what}", level, qp, res, reason)
+        err = primal_error(qp, z)  # type: ignore[arg-type]
+        if err > self.tol:
+            raise diagnose(
+                f"{self.name}: {what}", level, qp, res,
+                f"constraint residual {err:.3g} above the tolerance {self.tol:g} although the "
+                f"backend reported {res.status!r}",
+            )
+        return res

@@ -1,0 +1,114 @@
+r"""Weighted-QP baseline ``wqp-<backend>``: the single QP of pink and mink.
+
+.. math::
+
+    \min_x\ \sum_k c_k\,\|E_k x - e_k\|^2 + \delta\,c_{\min}\,\|Mx\|^2
+    \quad\text{s.t.}\quad lo_k \le C_k x \le up_k\ \text{for every level } k,
+
+with :math:`M = I` (velocity) or :math:`L^\top` (torque, so the damping is
+:math:`\delta c_{\min}\,\ddot q^\top A\ddot q`). Priorities become weights: by default
+:math:`c_k = r^k` for the level :math:`k` below the top (``level_ratio`` :math:`r =
+10^{-4}`). If any level of the stack carries a user weight (``Task(weight=...)``
+other than 1), the user's weights are the whole story: :math:`c_k = \text{weight}_k^2`
+for every level. The damping :math:`\delta` (default :math:`10^{-12}`) is relative to
+the smallest factor :math:`c_{\min}`, so that it never competes with a task. Every
+inequality of every level is a hard constraint: contradictory ones raise
+:class:`~contopt.exceptions.InfeasibleProblem` naming the first level whose rows,
+with those above, have no common point.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from contopt._validate import FloatArray
+from contopt.exceptions import InfeasibleProblem
+from contopt.solution import Solution
+from contopt.tasks import CompiledLevel
+
+from .qpdata_ import LevelQP, is_feasible
+from .qpstack_ import QPStackSolver, StackRows
+
+
+class WqpSolver(QPStackSolver):
+    """One weighted QP with every inequality hard (see the module docstring).
+
+    Parameters
+    ----------
+    level_ratio : float
+        Cost ratio :math:`r` between a level and the one above it.
+    damping : float
+        Damping :math:`\\delta`, relative to the smallest level factor.
+    tolerance : float, optional
+        Relative tolerance of the checks (default: the backend's entry of ``TOLERANCES``).
+    **settings
+        Backend settings.
+    """
+
+    family = "wqp"
+
+    def __init__(self, level_ratio: float = 1e-4, damping: float = 1e-12,
+                 tolerance: float | None = None, **settings: Any) -> None:
+        super().__init__(tolerance, **settings)
+        self.level_ratio = float(level_ratio)
+        self.damping = float(damping)
+
+    def velocity(self, levels: list[CompiledLevel]) -> Solution:
+        x, info, act = self._weighted(levels, None)
+        return Solution(solver=self.name, level="velocity", dq=x, activations=act, info=info)
+
+    def torque(self, levels: list[CompiledLevel], L: FloatArray, bias: FloatArray) -> Solution:
+        qdd, info, act = self._weighted(levels, L)
+        return Solution(solver=self.name, level="torque", tau=L @ (L.T @ qdd) + bias, qdd=qdd,
+                        activations=act, info=info)
+
+    def factors(self, levels: list[CompiledLevel]) -> list[float]:
+        """Cost factors :math:`c_k` of the levels, divided by the largest among the levels
+        with task rows (the minimiser is unchanged; absolute solver tolerances then
+        apply to a cost of order one: HiGHS does not converge on this QP scaled by 1e-4)."""
+        if any(lv.weight != 1.0 for lv in levels):
+            c = [lv.weight**2 for lv in levels]
+        else:
+            c = [self.level_ratio**k for k in range(len(levels))]
+        top = max((ck for ck, lv in zip(c, levels, strict=True) if lv.A.shape[0]), default=1.0)
+        return [ck / top for ck in c]
+
+    def _weighted(
+        self, levels: list[CompiledLevel], L: FloatArray | None
+    ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]]:
+        S = StackRows(levels)
+        n = S.n
+        c = self.factors(levels)
+        sq = np.repeat(np.sqrt(c), np.diff(S.e_off))
+        M = np.eye(n) if L is None else L.T
+        F = np.vstack([sq[:, None] * S.E, np.sqrt(self.damping * min(c)) * M])
+        f = np.concatenate([sq * S.lo[: S.me], np.zeros(n)])
+        qp = LevelQP(F, f, S.C, S.lo[S.me :], S.up[S.me :], 0)
+        try:
+            res = self._solve_qp(("wqp",), qp, None, "weighted QP")
+        except InfeasibleProblem as exc:
+            exc.level = _first_infeasible(S)
+            exc.args = (f"{exc.args[0]}; first conflicting level: {exc.level}",)
+            raise
+        x: FloatArray = res.z  # type: ignore[assignment]
+        eq, vi, _, acts = S.evaluate(x, self.tol)
+        info = {
+            "backend": self.backend.name, "factors": c,
+            "residuals": np.hypot(eq, vi).tolist(), "task_residuals": eq.tolist(),
+            "violations": vi.tolist(), "iterations": res.iterations, "status": res.status,
+            "qp_solves": 1,
+        }
+        return x, info, acts
+
+
+def _first_infeasible(S: StackRows) -> int | None:
+    """Index of the first level whose inequalities, with those above, are infeasible."""
+    none = np.zeros((0, S.n))
+    for k in range(len(S.levels)):
+        c = S.c_off[k + 1]
+        if c and not is_feasible(none, np.zeros(0), S.C[:c], S.lo[S.me : S.me + c],
+                                 S.up[S.me : S.me + c]):
+            return k
+    return None

@@ -1,0 +1,213 @@
+"""Hierarchical (``hqp-*``) and weighted (``wqp-*``) QP baselines, for every backend here."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import contopt
+from contopt import Inequality, Task
+from contopt.exceptions import InfeasibleProblem, SolverNotAvailable
+
+N = 7
+HQP = [s for s in contopt.available_solvers() if s.startswith("hqp-")]
+WQP = [s for s in contopt.available_solvers() if s.startswith("wqp-")]
+QP = HQP + WQP
+
+#: Agreement expected with the exact answer, per backend (first-order methods are looser).
+TOL = {
+    "proxqp": 1e-6, "osqp": 2e-3, "daqp": 1e-7, "quadprog": 1e-7, "piqp": 1e-6,
+    "clarabel": 1e-6, "highs": 1e-5, "scs": 2e-3, "cvxpy": 1e-5,
+}
+
+
+def tol(name: str) -> float:
+    return TOL[name.split("-", 1)[1]]
+
+
+def _rank_deficient(rng: np.random.Generator, m: int, r: int) -> np.ndarray:
+    return rng.standard_normal((m, r)) @ rng.standard_normal((r, N))
+
+
+def equality_stack(seed: int, posture: bool = True) -> list[Task]:
+    """3-4 random levels (one rank deficient), optionally a full posture level last."""
+    rng = np.random.default_rng(seed)
+    tasks = [
+        Task(rng.standard_normal((2, N)), rng.standard_normal(2)),
+        Task(_rank_deficient(rng, 3, 1), rng.standard_normal(3)),  # rank 1, inconsistent
+        Task(rng.standard_normal((2, N)), rng.standard_normal(2)),
+    ]
+    if seed % 2:
+        act = np.array([1.0, 0.4, 0.0])
+        tasks.insert(2, Task(rng.standard_normal((3, N)), rng.standard_normal(3), act))
+    if posture:
+        tasks.append(Task(np.eye(N), rng.standard_normal(N)))
+    return tasks
+
+
+def spd(seed: int) -> np.ndarray:
+    rng = np.random.default_rng(100 + seed)
+    M = rng.standard_normal((N, N))
+    return M @ M.T + N * np.eye(N)
+
+
+def joint_limits(q: np.ndarray, gain: float = 10.0) -> Inequality:
+    return Inequality(np.eye(N), q, -np.ones(N), np.ones(N), buffer=0.1, gain=gain)
+
+
+# (a) ------------------------------------------------------------------ equality stacks
+@pytest.mark.parametrize("name", HQP)
+@pytest.mark.parametrize("posture", [True, False])
+@pytest.mark.parametrize("seed", range(3))
+def test_equality_stack_matches_pinv(name: str, seed: int, posture: bool) -> None:
+    tasks = equality_stack(seed, posture)
+    ref = contopt.solve_velocity(tasks, "pinv").dq
+    sol = contopt.solve_velocity(tasks, name)
+    np.testing.assert_allclose(sol.dq, ref, atol=tol(name) * (1 + np.abs(ref).max()))
+    assert sol.activations == [None] * len(tasks)
+
+
+@pytest.mark.parametrize("name", HQP)
+@pytest.mark.parametrize("posture", [True, False])
+@pytest.mark.parametrize("seed", range(2))
+def test_equality_stack_torque_matches_pinv(name: str, seed: int, posture: bool) -> None:
+    tasks = equality_stack(seed, posture)
+    A, b = spd(seed), np.random.default_rng(seed).standard_normal(N)
+    ref = contopt.solve_torque(tasks, A, "pinv", bias=b)
+    sol = contopt.solve_torque(tasks, A, name, bias=b)
+    scale = 1 + np.abs(ref.qdd).max()
+    np.testing.assert_allclose(sol.qdd, ref.qdd, atol=tol(name) * scale)
+    np.testing.assert_allclose(sol.tau, A @ sol.qdd + b, atol=1e-9 * (1 + np.abs(sol.tau).max()))
+    np.testing.assert_allclose(sol.tau, ref.tau, atol=tol(name) * scale * np.abs(A).max())
+
+
+def test_backends_agree_with_each_other() -> None:
+    tasks = equality_stack(1, posture=False)
+    answers = {name: contopt.solve_velocity(tasks, name).dq for name in HQP}
+    first = answers[HQP[0]]
+    for name, dq in answers.items():
+        np.testing.assert_allclose(dq, first, atol=2 * max(tol(name), tol(HQP[0])))
+
+
+# (b) ------------------------------------------------------------------ inequalities
+def _in_bounds(sol: contopt.Solution, ineq: Inequality, name: str) -> None:
+    Jdq = ineq.J @ sol.dq
+    lo, up = ineq.gain * (ineq.lower - ineq.value), ineq.gain * (ineq.upper - ineq.value)
+    slack = tol(name) * (1 + np.abs(Jdq).max())
+    assert (Jdq >= lo - slack).all() and (Jdq <= up + slack).all()
+
+
+@pytest.mark.parametrize("name", QP)
+def test_inequality_on_top_holds(name: str) -> None:
+    q = np.array([0.95, -0.97, 0.5, 0.0, -0.3, 0.99, -1.0])  # near / at the limits
+    limits = joint_limits(q)
+    target = Task(np.eye(N), 5.0 * np.sign(q + 1e-3))  # pushes every joint outwards
+    sol = contopt.solve_velocity([limits, target], name)
+    _in_bounds(sol, limits, name)
+    act = sol.activations[0]
+    assert act is not None and act.shape == (N,)
+    # joints 0, 1, 5, 6 are driven into their damper bound
+    assert act[[0, 1, 5, 6]].tolist() == [1.0] * 4
+
+
+@pytest.mark.parametrize("name", QP)
+def test_inequality_in_the_middle_holds(name: str) -> None:
+    rng = np.random.default_rng(4)
+    J1 = rng.standard_normal((2, N))
+    Jc = rng.standard_normal((3, N))
+    middle = Inequality(Jc, np.zeros(3), -0.05 * np.ones(3), 0.05 * np.ones(3), buffer=0.01,
+                        gain=5.0)
+    stack = [Task(J1, np.array([0.3, -0.2])), middle, Task(np.eye(N), 3 * rng.standard_normal(N))]
+    sol = contopt.solve_velocity(stack, name)
+    _in_bounds(sol, middle, name)
+    if name.startswith("hqp-"):  # strict priority: the top task is met exactly
+        np.testing.assert_allclose(J1 @ sol.dq, [0.3, -0.2], atol=tol(name) * 10)
+
+
+@pytest.mark.parametrize("name", HQP)
+def test_top_level_wins_whatever_lower_levels_ask(name: str) -> None:
+    rng = np.random.default_rng(5)
+    J1 = rng.standard_normal((3, N))
+    for gain in (1.0, 1e3):
+        stack = [Task(J1, np.ones(3)), Task(np.eye(N), gain * rng.standard_normal(N))]
+        sol = contopt.solve_velocity(stack, name)
+        np.testing.assert_allclose(J1 @ sol.dq, np.ones(3), atol=tol(name) * 10 * (1 + gain))
+
+
+@pytest.mark.parametrize("name", HQP)
+def test_torque_inequality_holds(name: str) -> None:
+    q = np.array([0.95, -0.97, 0.5, 0.0, -0.3, 0.99, -1.0])
+    limits = Inequality(np.eye(N), q, -np.ones(N), np.ones(N), buffer=0.1, gain=10.0,
+                        velocity=np.zeros(N))
+    A = spd(3)
+    sol = contopt.solve_torque([limits, Task(np.eye(N), 50.0 * np.sign(q + 1e-3))], A, name)
+    lo = 100.0 * (limits.lower - q)
+    up = 100.0 * (limits.upper - q)
+    slack = tol(name) * (1 + np.abs(sol.qdd).max())
+    assert (sol.qdd >= lo - slack).all() and (sol.qdd <= up + slack).all()
+
+
+# (c) ------------------------------------------------------------------ infeasibility
+@pytest.mark.parametrize("name", WQP)
+def test_contradictory_hard_rows_raise_infeasible(name: str) -> None:
+    e0 = np.eye(N)[:1]
+    up = Inequality(e0, [0.0], [1.0], [2.0], buffer=0.1)  # dq_0 in [10, 20]
+    down = Inequality(e0, [0.0], [-2.0], [-1.0], buffer=0.1)  # dq_0 in [-20, -10]
+    stack = [Task(np.eye(N), np.zeros(N)), up, down]
+    with pytest.raises(InfeasibleProblem) as info:
+        contopt.solve_velocity(stack, name)
+    assert info.value.level == 2
+    assert info.value.problem is not None
+
+
+@pytest.mark.parametrize("name", HQP)
+def test_conflicting_lower_inequality_is_soft(name: str) -> None:
+    e0 = np.eye(N)[:1]
+    stack = [Task(e0, [1.0]), Inequality(e0, [0.0], [-2.0], [-1.0], buffer=0.1)]
+    sol = contopt.solve_velocity(stack, name)
+    assert sol.dq[0] == pytest.approx(1.0, abs=tol(name) * 10)
+    assert sol.info["violations"][1] == pytest.approx(11.0, abs=tol(name) * 100)
+    assert sol.info["residuals"][0] == pytest.approx(0.0, abs=tol(name) * 10)
+    assert sol.activations[1] is not None and sol.activations[1][0] == 1.0
+
+
+# (d) ------------------------------------------------------------------ repeated calls
+@pytest.mark.parametrize("name", QP)
+def test_same_answer_on_second_call(name: str) -> None:
+    q = np.array([0.95, -0.5, 0.2, 0.0, -0.3, 0.99, -1.0])
+    rng = np.random.default_rng(6)
+    stack = [joint_limits(q), Task(rng.standard_normal((3, N)), rng.standard_normal(3)),
+             Task(np.eye(N), rng.standard_normal(N))]
+    solver = contopt.make_solver(name)
+    first = contopt.solve_velocity(stack, solver).dq
+    other = contopt.solve_velocity(equality_stack(0), solver).dq  # another stack in between
+    second = contopt.solve_velocity(stack, solver).dq
+    assert np.isfinite(other).all()
+    np.testing.assert_allclose(second, first, atol=tol(name) * (1 + np.abs(first).max()))
+
+
+# (e) ------------------------------------------------------------------ registry
+def test_unknown_solver_is_not_available() -> None:
+    with pytest.raises(SolverNotAvailable):
+        contopt.make_solver("hqp-doesnotexist")
+
+
+def test_every_backend_is_registered_or_explained() -> None:
+    import qpsolvers
+    from contopt.solvers.hqp_ import BACKENDS
+
+    for backend in BACKENDS:
+        for family in ("hqp", "wqp"):
+            name = f"{family}-{backend}"
+            if backend in qpsolvers.available_solvers:
+                assert contopt.make_solver(name).family == family
+            else:
+                with pytest.raises(SolverNotAvailable, match="pip install"):
+                    contopt.make_solver(name)
+
+
+def test_info_reports_residuals_and_iterations() -> None:
+    sol = contopt.solve_velocity(equality_stack(0, posture=False), HQP[0])
+    for key in ("residuals", "task_residuals", "violations", "optimum", "iterations"):
+        assert len(sol.info[key]) == 3
+    assert sol.info["qp_solves"] >= 3
