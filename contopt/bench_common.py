@@ -74,6 +74,7 @@ class BenchConfig:
     solvers: tuple[str, ...] | None = None
     blas_threads: int | None = 1
     stall_timeout: float = 30.0
+    runs_stall_timeout: float = 120.0
 
     @classmethod
     def tiny(cls) -> BenchConfig:
@@ -90,6 +91,7 @@ class BenchConfig:
             warmup=1,
             runs_duration=0.05,
             stall_timeout=5.0,
+            runs_stall_timeout=5.0,
         )
 
 

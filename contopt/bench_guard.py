@@ -41,6 +41,7 @@ class Case:
     group: Hashable
     level: str
     calls: list[Callable[[Any], object]]
+    build: Callable[[str], Any] | None = None  # name -> solver; None: contopt.make_solver
 
 
 class _Beat:
@@ -60,13 +61,19 @@ class _Beat:
             self.current.value = -1
 
 
-def build_solvers(names: Sequence[str], beat: _Beat, index: dict[str, int]) -> dict[str, Any]:
+def build_solvers(
+    names: Sequence[str],
+    beat: _Beat,
+    index: dict[str, int],
+    build: Callable[[str], Any] | None = None,
+) -> dict[str, Any]:
     """``name -> solver``, or ``name -> Cell`` (error) when it cannot be built."""
+    make = contopt.make_solver if build is None else build
     out: dict[str, Any] = {}
     for name in names:
         beat.enter(index[name])
         try:
-            out[name] = contopt.make_solver(name)
+            out[name] = make(name)
         except Exception as exc:  # noqa: BLE001  (recorded in the table)
             out[name] = Cell("error", message=error_text(exc))
         beat.leave()
@@ -137,7 +144,7 @@ def _work(
     for ci in range(start, len(cases)):
         case = cases[ci]
         if case.group not in built:
-            built[case.group] = build_solvers(names, beat, index)
+            built[case.group] = build_solvers(names, beat, index, case.build)
         send((ci, time_interleaved(built[case.group], case, warmup, prog, beat, index)))
     prog.close()
 

@@ -1,10 +1,13 @@
-"""Benchmark ``runs``: wall-clock time of whole simulated runs, per scenario and solver.
+"""Benchmark ``runs``: whole simulated runs, per scenario and solver.
 
-It drives :mod:`contopt.simulation` only through the entry point the command line uses,
-``simulation.main_run(args)`` with the arguments of ``contopt run`` (scenario, solver,
-level, out, duration), so it does not depend on the module's internals. Scenarios are
-``simulation.list_scenarios()`` when the module has it, else the TOML files shipped in
-``contopt/scenarios``.
+It drives :mod:`contopt.simulation` through the entry point of ``contopt run``,
+``simulation.main_run(args)`` (scenario, solver, level, out, duration), and reads the
+``metrics.json`` that command writes (``step_time_median_s``: building the stack and
+solving it, per control step; ``realtime_factor``; ``diverged``, ``failed``), so it
+depends on the documented outputs only. Scenarios are ``simulation.list_scenarios()``
+(else the TOML files in ``contopt/scenarios``); each run uses the scenario's level.
+Runs go through :mod:`contopt.bench_guard`: a run that raises or never ends is recorded
+as an error.
 """
 
 from __future__ import annotations
@@ -13,8 +16,9 @@ import argparse
 import contextlib
 import importlib
 import io
+import json
 import tempfile
-import time
+from functools import partial
 from pathlib import Path
 from types import ModuleType
 from typing import Any
@@ -23,16 +27,8 @@ import numpy as np
 
 import contopt
 
-from .bench_common import (
-    BenchConfig,
-    BenchResult,
-    Cell,
-    Footnotes,
-    Progress,
-    Table,
-    error_text,
-    new_figure,
-)
+from .bench_common import BenchConfig, BenchResult, Cell, Footnotes, Table, new_figure
+from .bench_guard import Case, run_cases
 
 
 def load_simulation() -> tuple[ModuleType | None, str]:
@@ -58,81 +54,139 @@ def scenario_names(simulation: ModuleType) -> list[str]:
     return sorted(p.stem for p in folder.glob("*.toml"))
 
 
+def _out_dir(tmp: str, scen: str, solver: str, rep: int) -> Path:
+    return Path(tmp) / f"{scen}--{solver}--{rep}"
+
+
+def _run_once(
+    solver: str, simulation: ModuleType, scen: str, rep: int, tmp: str, duration: float | None
+) -> None:
+    """One ``contopt run`` (its progress lines on stderr swallowed); raises on failure."""
+    args = argparse.Namespace(
+        scenario=scen,
+        solver=solver,
+        level=None,
+        out=str(_out_dir(tmp, scen, solver, rep)),
+        duration=duration,
+    )
+    with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
+        rc = simulation.main_run(args)
+    if rc:
+        raise RuntimeError(f"contopt run exited with status {rc}")
+
+
+def _metrics(tmp: str, scen: str, solver: str, reps: int) -> list[dict[str, Any]]:
+    out = []
+    for r in range(reps):
+        path = _out_dir(tmp, scen, solver, r) / "metrics.json"
+        if path.exists():
+            out.append(json.loads(path.read_text()))
+    return out
+
+
+def _median(ms: list[dict[str, Any]], key: str) -> float:
+    vals = [float(m[key]) for m in ms if isinstance(m.get(key), int | float)]
+    return float(np.median(vals)) if vals else float("nan")
+
+
+def _fmt_step(cell: Cell, us: float) -> str:
+    return f"{us:.0f}"
+
+
+def _fmt_wall(cell: Cell, rt: float) -> str:
+    return f"{cell.median_us / 1e6:.2f} (x{rt:.2f})"
+
+
 def run_runs(config: BenchConfig, repeat: int | None, simulation: ModuleType) -> BenchResult:
-    """Median wall-clock time of ``contopt run <scenario> --solver <name>`` (in process)."""
+    """Median control-step time and wall-clock time of ``contopt run`` per scenario/solver."""
     reps = repeat or config.runs_repeat
     names = list(config.solvers or contopt.available_solvers())
     scenarios = scenario_names(simulation)
-    cells: dict[str, dict[str, Cell]] = {s: {} for s in scenarios}
-    prog = Progress("bench runs", len(scenarios) * len(names) * reps)
+    foot = Footnotes()
+    step = Table(["solver"] + scenarios)
+    wall = Table(["solver"] + scenarios)
+    records: list[dict[str, Any]] = []
+    step_us: dict[str, dict[str, float]] = {n: {} for n in names}
     with tempfile.TemporaryDirectory(prefix="contopt-bench-runs-") as tmp:
-        for scen in scenarios:
-            for name in names:
-                times: list[float] = []
-                for r in range(reps):
-                    args = argparse.Namespace(
-                        scenario=scen,
-                        solver=name,
-                        level=None,
-                        out=str(Path(tmp) / f"{scen}-{name}-{r}"),
+        cases = [
+            Case(
+                f"{scen}",
+                scen,
+                "run",
+                [
+                    partial(
+                        _run_once,
+                        simulation=simulation,
+                        scen=scen,
+                        rep=r,
+                        tmp=tmp,
                         duration=config.runs_duration,
                     )
-                    t0 = time.perf_counter()
-                    try:
-                        with contextlib.redirect_stdout(io.StringIO()):
-                            rc = simulation.main_run(args)
-                    except Exception as exc:  # noqa: BLE001  (recorded in the table)
-                        cells[scen][name] = Cell("error", message=error_text(exc))
-                        break
-                    if rc:
-                        cells[scen][name] = Cell("error", message=f"error: exit status {rc}")
-                        break
-                    times.append(time.perf_counter() - t0)
-                    prog.step()
-                else:
-                    cells[scen][name] = Cell.of(times)
-    prog.close()
-    table = Table(["scenario"] + names)
-    foot = Footnotes()
-    for scen in scenarios:
-        table.rows.append(
-            [scen]
-            + [foot.cell(n, cells[scen][n], lambda c: f"{c.median_us / 1e3:.0f}") for n in names]
-        )
+                    for r in range(reps)
+                ],
+                build=str,
+            )
+            for scen in scenarios
+        ]
+        timed = run_cases(cases, names, 0, "bench runs", config.runs_stall_timeout)
+        table: dict[str, dict[str, Cell]] = dict(zip(scenarios, timed, strict=True))
+        for name in names:
+            srow, wrow = [name], [name]
+            for scen in scenarios:
+                cell = table[scen][name]
+                ms = _metrics(tmp, scen, name, reps) if cell.status == "ok" else []
+                us = _median(ms, "step_time_median_s") * 1e6
+                rt = _median(ms, "realtime_factor")
+                step_us[name][scen] = us
+                flags = sorted(
+                    {f"diverged: {m.get('diverged_cause')}" for m in ms if m.get("diverged")}
+                    | {f"failed: {m.get('failed')}" for m in ms if m.get("failed")}
+                )
+                mark = ""
+                if flags:
+                    i = foot.items.setdefault((name, "; ".join(flags)), len(foot.items) + 1)
+                    mark = f" [{i}]"
+                srow.append(foot.cell(name, cell, partial(_fmt_step, us=us)) + mark)
+                wrow.append(foot.cell(name, cell, partial(_fmt_wall, rt=rt)))
+                records.append(
+                    {
+                        "scenario": scen,
+                        "solver": name,
+                        "status": cell.status,
+                        "repeats": cell.repeats,
+                        "wall_s": cell.median_us / 1e6,
+                        "step_time_median_us": us,
+                        "realtime_factor": rt,
+                        "flags": "; ".join(flags),
+                        "message": cell.message,
+                    }
+                )
+            step.rows.append(srow)
+            wall.rows.append(wrow)
     fig, axes = new_figure(1, width=8.0, height=4.5)
     ax = axes[0]
     width = 0.8 / max(len(names), 1)
     for i, name in enumerate(names):
-        y = [
-            cells[s][name].median_us / 1e6 if cells[s][name].status == "ok" else np.nan
-            for s in scenarios
-        ]
+        y = [step_us[name][s] for s in scenarios]
         ax.bar(np.arange(len(scenarios)) + i * width, y, width, label=name)
-    ax.set_xticks(np.arange(len(scenarios)) + 0.4 - width / 2, scenarios, rotation=20)
-    ax.set_ylabel("wall-clock time [s]")
-    ax.legend(fontsize=7, ncol=2)
-    records: list[dict[str, Any]] = [
-        {
-            "scenario": s,
-            "solver": n,
-            "status": c.status,
-            "repeats": c.repeats,
-            "median_ms": c.median_us / 1e3,
-            "message": c.message,
-        }
-        for s in scenarios
-        for n, c in cells[s].items()
-    ]
+    ax.set_xticks(np.arange(len(scenarios)) + 0.4 - width / 2, scenarios)
+    ax.set_yscale("log")
+    ax.set_ylabel("median control step [us]")
+    ax.legend(fontsize=6, ncol=3)
     dur = "the scenario's own" if config.runs_duration is None else f"{config.runs_duration} s"
     return BenchResult(
         name="runs",
-        title="Runs: wall-clock time of whole simulated runs",
+        title="Runs: control step and wall-clock time of whole simulated runs",
         setup=[
-            f"scenarios: {', '.join(scenarios) or '(none found)'}",
-            f"duration {dur} per run, default level; median of {reps} run(s)",
-            "in process: simulation.main_run(args) with stdout captured",
+            f"scenarios: {', '.join(scenarios) or '(none found)'}; each at its own level",
+            f"duration {dur} of simulated time per run; median over {reps} run(s)",
+            "in process (a watched child), simulation.main_run(args) as `contopt run`; "
+            "step time = metrics.json step_time_median_s (stack build + solve per step)",
         ],
-        tables=[("### median wall-clock time per run [ms]", table)],
+        tables=[
+            ("### median control step [us] (metrics step_time_median_s)", step),
+            ("### wall-clock per run [s] (realtime factor)", wall),
+        ],
         notes=foot.notes(),
         records=records,
         figure=fig,

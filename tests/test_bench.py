@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import csv
+import json
 import os
 import sys
 import time
 import types
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -176,13 +178,15 @@ def test_stuck_and_dying_solvers_are_recorded(monkeypatch: pytest.MonkeyPatch) -
 
 def test_runs_with_a_simulation_module(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     fake = types.ModuleType("contopt.simulation")
-    calls: list[tuple[str, str]] = []
 
-    def main_run(args: object) -> int:
-        calls.append((args.scenario, args.solver))  # type: ignore[attr-defined]
+    def main_run(args: Any) -> int:
         print("noise on stdout")
-        if args.solver == "pinv":  # type: ignore[attr-defined]
+        if args.solver == "pinv":
             raise RuntimeError("boom")
+        out = Path(args.out)
+        out.mkdir(parents=True)
+        metrics = {"step_time_median_s": 123e-6, "realtime_factor": 2.0, "diverged": False}
+        (out / "metrics.json").write_text(json.dumps(metrics))
         return 0
 
     fake.main_run = main_run  # type: ignore[attr-defined]
@@ -190,7 +194,11 @@ def test_runs_with_a_simulation_module(tmp_path: Path, monkeypatch: pytest.Monke
     monkeypatch.setitem(sys.modules, "contopt.simulation", fake)
     cfg = BenchConfig(**{**TINY.__dict__, "solvers": ("continuous", "pinv")})
     assert bench.main(["runs"], out=str(tmp_path), config=cfg) == 0
-    assert set(calls) == {(s, n) for s in ("reach", "limits") for n in ("continuous", "pinv")}
+    with (tmp_path / "runs.csv").open() as fh:
+        rows = {(r["scenario"], r["solver"]): r for r in csv.DictReader(fh)}
+    assert set(rows) == {(s, n) for s in ("reach", "limits") for n in ("continuous", "pinv")}
+    assert float(rows["reach", "continuous"]["step_time_median_us"]) == pytest.approx(123)
+    assert rows["limits", "pinv"]["status"] == "error"
     md = (tmp_path / "runs.md").read_text()
-    assert "error [1]" in md and "boom" in md
-    assert (tmp_path / "runs.png").exists() and (tmp_path / "runs.csv").exists()
+    assert "| continuous | 123" in md and "error [1]" in md and "boom" in md
+    assert (tmp_path / "runs.png").exists()
