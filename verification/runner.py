@@ -17,7 +17,7 @@ from .suite import PROFILES, CaseResult, cases, run_case
 
 #: Each place where the code departs from the printed equation, with the reason and the
 #: (property, printed operator, corrected operator) cases that show it.
-DEPARTURES = [
+DEPARTURES: list[tuple[str, str, tuple[str, str, str] | str]] = [
     ("(12)-(13)", "the trailing factor is U^T, not U: (WQ)^+W = (SQ_u)^+ S U^T with Q_u = U^T Q",
      ("left_at_projector", "printed (12)-(13) (U for U^T)", "continuous_inverse_left")),
     ("(16)", "the projector recursion P^i = P^{i-1} - J_i^{P(+)} J_i is neither symmetric nor the "
@@ -33,22 +33,24 @@ DEPARTURES = [
      ("dynamic_consistency", "printed (21)", "continuous")),
     ("(22)-(24)", "with eq. (17), e'' + b = J A^-1 tau, the law maps (e''* + b), not (e''* - b)",
      ("task_acceleration", "printed (22)-(24): -b", "corrected (24): +b")),
-    ("(25)", "J^T N_(+) is J^T Lambda_(+) of eq. (24)", None),
+    ("(25)", "J^T N_(+) is J^T Lambda_(+) of eq. (24)", "typesetting"),
     ("(30)-(31)", "the continuous inverse sign is lost in print: tau_i = tau_{i-1} + sqrt(A) "
                   "(J_i A^-1/2)^{N_(+)(+)} (e''_i* + b_i - J_i A^-1 tau_{i-1}); implemented with "
                   "the Cholesky factor of A (same torque: the inverse is covariant under "
                   "orthogonal changes of coordinates)",
      ("osc_agreement", "printed (21)", "continuous")),
-    ("(5), (15), (16)", "(5) has J_1 for J_1^+; (15)-(16) write e* for the task velocity e'*", None),
+    ("(5), (15), (16)", "(5) has J_1 for J_1^+; (15)-(16) write e* for the task velocity e'*",
+     "typesetting"),
     ("(3)/(7) assumption", "each subset matrix must keep a constant rank: where J_2 u_j crosses 0 "
                            "for an eigen-direction u_j of P with a fractional eigenvalue, the "
                            "undamped law has a pole; the damped option removes it",
      ("stack_continuity", "continuous", "continuous(damping=0.05)")),
     ("(13) definition", "with a repeated eigenvalue of W inside (0, 1) the sum depends on the "
                         "eigenbasis chosen in that eigenspace; diagonal W uses the canonical basis",
-     None),
+     "tests/test_operators.py::test_repeated_eigenvalue_depends_on_basis"),
     ("gravity", "bias forces compensated outside the hierarchy (tau = A qdd + b) instead of inside "
-                "every b_i; equal when the stack constrains all joints", None),
+                "every b_i; equal when the stack constrains all joints",
+     "tests/test_stack.py::test_gravity_compensated_outside_hierarchy"),
 ]
 
 
@@ -139,8 +141,8 @@ def render_markdown(results: list[CaseResult], meta: dict) -> str:
               "|---|---|---|---|"]
     by_key = {(r.prop, r.operator): r for r in results}
     for eq, why, pair in DEPARTURES:
-        if pair is None:
-            lines.append(f"| {eq} | {why} | (typesetting) | (n/a) |")
+        if isinstance(pair, str):
+            lines.append(f"| {eq} | {why} | ({pair}) | |")
             continue
         prop, bad, good = pair
         rb, rg = by_key.get((prop, bad)), by_key.get((prop, good))

@@ -1,0 +1,186 @@
+"""Unit tests of the operators: errors, tolerances, damping and the cost structure."""
+
+import warnings
+
+import numpy as np
+import pytest
+
+import contopt
+from contopt import inverse as inv
+from contopt.verification.reference import literal_continuous_inverse, pinv_activated
+
+RNG = np.random.default_rng(12345)
+
+
+def test_transition_exact_ends_without_warnings():
+    x = np.array([-1.0, 0.0, 1e-300, 0.5, 1.0 - 1e-16, 1.0, 2.0, np.inf, -np.inf])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        f = contopt.transition(x, 1.0)
+    assert f[0] == 0.0 and f[1] == 0.0 and f[5] == 1.0 and f[6] == 1.0
+    assert f[7] == 1.0 and f[8] == 0.0
+    assert f[3] == 0.5
+
+
+def test_transition_rejects_bad_beta_and_nan():
+    with pytest.raises(contopt.InputError, match="beta"):
+        contopt.transition([0.1], 0.0)
+    with pytest.raises(contopt.InputError, match="x"):
+        contopt.transition([np.nan], 1.0)
+
+
+def test_joint_limit_activation_is_eq_33():
+    q_min, q_max, beta = np.array([-1.0]), np.array([3.0]), 0.4
+    qs = np.linspace(-2, 4, 301)
+    h = np.array([contopt.joint_limit_activation([q], q_min, q_max, beta)[0] for q in qs])
+    e = 2 * (qs - q_min) / (q_max - q_min) - 1
+    f = lambda x: contopt.transition(x, beta)  # noqa: E731
+    ref = np.where((e < -1) | (e > 1), 1.0,
+                   np.where(e <= -1 + beta, f(beta - 1 - e), np.where(e >= 1 - beta, f(beta - 1 + e), 0.0)))
+    np.testing.assert_allclose(h, ref, atol=1e-15)
+    # the general form in the units of e gives the same on each side
+    lo, up = contopt.bound_activations(qs, -1.0, 3.0, beta * 2.0)
+    np.testing.assert_allclose(np.maximum(lo, up), ref, atol=1e-12)
+
+
+def test_joint_limit_activation_errors():
+    with pytest.raises(contopt.InputError, match="q_min/q_max"):
+        contopt.joint_limit_activation([0.0], [1.0], [0.0], 0.1)
+    with pytest.raises(contopt.InputError, match="beta"):
+        contopt.joint_limit_activation([0.0], [-1.0], [1.0], 1.5)
+
+
+@pytest.mark.parametrize(
+    "J,h,match",
+    [
+        (np.ones((3, 2)), np.ones(2), "h"),
+        (np.ones(3), np.ones(3), "J"),
+        (np.array([[np.nan, 1.0]]), np.ones(1), "J"),
+        (np.ones((2, 2)), np.array([0.5, 1.2]), r"h: expected activations in \[0, 1\]"),
+        (np.ones((2, 2)), np.array([0.5, -1e-3]), "h"),
+        (np.ones((2, 2)), np.array([0.5, np.inf]), "h"),
+    ],
+)
+def test_continuous_inverse_bad_input(J, h, match):
+    with pytest.raises(contopt.InputError, match=match):
+        contopt.continuous_inverse(J, h)
+
+
+def test_symmetric_activation_errors():
+    J = RNG.standard_normal((3, 4))
+    W = np.eye(3)
+    W[0, 1] = 0.3
+    with pytest.raises(contopt.InputError, match="W: expected a symmetric"):
+        contopt.continuous_inverse_left(J, W)
+    with pytest.raises(contopt.InputError, match="eigenvalues in"):
+        contopt.continuous_inverse_left(J, 1.5 * np.eye(3))
+    with pytest.raises(contopt.InputError, match="W"):
+        contopt.continuous_inverse_right(J, np.eye(3))
+    # within the stated tolerance: accepted and clipped
+    contopt.continuous_inverse_left(J, (1 + 1e-12) * np.eye(3))
+
+
+def test_rank_tolerance_cuts_round_off_rows():
+    J = np.array([[1.0, 0.0], [0.0, 1e-13]])
+    X = contopt.continuous_inverse(J, np.array([1.0, 0.5]))
+    assert np.abs(X).max() <= 1.0 + 1e-12  # the 1e-13 row is below rcond * ||J||_F
+    X2 = contopt.continuous_inverse(J, np.array([1.0, 0.5]), rcond=1e-16)
+    assert np.abs(X2).max() > 1e12  # a looser tolerance inverts it, as numpy's pinv would
+
+
+def test_damping_bounds_the_inverse_near_singularity():
+    eps = 1e-7
+    J = np.array([[1.0, 0.0], [1.0, eps]])
+    h = np.array([1.0, 0.7])
+    plain = contopt.continuous_inverse(J, h)
+    damped = contopt.continuous_inverse(J, h, damping=1e-2)
+    assert np.abs(plain).max() > 1e6
+    assert np.abs(damped).max() < 1e2
+    # damping -> 0 recovers the exact form
+    np.testing.assert_allclose(contopt.continuous_inverse(J, h, damping=1e-14), plain, rtol=1e-6, atol=1e-6)
+
+
+def _count_svd(monkeypatch):
+    calls = []
+    orig = inv.batched_pinv
+
+    def spy(M, tol, damping):
+        calls.append(M.shape[0] if M.ndim == 3 else 1)
+        return orig(M, tol, damping)
+
+    monkeypatch.setattr(inv, "batched_pinv", spy)
+    return calls
+
+
+@pytest.mark.parametrize("k", [0, 1, 3, 5])
+def test_cost_is_two_to_the_partial_coupled_rows(monkeypatch, k):
+    m, n = 10, 7
+    J = RNG.standard_normal((m, n))
+    h = np.zeros(m)
+    h[:3] = 1.0
+    h[3 : 3 + k] = RNG.uniform(0.1, 0.9, k)
+    calls = _count_svd(monkeypatch)
+    X = contopt.continuous_inverse(J, h)
+    assert sum(calls) == (1 << k if k else 1)
+    np.testing.assert_allclose(X, literal_continuous_inverse(J, h), atol=1e-9)
+
+
+def test_orthogonal_groups_add_costs(monkeypatch):
+    # three mutually orthogonal groups of 2 coupled partial rows each: 3 * 4 subsets, not 2^6
+    J = np.zeros((6, 6))
+    for g in range(3):
+        J[2 * g : 2 * g + 2, 2 * g : 2 * g + 2] = RNG.standard_normal((2, 2))
+    h = RNG.uniform(0.1, 0.9, 6)
+    calls = _count_svd(monkeypatch)
+    X = contopt.continuous_inverse(J, h)
+    assert sum(calls) == 3 * 4
+    np.testing.assert_allclose(X, literal_continuous_inverse(J, h), atol=1e-10)
+
+
+def test_orthonormal_rows_are_linear_in_h(monkeypatch):
+    J = np.vstack([np.eye(7), np.eye(7)])  # joint-limit rows, lower and upper
+    h = np.zeros(14)
+    h[[0, 3, 12]] = [0.2, 1.0, 0.6]
+    calls = _count_svd(monkeypatch)
+    X = contopt.continuous_inverse(J, h)
+    assert sum(calls) <= 1  # only the fully active row, no enumeration
+    np.testing.assert_allclose(X, J.T * h, atol=1e-15)
+
+
+def test_enumeration_cap():
+    J = RNG.standard_normal((12, 12))
+    with pytest.raises(contopt.EnumerationTooLarge):
+        contopt.continuous_inverse(J, np.full(12, 0.5), max_subsets=1024)
+
+
+def test_pinv_operator_jumps_where_continuous_does_not():
+    J = np.array([[1.0, 0.0], [1.0, 1.0]])
+    for eps in (1e-3, 1e-6, 1e-9):
+        h = np.array([1.0, eps])
+        jump_bad = np.abs(pinv_activated(J, h) - pinv_activated(J, np.array([1.0, 0.0]))).max()
+        jump_ok = np.abs(contopt.continuous_inverse(J, h) - contopt.continuous_inverse(J, np.array([1.0, 0.0]))).max()
+        assert jump_bad > 0.5
+        assert jump_ok < 3 * eps
+
+
+def test_repeated_eigenvalue_depends_on_basis():
+    """Documented limitation of eq. (13): at W = 0.5 I two eigenbases give two answers."""
+    J = np.array([[1.0, 0.0]])
+    # the right-activated inverse through the canonical basis (diagonal W)
+    canonical = contopt.continuous_inverse_right(J, 0.5 * np.eye(2))
+    c = s = np.sqrt(0.5)
+    U = np.array([[c, -s], [s, c]])
+    X, _ = inv.activated_inverse(J @ U, None, np.array([0.5, 0.5]), want_proj=False)
+    rotated = U @ X
+    np.testing.assert_allclose(canonical, [[0.5], [0.0]], atol=1e-15)
+    np.testing.assert_allclose(rotated, [[0.75], [0.0]], atol=1e-12)
+
+
+def test_null_space_projector_is_mixture_of_projectors():
+    J = RNG.standard_normal((3, 5))
+    h = np.array([0.3, 1.0, 0.0])
+    P = contopt.null_space_projector(J, h)
+    ref = 0.7 * (np.eye(5) - np.linalg.pinv(J[[1]]) @ J[[1]]) + 0.3 * (
+        np.eye(5) - np.linalg.pinv(J[[0, 1]]) @ J[[0, 1]]
+    )
+    np.testing.assert_allclose(P, ref, atol=1e-12)
