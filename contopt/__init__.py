@@ -16,10 +16,6 @@ from .exceptions import (
     SolverError,
     SolverNotAvailable,
 )
-from .solution import Solution
-from .stack import solve_torque, solve_velocity
-from .tasks import Inequality, Task
-from .solvers import available_solvers as _available_solvers, make_solver
 from .inverse import (
     InverseOptions,
     continuous_inverse,
@@ -27,6 +23,11 @@ from .inverse import (
     continuous_inverse_right,
     null_space_projector,
 )
+from .solution import Solution
+from .solvers import available_solvers as _available_solvers
+from .solvers import make_solver
+from .stack import solve_torque, solve_velocity
+from .tasks import Inequality, Task
 
 __version__ = "0.1.0"
 

@@ -14,7 +14,9 @@ def _describe(a: np.ndarray) -> str:
     return f"array of shape {a.shape} and dtype {a.dtype}"
 
 
-def as_matrix(x: ArrayLike, name: str, rows: int | None = None, cols: int | None = None) -> FloatArray:
+def as_matrix(
+    x: ArrayLike, name: str, rows: int | None = None, cols: int | None = None
+) -> FloatArray:
     """Return ``x`` as a finite float 2-D array, checking its shape."""
     try:
         a = np.asarray(x, dtype=float)
@@ -52,9 +54,7 @@ def as_activation(x: ArrayLike, name: str, size: int) -> FloatArray:
     """Return an activation vector with entries in [0, 1]."""
     a = as_vector(x, name, size)
     if a.size and (a.min() < 0.0 or a.max() > 1.0):
-        raise InputError(
-            name, "activations in [0, 1]", f"values in [{a.min():.6g}, {a.max():.6g}]"
-        )
+        raise InputError(name, "activations in [0, 1]", f"values in [{a.min():.6g}, {a.max():.6g}]")
     return a
 
 
@@ -83,7 +83,9 @@ def as_symmetric_activation(
     scale = max(1.0, float(np.abs(a).max(initial=0.0)))
     asym = float(np.abs(a - a.T).max(initial=0.0))
     if asym > sym_tol * scale:
-        raise InputError(name, f"a symmetric matrix (tolerance {sym_tol:g})", f"asymmetry {asym:.3g}")
+        raise InputError(
+            name, f"a symmetric matrix (tolerance {sym_tol:g})", f"asymmetry {asym:.3g}"
+        )
     off = a - np.diag(np.diag(a))
     if not off.any():
         sigma = np.diag(a).copy()

@@ -111,7 +111,9 @@ def joint_limit_activation(
     lo = as_vector(np.broadcast_to(np.asarray(q_min, dtype=float), (n,)), "q_min", n)
     hi = as_vector(np.broadcast_to(np.asarray(q_max, dtype=float), (n,)), "q_max", n)
     if (hi <= lo).any():
-        raise InputError("q_min/q_max", "q_min < q_max for every joint", "an empty or swapped range")
+        raise InputError(
+            "q_min/q_max", "q_min < q_max for every joint", "an empty or swapped range"
+        )
     b = as_positive(beta, "beta")
     if b > 1.0:
         raise InputError("beta", "a band width in (0, 1] (normalised units)", repr(b))

@@ -39,16 +39,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     v = sub.add_parser("verify", help="run the property suite and write its report")
     v.add_argument("--out", default="reports/verify", help="output folder (default reports/verify)")
-    v.add_argument(
-        "--profile", default=None, help="hypothesis profile: ci (default) or thorough"
-    )
+    v.add_argument("--profile", default=None, help="hypothesis profile: ci (default) or thorough")
     v.add_argument("--robustness", action="store_true", help="also run the robustness suite")
     v.set_defaults(func=_verify)
 
     b = sub.add_parser("bench", help="benchmarks (inverse, stack, scaling, runs)")
-    b.add_argument(
-        "what", nargs="*", default=[], help="which benchmarks (default: all of them)"
-    )
+    b.add_argument("what", nargs="*", default=[], help="which benchmarks (default: all of them)")
     b.add_argument("--out", default="reports/bench", help="output folder (default reports/bench)")
     b.add_argument("--repeat", type=int, default=None, help="timing repetitions per case")
     b.set_defaults(func=_bench)

@@ -308,7 +308,9 @@ def compile_level(entries: list[StackEntry], n: int, level: Level) -> CompiledLe
     )
 
 
-def compile_stack(tasks: list[StackEntry] | tuple, level: Level = "velocity") -> list[CompiledLevel]:
+def compile_stack(
+    tasks: list[StackEntry] | tuple, level: Level = "velocity"
+) -> list[CompiledLevel]:
     """Check a stack and compile each entry into its level (one entry per level).
 
     An entry may also be a list of entries, which then share one priority level.
@@ -316,14 +318,19 @@ def compile_stack(tasks: list[StackEntry] | tuple, level: Level = "velocity") ->
     if isinstance(tasks, Task | Inequality):
         tasks = [tasks]
     if not isinstance(tasks, list | tuple) or len(tasks) == 0:
-        raise InputError("tasks", "a non-empty list of Task / Inequality (highest priority first)",
-                         type(tasks).__name__ if not isinstance(tasks, list | tuple) else "an empty list")
+        raise InputError(
+            "tasks",
+            "a non-empty list of Task / Inequality (highest priority first)",
+            type(tasks).__name__ if not isinstance(tasks, list | tuple) else "an empty list",
+        )
     n: int | None = None
     out = []
     for i, entry in enumerate(tasks):
         group = list(entry) if isinstance(entry, list | tuple) else [entry]
         if not group:
-            raise InputError(f"tasks[{i}]", "a Task, an Inequality or a non-empty list of them", "[]")
+            raise InputError(
+                f"tasks[{i}]", "a Task, an Inequality or a non-empty list of them", "[]"
+            )
         for t in group:
             if not isinstance(t, Task | Inequality):
                 raise InputError(f"tasks[{i}]", "a Task or an Inequality", type(t).__name__)

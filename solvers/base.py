@@ -11,7 +11,7 @@ from scipy.linalg import cho_factor, solve_triangular
 from contopt._validate import FloatArray, as_matrix, as_vector
 from contopt.exceptions import InputError, SolverError
 from contopt.solution import Solution
-from contopt.tasks import CompiledLevel, Level, StackEntry, compile_stack
+from contopt.tasks import CompiledLevel, StackEntry, compile_stack
 
 
 class StackSolver:
@@ -30,9 +30,7 @@ class StackSolver:
     def velocity(self, levels: list[CompiledLevel]) -> Solution:
         raise NotImplementedError
 
-    def torque(
-        self, levels: list[CompiledLevel], L: FloatArray, bias: FloatArray
-    ) -> Solution:
+    def torque(self, levels: list[CompiledLevel], L: FloatArray, bias: FloatArray) -> Solution:
         """``L`` is the lower Cholesky factor of the inertia ``A = L L^T``."""
         raise SolverError(f"solver {self.name!r} has no torque-level variant")
 
@@ -40,7 +38,14 @@ class StackSolver:
     def solve_velocity(self, tasks: list[StackEntry]) -> Solution:
         t0 = time.perf_counter()
         levels = compile_stack(tasks, "velocity")
-        sol = self.velocity(levels)
+        try:
+            sol = self.velocity(levels)
+        except np.linalg.LinAlgError as exc:
+            raise SolverError(
+                f"solver {self.name!r}: linear algebra failed ({exc}); a NaN or inf in a "
+                "Jacobian or reference is the usual cause",
+                problem=levels,
+            ) from exc
         sol.time_s = time.perf_counter() - t0
         _check_finite(sol, self.name)
         return sol
@@ -56,7 +61,14 @@ class StackSolver:
         if not self.supports_torque:
             raise SolverError(f"solver {self.name!r} has no torque-level variant")
         L = inertia_factor(A)
-        sol = self.torque(levels, L, b)
+        try:
+            sol = self.torque(levels, L, b)
+        except np.linalg.LinAlgError as exc:
+            raise SolverError(
+                f"solver {self.name!r}: linear algebra failed ({exc}); a NaN or inf in a "
+                "Jacobian or reference is the usual cause",
+                problem=levels,
+            ) from exc
         sol.time_s = time.perf_counter() - t0
         _check_finite(sol, self.name)
         return sol
@@ -67,12 +79,16 @@ class StackSolver:
 
 def inertia_factor(A: FloatArray) -> FloatArray:
     """Lower Cholesky factor of a symmetric positive definite inertia matrix."""
+    if not np.isfinite(A).all():
+        raise InputError("inertia", "finite entries", "NaN or inf")
     if np.abs(A - A.T).max() > 1e-9 * max(1.0, np.abs(A).max()):
         raise InputError("inertia", "a symmetric matrix", "an asymmetric one")
     try:
         c, _ = cho_factor(A, lower=True, check_finite=False)
     except np.linalg.LinAlgError as exc:
-        raise InputError("inertia", "a positive definite matrix", "a non positive definite one") from exc
+        raise InputError(
+            "inertia", "a positive definite matrix", "a non positive definite one"
+        ) from exc
     return np.tril(c)
 
 

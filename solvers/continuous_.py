@@ -146,19 +146,29 @@ class ContinuousSolver(StackSolver):
             self.keep_projectors,
         )
         return Solution(
-            solver=self.name, level="velocity", dq=dq, projectors=projs,
+            solver=self.name,
+            level="velocity",
+            dq=dq,
+            projectors=projs,
             activations=[lv.h for lv in levels],
         )
 
     def torque(self, levels: list[CompiledLevel], L: FloatArray, bias: FloatArray) -> Solution:
         Jt = [normalise(lv.J, L) for lv in levels]
         u, projs = continuous_hierarchy(
-            Jt, [lv.ref for lv in levels], [lv.h for lv in levels], self.options,
+            Jt,
+            [lv.ref for lv in levels],
+            [lv.h for lv in levels],
+            self.options,
             self.keep_projectors,
         )
         qdd = from_normalised(u, L)
         tau = L @ u + bias
         return Solution(
-            solver=self.name, level="torque", tau=tau, qdd=qdd, projectors=projs,
+            solver=self.name,
+            level="torque",
+            tau=tau,
+            qdd=qdd,
+            projectors=projs,
             activations=[lv.h for lv in levels],
         )

@@ -77,7 +77,10 @@ class PinvSolver(StackSolver):
     def velocity(self, levels: list[CompiledLevel]) -> Solution:
         hs = [binary_activation(lv) for lv in levels]
         dq, projs = pinv_hierarchy(
-            [lv.J for lv in levels], [lv.ref for lv in levels], hs, self.options,
+            [lv.J for lv in levels],
+            [lv.ref for lv in levels],
+            hs,
+            self.options,
             self.keep_projectors,
         )
         return Solution(solver=self.name, level="velocity", dq=dq, projectors=projs, activations=hs)
@@ -85,10 +88,17 @@ class PinvSolver(StackSolver):
     def torque(self, levels: list[CompiledLevel], L: FloatArray, bias: FloatArray) -> Solution:
         hs = [binary_activation(lv) for lv in levels]
         u, projs = pinv_hierarchy(
-            [normalise(lv.J, L) for lv in levels], [lv.ref for lv in levels], hs,
-            self.options, self.keep_projectors,
+            [normalise(lv.J, L) for lv in levels],
+            [lv.ref for lv in levels],
+            hs,
+            self.options,
+            self.keep_projectors,
         )
         return Solution(
-            solver=self.name, level="torque", tau=L @ u + bias, qdd=from_normalised(u, L),
-            projectors=projs, activations=hs,
+            solver=self.name,
+            level="torque",
+            tau=L @ u + bias,
+            qdd=from_normalised(u, L),
+            projectors=projs,
+            activations=hs,
         )

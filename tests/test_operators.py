@@ -4,10 +4,10 @@ import warnings
 
 import numpy as np
 import pytest
+from contopt.verification.reference import literal_continuous_inverse, pinv_activated
 
 import contopt
 from contopt import inverse as inv
-from contopt.verification.reference import literal_continuous_inverse, pinv_activated
 
 RNG = np.random.default_rng(12345)
 
@@ -35,8 +35,11 @@ def test_joint_limit_activation_is_eq_33():
     h = np.array([contopt.joint_limit_activation([q], q_min, q_max, beta)[0] for q in qs])
     e = 2 * (qs - q_min) / (q_max - q_min) - 1
     f = lambda x: contopt.transition(x, beta)  # noqa: E731
-    ref = np.where((e < -1) | (e > 1), 1.0,
-                   np.where(e <= -1 + beta, f(beta - 1 - e), np.where(e >= 1 - beta, f(beta - 1 + e), 0.0)))
+    ref = np.where(
+        (e < -1) | (e > 1),
+        1.0,
+        np.where(e <= -1 + beta, f(beta - 1 - e), np.where(e >= 1 - beta, f(beta - 1 + e), 0.0)),
+    )
     np.testing.assert_allclose(h, ref, atol=1e-15)
     # the general form in the units of e gives the same on each side
     lo, up = contopt.bound_activations(qs, -1.0, 3.0, beta * 2.0)
@@ -97,7 +100,9 @@ def test_damping_bounds_the_inverse_near_singularity():
     assert np.abs(plain).max() > 1e6
     assert np.abs(damped).max() < 1e2
     # damping -> 0 recovers the exact form
-    np.testing.assert_allclose(contopt.continuous_inverse(J, h, damping=1e-14), plain, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(
+        contopt.continuous_inverse(J, h, damping=1e-14), plain, rtol=1e-6, atol=1e-6
+    )
 
 
 def _count_svd(monkeypatch):
@@ -158,7 +163,9 @@ def test_pinv_operator_jumps_where_continuous_does_not():
     for eps in (1e-3, 1e-6, 1e-9):
         h = np.array([1.0, eps])
         jump_bad = np.abs(pinv_activated(J, h) - pinv_activated(J, np.array([1.0, 0.0]))).max()
-        jump_ok = np.abs(contopt.continuous_inverse(J, h) - contopt.continuous_inverse(J, np.array([1.0, 0.0]))).max()
+        jump_ok = np.abs(
+            contopt.continuous_inverse(J, h) - contopt.continuous_inverse(J, np.array([1.0, 0.0]))
+        ).max()
         assert jump_bad > 0.5
         assert jump_ok < 3 * eps
 

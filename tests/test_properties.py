@@ -6,7 +6,6 @@ properties can fail.
 """
 
 import pytest
-
 from contopt.verification.suite import cases, run_case
 
 CASES = cases()
@@ -17,7 +16,9 @@ def test_case(case):
     result = run_case(case)
     assert result.examples > 0
     if case.expect == "pass":
-        assert result.held, f"{case.prop} fails on {case.operator}: {result.message}\n{result.counterexample}"
+        assert result.held, (
+            f"{case.prop} fails on {case.operator}: {result.message}\n{result.counterexample}"
+        )
     else:
         assert not result.held, f"{case.prop} did not catch the known-bad {case.operator}"
         assert result.counterexample is not None

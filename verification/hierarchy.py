@@ -45,7 +45,8 @@ class Stack:
         from contopt.tasks import Task
 
         return [
-            Task(J, r, None if np.all(h == 1.0) else h) for J, r, h in zip(self.Js, self.refs, self.hs, strict=True)
+            Task(J, r, None if np.all(h == 1.0) else h)
+            for J, r, h in zip(self.Js, self.refs, self.hs, strict=True)
         ]
 
     def with_h(self, level: int, h: FloatArray) -> Stack:
@@ -60,9 +61,11 @@ class Stack:
 
     def __repr__(self) -> str:
         with np.printoptions(precision=3, suppress=True, linewidth=140):
-            lv = [f"L{i}: J={np.array2string(J, separator=',')} r={np.array2string(r, separator=',')} "
-                  f"h={np.array2string(h, separator=',')}"
-                  for i, (J, r, h) in enumerate(zip(self.Js, self.refs, self.hs, strict=False))]
+            lv = [
+                f"L{i}: J={np.array2string(J, separator=',')} "
+                f"r={np.array2string(r, separator=',')} h={np.array2string(h, separator=',')}"
+                for i, (J, r, h) in enumerate(zip(self.Js, self.refs, self.hs, strict=False))
+            ]
         return "Stack(" + " | ".join(lv) + ")"
 
 
@@ -86,7 +89,9 @@ def reference_velocity(stack: Stack) -> tuple[FloatArray, list[FloatArray]]:
         PA = np.eye(n) - (_pinv(rows, np.linalg.norm(rows)) @ rows if rows.size else 0.0)
         dq = dq + _pinv(Ji @ PA, np.linalg.norm(J)) @ (ri - Ji @ dq)
         rows = np.vstack([rows, Ji])
-        projs.append(np.eye(n) - _pinv(rows, np.linalg.norm(rows)) @ rows if rows.size else np.eye(n))
+        projs.append(
+            np.eye(n) - _pinv(rows, np.linalg.norm(rows)) @ rows if rows.size else np.eye(n)
+        )
     return dq, projs
 
 
@@ -106,7 +111,8 @@ def reference_osc(stack: Stack, A: FloatArray) -> FloatArray:
 
     :math:`\tau_i = \tau_{i-1} + J_{i|i-1}^\top\Lambda_{i|i-1}(r_i - J_iA^{-1}\tau_{i-1})`,
     :math:`J_{i|i-1} = J_iN_{i-1}`, :math:`\Lambda_{i|i-1} = (J_iA^{-1}N_{i-1}^\top J_i^\top)^+`,
-    :math:`N_i = N_{i-1} - \bar J_{i|i-1}J_{i|i-1}`, :math:`\bar J_{i|i-1} = A^{-1}J_{i|i-1}^\top\Lambda_{i|i-1}`.
+    :math:`N_i = N_{i-1} - \bar J_{i|i-1}J_{i|i-1}`,
+    :math:`\bar J_{i|i-1} = A^{-1}J_{i|i-1}^\top\Lambda_{i|i-1}`.
     """
     n = stack.n
     Ainv = np.linalg.inv(A)
@@ -173,7 +179,9 @@ def printed_recursion_velocity(stack: Stack) -> tuple[FloatArray, list[FloatArra
         Pi = 0.5 * (P + P.T)
         ev = np.linalg.eigvalsh(Pi)
         if ev.min() < -1e-9 or ev.max() > 1 + 1e-9:
-            raise PropertyFailure(f"printed recursion left [0, 1]: eigenvalues {ev.min():.3g}..{ev.max():.3g}")
+            raise PropertyFailure(
+                f"printed recursion left [0, 1]: eigenvalues {ev.min():.3g}..{ev.max():.3g}"
+            )
         X = continuous_inverse_right(Ji, np.clip(Pi, -np.inf, np.inf), sym_tol=1e-6, eig_tol=1e-6)
         dq = dq + X @ (ri - Ji @ dq)
         P = P - X @ Ji
@@ -189,16 +197,24 @@ def _scale(stack: Stack) -> float:
     return max(1.0, max(float(np.linalg.norm(J)) for J in stack.Js))
 
 
-def check_binary_agreement(solve: VelocitySolve, stack: Stack, tol: float = 1e-8) -> dict[str, float]:
+def check_binary_agreement(
+    solve: VelocitySolve, stack: Stack, tol: float = 1e-8
+) -> dict[str, float]:
     """At binary activations the solver equals the independent reference hierarchy,
     command and every projector."""
     dq, projs = solve(stack)
     dq_ref, projs_ref = reference_velocity(stack)
     err = float(np.abs(dq - dq_ref).max())
-    perr = max(float(np.abs(P - Q).max()) for P, Q in zip(projs, projs_ref, strict=False)) if projs else 0.0
+    perr = (
+        max(float(np.abs(P - Q).max()) for P, Q in zip(projs, projs_ref, strict=False))
+        if projs
+        else 0.0
+    )
     scale = 1.0 + float(np.abs(dq_ref).max())
     if err > tol * scale * _scale(stack) ** 2 or perr > tol * _scale(stack) ** 2:
-        _fail("differs from the stacked-Jacobian reference hierarchy", dq_err=err, projector_err=perr)
+        _fail(
+            "differs from the stacked-Jacobian reference hierarchy", dq_err=err, projector_err=perr
+        )
     return {"dq_err": err, "projector_err": perr}
 
 
@@ -217,13 +233,20 @@ def check_projectors(solve: VelocitySolve, stack: Stack, tol: float = 1e-9) -> d
         worst["eig_max"] = max(worst["eig_max"], float(ev.max()))
         worst["monotone"] = min(worst["monotone"], mono)
         if asym > tol or ev.min() < -tol or ev.max() > 1 + tol or mono < -tol:
-            _fail(f"projector of level {i} is not symmetric in [0, 1] under the one above",
-                  asymmetry=asym, eig_min=float(ev.min()), eig_max=float(ev.max()), monotone=mono)
+            _fail(
+                f"projector of level {i} is not symmetric in [0, 1] under the one above",
+                asymmetry=asym,
+                eig_min=float(ev.min()),
+                eig_max=float(ev.max()),
+                monotone=mono,
+            )
         prev = P
     return worst
 
 
-def check_strict_priority(solve: VelocitySolve, stack: Stack, rng_seed: int = 0) -> dict[str, float]:
+def check_strict_priority(
+    solve: VelocitySolve, stack: Stack, rng_seed: int = 0
+) -> dict[str, float]:
     """At binary activations, what a level achieves does not depend on what the levels
     below ask; when the stacked active rows are independent, every level is met exactly."""
     rng = np.random.default_rng(rng_seed)
@@ -238,7 +261,9 @@ def check_strict_priority(solve: VelocitySolve, stack: Stack, rng_seed: int = 0)
             worst_change = max(worst_change, change)
             if change > 1e-8 * _scale(stack) ** 2 * (1 + float(np.abs(dq).max())):
                 _fail(f"level {j} changes when level {i} asks something else", change=change)
-    rows = np.vstack([_active(J, r, h)[0] for J, r, h in zip(stack.Js, stack.refs, stack.hs, strict=True)])
+    rows = np.vstack(
+        [_active(J, r, h)[0] for J, r, h in zip(stack.Js, stack.refs, stack.hs, strict=True)]
+    )
     met = 0.0
     if rows.shape[0] <= stack.n and np.linalg.matrix_rank(rows, tol=1e-6) == rows.shape[0]:
         for J, r, h in zip(stack.Js, stack.refs, stack.hs, strict=True):
@@ -259,7 +284,9 @@ def check_dynamic_consistency(
     tau = solve_tau(stack, A)
     worst = 0.0
     for i in range(1, len(stack.Js)):
-        tau2 = solve_tau(stack.with_ref(i, stack.refs[i] + rng.standard_normal(stack.refs[i].shape)), A)
+        tau2 = solve_tau(
+            stack.with_ref(i, stack.refs[i] + rng.standard_normal(stack.refs[i].shape)), A
+        )
         for j in range(i):
             Jj, _ = _active(stack.Js[j], stack.refs[j], stack.hs[j])
             d = float(np.abs(Jj @ Ainv @ (tau2 - tau)).max(initial=0.0))
@@ -284,7 +311,10 @@ def check_osc_agreement(
 
 def check_task_acceleration(
     law: Callable[[FloatArray, FloatArray, FloatArray, FloatArray], FloatArray],
-    J: FloatArray, A: FloatArray, g: FloatArray, edd: FloatArray,
+    J: FloatArray,
+    A: FloatArray,
+    g: FloatArray,
+    edd: FloatArray,
 ) -> dict[str, float]:
     """One task at h = 1 with gravity g folded in b (eq. (17)): the law realises edd*,
     ``J A^{-1} (tau - g) = edd*``."""

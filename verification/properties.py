@@ -21,9 +21,7 @@ from typing import Any
 import numpy as np
 
 from contopt.activation import transition
-from contopt.inverse import RCOND
-
-from contopt.inverse import batched_pinv
+from contopt.inverse import RCOND, batched_pinv
 
 from .reference import binary_reference, literal_continuous_inverse, subset_pinvs
 
@@ -36,7 +34,9 @@ class PropertyFailure(AssertionError):
 
 
 def _fail(msg: str, **figures: Any) -> None:
-    detail = ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in figures.items())
+    detail = ", ".join(
+        f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in figures.items()
+    )
     raise PropertyFailure(f"{msg} ({detail})")
 
 
@@ -63,7 +63,9 @@ def check_binary_equality(op: Operator, J: FloatArray, h: FloatArray) -> dict[st
     hb = (h > 0.5).astype(float)
     tol = _tol(J)
     err = float(np.abs(op(J, hb) - binary_reference(J, hb)).max(initial=0.0))
-    err_full = float(np.abs(op(J, np.ones(J.shape[0])) - binary_reference(J, np.ones(J.shape[0]))).max())
+    err_full = float(
+        np.abs(op(J, np.ones(J.shape[0])) - binary_reference(J, np.ones(J.shape[0]))).max()
+    )
     if err > tol or err_full > tol:
         _fail("op(J, h) differs from (HJ)^+ H at binary h", err=err, err_identity=err_full, tol=tol)
     return {"err": err, "err_identity": err_full, "tol": tol}
@@ -109,7 +111,9 @@ def check_continuity(
     measured ratio.
     """
     L = lipschitz_modulus(J)
-    ts = np.unique(np.concatenate([np.linspace(0.0, 1.0, steps), np.geomspace(1e-9, 1.0 / steps, 12)]))
+    ts = np.unique(
+        np.concatenate([np.linspace(0.0, 1.0, steps), np.geomspace(1e-9, 1.0 / steps, 12)])
+    )
     Xs = [op(J, h0 + t * (h1 - h0)) for t in ts]
     worst = 0.0
     for k in range(1, len(ts)):
@@ -122,7 +126,11 @@ def check_continuity(
         if dX > L * dh * (1 + 1e-6) + slack * dh:
             _fail(
                 "output jumps along the activation path",
-                t=float(ts[k - 1]), jump=dX, dh=dh, ratio=dX / dh, modulus=L,
+                t=float(ts[k - 1]),
+                jump=dX,
+                dh=dh,
+                ratio=dX / dh,
+                modulus=L,
             )
     return {"modulus": L, "max_ratio": worst}
 
@@ -137,6 +145,7 @@ def check_continuity_refinement(
     check fails when the refined maximum exceeds ``3 / refine`` of the coarse one plus
     ``eps * (1 + max |fn|)`` (round-off).
     """
+
     def max_step(N: int) -> tuple[float, float]:
         ts = np.linspace(0.0, 1.0, N + 1)
         vals = [fn(float(t)) for t in ts]
@@ -195,13 +204,20 @@ def check_projector(op: Operator, J: FloatArray, h: FloatArray) -> dict[str, flo
     ev = np.linalg.eigvalsh(0.5 * (P + P.T))
     lo, hi = float(ev.min()), float(ev.max())
     if asym > tol or lo < -tol or hi > 1 + tol:
-        _fail("I - op(J, h) J is not a symmetric matrix with spectrum in [0, 1]",
-              asymmetry=asym, eig_min=lo, eig_max=hi, tol=tol)
+        _fail(
+            "I - op(J, h) J is not a symmetric matrix with spectrum in [0, 1]",
+            asymmetry=asym,
+            eig_min=lo,
+            eig_max=hi,
+            tol=tol,
+        )
     return {"asymmetry": asym, "eig_min": lo, "eig_max": hi}
 
 
 # ------------------------------------------------------------------ 6. realisation
-def check_realisation(op: Operator, J: FloatArray, h: FloatArray, v: FloatArray) -> dict[str, float]:
+def check_realisation(
+    op: Operator, J: FloatArray, h: FloatArray, v: FloatArray
+) -> dict[str, float]:
     """Rows with h_i = 1 are realised exactly (when the active rows are independent);
     rows with h_i = 0 are ignored (their column of the inverse is zero)."""
     X = op(J, h)

@@ -18,39 +18,69 @@ from .suite import PROFILES, CaseResult, cases, run_case
 #: Each place where the code departs from the printed equation, with the reason and the
 #: (property, printed operator, corrected operator) cases that show it.
 DEPARTURES: list[tuple[str, str, tuple[str, str, str] | str]] = [
-    ("(12)-(13)", "the trailing factor is U^T, not U: (WQ)^+W = (SQ_u)^+ S U^T with Q_u = U^T Q",
-     ("left_at_projector", "printed (12)-(13) (U for U^T)", "continuous_inverse_left")),
-    ("(16)", "the projector recursion P^i = P^{i-1} - J_i^{P(+)} J_i is neither symmetric nor the "
-             "null-space projector of the stacked Jacobian; implemented: the mixture "
-             "U(S - sum_S w_S (J U D_S)^+(J U D_S))U^T, equal to P - (JP)^+JP at binary values",
-     ("hierarchy_binary", "printed (16) recursion", "continuous")),
-    ("(16)", "same recursion at continuous activations: the printed form leaves the symmetric "
-             "matrices with spectrum in [0, 1] that the next level's inverse needs",
-     ("hierarchy_projectors", "printed (16) recursion", "continuous")),
-    ("(21)", "the torque of level i must be projected, N_{i-1}^T J_i^T Lambda_{i|i-1}, and "
-             "Omega_{i|i-1} = J_i A^-1 N_{i-1}^T J_i^T (printed without N^T and without the last "
-             "transpose); b is the level's own b_i",
-     ("dynamic_consistency", "printed (21)", "continuous")),
-    ("(22)-(24)", "with eq. (17), e'' + b = J A^-1 tau, the law maps (e''* + b), not (e''* - b)",
-     ("task_acceleration", "printed (22)-(24): -b", "corrected (24): +b")),
+    (
+        "(12)-(13)",
+        "the trailing factor is U^T, not U: (WQ)^+W = (SQ_u)^+ S U^T with Q_u = U^T Q",
+        ("left_at_projector", "printed (12)-(13) (U for U^T)", "continuous_inverse_left"),
+    ),
+    (
+        "(16)",
+        "the projector recursion P^i = P^{i-1} - J_i^{P(+)} J_i is neither symmetric nor the "
+        "null-space projector of the stacked Jacobian; implemented: the mixture "
+        "U(S - sum_S w_S (J U D_S)^+(J U D_S))U^T, equal to P - (JP)^+JP at binary values",
+        ("hierarchy_binary", "printed (16) recursion", "continuous"),
+    ),
+    (
+        "(16)",
+        "same recursion at continuous activations: the printed form leaves the symmetric "
+        "matrices with spectrum in [0, 1] that the next level's inverse needs",
+        ("hierarchy_projectors", "printed (16) recursion", "continuous"),
+    ),
+    (
+        "(21)",
+        "the torque of level i must be projected, N_{i-1}^T J_i^T Lambda_{i|i-1}, and "
+        "Omega_{i|i-1} = J_i A^-1 N_{i-1}^T J_i^T (printed without N^T and without the last "
+        "transpose); b is the level's own b_i",
+        ("dynamic_consistency", "printed (21)", "continuous"),
+    ),
+    (
+        "(22)-(24)",
+        "with eq. (17), e'' + b = J A^-1 tau, the law maps (e''* + b), not (e''* - b)",
+        ("task_acceleration", "printed (22)-(24): -b", "corrected (24): +b"),
+    ),
     ("(25)", "J^T N_(+) is J^T Lambda_(+) of eq. (24)", "typesetting"),
-    ("(30)-(31)", "the continuous inverse sign is lost in print: tau_i = tau_{i-1} + sqrt(A) "
-                  "(J_i A^-1/2)^{N_(+)(+)} (e''_i* + b_i - J_i A^-1 tau_{i-1}); implemented with "
-                  "the Cholesky factor of A (same torque: the inverse is covariant under "
-                  "orthogonal changes of coordinates)",
-     ("osc_agreement", "printed (21)", "continuous")),
-    ("(5), (15), (16)", "(5) has J_1 for J_1^+; (15)-(16) write e* for the task velocity e'*",
-     "typesetting"),
-    ("(3)/(7) assumption", "each subset matrix must keep a constant rank: where J_2 u_j crosses 0 "
-                           "for an eigen-direction u_j of P with a fractional eigenvalue, the "
-                           "undamped law has a pole; the damped option removes it",
-     ("stack_continuity", "continuous", "continuous(damping=0.05)")),
-    ("(13) definition", "with a repeated eigenvalue of W inside (0, 1) the sum depends on the "
-                        "eigenbasis chosen in that eigenspace; diagonal W uses the canonical basis",
-     "tests/test_operators.py::test_repeated_eigenvalue_depends_on_basis"),
-    ("gravity", "bias forces compensated outside the hierarchy (tau = A qdd + b) instead of inside "
-                "every b_i; equal when the stack constrains all joints",
-     "tests/test_stack.py::test_gravity_compensated_outside_hierarchy"),
+    (
+        "(30)-(31)",
+        "the continuous inverse sign is lost in print: tau_i = tau_{i-1} + sqrt(A) "
+        "(J_i A^-1/2)^{N_(+)(+)} (e''_i* + b_i - J_i A^-1 tau_{i-1}); implemented with "
+        "the Cholesky factor of A (same torque: the inverse is covariant under "
+        "orthogonal changes of coordinates)",
+        ("osc_agreement", "printed (21)", "continuous"),
+    ),
+    (
+        "(5), (15), (16)",
+        "(5) has J_1 for J_1^+; (15)-(16) write e* for the task velocity e'*",
+        "typesetting",
+    ),
+    (
+        "(3)/(7) assumption",
+        "each subset matrix must keep a constant rank: where J_2 u_j crosses 0 "
+        "for an eigen-direction u_j of P with a fractional eigenvalue, the "
+        "undamped law has a pole; the damped option removes it",
+        ("stack_continuity", "continuous", "continuous(damping=0.05)"),
+    ),
+    (
+        "(13) definition",
+        "with a repeated eigenvalue of W inside (0, 1) the sum depends on the "
+        "eigenbasis chosen in that eigenspace; diagonal W uses the canonical basis",
+        "tests/test_operators.py::test_repeated_eigenvalue_depends_on_basis",
+    ),
+    (
+        "gravity",
+        "bias forces compensated outside the hierarchy (tau = A qdd + b) instead of inside "
+        "every b_i; equal when the stack constrains all joints",
+        "tests/test_stack.py::test_gravity_compensated_outside_hierarchy",
+    ),
 ]
 
 
@@ -61,8 +91,9 @@ def _progress(i: int, n: int, label: str) -> None:
     sys.stderr.flush()
 
 
-def run_verify(out: str | Path = "reports/verify", profile: str | None = None,
-               robustness: bool = False) -> int:
+def run_verify(
+    out: str | Path = "reports/verify", profile: str | None = None, robustness: bool = False
+) -> int:
     """Run every case, write ``report.md`` and ``report.json`` in ``out``; return 0 when
     every case behaved as expected (library forms pass, known-bad operators caught)."""
     name = profile or os.environ.get("CONTOPT_PROFILE", "ci")
@@ -102,8 +133,10 @@ def run_verify(out: str | Path = "reports/verify", profile: str | None = None,
     (outdir / "report.md").write_text(render_markdown(results, meta))
     bad = [r for r in results if not r.as_expected]
     print(f"verification report written to {outdir.resolve()}")
-    print(f"{len(results)} cases, {len(results) - len(bad)} as expected, {len(bad)} not "
-          f"({elapsed:.0f} s, profile {name})")
+    print(
+        f"{len(results)} cases, {len(results) - len(bad)} as expected, {len(bad)} not "
+        f"({elapsed:.0f} s, profile {name})"
+    )
     for r in bad:
         print(f"  UNEXPECTED: {r.prop} [{r.operator}] expected {r.expect}: {r.message}")
     return 0 if not bad else 1
@@ -132,13 +165,20 @@ def render_markdown(results: list[CaseResult], meta: dict) -> str:
         "|---|---|---|---|---|---|",
     ]
     for r in results:
-        lines.append(f"| {r.prop} | {r.operator} | {r.expect} | {_cell(r)} | {r.examples} | "
-                     f"{r.seconds:.2f} |")
+        lines.append(
+            f"| {r.prop} | {r.operator} | {r.expect} | {_cell(r)} | {r.examples} | "
+            f"{r.seconds:.2f} |"
+        )
     n_ok = sum(r.as_expected for r in results)
-    lines += ["", f"**{n_ok} / {len(results)} cases as expected.**", "",
-              "## Departures from the printed equations", "",
-              "| equation | what the code does instead, and why | printed form | corrected form |",
-              "|---|---|---|---|"]
+    lines += [
+        "",
+        f"**{n_ok} / {len(results)} cases as expected.**",
+        "",
+        "## Departures from the printed equations",
+        "",
+        "| equation | what the code does instead, and why | printed form | corrected form |",
+        "|---|---|---|---|",
+    ]
     by_key = {(r.prop, r.operator): r for r in results}
     for eq, why, pair in DEPARTURES:
         if isinstance(pair, str):
@@ -153,10 +193,22 @@ def render_markdown(results: list[CaseResult], meta: dict) -> str:
     for r in results:
         if r.held:
             continue
-        lines += [f"### {r.prop} on `{r.operator}` (expected {r.expect})", "",
-                  f"{r.message}", "", "```", f"{r.counterexample}", "```", ""]
-    lines += ["## Measured figures (largest over the examples of each passing case)", "",
-              "| property | operator | figures |", "|---|---|---|"]
+        lines += [
+            f"### {r.prop} on `{r.operator}` (expected {r.expect})",
+            "",
+            f"{r.message}",
+            "",
+            "```",
+            f"{r.counterexample}",
+            "```",
+            "",
+        ]
+    lines += [
+        "## Measured figures (largest over the examples of each passing case)",
+        "",
+        "| property | operator | figures |",
+        "|---|---|---|",
+    ]
     for r in results:
         if r.held and r.figures:
             figs = ", ".join(f"{k}={v:.3g}" for k, v in sorted(r.figures.items()))

@@ -134,8 +134,11 @@ def symmetric_activations(
         sig = np.array(draw(st.lists(st.floats(1e-3, 1 - 1e-3), min_size=m, max_size=m)))
     else:
         sig = np.array(
-            draw(st.lists(st.one_of(st.sampled_from([0.0, 1.0]), st.floats(0, 1)),
-                          min_size=m, max_size=m))
+            draw(
+                st.lists(
+                    st.one_of(st.sampled_from([0.0, 1.0]), st.floats(0, 1)), min_size=m, max_size=m
+                )
+            )
         )
     W = (U * sig) @ U.T
     return 0.5 * (W + W.T)
@@ -153,8 +156,10 @@ class Instance:
 
     def __repr__(self) -> str:  # shown as the counterexample in reports
         with np.printoptions(precision=4, suppress=True, linewidth=120):
-            parts = [f"J={np.array2string(self.J, separator=', ')}",
-                     f"h={np.array2string(self.h, separator=', ')}"]
+            parts = [
+                f"J={np.array2string(self.J, separator=', ')}",
+                f"h={np.array2string(self.h, separator=', ')}",
+            ]
             if self.h2 is not None:
                 parts.append(f"h2={np.array2string(self.h2, separator=', ')}")
             if self.W is not None:
@@ -181,8 +186,9 @@ def instances(
 
 
 @st.composite
-def path_instances(draw: st.DrawFn, jac_kind: str | None = None, max_rows: int = 5,
-                   max_cols: int = 5) -> Instance:
+def path_instances(
+    draw: st.DrawFn, jac_kind: str | None = None, max_rows: int = 5, max_cols: int = 5
+) -> Instance:
     """A Jacobian and a path of activations from ``h`` (some rows at 0) to ``h2``.
 
     The path crosses the rank changes that break the plain pseudo-inverse.

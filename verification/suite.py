@@ -34,10 +34,21 @@ from . import reference as ref
 from . import strategies as sg
 
 PROFILES = {
-    "ci": dict(derandomize=True, deadline=None, database=None, max_examples=30, print_blob=False,
-               report_multiple_bugs=False),
-    "thorough": dict(derandomize=False, deadline=None, max_examples=400, print_blob=True,
-                     report_multiple_bugs=False),
+    "ci": dict(
+        derandomize=True,
+        deadline=None,
+        database=None,
+        max_examples=30,
+        print_blob=False,
+        report_multiple_bugs=False,
+    ),
+    "thorough": dict(
+        derandomize=False,
+        deadline=None,
+        max_examples=400,
+        print_blob=True,
+        report_multiple_bugs=False,
+    ),
 }
 
 
@@ -47,8 +58,11 @@ def hypothesis_settings(profile: str | None = None) -> settings:
     if name not in PROFILES:
         raise contopt.InputError("profile", f"one of {sorted(PROFILES)}", repr(name))
     return settings(
-        suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
-                               HealthCheck.filter_too_much],
+        suppress_health_check=[
+            HealthCheck.too_slow,
+            HealthCheck.data_too_large,
+            HealthCheck.filter_too_much,
+        ],
         **PROFILES[name],
     )
 
@@ -126,10 +140,15 @@ def run_case(case: Case, profile: str | None = None) -> CaseResult:
     except pr.PropertyFailure:
         held = False
     return CaseResult(
-        prop=case.prop, operator=case.operator, expect=case.expect, held=held,
-        examples=holder["n"], seconds=time.perf_counter() - t0,
+        prop=case.prop,
+        operator=case.operator,
+        expect=case.expect,
+        held=held,
+        examples=holder["n"],
+        seconds=time.perf_counter() - t0,
         counterexample=None if held else holder["last"],
-        message=None if held else holder["msg"], figures=holder["figures"],
+        message=None if held else holder["msg"],
+        figures=holder["figures"],
     )
 
 
@@ -155,8 +174,13 @@ OPERATORS: dict[str, Callable[[np.ndarray, np.ndarray], np.ndarray]] = {
 
 # ------------------------------------------------------------------ stack strategies
 @st.composite
-def stacks(draw: st.DrawFn, act_kind: str = "binary", lower_activations: bool = False,
-           posture: bool | None = None, max_n: int = 5) -> hy.Stack:
+def stacks(
+    draw: st.DrawFn,
+    act_kind: str = "binary",
+    lower_activations: bool = False,
+    posture: bool | None = None,
+    max_n: int = 5,
+) -> hy.Stack:
     """A 3-4 level stack: an activated top level, two random levels, maybe a posture."""
     n = draw(st.integers(3, max_n))
     m1 = draw(st.integers(1, n))
@@ -164,13 +188,17 @@ def stacks(draw: st.DrawFn, act_kind: str = "binary", lower_activations: bool = 
     hs = [draw(sg.activations(m1, act_kind))]
     for _ in range(2):
         m = draw(st.integers(1, 3))
-        Js.append(draw(sg.jacobians(draw(st.sampled_from(["well", "rank_deficient"])), rows=m, cols=n)))
+        Js.append(
+            draw(sg.jacobians(draw(st.sampled_from(["well", "rank_deficient"])), rows=m, cols=n))
+        )
         hs.append(draw(sg.activations(m, act_kind)) if lower_activations else np.ones(m))
     if posture if posture is not None else draw(st.booleans()):
         Js.append(np.eye(n))
         hs.append(np.ones(n))
-    refs = [np.array(draw(st.lists(st.floats(-1, 1), min_size=J.shape[0], max_size=J.shape[0])))
-            for J in Js]
+    refs = [
+        np.array(draw(st.lists(st.floats(-1, 1), min_size=J.shape[0], max_size=J.shape[0])))
+        for J in Js
+    ]
     V = draw(sg.orthogonal_matrices(n))
     lam = np.array(draw(st.lists(st.floats(0.5, 5.0), min_size=n, max_size=n)))
     A = (V * lam) @ V.T
@@ -220,9 +248,13 @@ def _path_body(kind: str, solve: Callable) -> Callable[[hy.Stack], dict]:
     def body(s: hy.Stack) -> dict:
         base, h0, h1 = _split_path(s)
         if kind == "velocity":
-            return pr.check_continuity_refinement(lambda t: solve(base.with_h(0, h0 + t * (h1 - h0)))[0])
+            return pr.check_continuity_refinement(
+                lambda t: solve(base.with_h(0, h0 + t * (h1 - h0)))[0]
+            )
         return pr.check_continuity_refinement(
-            lambda t: solve(base.with_h(0, h0 + t * (h1 - h0)), base.A))
+            lambda t: solve(base.with_h(0, h0 + t * (h1 - h0)), base.A)
+        )
+
     return body
 
 
@@ -238,7 +270,9 @@ def _projector_pairs(draw: st.DrawFn, side: str) -> sg.Instance:
 def _interior_pairs(draw: st.DrawFn, side: str) -> sg.Instance:
     J = draw(sg.jacobians(None, 4, 4))
     size = J.shape[0] if side == "left" else J.shape[1]
-    W = draw(sg.symmetric_activations(size, draw(st.sampled_from(["interior", "mixed"])), distinct=True))
+    W = draw(
+        sg.symmetric_activations(size, draw(st.sampled_from(["interior", "mixed"])), distinct=True)
+    )
     return sg.Instance(J=J, h=np.zeros(J.shape[0]), W=W)
 
 
@@ -250,6 +284,7 @@ def _gravity_case() -> st.SearchStrategy:
         g = np.array(draw(st.lists(st.floats(1, 10), min_size=s.n, max_size=s.n)))
         edd = np.array(draw(st.lists(st.floats(-1, 1), min_size=J.shape[0], max_size=J.shape[0])))
         return (J, s.A, g, edd)
+
     return draw_case()
 
 
@@ -262,14 +297,27 @@ DAMPING = 0.05
 #: subset matrix keeps a constant rank (section III-A); without damping the law is then
 #: unbounded near such points, exactly as the plain pseudo-inverse at a singularity.
 RANK_LOSS_PATH = hy.Stack(
-    Js=[np.array([[-0.74476543, 1.11534357, -1.01205604, 0.05204009],
-                  [-0.634442, -0.30736783, 0.81988339, -0.31267625],
-                  [-0.62776143, -0.68627032, 0.44089905, 0.44725707],
-                  [1.254473, 0.38082821, 0.25142945, 0.31515286]]),
-        np.array([[0.00243437, 0.0, 0.0, -1.80556944]]), np.zeros((1, 4)), np.eye(4)],
+    Js=[
+        np.array(
+            [
+                [-0.74476543, 1.11534357, -1.01205604, 0.05204009],
+                [-0.634442, -0.30736783, 0.81988339, -0.31267625],
+                [-0.62776143, -0.68627032, 0.44089905, 0.44725707],
+                [1.254473, 0.38082821, 0.25142945, 0.31515286],
+            ]
+        ),
+        np.array([[0.00243437, 0.0, 0.0, -1.80556944]]),
+        np.zeros((1, 4)),
+        np.eye(4),
+    ],
     refs=[np.zeros(4), np.array([-0.53222774]), np.zeros(1), np.zeros(4)],
-    hs=[np.array([0.0, 0.0, 0.0, 1.0]), np.ones(1), np.ones(1), np.ones(4),
-        np.array([0.001, 0.999, 0.37996597, 0.43842078])],
+    hs=[
+        np.array([0.0, 0.0, 0.0, 1.0]),
+        np.ones(1),
+        np.ones(1),
+        np.ones(4),
+        np.array([0.001, 0.999, 0.37996597, 0.43842078]),
+    ],
     A=np.eye(4),
 )
 
@@ -280,28 +328,75 @@ def cases() -> list[Case]:
     binary = sg.instances(act_kind="binary")
     mixed = sg.instances()
     for name, op in OPERATORS.items():
-        out.append(Case("binary_equality", name, "pass", binary,
-                        lambda x, op=op: pr.check_binary_equality(op, x.J, x.h), "(3), (7)",
-                        "at binary h the inverse is (HJ)^+ H, and J^+ at H = I"))
+        out.append(
+            Case(
+                "binary_equality",
+                name,
+                "pass",
+                binary,
+                lambda x, op=op: pr.check_binary_equality(op, x.J, x.h),
+                "(3), (7)",
+                "at binary h the inverse is (HJ)^+ H, and J^+ at H = I",
+            )
+        )
     for name, op, exp in [("continuous_inverse", _lib, "pass"), ("pinv(HJ)H", _bad, "fail")]:
-        out.append(Case("matches_literal", name, exp, mixed,
-                        lambda x, op=op: pr.check_matches_literal(op, x.J, x.h), "(7)-(8)",
-                        "equals the literal sum over all 2^m subsets of the coupling matrices"))
+        out.append(
+            Case(
+                "matches_literal",
+                name,
+                exp,
+                mixed,
+                lambda x, op=op: pr.check_matches_literal(op, x.J, x.h),
+                "(7)-(8)",
+                "equals the literal sum over all 2^m subsets of the coupling matrices",
+            )
+        )
     for name, op in OPERATORS.items():
-        out.append(Case("continuity_in_h", name, "fail" if name == "pinv(HJ)H" else "pass",
-                        sg.path_instances(),
-                        lambda x, op=op: pr.check_continuity(op, x.J, x.h, x.h2), "(7)",
-                        "||X(h) - X(h')|| <= L ||h - h'||_1 along a path through a rank change, "
-                        "L = max_S,i ||J+_{S+i} - J+_S||"))
-    out.append(Case("left_at_projector", "continuous_inverse_left", "pass", _projector_pairs("left"),
-                    lambda x: pr.check_left_projector(continuous_inverse_left, x.J, x.W), "(12)-(13)",
-                    "Q^{(+)W} = pinv(W Q) W at an orthogonal projector W"))
-    out.append(Case("left_at_projector", "printed (12)-(13) (U for U^T)", "fail", _projector_pairs("left"),
-                    lambda x: pr.check_left_projector(ref.literal_left_as_printed, x.J, x.W), "(12)-(13)",
-                    "Q^{(+)W} = pinv(W Q) W at an orthogonal projector W"))
-    out.append(Case("right_at_projector", "continuous_inverse_right", "pass", _projector_pairs("right"),
-                    lambda x: pr.check_right_projector(continuous_inverse_right, x.J, x.W), "(14)",
-                    "J^{W(+)} = W pinv(J W) at an orthogonal projector W"))
+        out.append(
+            Case(
+                "continuity_in_h",
+                name,
+                "fail" if name == "pinv(HJ)H" else "pass",
+                sg.path_instances(),
+                lambda x, op=op: pr.check_continuity(op, x.J, x.h, x.h2),
+                "(7)",
+                "||X(h) - X(h')|| <= L ||h - h'||_1 along a path through a rank change, "
+                "L = max_S,i ||J+_{S+i} - J+_S||",
+            )
+        )
+    out.append(
+        Case(
+            "left_at_projector",
+            "continuous_inverse_left",
+            "pass",
+            _projector_pairs("left"),
+            lambda x: pr.check_left_projector(continuous_inverse_left, x.J, x.W),
+            "(12)-(13)",
+            "Q^{(+)W} = pinv(W Q) W at an orthogonal projector W",
+        )
+    )
+    out.append(
+        Case(
+            "left_at_projector",
+            "printed (12)-(13) (U for U^T)",
+            "fail",
+            _projector_pairs("left"),
+            lambda x: pr.check_left_projector(ref.literal_left_as_printed, x.J, x.W),
+            "(12)-(13)",
+            "Q^{(+)W} = pinv(W Q) W at an orthogonal projector W",
+        )
+    )
+    out.append(
+        Case(
+            "right_at_projector",
+            "continuous_inverse_right",
+            "pass",
+            _projector_pairs("right"),
+            lambda x: pr.check_right_projector(continuous_inverse_right, x.J, x.W),
+            "(14)",
+            "J^{W(+)} = W pinv(J W) at an orthogonal projector W",
+        )
+    )
 
     def left_lit(x: sg.Instance) -> dict:
         err = float(np.abs(continuous_inverse_left(x.J, x.W) - ref.literal_left(x.J, x.W)).max())
@@ -310,15 +405,40 @@ def cases() -> list[Case]:
             raise pr.PropertyFailure(f"left form differs from literal (13) (err={err:.3g})")
         return {"err": err}
 
-    out.append(Case("left_matches_literal", "continuous_inverse_left", "pass", _interior_pairs("left"),
-                    left_lit, "(13)", "equals eq. (13) summed over all subsets (distinct eigenvalues)"))
+    out.append(
+        Case(
+            "left_matches_literal",
+            "continuous_inverse_left",
+            "pass",
+            _interior_pairs("left"),
+            left_lit,
+            "(13)",
+            "equals eq. (13) summed over all subsets (distinct eigenvalues)",
+        )
+    )
     for name, op in [("continuous_inverse", _lib), ("literal (7)-(8)", _lit)]:
-        out.append(Case("projector_spectrum", name, "pass", mixed,
-                        lambda x, op=op: pr.check_projector(op, x.J, x.h), "(10)",
-                        "P = I - J^{H(+)} J is symmetric with eigenvalues in [0, 1]"))
-    out.append(Case("realisation", "continuous_inverse", "pass", sg.instances(act_kind="near_ends"),
-                    lambda x: pr.check_realisation(_lib, x.J, x.h, x.v), "(9)",
-                    "rows at h = 1 realised exactly, rows at h = 0 ignored"))
+        out.append(
+            Case(
+                "projector_spectrum",
+                name,
+                "pass",
+                mixed,
+                lambda x, op=op: pr.check_projector(op, x.J, x.h),
+                "(10)",
+                "P = I - J^{H(+)} J is symmetric with eigenvalues in [0, 1]",
+            )
+        )
+    out.append(
+        Case(
+            "realisation",
+            "continuous_inverse",
+            "pass",
+            sg.instances(act_kind="near_ends"),
+            lambda x: pr.check_realisation(_lib, x.J, x.h, x.v),
+            "(9)",
+            "rows at h = 1 realised exactly, rows at h = 0 ignored",
+        )
+    )
 
     def damped(x: sg.Instance) -> dict:
         lam = 0.1
@@ -328,36 +448,82 @@ def cases() -> list[Case]:
         refd = HJ.T @ np.linalg.solve(HJ @ HJ.T + lam**2 * np.eye(x.J.shape[0]), H)
         err = float(np.abs(continuous_inverse(x.J, hb, damping=lam) - refd).max())
         if err > 1e-9 / lam**2:
-            raise pr.PropertyFailure(f"damped inverse differs from (HJ)^T(HJJ^TH + l^2 I)^-1 H (err={err:.3g})")
+            raise pr.PropertyFailure(
+                f"damped inverse differs from (HJ)^T(HJJ^TH + l^2 I)^-1 H (err={err:.3g})"
+            )
         return {"err": err}
 
-    out.append(Case("damped_binary", "continuous_inverse(damping=0.1)", "pass", binary, damped, "(7)",
-                    "the singularity-robust option equals damped least squares at binary h"))
-    out.append(Case("transition", "transition", "pass",
-                    st.tuples(st.floats(0.01, 10.0), st.lists(st.floats(-20, 20), min_size=1, max_size=30)),
-                    lambda x: pr.check_transition(x[0], np.array(x[1]) * x[0] / 10), "(34)",
-                    "bounds, exact ends, monotone, f(b/2) = 1/2, symmetric, flat at both ends"))
+    out.append(
+        Case(
+            "damped_binary",
+            "continuous_inverse(damping=0.1)",
+            "pass",
+            binary,
+            damped,
+            "(7)",
+            "the singularity-robust option equals damped least squares at binary h",
+        )
+    )
+    out.append(
+        Case(
+            "transition",
+            "transition",
+            "pass",
+            st.tuples(st.floats(0.01, 10.0), st.lists(st.floats(-20, 20), min_size=1, max_size=30)),
+            lambda x: pr.check_transition(x[0], np.array(x[1]) * x[0] / 10),
+            "(34)",
+            "bounds, exact ends, monotone, f(b/2) = 1/2, symmetric, flat at both ends",
+        )
+    )
 
     # ---------------------------------------------------------------- hierarchies
     printed = hy.printed_recursion_velocity
-    for name, solve, exp in [("continuous", _velocity("continuous"), "pass"),
-                             ("pinv", _velocity("pinv"), "pass"),
-                             ("printed (16) recursion", printed, "fail")]:
-        out.append(Case("hierarchy_binary", name, exp, stacks("binary"),
-                        lambda s, f=solve: hy.check_binary_agreement(f, s), "(6), (16)",
-                        "at binary activations: equals the stacked-Jacobian reference, dq and projectors",
-                        max_examples=20))
-    for name, solve, exp in [("continuous", _velocity("continuous"), "pass"),
-                             ("printed (16) recursion", printed, "fail")]:
-        out.append(Case("hierarchy_projectors", name, exp, stacks("mixed", lower_activations=True),
-                        lambda s, f=solve: hy.check_projectors(f, s), "(16)",
-                        "every level's projector symmetric, eigenvalues in [0, 1], 0 <= P_i <= P_i-1",
-                        max_examples=20))
+    for name, solve, exp in [
+        ("continuous", _velocity("continuous"), "pass"),
+        ("pinv", _velocity("pinv"), "pass"),
+        ("printed (16) recursion", printed, "fail"),
+    ]:
+        out.append(
+            Case(
+                "hierarchy_binary",
+                name,
+                exp,
+                stacks("binary"),
+                lambda s, f=solve: hy.check_binary_agreement(f, s),
+                "(6), (16)",
+                "at binary activations: equals the stacked-Jacobian reference, dq and projectors",
+                max_examples=20,
+            )
+        )
+    for name, solve, exp in [
+        ("continuous", _velocity("continuous"), "pass"),
+        ("printed (16) recursion", printed, "fail"),
+    ]:
+        out.append(
+            Case(
+                "hierarchy_projectors",
+                name,
+                exp,
+                stacks("mixed", lower_activations=True),
+                lambda s, f=solve: hy.check_projectors(f, s),
+                "(16)",
+                "every level's projector symmetric, eigenvalues in [0, 1], 0 <= P_i <= P_i-1",
+                max_examples=20,
+            )
+        )
     for name in ("continuous", "pinv"):
-        out.append(Case("strict_priority", name, "pass", stacks("binary"),
-                        lambda s, f=_velocity(name): hy.check_strict_priority(f, s), "(6), (16)",
-                        "a level's result does not depend on the levels below; feasible levels met",
-                        max_examples=15))
+        out.append(
+            Case(
+                "strict_priority",
+                name,
+                "pass",
+                stacks("binary"),
+                lambda s, f=_velocity(name): hy.check_strict_priority(f, s),  # noqa: B008
+                "(6), (16)",
+                "a level's result does not depend on the levels below; feasible levels met",
+                max_examples=15,
+            )
+        )
     damped = {"options": InverseOptions(damping=DAMPING)}
     for name, opts, exp, exs in [
         (f"continuous(damping={DAMPING})", damped, "pass", []),
@@ -365,41 +531,96 @@ def cases() -> list[Case]:
         ("pinv", {}, "fail", []),
     ]:
         solver = name.split("(")[0]
-        out.append(Case("stack_continuity", name, exp, stack_paths(),
-                        _path_body("velocity", _velocity(solver, **opts)), "(16)",
-                        "dq continuous along a path of activations of the top level "
-                        "(undamped: only while every subset matrix keeps its rank)",
-                        max_examples=8, examples=exs, shrink=False))
+        out.append(
+            Case(
+                "stack_continuity",
+                name,
+                exp,
+                stack_paths(),
+                _path_body("velocity", _velocity(solver, **opts)),
+                "(16)",
+                "dq continuous along a path of activations of the top level "
+                "(undamped: only while every subset matrix keeps its rank)",
+                max_examples=8,
+                examples=exs,
+                shrink=False,
+            )
+        )
         if exs:
             continue
-        out.append(Case("torque_continuity", name, exp, stack_paths(),
-                        _path_body("torque", _torque(solver, **opts)), "(31)",
-                        "tau continuous along a path of activations of the top level",
-                        max_examples=8, shrink=False))
-    for name, solve, exp in [("continuous", _torque("continuous"), "pass"),
-                             ("pinv", _torque("pinv"), "pass"),
-                             ("printed (21)", hy.printed_osc, "fail")]:
-        out.append(Case("osc_agreement", name, exp, stacks("binary"),
-                        lambda s, f=solve: hy.check_osc_agreement(f, s, s.A), "(21), (31)",
-                        "at binary activations: equals the classical operational-space hierarchy",
-                        max_examples=15))
-        out.append(Case("dynamic_consistency", name, exp, stacks("binary"),
-                        lambda s, f=solve: hy.check_dynamic_consistency(f, s, s.A), "(21), (31)",
-                        "a lower level's torque does not change a higher level's task acceleration",
-                        max_examples=15))
-    for name, law, exp in [("corrected (24): +b", hy.corrected_osc_sign, "pass"),
-                           ("printed (22)-(24): -b", hy.printed_osc_sign, "fail")]:
-        out.append(Case("task_acceleration", name, exp, _gravity_case(),
-                        lambda x, law=law: hy.check_task_acceleration(law, *x), "(17), (22)-(24)",
-                        "with b = J A^-1 g folded in, the law realises the desired task acceleration",
-                        max_examples=15))
+        out.append(
+            Case(
+                "torque_continuity",
+                name,
+                exp,
+                stack_paths(),
+                _path_body("torque", _torque(solver, **opts)),
+                "(31)",
+                "tau continuous along a path of activations of the top level",
+                max_examples=8,
+                shrink=False,
+            )
+        )
+    for name, solve, exp in [
+        ("continuous", _torque("continuous"), "pass"),
+        ("pinv", _torque("pinv"), "pass"),
+        ("printed (21)", hy.printed_osc, "fail"),
+    ]:
+        out.append(
+            Case(
+                "osc_agreement",
+                name,
+                exp,
+                stacks("binary"),
+                lambda s, f=solve: hy.check_osc_agreement(f, s, s.A),
+                "(21), (31)",
+                "at binary activations: equals the classical operational-space hierarchy",
+                max_examples=15,
+            )
+        )
+        out.append(
+            Case(
+                "dynamic_consistency",
+                name,
+                exp,
+                stacks("binary"),
+                lambda s, f=solve: hy.check_dynamic_consistency(f, s, s.A),
+                "(21), (31)",
+                "a lower level's torque does not change a higher level's task acceleration",
+                max_examples=15,
+            )
+        )
+    for name, law, exp in [
+        ("corrected (24): +b", hy.corrected_osc_sign, "pass"),
+        ("printed (22)-(24): -b", hy.printed_osc_sign, "fail"),
+    ]:
+        out.append(
+            Case(
+                "task_acceleration",
+                name,
+                exp,
+                _gravity_case(),
+                lambda x, law=law: hy.check_task_acceleration(law, *x),
+                "(17), (22)-(24)",
+                "with b = J A^-1 g folded in, the law realises the desired task acceleration",
+                max_examples=15,
+            )
+        )
     # every installed hierarchical QP, on equality-only stacks
     for name in contopt.available_solvers():
         if name.startswith("hqp-"):
-            out.append(Case("hqp_equality_agreement", name, "pass", stacks("binary", posture=True),
-                            lambda s, f=_velocity(name): hy.check_binary_agreement(
-                                f, hy.Stack(s.Js, s.refs, [np.ones_like(h) for h in s.hs], s.A),
-                                tol=1e-4), "(6)",
-                            "on equality-only stacks the HQP equals the pseudo-inverse hierarchy",
-                            max_examples=8))
+            out.append(
+                Case(
+                    "hqp_equality_agreement",
+                    name,
+                    "pass",
+                    stacks("binary", posture=True),
+                    lambda s, f=_velocity(name): hy.check_binary_agreement(  # noqa: B008
+                        f, hy.Stack(s.Js, s.refs, [np.ones_like(h) for h in s.hs], s.A), tol=1e-4
+                    ),
+                    "(6)",
+                    "on equality-only stacks the HQP equals the pseudo-inverse hierarchy",
+                    max_examples=8,
+                )
+            )
     return out

@@ -1,0 +1,115 @@
+"""The controller interface: stack entries, errors, and every solver on the same stack."""
+
+import numpy as np
+import pytest
+
+import contopt
+from contopt import Inequality, Task
+
+RNG = np.random.default_rng(7)
+N = 7
+Q_MIN, Q_MAX = -np.ones(N), np.ones(N)
+
+
+def standard_stack(q, J=None):
+    J = RNG.standard_normal((3, N)) if J is None else J
+    return [
+        Inequality(np.eye(N), q, Q_MIN, Q_MAX, buffer=0.2, gain=5.0, name="limits"),
+        Task(J, np.array([0.3, -0.2, 0.1]), name="task"),
+        Task(np.eye(N), -q, name="posture"),
+    ]
+
+
+@pytest.mark.parametrize(
+    "make,match",
+    [
+        (lambda: Task(np.ones((2, 3)), np.ones(3)), "ref"),
+        (lambda: Task(np.ones((0, 3)), np.ones(0)), "J"),
+        (lambda: Task(np.ones((2, 3)), np.ones(2), activation=[0.5, 2.0]), "activation"),
+        (lambda: Task(np.full((2, 3), np.nan), np.ones(2)), "J"),
+        (lambda: Inequality(np.eye(2), [0, 0], [1, 1], [0, 0]), "lower/upper"),
+        (lambda: Inequality(np.eye(2), [0, 0], -1, 1, buffer=1.5), "buffer"),
+        (lambda: Inequality(np.eye(2), [0, np.nan], -1, 1), "value"),
+        (lambda: Inequality(np.eye(2), [0, 0], -1, 1, gain=-1.0), "gain"),
+    ],
+)
+def test_bad_entries_raise_named_errors(make, match):
+    with pytest.raises(contopt.InputError, match=match):
+        make()
+
+
+def test_bad_stacks():
+    with pytest.raises(contopt.InputError, match="tasks"):
+        contopt.solve_velocity([])
+    with pytest.raises(contopt.InputError, match=r"tasks\[1\]"):
+        contopt.solve_velocity([Task(np.eye(3), np.zeros(3)), Task(np.eye(2), np.zeros(2))])
+    with pytest.raises(contopt.InputError, match=r"tasks\[0\]"):
+        contopt.solve_velocity(["not a task"])
+    with pytest.raises(contopt.InputError, match="inertia"):
+        contopt.solve_torque([Task(np.eye(3), np.zeros(3))], np.ones((3, 3)) - 5 * np.eye(3))
+
+
+def test_unknown_solver():
+    with pytest.raises(contopt.SolverNotAvailable, match="not registered"):
+        contopt.solve_velocity(standard_stack(np.zeros(N)), solver="nope")
+
+
+def test_inequality_rows():
+    q = np.array([0.9, 0.0, -0.95, 0.0, 0.0, 0.0, 1.2])
+    lv = contopt.tasks.compile_stack(
+        [Inequality(np.eye(N), q, Q_MIN, Q_MAX, buffer=0.2, gain=5.0)]
+    )[0]
+    assert lv.J.shape == (2 * N, N) and lv.C.shape == (N, N)
+    h_lo, h_up = lv.h[:N], lv.h[N:]
+    assert h_up[6] == 1.0 and 0 < h_up[0] < 1 and 0 < h_lo[2] < 1 and h_lo[0] == 0
+    # reference: back to the inner edge of the band (eq. (2) on e' = bound -/+ buffer - e)
+    np.testing.assert_allclose(lv.ref[N:][0], 5.0 * (0.8 - 0.9))
+    np.testing.assert_allclose(lv.ref[:N][2], 5.0 * (-0.8 + 0.95))
+    np.testing.assert_allclose(lv.lo, 5.0 * (Q_MIN - q))
+    np.testing.assert_allclose(lv.up, 5.0 * (Q_MAX - q))
+
+
+def test_gravity_compensated_outside_hierarchy():
+    q = RNG.uniform(-0.5, 0.5, N)
+    stack = standard_stack(q)
+    A = RNG.standard_normal((N, N))
+    A = A @ A.T + N * np.eye(N)
+    g = RNG.standard_normal(N)
+    for name in ("continuous", "pinv"):
+        t0 = contopt.solve_torque(stack, A, solver=name).tau
+        tg = contopt.solve_torque(stack, A, solver=name, bias=g).tau
+        np.testing.assert_allclose(tg - t0, g, atol=1e-10)
+
+
+@pytest.mark.parametrize("name", contopt.available_solvers())
+def test_every_solver_on_the_same_stack(name):
+    q = np.array([0.95, -0.9, 0.0, 0.5, 0.0, -0.2, 0.85])  # 3 joints inside their band
+    J = RNG.standard_normal((3, N))
+    solver = contopt.make_solver(name)
+    sol = solver.solve_velocity(standard_stack(q, J))
+    assert sol.dq.shape == (N,) and np.isfinite(sol.dq).all() and sol.time_s > 0
+    # the top level keeps every joint from going further past its limit than the damper allows
+    assert np.all(q + 1e-3 * sol.dq <= Q_MAX + 1e-9) and np.all(q + 1e-3 * sol.dq >= Q_MIN - 1e-9)
+    A = np.diag(RNG.uniform(0.5, 2.0, N))
+    if solver.supports_torque:
+        st = solver.solve_torque(standard_stack(q, J), A)
+        assert np.isfinite(st.tau).all()
+
+
+def test_continuous_equals_pinv_outside_the_bands():
+    q = RNG.uniform(-0.5, 0.5, N)
+    J = RNG.standard_normal((3, N))
+    a = contopt.solve_velocity(standard_stack(q, J), "continuous")
+    b = contopt.solve_velocity(standard_stack(q, J), "pinv")
+    np.testing.assert_allclose(a.dq, b.dq, atol=1e-12)
+    for P, Q in zip(a.projectors, b.projectors, strict=True):
+        np.testing.assert_allclose(P, Q, atol=1e-12)
+
+
+def test_nan_in_jacobian_is_caught_before_the_command():
+    q = np.zeros(N)
+    stack = standard_stack(q)
+    bad = Task.trusted(np.full((3, N), np.nan), np.zeros(3))  # bypasses the checks
+    stack[1] = bad
+    with pytest.raises(contopt.SolverError, match="non-finite|NaN"):
+        contopt.solve_velocity(stack, "continuous")
