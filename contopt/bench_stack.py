@@ -38,6 +38,8 @@ POSTURE_GAIN = 1.0  # [1/s]
 PERIOD = 200  # [steps] of the motion of q
 DT = 1e-3  # [s] control period
 AMPLITUDE = 0.01  # [rad]
+#: Backend colours (matplotlib's cycle without its grey, kept for pinv).
+PALETTE = ("C0", "C1", "C2", "C3", "C4", "C5", "C6", "C8", "C9", "navy", "darkred")
 RATIO_PAIRS = (("continuous", "hqp-daqp"), ("continuous", "pinv"))
 
 
@@ -182,13 +184,18 @@ def _plot(
     title: str,
     xlabel: str,
     loglog: bool,
+    legend: bool = True,
 ) -> None:
-    for i, name in enumerate(names):
+    # one colour per QP backend: hqp-<backend> solid, wqp-<backend> dashed
+    backends = list(dict.fromkeys(n.split("-", 1)[-1] for n in names if "-" in n))
+    for name in names:
         y = [cells[c][name].median_us if cells[c][name].status == "ok" else np.nan for c in cols]
         if np.isnan(y).all():
             continue
         style = {"continuous": ("k", 2.5), "pinv": ("0.5", 2.5)}.get(name)
-        color, lw = style if style else (f"C{i % 10}", 1.2)
+        if style is None and "-" in name:
+            style = (PALETTE[backends.index(name.split("-", 1)[1]) % len(PALETTE)], 1.2)
+        color, lw = style or ("C9", 1.2)
         ls = "--" if name.startswith("wqp") else "-"
         ax.plot(cols, y, ls, marker="o", ms=3, color=color, lw=lw, label=name)
     ax.set_yscale("log")
@@ -199,7 +206,8 @@ def _plot(
     ax.set_ylabel("median time per step [us]")
     ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, ncol=2)
+    if legend:
+        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
 
 
 def _table(
@@ -246,7 +254,7 @@ def run_stack(config: BenchConfig, repeat: int | None = None) -> BenchResult:
     for lv in levels:
         notes += _ratio_notes(lv, ks, cells[lv], names)
     notes += foot.notes()
-    fig, axes = new_figure(2)
+    fig, axes = new_figure(2, width=5.5 if len(names) < 8 else 6.2)
     for ax, lv in zip(axes, levels, strict=True):
         _plot(
             ax,
@@ -256,6 +264,7 @@ def run_stack(config: BenchConfig, repeat: int | None = None) -> BenchResult:
             f"{lv} level, n = {n}",
             "k (joints in their bands)",
             loglog=False,
+            legend=lv == levels[-1],
         )
     setup = [
         f"n = {n} joints; stack: [Inequality(I_{n}, q, q_min, q_max, buffer={BUFFER}, "
