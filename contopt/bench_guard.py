@@ -229,6 +229,7 @@ def _watch(
             try:
                 msg = recv.recv()
             except EOFError:
+                proc.join(timeout=10)
                 return f"the process died (exit code {proc.exitcode})"
             if msg is None:
                 return None
