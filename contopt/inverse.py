@@ -179,7 +179,24 @@ def _row_mixture(
         if Y is not None:
             Y[np.ix_(active, active)] = Ca @ Xa
         return X, Y
-    labels = coupling_components(Ca)
+    G = Ca @ Ca.T
+    d2 = np.diag(G).copy()
+    offdiag = G - np.diag(d2)
+    if not (np.abs(offdiag) > COUPLING_TOL * np.sqrt(np.outer(d2, d2))).any():
+        # mutually orthogonal active rows (joint limits): X = sum_i h_i c_i^T / |c_i|^2
+        if opts.damping > 0.0:
+            g = np.where(np.sqrt(d2) > tol, 1.0 / (d2 + opts.damping**2), 0.0)
+        else:
+            g = np.where(np.sqrt(d2) > tol, 1.0 / np.where(d2 > 0, d2, 1.0), 0.0)
+        X[:, active] = Ca.T * (ha * g)
+        if Y is not None:
+            Y[active, active] = ha * g * d2
+        return X, Y
+    if int(partial.sum()) <= 2:
+        # splitting into components cannot save anything below 3 partial rows
+        labels = np.zeros(active.size, dtype=int)
+    else:
+        labels = coupling_components(Ca)
     comps = np.unique(labels)
     # components without partial rows: one pinv for all of them together (they are
     # mutually orthogonal, so the pinv of their stack is the concatenation)
