@@ -136,29 +136,42 @@ def check_continuity(
 
 
 def check_continuity_refinement(
-    fn: Callable[[float], FloatArray], steps: int = 16, refine: int = 8, eps: float = 1e-7
+    fn: Callable[[float], FloatArray],
+    steps: int = 16,
+    bisections: int = 40,
+    candidates: int = 3,
+    eps: float = 1e-7,
 ) -> dict[str, float]:
     r"""Black-box continuity of ``t -> fn(t)`` on [0, 1], for stacks without a modulus.
 
-    The largest change between neighbours must shrink when the grid is refined
-    ``refine`` times (a Lipschitz map divides it by ``refine``; a jump keeps it). The
-    check fails when the refined maximum exceeds ``3 / refine`` of the coarse one plus
-    ``eps * (1 + max |fn|)`` (round-off).
+    The path is sampled on ``steps`` intervals; the ``candidates`` intervals with the
+    largest change are bisected ``bisections`` times, each time keeping the half that
+    changes most. A continuous map changes by at most its modulus times the final
+    width (:math:`2^{-40}` of a step); a jump keeps its size. The check fails when the
+    change across the final interval is still above a tenth of the interval's initial
+    change and above ``eps * (1 + max |fn|)`` (round-off).
     """
-
-    def max_step(N: int) -> tuple[float, float]:
-        ts = np.linspace(0.0, 1.0, N + 1)
-        vals = [fn(float(t)) for t in ts]
-        d = [float(np.abs(vals[k] - vals[k - 1]).max()) for k in range(1, len(vals))]
-        k = int(np.argmax(d))
-        return d[k], float(ts[k])
-
-    coarse, _ = max_step(steps)
-    fine, where = max_step(steps * refine)
-    size = max(float(np.abs(fn(t)).max()) for t in (0.0, 0.5, 1.0))
-    if fine > 3.0 / refine * coarse + eps * (1.0 + size):
-        _fail("output jumps along the path", coarse_step=coarse, fine_step=fine, t=where)
-    return {"coarse_step": coarse, "fine_step": fine}
+    ts = np.linspace(0.0, 1.0, steps + 1)
+    vals = [fn(float(t)) for t in ts]
+    size = max(float(np.abs(v).max()) for v in vals)
+    d = np.array([float(np.abs(vals[k] - vals[k - 1]).max()) for k in range(1, len(vals))])
+    worst = 0.0
+    for k in np.argsort(d)[::-1][:candidates]:
+        a, b = float(ts[k]), float(ts[k + 1])
+        fa, fb = vals[k], vals[k + 1]
+        start = float(d[k])
+        for _ in range(bisections):
+            mid = 0.5 * (a + b)
+            fm = fn(mid)
+            if float(np.abs(fm - fa).max()) >= float(np.abs(fb - fm).max()):
+                b, fb = mid, fm
+            else:
+                a, fa = mid, fm
+        final = float(np.abs(fb - fa).max())
+        worst = max(worst, final)
+        if final > 0.1 * start and final > eps * (1.0 + size):
+            _fail("output jumps along the path", jump=final, t=a, width=b - a)
+    return {"largest_step": float(d.max(initial=0.0)), "residual_jump": worst}
 
 
 # ------------------------------------------------------------------ 4. left/right forms
