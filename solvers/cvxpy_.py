@@ -46,7 +46,7 @@ class CvxpyBackend(Backend):
         self.solver = solver
         self.settings = settings
 
-    def solve(self, slot: Any, qp: LevelQP) -> QPResult:
+    def solve(self, slot: Any, qp: LevelQP, retry: bool = False) -> QPResult:
         fl, fu = np.isfinite(qp.l), np.isfinite(qp.u)
         nz, mf, meq = qp.F.shape[1], qp.F.shape[0], qp.Aeq.shape[0]
         key = (slot, nz, mf, meq, fl.tobytes(), fu.tobytes())

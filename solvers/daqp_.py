@@ -3,9 +3,16 @@ rebuilds the problem every call and ignores warm starts).
 
 A ``Model`` kept between steps restarts from the previous working set. Equality
 rows are marked ``sense = 5`` (active and immutable), infinite bounds become
-``+-1e30`` (DAQP's infinity). DAQP 0.11 accepts a semidefinite Hessian (its default
-``eps_prox < 0`` switches proximal iterations on when needed), so no regularisation
-is added. Its hierarchical mode is not used: the cascade is contopt's, one QP per level.
+``+-1e30`` (DAQP's infinity). The cascade's Hessians are semidefinite: DAQP handles
+them by proximal-point iterations, but with its defaults (``eps_prox = -1e-6``, automatic,
+``eta_prox`` loose) it stops early, e.g. a level residual of 6.8e-6 where the optimum is
+0; regularising :math:`H` instead (``+1e-12`` relative, with ``zero_tol`` lowered so
+that ``setup`` accepts it) makes its LDP transform so ill-conditioned that a fifth of
+the levels come back "infeasible". The defaults here, ``eps_prox = 1e-2`` and
+``eta_prox = 1e-13``, agree with the other backends to 1e-6 on random stacks; on
+degenerate levels (flat directions) the proximal iterations are slow, hence
+``iter_limit = 100000`` (a level took 75000 iterations, 66 ms, cold). Its
+hierarchical mode is not used: the cascade is contopt's, one QP per level.
 """
 
 from __future__ import annotations
@@ -22,15 +29,17 @@ _INFEASIBLE = -1
 
 
 class DaqpBackend(Backend):
-    """DAQP with warm starts (``primal_tol`` default 1e-9)."""
+    """DAQP with warm starts (``primal_tol`` 1e-9, proximal iterations as above)."""
 
     name = "daqp"
 
-    def __init__(self, primal_tol: float = 1e-9, **settings: Any) -> None:
+    def __init__(self, primal_tol: float = 1e-9, eps_prox: float = 1e-2, eta_prox: float = 1e-13,
+                 iter_limit: int = 100_000, **settings: Any) -> None:
         super().__init__()
-        self.settings = {"primal_tol": primal_tol, **settings}
+        self.settings = {"primal_tol": primal_tol, "eps_prox": eps_prox, "eta_prox": eta_prox,
+                         "iter_limit": iter_limit, **settings}
 
-    def solve(self, slot: Any, qp: LevelQP) -> QPResult:
+    def solve(self, slot: Any, qp: LevelQP, retry: bool = False) -> QPResult:
         H, g = quadratic(qp)
         nz, neq, nin = H.shape[0], qp.meq, qp.K.shape[0] - qp.meq
         A = qp.K
@@ -47,8 +56,10 @@ class DaqpBackend(Backend):
             if flag < 0:
                 return QPResult(None, False, False, None, f"setup exitflag {flag}", flag)
             self._store(key, model)
-        else:
+        elif neq + nin:
             model.update(H=H, f=g, A=A, bupper=bu, blower=bl)
+        else:  # daqp 0.11: update() with a (0, n) A raises IndexError
+            model.update(H=H, f=g)
         x, _, flag, info = model.solve()
         z = None if x is None else np.array(x, dtype=float)
         return QPResult(z, flag > 0, flag == _INFEASIBLE, int(info["iterations"]),

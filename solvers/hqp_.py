@@ -24,7 +24,10 @@ the lower ones through
 * its inequality rows, as :math:`lo_j - w_j^* \le C_jx \le up_j + w_j^*`. After each level
   the bounds of the levels above are widened, if needed, to contain the new point (by
   at most the backend's tolerance, which is checked), so that every QP of the cascade
-  is feasible by construction.
+  is feasible by construction, and a relative margin of :math:`10^{-10}` is added: the
+  current point lies exactly on such bounds, some of them in the span of :math:`V`, and
+  quadprog (and ProxQP on the final level) report these degenerate, feasible sets as
+  "inconsistent".
 
 After the last level, if the equality rows leave freedom (``rank V < n``), a final level
 minimises :math:`\|x\|^2` (velocity) or :math:`\ddot q^\top A\ddot q = \|L^\top\ddot q\|^2`
@@ -113,6 +116,9 @@ class HqpSolver(QPStackSolver):
         Relative tolerance of the checks (default: the backend's entry of ``TOLERANCES``).
     rcond : float
         Rank tolerance of the equality rows kept from one level to the next.
+    margin : float
+        Relative margin added to the inequality bounds kept from the levels above (see
+        the module docstring).
     **settings
         Backend settings.
     """
@@ -120,9 +126,10 @@ class HqpSolver(QPStackSolver):
     family = "hqp"
 
     def __init__(self, tolerance: float | None = None, rcond: float = DEFAULT.rcond,
-                 **settings: Any) -> None:
+                 margin: float = 1e-10, **settings: Any) -> None:
         super().__init__(tolerance, **settings)
         self.rcond = rcond
+        self.margin = margin
 
     def velocity(self, levels: list[CompiledLevel]) -> Solution:
         x, info, act = self._cascade(levels, None)
@@ -159,7 +166,7 @@ class HqpSolver(QPStackSolver):
                 if bool(((lo <= Cx) & (Cx <= up)).all()):
                     status[i] = "satisfied"
                     continue
-            qp = _level_qp(E, e, C, lo, up, V, x, S.C[:c0], la[:c0], ua[:c0])
+            qp = _level_qp(E, e, C, lo, up, V, x, S.C[:c0], *self._kept(la[:c0], ua[:c0]))
             res = self._solve_qp(("level", i), qp, i, f"level {i}")
             x_new = res.z[:n]  # type: ignore[index]
             X = np.empty((n, 2))
@@ -181,7 +188,7 @@ class HqpSolver(QPStackSolver):
             if me:
                 V, N = _lock(E @ N, N, V, self.rcond * float(np.linalg.norm(levels[i].A)))
         if solved and N.shape[1]:
-            x = self._least_norm(x, V, S.C, la, ua, L)
+            x = self._least_norm(x, V, S.C, *self._kept(la, ua), L)
             solved += 1
         eq, vi, scale, acts = S.evaluate(x, self.tol)
         rho = np.hypot(eq, vi)
@@ -201,6 +208,12 @@ class HqpSolver(QPStackSolver):
                 "optimum": optimum.tolist(), "iterations": iters, "status": status,
                 "qp_solves": solved}
         return x, info, acts
+
+    def _kept(self, la: FloatArray, ua: FloatArray) -> tuple[FloatArray, FloatArray]:
+        """Bounds kept from the levels above, widened by the relative ``margin``."""
+        if la.size == 0:
+            return la, ua
+        return la - self.margin * (1.0 + np.abs(la)), ua + self.margin * (1.0 + np.abs(ua))
 
     def _least_norm(self, x: FloatArray, V: FloatArray, Ca: FloatArray, la: FloatArray,
                     ua: FloatArray, L: FloatArray | None) -> FloatArray:
@@ -240,31 +253,38 @@ def _level_cost(E: FloatArray, e: FloatArray, C: FloatArray, lo: FloatArray, up:
 def _level_qp(E: FloatArray, e: FloatArray, C: FloatArray, lo: FloatArray, up: FloatArray,
               V: FloatArray, x: FloatArray, Ca: FloatArray, la: FloatArray,
               ua: FloatArray) -> LevelQP:
-    """The QP of one level over ``z = (x, s)``, constraints stacked as ``[V; G]``."""
+    """The QP of one level over ``z = (x, s)``, constraints stacked as ``[V; G]``.
+
+    ``G`` holds ``C x + s >= lo`` for the finite ``lo``, ``C x - s <= up`` for the finite
+    ``up`` (no vacuous row: PIQP warns on stdout about them), then the rows kept from
+    the levels above.
+    """
     n = x.size
     me, mo, ma, r = E.shape[0], C.shape[0], Ca.shape[0], V.shape[0]
     beq = V @ x
     if mo == 0:  # no slack: z = x
         return LevelQP(E, e, np.vstack([V, Ca]), np.concatenate([beq, la]),
                        np.concatenate([beq, ua]), r)
+    il = np.flatnonzero(np.isfinite(lo))
+    iu = np.flatnonzero(np.isfinite(up))
+    nl, nu = il.size, iu.size
     nz = n + mo
     F = np.zeros((me + mo, nz))
     F[:me, :n] = E
-    f = np.zeros(me + mo)
-    f[:me] = e
-    K = np.zeros((r + 2 * mo + ma, nz))
-    K[:r, :n] = V
-    g0 = r + 2 * mo
     k = np.arange(mo)
     F[me + k, n + k] = 1.0
-    K[r : r + mo, :n] = C
-    K[r + mo : g0, :n] = C
-    K[r + k, n + k] = 1.0
-    K[r + mo + k, n + k] = -1.0
+    f = np.zeros(me + mo)
+    f[:me] = e
+    K = np.zeros((r + nl + nu + ma, nz))
+    K[:r, :n] = V
+    g0 = r + nl + nu
+    K[r : r + nl, :n] = C[il]
+    K[r + np.arange(nl), n + il] = 1.0
+    K[r + nl : g0, :n] = C[iu]
+    K[r + nl + np.arange(nu), n + iu] = -1.0
     K[g0:, :n] = Ca
-    inf = np.full(mo, np.inf)
-    kl = np.concatenate([beq, lo, -inf, la])
-    ku = np.concatenate([beq, inf, up, ua])
+    kl = np.concatenate([beq, lo[il], np.full(nu, -np.inf), la])
+    ku = np.concatenate([beq, np.full(nl, np.inf), up[iu], ua])
     return LevelQP(F, f, K, kl, ku, r)
 
 

@@ -5,7 +5,8 @@ is every entry, explicit zeros included, so that each step only calls
 ``update(q=, l=, u=, Px=, Ax=)``; OSQP then starts from its previous primal-dual
 iterate (``warm_starting``). Polishing is off by default: OSQP 1.1.3 prints
 "Polishing not needed" to stdout whenever no constraint is active, even with
-``verbose=False``.
+``verbose=False``. The retry after a failed attempt (OSQP ends "solved inaccurate" at
+its iteration limit on degenerate levels) polishes and allows ten times the iterations.
 
 With osqp >= 1.0 the step calls the compiled solver held by ``OSQP._solver``
 directly when it has the expected methods: the public ``update``/``solve`` wrap it
@@ -60,8 +61,9 @@ class OsqpBackend(Backend):
         self.settings = {"eps_abs": eps_abs, "eps_rel": eps_rel, "max_iter": max_iter,
                          polish_key: polish, "verbose": False, "warm_starting": True,
                          **settings}
+        self.retry_settings = {**self.settings, polish_key: True, "max_iter": 10 * max_iter}
 
-    def solve(self, slot: Any, qp: LevelQP) -> QPResult:
+    def solve(self, slot: Any, qp: LevelQP, retry: bool = False) -> QPResult:
         H, g = quadratic(qp)
         nz = H.shape[0]
         A = qp.K
@@ -70,7 +72,7 @@ class OsqpBackend(Backend):
         key = (slot, nz, qp.meq, A.shape[0])
         ent: _Entry | None = self._cached(key)
         Ax = A.ravel(order="F")
-        if ent is None:
+        if ent is None or retry:
             rows, cols = np.triu_indices(nz)
             order = np.lexsort((rows, cols))
             rows, cols = rows[order], cols[order]
@@ -79,7 +81,7 @@ class OsqpBackend(Backend):
             Acsc = _dense_csc(A.shape[0], nz)
             Acsc.data[:] = Ax
             prob = osqp.OSQP()
-            prob.setup(P, g, Acsc, l, u, **self.settings)
+            prob.setup(P, g, Acsc, l, u, **(self.retry_settings if retry else self.settings))
             ent = _Entry(prob, rows, cols)
             self._store(key, ent)
         elif ent.raw is not None:

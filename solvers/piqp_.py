@@ -26,7 +26,7 @@ class PiqpBackend(Backend):
         super().__init__()
         self.settings = {"eps_abs": eps_abs, "eps_rel": eps_rel, "verbose": False, **settings}
 
-    def solve(self, slot: Any, qp: LevelQP) -> QPResult:
+    def solve(self, slot: Any, qp: LevelQP, retry: bool = False) -> QPResult:
         H, g = quadratic(qp)
         nz, neq, nin = H.shape[0], qp.meq, qp.K.shape[0] - qp.meq
         P = np.asfortranarray(H)

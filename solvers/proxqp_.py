@@ -28,7 +28,7 @@ class ProxqpBackend(Backend):
         self.settings = {"eps_abs": eps_abs, "eps_rel": eps_rel, "max_iter": max_iter,
                          "verbose": False, **settings}
 
-    def solve(self, slot: Any, qp: LevelQP) -> QPResult:
+    def solve(self, slot: Any, qp: LevelQP, retry: bool = False) -> QPResult:
         H, g = quadratic(qp)
         nz, neq, nin = H.shape[0], qp.meq, qp.K.shape[0] - qp.meq
         A, b = (qp.Aeq, qp.beq) if neq else (None, None)

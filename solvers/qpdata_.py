@@ -160,10 +160,13 @@ class Backend:
     name: str = ""
     max_cached: int = 64
 
+    #: ``solve(slot, qp, retry)``: ``retry`` is True on the second, cold attempt after a
+    #: failed one; a backend may then use more robust (slower) settings.
+
     def __init__(self) -> None:
         self._cache: dict[Any, Any] = {}
 
-    def solve(self, slot: Any, qp: LevelQP) -> QPResult:
+    def solve(self, slot: Any, qp: LevelQP, retry: bool = False) -> QPResult:
         raise NotImplementedError
 
     def _cached(self, key: Any) -> Any:
@@ -173,6 +176,11 @@ class Backend:
         if len(self._cache) >= self.max_cached:
             self._cache.clear()
         self._cache[key] = obj
+
+    def forget(self, slot: Any) -> None:
+        """Drop the solver objects of ``slot`` (its next solve starts cold)."""
+        for key in [k for k in self._cache if k[0] == slot]:
+            del self._cache[key]
 
     def reset(self) -> None:
         """Forget every solver object (the next step starts cold)."""

@@ -3,9 +3,13 @@ r"""Backends reached through ``qpsolvers.solve_problem``: quadprog, Clarabel, Hi
 These keep no solver object between calls (qpsolvers builds one per call); SCS gets the
 previous step's point of the same slot and shape as ``initvals``. Two-sided rows
 :math:`l \le Gz \le u` become :math:`Gz \le u`, :math:`-Gz \le -l` on their finite
-sides. quadprog needs :math:`H \succ 0`: it gets :math:`H + 10^{-12}\max(1, \max_i H_{ii})
-I` (the only regularisation of the cascade; it leaves the level's optimum unchanged up
-to that relative amount). Sparse backends get CSC matrices (qpsolvers warns otherwise).
+sides. quadprog needs :math:`H \succ 0`, and HiGHS 1.16 reports a convex QP whose
+Hessian is singular "Unbounded" (it takes a flat direction for a descent ray): both get
+:math:`H + 10^{-12}\max(1, \max_i H_{ii}) I` (the only regularisation of the
+cascade; it leaves the level's optimum unchanged up to that relative amount). On the
+retry after a failed attempt every backend here gets :math:`10^{-10}` instead: quadprog
+calls some QPs of inequality-only levels, whose Hessian is zero on :math:`x`,
+"inconsistent" at :math:`10^{-12}`. Sparse backends get CSC matrices (qpsolvers warns otherwise).
 A QP without constraints gets one vacuous row so that the backend is really called.
 """
 
@@ -20,18 +24,25 @@ import scipy.sparse as sp
 
 from .qpdata_ import Backend, LevelQP, QPResult, quadratic
 
-#: Relative regularisation added to the Hessian for backends that need it positive definite.
+#: Relative regularisation added to the Hessian for backends that need it positive
+#: definite, and (larger) on the retry after a failed attempt.
 REGULARISATION = 1e-12
+RETRY_REGULARISATION = 1e-10
 
 _DEFAULTS: dict[str, dict[str, Any]] = {
     "quadprog": {},
-    "clarabel": {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10},
+    "clarabel": {},  # tighter tolerances end "AlmostSolved" on degenerate levels
     # HiGHS 1.16: tighter feasibility tolerances than the default 1e-7 make its QP solver
     # cycle until the time limit on the cascade's semidefinite levels
-    "highs": {"output_flag": False, "time_limit": 1.0},
+    "highs": {"output_flag": False, "time_limit": 1.0, "qp_regularization_value": 0.0},
     "scs": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 20_000},
 }
-_NEEDS_PD = {"quadprog"}
+#: Settings of the retry after a failed attempt. HiGHS's own ``qp_regularization_value``
+#: (default 1e-7) biases its answers by up to 2e-3 on ill-conditioned levels and turns
+#: some QPs "Unbounded"; without it some QPs end "Solve error": the first attempt goes
+#: without, the retry with the default.
+_RETRY: dict[str, dict[str, Any]] = {"highs": {"qp_regularization_value": 1e-7}}
+_NEEDS_PD = {"quadprog", "highs"}
 _SPARSE = {"clarabel", "highs", "scs"}
 _WARM = {"scs"}
 
@@ -44,11 +55,12 @@ class QpsolversBackend(Backend):
         self.name = solver
         self.settings = {**_DEFAULTS.get(solver, {}), **settings}
 
-    def solve(self, slot: Any, qp: LevelQP) -> QPResult:
+    def solve(self, slot: Any, qp: LevelQP, retry: bool = False) -> QPResult:
         H, g = quadratic(qp)
         nz = H.shape[0]
-        if self.name in _NEEDS_PD:
-            H = H + REGULARISATION * max(1.0, float(H.diagonal().max())) * np.eye(nz)
+        if self.name in _NEEDS_PD or retry:
+            reg = RETRY_REGULARISATION if retry else REGULARISATION
+            H = H + reg * max(1.0, float(H.diagonal().max())) * np.eye(nz)
         fu, fl = np.isfinite(qp.u), np.isfinite(qp.l)
         G = np.vstack([qp.G[fu], -qp.G[fl]])
         h = np.concatenate([qp.u[fu], -qp.l[fl]])
@@ -68,7 +80,8 @@ class QpsolversBackend(Backend):
         x0 = self._cached(key) if self.name in _WARM else None
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
-            sol = qpsolvers.solve_problem(problem, solver=self.name, initvals=x0, **self.settings)
+            settings = {**self.settings, **_RETRY.get(self.name, {})} if retry else self.settings
+            sol = qpsolvers.solve_problem(problem, solver=self.name, initvals=x0, **settings)
         z = None if sol.x is None else np.array(sol.x, dtype=float)
         if z is not None and self.name in _WARM:
             self._store(key, z)

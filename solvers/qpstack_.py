@@ -143,9 +143,27 @@ class QPStackSolver(StackSolver):
         self.tol = TOLERANCES[self.backend_name] if tolerance is None else float(tolerance)
 
     def _solve_qp(self, slot: Any, qp: LevelQP, level: int | None, what: str) -> QPResult:
-        """Solve one QP and check its answer; raise a contopt error on any failure."""
+        """Solve one QP and check its answer; raise a contopt error on any failure.
+
+        A failed attempt is retried once from a cold start, with the backend's robust
+        settings (``retry=True``): a warm start from another stack's point can make
+        ProxQP report a feasible QP infeasible; OSQP stops "inaccurate" at its iteration
+        limit on degenerate levels; quadprog calls some feasible sets "inconsistent".
+        """
+        res, reason = self._attempt(slot, qp, what, False)
+        if reason is not None:
+            self.backend.forget(slot)
+            res, reason = self._attempt(slot, qp, what, True)
+        if reason is not None:
+            raise diagnose(f"{self.name}: {what}", level, qp, res, reason)
+        return res
+
+    def _attempt(
+        self, slot: Any, qp: LevelQP, what: str, retry: bool
+    ) -> tuple[QPResult, str | None]:
+        """One backend call: its result and why it fails contopt's checks (None: passes)."""
         try:
-            res = self.backend.solve(slot, qp)
+            res = self.backend.solve(slot, qp, retry)
         except ContoptError:
             raise
         except Exception as exc:
@@ -157,15 +175,11 @@ class QPStackSolver(StackSolver):
         z = res.z
         finite = z is not None and bool(np.isfinite(z).all())
         if not res.ok or not finite:
-            reason = f"backend status {res.status!r}" + (
+            return res, f"backend status {res.status!r}" + (
                 "" if finite or z is None else " with a non-finite point"
             )
-            raise diagnose(f"{self.name}: {what}", level, qp, res, reason)
         err = primal_error(qp, z)  # type: ignore[arg-type]
         if err > self.tol:
-            raise diagnose(
-                f"{self.name}: {what}", level, qp, res,
-                f"constraint residual {err:.3g} above the tolerance {self.tol:g} although the "
-                f"backend reported {res.status!r}",
-            )
-        return res
+            return res, (f"constraint residual {err:.3g} above the tolerance {self.tol:g} "
+                         f"although the backend reported {res.status!r}")
+        return res, None

@@ -15,11 +15,17 @@ the smallest factor :math:`c_{\min}`, so that it never competes with a task. Eve
 inequality of every level is a hard constraint: contradictory ones raise
 :class:`~contopt.exceptions.InfeasibleProblem` naming the first level whose rows,
 with those above, have no common point.
+
+With the default ratio the levels below the second weigh :math:`10^{-8}`,
+:math:`10^{-12}`, ... : below the tolerance of iterative backends (ProxQP, OSQP, PIQP,
+SCS, Clarabel stop on gradients of about 1e-9), so the directions that only those
+levels determine come out arbitrary, and backends disagree there by O(1). That is the
+weighted baseline's loss of priority, not a defect of a backend.
 """
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -48,10 +54,16 @@ class WqpSolver(QPStackSolver):
     """
 
     family = "wqp"
+    #: Backend settings that differ from the cascade's: DAQP's own proximal defaults
+    #: (the cascade's ``eps_prox = 1e-2`` crawls on the tiny weights of the lower levels).
+    BACKEND_DEFAULTS: ClassVar[dict[str, dict[str, Any]]] = {
+        "daqp": {"eps_prox": -1e-6, "eta_prox": -1.0},
+    }
 
     def __init__(self, level_ratio: float = 1e-4, damping: float = 1e-12,
                  tolerance: float | None = None, **settings: Any) -> None:
-        super().__init__(tolerance, **settings)
+        super().__init__(tolerance, **{**self.BACKEND_DEFAULTS.get(self.backend_name, {}),
+                                       **settings})
         self.level_ratio = float(level_ratio)
         self.damping = float(damping)
 
