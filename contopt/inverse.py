@@ -52,6 +52,7 @@ least-squares) inverse; at binary h it equals :math:`(HJ)^\top(HJJ^\top H +
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -121,15 +122,47 @@ def batched_pinv(M: FloatArray, tol: float, damping: float) -> FloatArray:
     return np.matmul(np.swapaxes(vt, -1, -2) * inv[..., None, :], np.swapaxes(u, -1, -2))
 
 
+@lru_cache(maxsize=32)
+def _masks(k: int) -> FloatArray:
+    s = np.arange(1 << k)[:, None]
+    out = ((s >> np.arange(k)[None, :]) & 1).astype(float)
+    out.flags.writeable = False
+    return out
+
+
 def subset_masks(k: int) -> FloatArray:
     """Matrix of shape (2^k, k) whose row s holds the bits of s (1 = in the subset)."""
-    s = np.arange(1 << k)[:, None]
-    return ((s >> np.arange(k)[None, :]) & 1).astype(float)
+    return _masks(k) if k <= 20 else _masks.__wrapped__(k)
 
 
 def subset_weights(masks: FloatArray, h: FloatArray) -> FloatArray:
     r"""Weights :math:`\prod_{i\in Q} h_i \prod_{j\notin Q}(1-h_j)` of every subset."""
     return np.prod(np.where(masks > 0, h[None, :], 1.0 - h[None, :]), axis=1)
+
+
+def _wsum(w: FloatArray, P: FloatArray) -> FloatArray:
+    """``sum_s w[s] P[s]`` for a stack P of shape (S, a, b)."""
+    return (w @ P.reshape(P.shape[0], -1)).reshape(P.shape[1:])
+
+
+def _enumerate(
+    Ca: FloatArray, ha: FloatArray, partial: np.ndarray, tol: float, opts: InverseOptions,
+    want_proj: bool,
+) -> tuple[FloatArray, FloatArray | None]:
+    """Mixture over the subsets of the partial rows of ``Ca`` (the others always in)."""
+    k = int(partial.sum())
+    if (1 << k) > opts.max_subsets:
+        raise EnumerationTooLarge(
+            f"{k} coupled partially active rows need 2^{k} subsets "
+            f"(max_subsets={opts.max_subsets}); use damping or fewer partial rows"
+        )
+    masks = subset_masks(k)  # (2^k, k)
+    w = subset_weights(masks, ha[partial])
+    rowmask = np.ones((1 << k, Ca.shape[0]))
+    rowmask[:, partial] = masks
+    M = rowmask[:, :, None] * Ca[None, :, :]  # (2^k, r, c)
+    P = batched_pinv(M, tol, opts.damping)  # (2^k, c, r)
+    return _wsum(w, P), (_wsum(w, M @ P) if want_proj else None)
 
 
 def coupling_components(C: FloatArray) -> np.ndarray:
@@ -194,9 +227,13 @@ def _row_mixture(
         return X, Y
     if int(partial.sum()) <= 2:
         # splitting into components cannot save anything below 3 partial rows
-        labels = np.zeros(active.size, dtype=int)
-    else:
-        labels = coupling_components(Ca)
+        Xa, Ya = _enumerate(Ca, ha, partial, tol, opts, want_proj)
+        X[:, active] = Xa
+        if Y is not None:
+            assert Ya is not None
+            Y[np.ix_(active, active)] = Ya
+        return X, Y
+    labels = coupling_components(Ca)
     comps = np.unique(labels)
     # components without partial rows: one pinv for all of them together (they are
     # mutually orthogonal, so the pinv of their stack is the concatenation)
@@ -230,23 +267,11 @@ def _row_mixture(
         sel = np.flatnonzero(labels == lab)
         if not has_partial[sel[0]] or sel.size == 1:
             continue
-        loc_partial = partial[sel]
-        k = int(loc_partial.sum())
-        if (1 << k) > opts.max_subsets:
-            raise EnumerationTooLarge(
-                f"{k} coupled partially active rows need 2^{k} subsets "
-                f"(max_subsets={opts.max_subsets}); use damping or fewer partial rows"
-            )
-        masks = subset_masks(k)  # (2^k, k)
-        hp = ha[sel][loc_partial]
-        w = subset_weights(masks, hp)
-        rowmask = np.ones((1 << k, sel.size))
-        rowmask[:, loc_partial] = masks
-        M = rowmask[:, :, None] * Ca[sel][None, :, :]  # (2^k, r_c, c)
-        P = batched_pinv(M, tol, opts.damping)  # (2^k, c, r_c)
-        X[:, active[sel]] = np.tensordot(w, P, axes=1)
+        Xc, Yc = _enumerate(Ca[sel], ha[sel], partial[sel], tol, opts, want_proj)
+        X[:, active[sel]] = Xc
         if Y is not None:
-            Y[np.ix_(active[sel], active[sel])] = np.tensordot(w, M @ P, axes=1)
+            assert Yc is not None
+            Y[np.ix_(active[sel], active[sel])] = Yc
     return X, Y
 
 
@@ -281,8 +306,8 @@ def _joint_mixture(
     cm[:, pc] = masks[:, pr.size :]
     M = rm[:, :, None] * B[None, :, :] * cm[:, None, :]
     P = batched_pinv(M, tol, opts.damping)
-    X = np.tensordot(w, P, axes=1)
-    Z = np.tensordot(w, P @ M, axes=1)
+    X = _wsum(w, P)
+    Z = _wsum(w, P @ M)
     return X, Z
 
 

@@ -249,6 +249,9 @@ def _inequality_rows(
         ref_up = kp * (target_up - t.value) - kd * edot - drift
         c_lo = kp * (t.lower - t.value) - kd * edot - drift
         c_up = kp * (t.upper - t.value) - kd * edot - drift
+    if fin_lo.all() and fin_up.all():
+        return (np.concatenate((t.J, t.J)), np.concatenate((ref_lo, ref_up)),
+                np.concatenate((h_lo, h_up)), t.J, c_lo, c_up)
     Jr = np.vstack([t.J[fin_lo], t.J[fin_up]])
     ref = np.concatenate([ref_lo[fin_lo], ref_up[fin_up]])
     h = np.concatenate([h_lo[fin_lo], h_up[fin_up]])
@@ -257,8 +260,45 @@ def _inequality_rows(
     return Jr, ref, h, t.J, c_lo, c_up
 
 
+_NO_ROWS: dict[int, FloatArray] = {}
+
+
+def _no_rows(n: int) -> FloatArray:
+    if n not in _NO_ROWS:
+        _NO_ROWS[n] = np.zeros((0, n))
+        _NO_ROWS[n].flags.writeable = False
+    return _NO_ROWS[n]
+
+
+_EMPTY = np.zeros(0)
+_EMPTY.flags.writeable = False
+
+
+def _single_task(t: Task, n: int) -> CompiledLevel:
+    m = t.J.shape[0]
+    h = t.activation
+    return CompiledLevel(
+        J=t.J, ref=t.ref, h=h, unilateral=np.zeros(m, dtype=bool), A=t.J, b=t.ref,
+        w=None if h is None or (h == 1.0).all() else h, C=_no_rows(n), lo=_EMPTY, up=_EMPTY,
+        names=[t.name], weight=t.weight,
+    )
+
+
+def _single_inequality(t: Inequality, n: int, level: Level) -> CompiledLevel:
+    Jr, ref, h, C, lo, up = _inequality_rows(t, level)
+    return CompiledLevel(
+        J=Jr, ref=ref, h=h, unilateral=np.ones(Jr.shape[0], dtype=bool), A=_no_rows(n),
+        b=_EMPTY, w=None, C=C, lo=lo, up=up, names=[t.name],
+    )
+
+
 def compile_level(entries: list[StackEntry], n: int, level: Level) -> CompiledLevel:
     """Merge the entries of one priority level (several entries may share a level)."""
+    if len(entries) == 1:
+        t0 = entries[0]
+        if isinstance(t0, Task):
+            return _single_task(t0, n)
+        return _single_inequality(t0, n, level)
     Js, refs, hs, uni = [], [], [], []
     As, bs, ws = [], [], []
     Cs, los, ups = [], [], []
