@@ -32,9 +32,10 @@ RETRY_REGULARISATION = 1e-10
 _DEFAULTS: dict[str, dict[str, Any]] = {
     "quadprog": {},
     "clarabel": {},  # tighter tolerances end "AlmostSolved" on degenerate levels
-    # HiGHS 1.16: tighter feasibility tolerances than the default 1e-7 make its QP solver
-    # cycle until the time limit on the cascade's semidefinite levels
-    "highs": {"output_flag": False, "time_limit": 1.0, "qp_regularization_value": 0.0},
+    # HiGHS 1.16: its QP solver sometimes cycles on these small degenerate QPs (tighter
+    # feasibility tolerances than the default 1e-7 make it worse): a 50 ms time limit
+    # bounds the cost of a failure (a step takes it 2-10 ms)
+    "highs": {"output_flag": False, "time_limit": 0.05, "qp_regularization_value": 0.0},
     "scs": {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 20_000},
 }
 #: Settings of the retry after a failed attempt. HiGHS's own ``qp_regularization_value``

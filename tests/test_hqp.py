@@ -7,7 +7,7 @@ import pytest
 
 import contopt
 from contopt import Inequality, Task
-from contopt.exceptions import InfeasibleProblem, SolverNotAvailable
+from contopt.exceptions import InfeasibleProblem, SolverError, SolverNotAvailable
 
 N = 7
 HQP = [s for s in contopt.available_solvers() if s.startswith("hqp-")]
@@ -19,6 +19,11 @@ TOL = {
     "proxqp": 1e-6, "osqp": 2e-3, "daqp": 1e-7, "quadprog": 1e-7, "piqp": 1e-6,
     "clarabel": 1e-6, "highs": 1e-5, "scs": 2e-3, "cvxpy": 1e-5,
 }
+
+
+#: Backends allowed to raise SolverError on some random stacks (never to answer wrongly):
+#: HiGHS 1.16's QP solver cycles on some small degenerate QPs.
+MAY_FAIL = {"highs"}
 
 
 def tol(name: str) -> float:
@@ -87,6 +92,43 @@ def test_backends_agree_with_each_other() -> None:
     first = answers[HQP[0]]
     for name, dq in answers.items():
         np.testing.assert_allclose(dq, first, atol=2 * max(tol(name), tol(HQP[0])))
+
+
+def mixed_stack(seed: int) -> list:
+    """Random levels of tasks, inequalities (some one-sided) and both, full posture last."""
+    rng = np.random.default_rng(seed)
+    out: list = []
+    for kind in rng.choice(["task", "ineq", "mixed"], size=3):
+        m = int(rng.integers(1, 4))
+        task = Task(rng.standard_normal((m, N)), rng.standard_normal(m))
+        lo = np.where(rng.random(m) < 0.3, -np.inf, -1.0)
+        ineq = Inequality(rng.standard_normal((m, N)), rng.uniform(-1, 1, m), lo, 1.0,
+                          buffer=0.1, gain=10.0)
+        out.append({"task": task, "ineq": ineq, "mixed": [task, ineq]}[kind])
+    if seed % 2:
+        out.append(Task(np.eye(N), rng.standard_normal(N)))
+    return out
+
+
+@pytest.mark.parametrize("level", ["velocity", "torque"])
+@pytest.mark.parametrize("seed", range(4))
+def test_backends_agree_on_mixed_stacks(seed: int, level: str) -> None:
+    """After the least-norm level the lexicographic optimum is unique: all backends agree."""
+    tasks = mixed_stack(seed)
+    A = spd(seed)
+    answers = {}
+    for name in HQP:
+        try:
+            if level == "velocity":
+                answers[name] = contopt.solve_velocity(tasks, name).dq
+            else:
+                answers[name] = contopt.solve_torque(tasks, A, name).qdd
+        except SolverError:
+            if name.split("-", 1)[1] not in MAY_FAIL:
+                raise
+    ref = answers.get("hqp-quadprog", next(iter(answers.values())))
+    for name, x in answers.items():
+        np.testing.assert_allclose(x, ref, atol=10 * tol(name) * (1 + np.abs(ref).max()))
 
 
 # (b) ------------------------------------------------------------------ inequalities
@@ -204,6 +246,18 @@ def test_every_backend_is_registered_or_explained() -> None:
             else:
                 with pytest.raises(SolverNotAvailable, match="pip install"):
                     contopt.make_solver(name)
+
+
+@pytest.mark.skipif("hqp-osqp" not in HQP, reason="osqp not installed")
+def test_osqp_public_api_path_gives_the_same_answer() -> None:
+    tasks = mixed_stack(1)
+    fast = contopt.make_solver("hqp-osqp")
+    ref = fast.solve_velocity(tasks).dq
+    slow = contopt.make_solver("hqp-osqp")
+    slow.solve_velocity(tasks)
+    for entry in slow.backend._cache.values():
+        entry.raw = None  # the fallback through OSQP's public update()/solve()
+    np.testing.assert_allclose(slow.solve_velocity(tasks).dq, ref, atol=tol("hqp-osqp"))
 
 
 def test_info_reports_residuals_and_iterations() -> None:
