@@ -33,11 +33,22 @@ class DaqpBackend(Backend):
 
     name = "daqp"
 
-    def __init__(self, primal_tol: float = 1e-9, eps_prox: float = 1e-2, eta_prox: float = 1e-13,
-                 iter_limit: int = 100_000, **settings: Any) -> None:
+    def __init__(
+        self,
+        primal_tol: float = 1e-9,
+        eps_prox: float = 1e-2,
+        eta_prox: float = 1e-13,
+        iter_limit: int = 100_000,
+        **settings: Any,
+    ) -> None:
         super().__init__()
-        self.settings = {"primal_tol": primal_tol, "eps_prox": eps_prox, "eta_prox": eta_prox,
-                         "iter_limit": iter_limit, **settings}
+        self.settings = {
+            "primal_tol": primal_tol,
+            "eps_prox": eps_prox,
+            "eta_prox": eta_prox,
+            "iter_limit": iter_limit,
+            **settings,
+        }
 
     def solve(self, slot: Any, qp: LevelQP, retry: bool = False) -> QPResult:
         H, g = quadratic(qp)
@@ -62,5 +73,6 @@ class DaqpBackend(Backend):
             model.update(H=H, f=g)
         x, _, flag, info = model.solve()
         z = None if x is None else np.array(x, dtype=float)
-        return QPResult(z, flag > 0, flag == _INFEASIBLE, int(info["iterations"]),
-                        f"exitflag {flag}", info)
+        return QPResult(
+            z, flag > 0, flag == _INFEASIBLE, int(info["iterations"]), f"exitflag {flag}", info
+        )

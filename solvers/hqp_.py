@@ -24,10 +24,9 @@ the lower ones through
 * its inequality rows, as :math:`lo_j - w_j^* \le C_jx \le up_j + w_j^*`. After each level
   the bounds of the levels above are widened, if needed, to contain the new point (by
   at most the backend's tolerance, which is checked), so that every QP of the cascade
-  is feasible by construction, and a relative margin of :math:`10^{-10}` is added: the
-  current point lies exactly on such bounds, some of them in the span of :math:`V`, and
-  quadprog (and ProxQP on the final level) report these degenerate, feasible sets as
-  "inconsistent".
+  is feasible by construction, with a relative margin of :math:`10^{-10}` around the
+  point: it lies exactly on such bounds, some of them in the span of :math:`V`, and
+  quadprog reports these degenerate, feasible sets as "inconsistent".
 
 After the last level, if the equality rows leave freedom (``rank V < n``), a final level
 minimises :math:`\|x\|^2` (velocity) or :math:`\ddot q^\top A\ddot q = \|L^\top\ddot q\|^2`
@@ -125,8 +124,13 @@ class HqpSolver(QPStackSolver):
 
     family = "hqp"
 
-    def __init__(self, tolerance: float | None = None, rcond: float = DEFAULT.rcond,
-                 margin: float = 1e-10, **settings: Any) -> None:
+    def __init__(
+        self,
+        tolerance: float | None = None,
+        rcond: float = DEFAULT.rcond,
+        margin: float = 1e-10,
+        **settings: Any,
+    ) -> None:
         super().__init__(tolerance, **settings)
         self.rcond = rcond
         self.margin = margin
@@ -137,8 +141,14 @@ class HqpSolver(QPStackSolver):
 
     def torque(self, levels: list[CompiledLevel], L: FloatArray, bias: FloatArray) -> Solution:
         qdd, info, act = self._cascade(levels, L)
-        return Solution(solver=self.name, level="torque", tau=L @ (L.T @ qdd) + bias, qdd=qdd,
-                        activations=act, info=info)
+        return Solution(
+            solver=self.name,
+            level="torque",
+            tau=L @ (L.T @ qdd) + bias,
+            qdd=qdd,
+            activations=act,
+            info=info,
+        )
 
     def _cascade(
         self, levels: list[CompiledLevel], L: FloatArray | None
@@ -165,8 +175,9 @@ class HqpSolver(QPStackSolver):
                 Cx = C @ x
                 if bool(((lo <= Cx) & (Cx <= up)).all()):
                     status[i] = "satisfied"
+                    self._widen(Cx, la[c0:c1], ua[c0:c1])
                     continue
-            qp = _level_qp(E, e, C, lo, up, V, x, S.C[:c0], *self._kept(la[:c0], ua[:c0]))
+            qp = _level_qp(E, e, C, lo, up, V, x, S.C[:c0], la[:c0], ua[:c0])
             res = self._solve_qp(("level", i), qp, i, f"level {i}")
             x_new = res.z[:n]  # type: ignore[index]
             X = np.empty((n, 2))
@@ -176,26 +187,25 @@ class HqpSolver(QPStackSolver):
                 raise SolverError(
                     f"{self.name}: level {i}: the backend's point costs {rho[1]:.6g}, more than "
                     f"the feasible point of the level above ({rho[0]:.6g})",
-                    problem=qp.as_dict(), result=res,
+                    problem=qp.as_dict(),
+                    result=res,
                 )
             x = x_new
             optimum[i], iters[i], status[i] = rho[1], res.iterations, res.status
             solved += 1
             if c1:
-                Cx = S.C[:c1] @ x
-                np.minimum(la[:c1], Cx, out=la[:c1])
-                np.maximum(ua[:c1], Cx, out=ua[:c1])
+                self._widen(S.C[:c1] @ x, la[:c1], ua[:c1])
             if me:
                 V, N = _lock(E @ N, N, V, self.rcond * float(np.linalg.norm(levels[i].A)))
         if solved and N.shape[1]:
-            x = self._least_norm(x, V, S.C, *self._kept(la, ua), L)
+            x = self._least_norm(x, V, S.C, la, ua, L)
             solved += 1
-        eq, vi, scale, acts = S.evaluate(x, self.tol)
+        eq, vi, scales, acts = S.evaluate(x, self.tol)
         rho = np.hypot(eq, vi)
         for i in range(nlev):
             if status[i] == "determined":
                 optimum[i] = rho[i]
-        bad = np.flatnonzero(rho > optimum + self.tol * scale)
+        bad = np.flatnonzero(rho > optimum + self.tol * scales)
         if bad.size:
             i = int(bad[0])
             raise SolverError(
@@ -203,20 +213,33 @@ class HqpSolver(QPStackSolver):
                 f"optimum {optimum[i]:.6g}: a lower level degraded it",
                 result={"x": x, "optimum": optimum, "status": status},
             )
-        info = {"backend": self.backend.name, "residuals": rho.tolist(),
-                "task_residuals": eq.tolist(), "violations": vi.tolist(),
-                "optimum": optimum.tolist(), "iterations": iters, "status": status,
-                "qp_solves": solved}
+        info = {
+            "backend": self.backend.name,
+            "residuals": rho.tolist(),
+            "task_residuals": eq.tolist(),
+            "violations": vi.tolist(),
+            "optimum": optimum.tolist(),
+            "iterations": iters,
+            "status": status,
+            "qp_solves": solved,
+        }
         return x, info, acts
 
-    def _kept(self, la: FloatArray, ua: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """Bounds kept from the levels above, widened by the relative ``margin``."""
-        if la.size == 0:
-            return la, ua
-        return la - self.margin * (1.0 + np.abs(la)), ua + self.margin * (1.0 + np.abs(ua))
+    def _widen(self, Cx: FloatArray, la: FloatArray, ua: FloatArray) -> None:
+        """Widen the kept bounds ``la, ua`` (in place) to contain ``Cx`` with the margin."""
+        t = self.margin * (1.0 + np.abs(Cx))
+        np.minimum(la, Cx - t, out=la)
+        np.maximum(ua, Cx + t, out=ua)
 
-    def _least_norm(self, x: FloatArray, V: FloatArray, Ca: FloatArray, la: FloatArray,
-                    ua: FloatArray, L: FloatArray | None) -> FloatArray:
+    def _least_norm(
+        self,
+        x: FloatArray,
+        V: FloatArray,
+        Ca: FloatArray,
+        la: FloatArray,
+        ua: FloatArray,
+        L: FloatArray | None,
+    ) -> FloatArray:
         n = x.size
         F = np.eye(n) if L is None else np.ascontiguousarray(L.T)
         qp = make_qp(F, np.zeros(n), V, V @ x, Ca, la, ua)
@@ -226,13 +249,16 @@ class HqpSolver(QPStackSolver):
         if norms[1] > norms[0] + self.tol * max(1.0, norms[0]):
             raise SolverError(
                 f"{self.name}: final level: norm {norms[1]:.6g} above that of a feasible point "
-                f"({norms[0]:.6g})", problem=qp.as_dict(), result=res,
+                f"({norms[0]:.6g})",
+                problem=qp.as_dict(),
+                result=res,
             )
         return z
 
 
-def _level_cost(E: FloatArray, e: FloatArray, C: FloatArray, lo: FloatArray, up: FloatArray,
-                X: FloatArray) -> tuple[FloatArray, float]:
+def _level_cost(
+    E: FloatArray, e: FloatArray, C: FloatArray, lo: FloatArray, up: FloatArray, X: FloatArray
+) -> tuple[FloatArray, float]:
     """Costs of one level at the columns of ``X`` (n, k), and their tolerance scale."""
     sq = np.zeros(X.shape[1])
     big = 0.0
@@ -250,9 +276,18 @@ def _level_cost(E: FloatArray, e: FloatArray, C: FloatArray, lo: FloatArray, up:
     return np.sqrt(sq), float(np.sqrt(E.shape[0] + C.shape[0])) * (1.0 + big)
 
 
-def _level_qp(E: FloatArray, e: FloatArray, C: FloatArray, lo: FloatArray, up: FloatArray,
-              V: FloatArray, x: FloatArray, Ca: FloatArray, la: FloatArray,
-              ua: FloatArray) -> LevelQP:
+def _level_qp(
+    E: FloatArray,
+    e: FloatArray,
+    C: FloatArray,
+    lo: FloatArray,
+    up: FloatArray,
+    V: FloatArray,
+    x: FloatArray,
+    Ca: FloatArray,
+    la: FloatArray,
+    ua: FloatArray,
+) -> LevelQP:
     """The QP of one level over ``z = (x, s)``, constraints stacked as ``[V; G]``.
 
     ``G`` holds ``C x + s >= lo`` for the finite ``lo``, ``C x - s <= up`` for the finite
@@ -263,8 +298,9 @@ def _level_qp(E: FloatArray, e: FloatArray, C: FloatArray, lo: FloatArray, up: F
     me, mo, ma, r = E.shape[0], C.shape[0], Ca.shape[0], V.shape[0]
     beq = V @ x
     if mo == 0:  # no slack: z = x
-        return LevelQP(E, e, np.vstack([V, Ca]), np.concatenate([beq, la]),
-                       np.concatenate([beq, ua]), r)
+        return LevelQP(
+            E, e, np.vstack([V, Ca]), np.concatenate([beq, la]), np.concatenate([beq, ua]), r
+        )
     il = np.flatnonzero(np.isfinite(lo))
     iu = np.flatnonzero(np.isfinite(up))
     nl, nu = il.size, iu.size
@@ -301,10 +337,16 @@ def _lock(M: FloatArray, N: FloatArray, V: FloatArray, tol: float) -> tuple[Floa
 
 def _solver_class(base: type[QPStackSolver], backend: str) -> Callable[..., QPStackSolver]:
     doc = (base.__doc__ or "").split("\n", 1)[0]
-    return type(f"{base.__name__}_{backend}", (base,), {
-        "name": f"{base.family}-{backend}", "backend_name": backend, "__module__": __name__,
-        "__doc__": f"{doc} Backend: {backend}.",
-    })
+    return type(
+        f"{base.__name__}_{backend}",
+        (base,),
+        {
+            "name": f"{base.family}-{backend}",
+            "backend_name": backend,
+            "__module__": __name__,
+            "__doc__": f"{doc} Backend: {backend}.",
+        },
+    )
 
 
 def _register() -> None:

@@ -22,8 +22,6 @@ import numpy as np
 import osqp
 import scipy.sparse as sp
 
-from contopt._validate import FloatArray
-
 from .qpdata_ import Backend, LevelQP, QPResult, quadratic
 
 _OK = {"solved"}
@@ -41,7 +39,7 @@ def _dense_csc(m: int, n: int) -> sp.csc_matrix:
 class _Entry:
     __slots__ = ("prob", "raw", "rows", "cols")
 
-    def __init__(self, prob: Any, rows: FloatArray, cols: FloatArray) -> None:
+    def __init__(self, prob: Any, rows: np.ndarray, cols: np.ndarray) -> None:
         self.prob = prob
         raw = getattr(prob, "_solver", None)
         needed = ("update_data_vec", "update_data_mat", "solve", "solution", "info")
@@ -54,13 +52,25 @@ class OsqpBackend(Backend):
 
     name = "osqp"
 
-    def __init__(self, eps_abs: float = 1e-7, eps_rel: float = 1e-7, max_iter: int = 20_000,
-                 polish: bool = False, **settings: Any) -> None:
+    def __init__(
+        self,
+        eps_abs: float = 1e-7,
+        eps_rel: float = 1e-7,
+        max_iter: int = 20_000,
+        polish: bool = False,
+        **settings: Any,
+    ) -> None:
         super().__init__()
         polish_key = "polishing" if int(osqp.__version__.split(".")[0]) >= 1 else "polish"
-        self.settings = {"eps_abs": eps_abs, "eps_rel": eps_rel, "max_iter": max_iter,
-                         polish_key: polish, "verbose": False, "warm_starting": True,
-                         **settings}
+        self.settings = {
+            "eps_abs": eps_abs,
+            "eps_rel": eps_rel,
+            "max_iter": max_iter,
+            polish_key: polish,
+            "verbose": False,
+            "warm_starting": True,
+            **settings,
+        }
         self.retry_settings = {**self.settings, polish_key: True, "max_iter": 10 * max_iter}
 
     def solve(self, slot: Any, qp: LevelQP, retry: bool = False) -> QPResult:
@@ -86,11 +96,13 @@ class OsqpBackend(Backend):
             self._store(key, ent)
         elif ent.raw is not None:
             ent.raw.update_data_vec(q=g, l=l, u=u)
-            ent.raw.update_data_mat(P_x=H[ent.rows, ent.cols], P_i=None,
-                                    A_x=Ax if Ax.size else None, A_i=None)
+            ent.raw.update_data_mat(
+                P_x=H[ent.rows, ent.cols], P_i=None, A_x=Ax if Ax.size else None, A_i=None
+            )
         else:
-            ent.prob.update(q=g, l=l, u=u, Px=H[ent.rows, ent.cols],
-                            **({"Ax": Ax} if Ax.size else {}))
+            ent.prob.update(
+                q=g, l=l, u=u, Px=H[ent.rows, ent.cols], **({"Ax": Ax} if Ax.size else {})
+            )
         if ent.raw is not None:
             ent.raw.solve()
             info, x = ent.raw.info, ent.raw.solution.x

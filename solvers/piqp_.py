@@ -44,5 +44,11 @@ class PiqpBackend(Backend):
             solver.update(P=P, c=g, A=A, b=b, G=G, h_l=l, h_u=u)
         st = solver.solve()
         res = solver.result
-        return QPResult(np.array(res.x, dtype=float), st == _SOLVED, st == _INFEASIBLE,
-                        int(res.info.iter), st.name, res)
+        return QPResult(
+            np.array(res.x, dtype=float),
+            st == _SOLVED,
+            st == _INFEASIBLE,
+            int(res.info.iter),
+            st.name,
+            res,
+        )

@@ -22,11 +22,17 @@ class ProxqpBackend(Backend):
 
     name = "proxqp"
 
-    def __init__(self, eps_abs: float = 1e-9, eps_rel: float = 0.0, max_iter: int = 10_000,
-                 **settings: Any) -> None:
+    def __init__(
+        self, eps_abs: float = 1e-9, eps_rel: float = 0.0, max_iter: int = 10_000, **settings: Any
+    ) -> None:
         super().__init__()
-        self.settings = {"eps_abs": eps_abs, "eps_rel": eps_rel, "max_iter": max_iter,
-                         "verbose": False, **settings}
+        self.settings = {
+            "eps_abs": eps_abs,
+            "eps_rel": eps_rel,
+            "max_iter": max_iter,
+            "verbose": False,
+            **settings,
+        }
 
     def solve(self, slot: Any, qp: LevelQP, retry: bool = False) -> QPResult:
         H, g = quadratic(qp)
@@ -47,5 +53,6 @@ class ProxqpBackend(Backend):
         solver.solve()
         res = solver.results
         st = res.info.status
-        return QPResult(res.x.copy(), st == _SOLVED, st == _INFEASIBLE, int(res.info.iter),
-                        st.name, res)
+        return QPResult(
+            res.x.copy(), st == _SOLVED, st == _INFEASIBLE, int(res.info.iter), st.name, res
+        )

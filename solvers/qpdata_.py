@@ -77,15 +77,32 @@ class LevelQP(NamedTuple):
     def as_dict(self) -> dict[str, FloatArray]:
         """The matrices, with the Hessian form, for an exception's ``problem``."""
         H, g = quadratic(self)
-        return {"F": self.F, "f": self.f, "H": H, "g": g, "Aeq": self.Aeq, "beq": self.beq,
-                "G": self.G, "l": self.l, "u": self.u}
+        return {
+            "F": self.F,
+            "f": self.f,
+            "H": H,
+            "g": g,
+            "Aeq": self.Aeq,
+            "beq": self.beq,
+            "G": self.G,
+            "l": self.l,
+            "u": self.u,
+        }
 
 
-def make_qp(F: FloatArray, f: FloatArray, Aeq: FloatArray, beq: FloatArray, G: FloatArray,
-            l: FloatArray, u: FloatArray) -> LevelQP:
+def make_qp(
+    F: FloatArray,
+    f: FloatArray,
+    Aeq: FloatArray,
+    beq: FloatArray,
+    G: FloatArray,
+    l: FloatArray,
+    u: FloatArray,
+) -> LevelQP:
     """Build a :class:`LevelQP` from separate equality and inequality rows."""
-    return LevelQP(F, f, np.vstack([Aeq, G]), np.concatenate([beq, l]),
-                   np.concatenate([beq, u]), Aeq.shape[0])
+    return LevelQP(
+        F, f, np.vstack([Aeq, G]), np.concatenate([beq, l]), np.concatenate([beq, u]), Aeq.shape[0]
+    )
 
 
 class QPResult(NamedTuple):
@@ -134,16 +151,16 @@ def is_feasible(
     return bool(res.status != 2)
 
 
-def diagnose(
-    what: str, level: int | None, qp: LevelQP, result: Any, reason: str
-) -> SolverError:
+def diagnose(what: str, level: int | None, qp: LevelQP, result: Any, reason: str) -> SolverError:
     """The exception for a failed QP: :class:`InfeasibleProblem` if its constraints
     have no common point, :class:`SolverError` otherwise."""
     problem = qp.as_dict()
     if not is_feasible(qp.Aeq, qp.beq, qp.G, qp.l, qp.u):
         return InfeasibleProblem(
             f"{what}: the constraints have no feasible point ({reason})",
-            level=level, problem=problem, result=result,
+            level=level,
+            problem=problem,
+            result=result,
         )
     return SolverError(f"{what}: {reason}", problem=problem, result=result)
 

@@ -92,5 +92,11 @@ class QpsolversBackend(Backend):
             it = int(it.ravel()[0])
         default = "found" if sol.found else "not found"
         status = str(extras.get("status", extras.get("status_val", default)))
-        return QPResult(z, bool(sol.found), "infeas" in status.lower(),
-                        None if it is None else int(it), status, sol)
+        return QPResult(
+            z,
+            bool(sol.found),
+            "infeas" in status.lower(),
+            None if it is None else int(it),
+            status,
+            sol,
+        )

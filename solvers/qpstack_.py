@@ -170,7 +170,8 @@ class QPStackSolver(StackSolver):
             raise SolverError(
                 f"{self.name}: {what}: backend {self.backend.name!r} raised "
                 f"{type(exc).__name__}: {exc}",
-                problem=qp.as_dict(), result=exc,
+                problem=qp.as_dict(),
+                result=exc,
             ) from exc
         z = res.z
         finite = z is not None and bool(np.isfinite(z).all())
@@ -180,6 +181,8 @@ class QPStackSolver(StackSolver):
             )
         err = primal_error(qp, z)  # type: ignore[arg-type]
         if err > self.tol:
-            return res, (f"constraint residual {err:.3g} above the tolerance {self.tol:g} "
-                         f"although the backend reported {res.status!r}")
+            return res, (
+                f"constraint residual {err:.3g} above the tolerance {self.tol:g} "
+                f"although the backend reported {res.status!r}"
+            )
         return res, None

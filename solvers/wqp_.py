@@ -60,10 +60,16 @@ class WqpSolver(QPStackSolver):
         "daqp": {"eps_prox": -1e-6, "eta_prox": -1.0},
     }
 
-    def __init__(self, level_ratio: float = 1e-4, damping: float = 1e-12,
-                 tolerance: float | None = None, **settings: Any) -> None:
-        super().__init__(tolerance, **{**self.BACKEND_DEFAULTS.get(self.backend_name, {}),
-                                       **settings})
+    def __init__(
+        self,
+        level_ratio: float = 1e-4,
+        damping: float = 1e-12,
+        tolerance: float | None = None,
+        **settings: Any,
+    ) -> None:
+        super().__init__(
+            tolerance, **{**self.BACKEND_DEFAULTS.get(self.backend_name, {}), **settings}
+        )
         self.level_ratio = float(level_ratio)
         self.damping = float(damping)
 
@@ -73,8 +79,14 @@ class WqpSolver(QPStackSolver):
 
     def torque(self, levels: list[CompiledLevel], L: FloatArray, bias: FloatArray) -> Solution:
         qdd, info, act = self._weighted(levels, L)
-        return Solution(solver=self.name, level="torque", tau=L @ (L.T @ qdd) + bias, qdd=qdd,
-                        activations=act, info=info)
+        return Solution(
+            solver=self.name,
+            level="torque",
+            tau=L @ (L.T @ qdd) + bias,
+            qdd=qdd,
+            activations=act,
+            info=info,
+        )
 
     def factors(self, levels: list[CompiledLevel]) -> list[float]:
         """Cost factors :math:`c_k` of the levels, divided by the largest among the levels
@@ -107,9 +119,13 @@ class WqpSolver(QPStackSolver):
         x: FloatArray = res.z  # type: ignore[assignment]
         eq, vi, _, acts = S.evaluate(x, self.tol)
         info = {
-            "backend": self.backend.name, "factors": c,
-            "residuals": np.hypot(eq, vi).tolist(), "task_residuals": eq.tolist(),
-            "violations": vi.tolist(), "iterations": res.iterations, "status": res.status,
+            "backend": self.backend.name,
+            "factors": c,
+            "residuals": np.hypot(eq, vi).tolist(),
+            "task_residuals": eq.tolist(),
+            "violations": vi.tolist(),
+            "iterations": res.iterations,
+            "status": res.status,
             "qp_solves": 1,
         }
         return x, info, acts
@@ -120,7 +136,8 @@ def _first_infeasible(S: StackRows) -> int | None:
     none = np.zeros((0, S.n))
     for k in range(len(S.levels)):
         c = S.c_off[k + 1]
-        if c and not is_feasible(none, np.zeros(0), S.C[:c], S.lo[S.me : S.me + c],
-                                 S.up[S.me : S.me + c]):
+        if c and not is_feasible(
+            none, np.zeros(0), S.C[:c], S.lo[S.me : S.me + c], S.up[S.me : S.me + c]
+        ):
             return k
     return None

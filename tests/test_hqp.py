@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
 import contopt
 from contopt import Inequality, Task
 from contopt.exceptions import InfeasibleProblem, SolverError, SolverNotAvailable
+from contopt.tasks import StackEntry
 
 N = 7
 HQP = [s for s in contopt.available_solvers() if s.startswith("hqp-")]
@@ -16,14 +19,26 @@ QP = HQP + WQP
 
 #: Agreement expected with the exact answer, per backend (first-order methods are looser).
 TOL = {
-    "proxqp": 1e-6, "osqp": 2e-3, "daqp": 1e-7, "quadprog": 1e-7, "piqp": 1e-6,
-    "clarabel": 1e-6, "highs": 1e-5, "scs": 2e-3, "cvxpy": 1e-5,
+    "proxqp": 1e-6,
+    "osqp": 2e-3,
+    "daqp": 1e-7,
+    "quadprog": 1e-7,
+    "piqp": 1e-6,
+    "clarabel": 1e-6,
+    "highs": 1e-5,
+    "scs": 2e-3,
+    "cvxpy": 1e-5,
 }
 
 
 #: Backends allowed to raise SolverError on some random stacks (never to answer wrongly):
 #: HiGHS 1.16's QP solver cycles on some small degenerate QPs.
 MAY_FAIL = {"highs"}
+
+
+def qdd(sol: contopt.Solution) -> np.ndarray:
+    assert sol.qdd is not None
+    return sol.qdd
 
 
 def tol(name: str) -> float:
@@ -34,10 +49,10 @@ def _rank_deficient(rng: np.random.Generator, m: int, r: int) -> np.ndarray:
     return rng.standard_normal((m, r)) @ rng.standard_normal((r, N))
 
 
-def equality_stack(seed: int, posture: bool = True) -> list[Task]:
+def equality_stack(seed: int, posture: bool = True) -> list[StackEntry]:
     """3-4 random levels (one rank deficient), optionally a full posture level last."""
     rng = np.random.default_rng(seed)
-    tasks = [
+    tasks: list[StackEntry] = [
         Task(rng.standard_normal((2, N)), rng.standard_normal(2)),
         Task(_rank_deficient(rng, 3, 1), rng.standard_normal(3)),  # rank 1, inconsistent
         Task(rng.standard_normal((2, N)), rng.standard_normal(2)),
@@ -66,9 +81,9 @@ def joint_limits(q: np.ndarray, gain: float = 10.0) -> Inequality:
 @pytest.mark.parametrize("seed", range(3))
 def test_equality_stack_matches_pinv(name: str, seed: int, posture: bool) -> None:
     tasks = equality_stack(seed, posture)
-    ref = contopt.solve_velocity(tasks, "pinv").dq
+    ref = contopt.solve_velocity(tasks, "pinv").command
     sol = contopt.solve_velocity(tasks, name)
-    np.testing.assert_allclose(sol.dq, ref, atol=tol(name) * (1 + np.abs(ref).max()))
+    np.testing.assert_allclose(sol.command, ref, atol=tol(name) * (1 + np.abs(ref).max()))
     assert sol.activations == [None] * len(tasks)
 
 
@@ -80,30 +95,33 @@ def test_equality_stack_torque_matches_pinv(name: str, seed: int, posture: bool)
     A, b = spd(seed), np.random.default_rng(seed).standard_normal(N)
     ref = contopt.solve_torque(tasks, A, "pinv", bias=b)
     sol = contopt.solve_torque(tasks, A, name, bias=b)
-    scale = 1 + np.abs(ref.qdd).max()
-    np.testing.assert_allclose(sol.qdd, ref.qdd, atol=tol(name) * scale)
-    np.testing.assert_allclose(sol.tau, A @ sol.qdd + b, atol=1e-9 * (1 + np.abs(sol.tau).max()))
-    np.testing.assert_allclose(sol.tau, ref.tau, atol=tol(name) * scale * np.abs(A).max())
+    scale = 1 + np.abs(qdd(ref)).max()
+    np.testing.assert_allclose(qdd(sol), qdd(ref), atol=tol(name) * scale)
+    np.testing.assert_allclose(
+        sol.command, A @ qdd(sol) + b, atol=1e-9 * (1 + np.abs(sol.command).max())
+    )
+    np.testing.assert_allclose(sol.command, ref.command, atol=tol(name) * scale * np.abs(A).max())
 
 
 def test_backends_agree_with_each_other() -> None:
     tasks = equality_stack(1, posture=False)
-    answers = {name: contopt.solve_velocity(tasks, name).dq for name in HQP}
+    answers = {name: contopt.solve_velocity(tasks, name).command for name in HQP}
     first = answers[HQP[0]]
     for name, dq in answers.items():
         np.testing.assert_allclose(dq, first, atol=2 * max(tol(name), tol(HQP[0])))
 
 
-def mixed_stack(seed: int) -> list:
+def mixed_stack(seed: int) -> list[Any]:
     """Random levels of tasks, inequalities (some one-sided) and both, full posture last."""
     rng = np.random.default_rng(seed)
-    out: list = []
+    out: list[Any] = []
     for kind in rng.choice(["task", "ineq", "mixed"], size=3):
         m = int(rng.integers(1, 4))
         task = Task(rng.standard_normal((m, N)), rng.standard_normal(m))
         lo = np.where(rng.random(m) < 0.3, -np.inf, -1.0)
-        ineq = Inequality(rng.standard_normal((m, N)), rng.uniform(-1, 1, m), lo, 1.0,
-                          buffer=0.1, gain=10.0)
+        ineq = Inequality(
+            rng.standard_normal((m, N)), rng.uniform(-1, 1, m), lo, 1.0, buffer=0.1, gain=10.0
+        )
         out.append({"task": task, "ineq": ineq, "mixed": [task, ineq]}[kind])
     if seed % 2:
         out.append(Task(np.eye(N), rng.standard_normal(N)))
@@ -120,9 +138,9 @@ def test_backends_agree_on_mixed_stacks(seed: int, level: str) -> None:
     for name in HQP:
         try:
             if level == "velocity":
-                answers[name] = contopt.solve_velocity(tasks, name).dq
+                answers[name] = contopt.solve_velocity(tasks, name).command
             else:
-                answers[name] = contopt.solve_torque(tasks, A, name).qdd
+                answers[name] = qdd(contopt.solve_torque(tasks, A, name))
         except SolverError:
             if name.split("-", 1)[1] not in MAY_FAIL:
                 raise
@@ -133,7 +151,7 @@ def test_backends_agree_on_mixed_stacks(seed: int, level: str) -> None:
 
 # (b) ------------------------------------------------------------------ inequalities
 def _in_bounds(sol: contopt.Solution, ineq: Inequality, name: str) -> None:
-    Jdq = ineq.J @ sol.dq
+    Jdq = ineq.J @ sol.command
     lo, up = ineq.gain * (ineq.lower - ineq.value), ineq.gain * (ineq.upper - ineq.value)
     slack = tol(name) * (1 + np.abs(Jdq).max())
     assert (Jdq >= lo - slack).all() and (Jdq <= up + slack).all()
@@ -144,7 +162,7 @@ def test_inequality_on_top_holds(name: str) -> None:
     q = np.array([0.95, -0.97, 0.5, 0.0, -0.3, 0.99, -1.0])  # near / at the limits
     limits = joint_limits(q)
     target = Task(np.eye(N), 5.0 * np.sign(q + 1e-3))  # pushes every joint outwards
-    sol = contopt.solve_velocity([limits, target], name)
+    sol = contopt.solve_velocity([limits, target], name)  # type: ignore[list-item]
     _in_bounds(sol, limits, name)
     act = sol.activations[0]
     assert act is not None and act.shape == (N,)
@@ -157,13 +175,18 @@ def test_inequality_in_the_middle_holds(name: str) -> None:
     rng = np.random.default_rng(4)
     J1 = rng.standard_normal((2, N))
     Jc = rng.standard_normal((3, N))
-    middle = Inequality(Jc, np.zeros(3), -0.05 * np.ones(3), 0.05 * np.ones(3), buffer=0.01,
-                        gain=5.0)
-    stack = [Task(J1, np.array([0.3, -0.2])), middle, Task(np.eye(N), 3 * rng.standard_normal(N))]
+    middle = Inequality(
+        Jc, np.zeros(3), -0.05 * np.ones(3), 0.05 * np.ones(3), buffer=0.01, gain=5.0
+    )
+    stack: list[StackEntry] = [
+        Task(J1, np.array([0.3, -0.2])),
+        middle,
+        Task(np.eye(N), 3 * rng.standard_normal(N)),
+    ]
     sol = contopt.solve_velocity(stack, name)
     _in_bounds(sol, middle, name)
     if name.startswith("hqp-"):  # strict priority: the top task is met exactly
-        np.testing.assert_allclose(J1 @ sol.dq, [0.3, -0.2], atol=tol(name) * 10)
+        np.testing.assert_allclose(J1 @ sol.command, [0.3, -0.2], atol=tol(name) * 10)
 
 
 @pytest.mark.parametrize("name", HQP)
@@ -171,22 +194,26 @@ def test_top_level_wins_whatever_lower_levels_ask(name: str) -> None:
     rng = np.random.default_rng(5)
     J1 = rng.standard_normal((3, N))
     for gain in (1.0, 1e3):
-        stack = [Task(J1, np.ones(3)), Task(np.eye(N), gain * rng.standard_normal(N))]
+        stack: list[StackEntry] = [
+            Task(J1, np.ones(3)),
+            Task(np.eye(N), gain * rng.standard_normal(N)),
+        ]
         sol = contopt.solve_velocity(stack, name)
-        np.testing.assert_allclose(J1 @ sol.dq, np.ones(3), atol=tol(name) * 10 * (1 + gain))
+        np.testing.assert_allclose(J1 @ sol.command, np.ones(3), atol=tol(name) * 10 * (1 + gain))
 
 
 @pytest.mark.parametrize("name", HQP)
 def test_torque_inequality_holds(name: str) -> None:
     q = np.array([0.95, -0.97, 0.5, 0.0, -0.3, 0.99, -1.0])
-    limits = Inequality(np.eye(N), q, -np.ones(N), np.ones(N), buffer=0.1, gain=10.0,
-                        velocity=np.zeros(N))
+    limits = Inequality(
+        np.eye(N), q, -np.ones(N), np.ones(N), buffer=0.1, gain=10.0, velocity=np.zeros(N)
+    )
     A = spd(3)
     sol = contopt.solve_torque([limits, Task(np.eye(N), 50.0 * np.sign(q + 1e-3))], A, name)
     lo = 100.0 * (limits.lower - q)
     up = 100.0 * (limits.upper - q)
-    slack = tol(name) * (1 + np.abs(sol.qdd).max())
-    assert (sol.qdd >= lo - slack).all() and (sol.qdd <= up + slack).all()
+    slack = tol(name) * (1 + np.abs(qdd(sol)).max())
+    assert (qdd(sol) >= lo - slack).all() and (qdd(sol) <= up + slack).all()
 
 
 # (c) ------------------------------------------------------------------ infeasibility
@@ -195,7 +222,7 @@ def test_contradictory_hard_rows_raise_infeasible(name: str) -> None:
     e0 = np.eye(N)[:1]
     up = Inequality(e0, [0.0], [1.0], [2.0], buffer=0.1)  # dq_0 in [10, 20]
     down = Inequality(e0, [0.0], [-2.0], [-1.0], buffer=0.1)  # dq_0 in [-20, -10]
-    stack = [Task(np.eye(N), np.zeros(N)), up, down]
+    stack: list[StackEntry] = [Task(np.eye(N), np.zeros(N)), up, down]
     with pytest.raises(InfeasibleProblem) as info:
         contopt.solve_velocity(stack, name)
     assert info.value.level == 2
@@ -205,9 +232,9 @@ def test_contradictory_hard_rows_raise_infeasible(name: str) -> None:
 @pytest.mark.parametrize("name", HQP)
 def test_conflicting_lower_inequality_is_soft(name: str) -> None:
     e0 = np.eye(N)[:1]
-    stack = [Task(e0, [1.0]), Inequality(e0, [0.0], [-2.0], [-1.0], buffer=0.1)]
+    stack: list[StackEntry] = [Task(e0, [1.0]), Inequality(e0, [0.0], [-2.0], [-1.0], buffer=0.1)]
     sol = contopt.solve_velocity(stack, name)
-    assert sol.dq[0] == pytest.approx(1.0, abs=tol(name) * 10)
+    assert sol.command[0] == pytest.approx(1.0, abs=tol(name) * 10)
     assert sol.info["violations"][1] == pytest.approx(11.0, abs=tol(name) * 100)
     assert sol.info["residuals"][0] == pytest.approx(0.0, abs=tol(name) * 10)
     assert sol.activations[1] is not None and sol.activations[1][0] == 1.0
@@ -218,12 +245,15 @@ def test_conflicting_lower_inequality_is_soft(name: str) -> None:
 def test_same_answer_on_second_call(name: str) -> None:
     q = np.array([0.95, -0.5, 0.2, 0.0, -0.3, 0.99, -1.0])
     rng = np.random.default_rng(6)
-    stack = [joint_limits(q), Task(rng.standard_normal((3, N)), rng.standard_normal(3)),
-             Task(np.eye(N), rng.standard_normal(N))]
+    stack: list[StackEntry] = [
+        joint_limits(q),
+        Task(rng.standard_normal((3, N)), rng.standard_normal(3)),
+        Task(np.eye(N), rng.standard_normal(N)),
+    ]
     solver = contopt.make_solver(name)
-    first = contopt.solve_velocity(stack, solver).dq
-    other = contopt.solve_velocity(equality_stack(0), solver).dq  # another stack in between
-    second = contopt.solve_velocity(stack, solver).dq
+    first = contopt.solve_velocity(stack, solver).command
+    other = contopt.solve_velocity(equality_stack(0), solver).command  # another stack in between
+    second = contopt.solve_velocity(stack, solver).command
     assert np.isfinite(other).all()
     np.testing.assert_allclose(second, first, atol=tol(name) * (1 + np.abs(first).max()))
 
@@ -252,12 +282,12 @@ def test_every_backend_is_registered_or_explained() -> None:
 def test_osqp_public_api_path_gives_the_same_answer() -> None:
     tasks = mixed_stack(1)
     fast = contopt.make_solver("hqp-osqp")
-    ref = fast.solve_velocity(tasks).dq
+    ref = fast.solve_velocity(tasks).command
     slow = contopt.make_solver("hqp-osqp")
     slow.solve_velocity(tasks)
     for entry in slow.backend._cache.values():
         entry.raw = None  # the fallback through OSQP's public update()/solve()
-    np.testing.assert_allclose(slow.solve_velocity(tasks).dq, ref, atol=tol("hqp-osqp"))
+    np.testing.assert_allclose(slow.solve_velocity(tasks).command, ref, atol=tol("hqp-osqp"))
 
 
 def test_info_reports_residuals_and_iterations() -> None:
