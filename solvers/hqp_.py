@@ -197,8 +197,9 @@ class HqpSolver(QPStackSolver):
                 self._widen(S.C[:c1] @ x, la[:c1], ua[:c1])
             if me:
                 V, N = _lock(E @ N, N, V, self.rcond * float(np.linalg.norm(levels[i].A)))
+        final: dict[str, Any] | None = None
         if solved and N.shape[1]:
-            x = self._least_norm(x, V, S.C, la, ua, L)
+            x, final = self._least_norm(x, V, S.C, la, ua, L)
             solved += 1
         eq, vi, scales, acts = S.evaluate(x, self.tol)
         rho = np.hypot(eq, vi)
@@ -221,6 +222,7 @@ class HqpSolver(QPStackSolver):
             "optimum": optimum.tolist(),
             "iterations": iters,
             "status": status,
+            "final": final,
             "qp_solves": solved,
         }
         return x, info, acts
@@ -239,7 +241,8 @@ class HqpSolver(QPStackSolver):
         la: FloatArray,
         ua: FloatArray,
         L: FloatArray | None,
-    ) -> FloatArray:
+    ) -> tuple[FloatArray, dict[str, Any]]:
+        """The least-norm point under every kept constraint, and the QP's iterations/status."""
         n = x.size
         F = np.eye(n) if L is None else np.ascontiguousarray(L.T)
         qp = make_qp(F, np.zeros(n), V, V @ x, Ca, la, ua)
@@ -253,7 +256,7 @@ class HqpSolver(QPStackSolver):
                 problem=qp.as_dict(),
                 result=res,
             )
-        return z
+        return z, {"iterations": res.iterations, "status": res.status}
 
 
 def _level_cost(

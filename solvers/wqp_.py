@@ -11,7 +11,8 @@ with :math:`M = I` (velocity) or :math:`L^\top` (torque, so the damping is
 10^{-4}`). If any level of the stack carries a user weight (``Task(weight=...)``
 other than 1), the user's weights are the whole story: :math:`c_k = \text{weight}_k^2`
 for every level. The damping :math:`\delta` (default :math:`10^{-12}`) is relative to
-the smallest factor :math:`c_{\min}`, so that it never competes with a task. Every
+the smallest factor :math:`c_{\min}` of a level with task rows, so that it never
+competes with a task. Every
 inequality of every level is a hard constraint: contradictory ones raise
 :class:`~contopt.exceptions.InfeasibleProblem` naming the first level whose rows,
 with those above, have no common point.
@@ -107,7 +108,8 @@ class WqpSolver(QPStackSolver):
         c = self.factors(levels)
         sq = np.repeat(np.sqrt(c), np.diff(S.e_off))
         M = np.eye(n) if L is None else L.T
-        F = np.vstack([sq[:, None] * S.E, np.sqrt(self.damping * min(c)) * M])
+        c_min = min((ck for ck, lv in zip(c, levels, strict=True) if lv.A.shape[0]), default=1.0)
+        F = np.vstack([sq[:, None] * S.E, np.sqrt(self.damping * c_min) * M])
         f = np.concatenate([sq * S.lo[: S.me], np.zeros(n)])
         qp = LevelQP(F, f, S.C, S.lo[S.me :], S.up[S.me :], 0)
         try:
