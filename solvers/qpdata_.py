@@ -25,8 +25,9 @@ from scipy.optimize import linprog
 from contopt._validate import FloatArray
 from contopt.exceptions import InfeasibleProblem, SolverError
 
-#: Relative tolerance of contopt's checks, per backend: a residual ``r`` passes when
-#: ``|r| <= tol * (1 + |rhs|_inf)``. First-order methods (OSQP, SCS) are looser.
+#: Relative tolerance of contopt's checks, per backend: a constraint violation ``r`` of
+#: ``z`` passes when ``r <= tol * (1 + |K z|_inf)``, and a level's cost may exceed the
+#: reference by ``tol`` times its scale. First-order methods (OSQP, SCS) are looser.
 TOLERANCES: dict[str, float] = {
     "proxqp": 1e-6,
     "osqp": 1e-4,
@@ -155,7 +156,11 @@ def diagnose(what: str, level: int | None, qp: LevelQP, result: Any, reason: str
     """The exception for a failed QP: :class:`InfeasibleProblem` if its constraints
     have no common point, :class:`SolverError` otherwise."""
     problem = qp.as_dict()
-    if not is_feasible(qp.Aeq, qp.beq, qp.G, qp.l, qp.u):
+    try:
+        feasible = is_feasible(qp.Aeq, qp.beq, qp.G, qp.l, qp.u)
+    except Exception as exc:  # the LP itself failed: say so, do not guess
+        return SolverError(f"{what}: {reason} (feasibility LP failed: {exc})", problem, result)
+    if not feasible:
         return InfeasibleProblem(
             f"{what}: the constraints have no feasible point ({reason})",
             level=level,

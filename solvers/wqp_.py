@@ -115,7 +115,10 @@ class WqpSolver(QPStackSolver):
         try:
             res = self._solve_qp(("wqp",), qp, None, "weighted QP")
         except InfeasibleProblem as exc:
-            exc.level = _first_infeasible(S)
+            try:
+                exc.level = _first_infeasible(S)
+            except Exception:  # the LP failed: the level stays unknown
+                exc.level = None
             exc.args = (f"{exc.args[0]}; first conflicting level: {exc.level}",)
             raise
         x: FloatArray = res.z  # type: ignore[assignment]
