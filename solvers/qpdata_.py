@@ -20,7 +20,6 @@ from __future__ import annotations
 from typing import Any, NamedTuple
 
 import numpy as np
-from scipy.optimize import linprog
 
 from contopt._validate import FloatArray
 from contopt.exceptions import InfeasibleProblem, SolverError
@@ -136,6 +135,8 @@ def is_feasible(
     Aeq: FloatArray, beq: FloatArray, G: FloatArray, l: FloatArray, u: FloatArray
 ) -> bool:
     """Whether ``{Aeq z = beq, l <= G z <= u}`` is non-empty (an LP solved by HiGHS)."""
+    from scipy.optimize import linprog  # only on failures: keeps the import of contopt light
+
     fu, fl = np.isfinite(u), np.isfinite(l)
     A_ub = np.vstack([G[fu], -G[fl]])
     b_ub = np.concatenate([u[fu], -l[fl]])
