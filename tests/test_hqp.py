@@ -278,6 +278,27 @@ def test_every_backend_is_registered_or_explained() -> None:
                     contopt.make_solver(name)
 
 
+def test_missing_backend_names_its_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    import qpsolvers
+    from contopt.solvers import hqp_
+
+    registered: list[str] = []
+    missing: dict[str, str] = {}
+    monkeypatch.setattr(hqp_, "register", lambda name, factory: registered.append(name))
+    monkeypatch.setattr(hqp_, "register_missing", lambda name, why: missing.setdefault(name, why))
+    available = [s for s in qpsolvers.available_solvers if s not in ("daqp", "highs")]
+    monkeypatch.setattr(qpsolvers, "available_solvers", available)
+    hqp_._register()
+    assert "hqp-daqp" not in registered and "wqp-highs" not in registered
+    assert missing["hqp-daqp"] == "pip install daqp (or contopt[fast])"
+    assert missing["wqp-highs"] == "pip install highspy (or contopt[extra])"
+    from contopt import solvers
+
+    monkeypatch.setitem(solvers._MISSING, "hqp-notinstalled", missing["hqp-daqp"])
+    with pytest.raises(SolverNotAvailable, match=r"contopt\[fast\]"):
+        contopt.make_solver("hqp-notinstalled")
+
+
 @pytest.mark.skipif("hqp-osqp" not in HQP, reason="osqp not installed")
 def test_osqp_public_api_path_gives_the_same_answer() -> None:
     tasks = mixed_stack(1)
