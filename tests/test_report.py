@@ -1,0 +1,331 @@
+"""``contopt report`` on a tiny configuration: files, rows, numbers, cache, a real browser.
+
+One report is built for the module (one or two scenarios at 1/20 of their length, three
+solvers and one that does not exist, no verification) and checked: every figure the
+page and the Markdown reference exists, every scenario / level / solver has its row in
+``metrics.csv`` (the missing solver too, with ``failed``), the numbers of the HTML and
+Markdown tables are those of ``metrics.csv``, a second report reuses every run, a
+report interrupted half-way leaves no ``index.html``, and headless Chromium renders the
+page with every image loaded.
+"""
+
+from __future__ import annotations
+
+import csv
+import html.parser
+import json
+import math
+import re
+import shutil
+import subprocess
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import contopt.report as report
+from contopt.report_runs import MAIN_KEYS
+from contopt.report_write import COLUMNS
+from contopt.simulation import list_scenarios
+
+CHROMIUM = Path("/usr/bin/chromium")
+SOLVERS = ["continuous", "pinv", "hqp-daqp", "no-such-solver"]
+SCALE = 0.05
+
+
+def _scenarios() -> list[str]:
+    names = list_scenarios()
+    return ["exp1"] + [n for n in names if n != "exp1"][:1]
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory: pytest.TempPathFactory) -> report.ReportResult:
+    out = tmp_path_factory.mktemp("report") / "rep"
+    return report.build_report(
+        out,
+        scenarios=_scenarios(),
+        solvers=SOLVERS,
+        levels=["velocity"],
+        jobs=2,
+        verify=False,
+        duration_scale=SCALE,
+        progress=False,
+    )
+
+
+def _csv(out: Path) -> list[dict[str, str]]:
+    with (out / "metrics.csv").open() as fh:
+        return list(csv.DictReader(fh))
+
+
+class _Page(html.parser.HTMLParser):
+    """The <img> sources and the summary tables (data-key / data-value cells) of a page."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.images: list[str] = []
+        self.links: list[str] = []
+        self.tables: list[dict[str, Any]] = []
+        self._cell: dict[str, str] | None = None
+        self._text = ""
+        self._in_summary = False
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        a = {k: v or "" for k, v in attrs}
+        if tag == "img":
+            self.images.append(a["src"])
+        elif tag == "a" and "href" in a:
+            self.links.append(a["href"])
+        elif tag == "table" and a.get("data-scenario"):
+            self.tables.append(
+                {"scenario": a["data-scenario"], "level": a["data-level"], "rows": []}
+            )
+            self._in_summary = True
+        elif tag == "tr" and self._in_summary:
+            self.tables[-1]["rows"].append({})
+        elif tag == "td" and self._in_summary and "data-key" in a:
+            self._cell = a
+            self._text = ""
+
+    def handle_data(self, data: str) -> None:
+        if self._cell is not None:
+            self._text += data
+
+    def handle_endtag(self, tag: str) -> None:
+        if tag == "td" and self._cell is not None and self.tables:
+            self.tables[-1]["rows"][-1][self._cell["data-key"]] = (
+                self._cell["data-value"],
+                self._text.strip(),
+            )
+            self._cell = None
+        elif tag == "table":
+            self._in_summary = False
+
+
+def _parse(out: Path) -> _Page:
+    p = _Page()
+    p.feed((out / "index.html").read_text())
+    return p
+
+
+def test_files_and_figures_exist(built: report.ReportResult) -> None:
+    out = built.out
+    for name in ("index.html", "report.md", "metrics.csv", "config.json"):
+        assert (out / name).is_file(), name
+    page = _parse(out)
+    assert page.images, "the page shows no figure"
+    for src in page.images:
+        assert not src.startswith(("/", "file:", "http")), f"not a relative link: {src}"
+        assert (out / src).is_file(), f"index.html refers to a missing file {src}"
+    md = (out / "report.md").read_text()
+    md_images = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", md)
+    assert sorted(md_images) == sorted(page.images)
+    for src in md_images:
+        assert (out / src).is_file(), src
+    for link in page.links:
+        if not link.startswith(("#", "http")):
+            assert (out / link).exists(), f"broken link {link}"
+    for sc in _scenarios():
+        for kind in ("joints", "command", "task-error", "activations"):
+            assert f"figures/{sc}-velocity-{kind}.png" in page.images
+    assert "figures/timing.png" in page.images
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["versions"]["mujoco"] and cfg["versions"]["numpy"]
+    assert "[[stack]]" in cfg["scenarios"]["exp1"]["text"]
+    assert set(cfg["solvers"]) == set(SOLVERS)
+    assert cfg["command"].startswith("contopt report")
+    assert not list(out.glob(".*staged*")) and not (out / ".render").exists()
+
+
+def test_every_row_present(built: report.ReportResult) -> None:
+    rows = _csv(built.out)
+    header = list(rows[0])
+    for k in MAIN_KEYS:
+        assert k in header, k
+    keys = [(r["scenario"], r["level"], r["solver"]) for r in rows]
+    expected = [(sc, "velocity", s) for sc in _scenarios() for s in SOLVERS]
+    assert sorted(keys) == sorted(expected)
+    for r in rows:
+        if r["solver"] == "no-such-solver":
+            assert "not available" in r["failed"]
+        else:
+            assert r["failed"] == "", r["failed"]
+            assert int(r["steps"]) > 0
+
+
+def _close(shown: str, value: float, integer: bool) -> bool:
+    if integer:
+        return shown == str(int(value))
+    return math.isclose(float(shown), value, rel_tol=5e-3, abs_tol=1e-300)
+
+
+def test_html_and_markdown_tables_match_csv(built: report.ReportResult) -> None:
+    out = built.out
+    rows = {(r["scenario"], r["level"], r["solver"]): r for r in _csv(out)}
+    scale = {c.key: c for c in COLUMNS}
+    page = _parse(out)
+    seen = 0
+    assert {(t["scenario"], t["level"]) for t in page.tables} == {
+        (sc, "velocity") for sc in _scenarios()
+    }
+    for t in page.tables:
+        for cells in t["rows"]:
+            if not cells:
+                continue
+            solver = cells["solver"][0]
+            ref = rows[(t["scenario"], t["level"], solver)]
+            for key, (raw, shown) in cells.items():
+                if key == "solver":
+                    continue
+                assert raw == ref[key], (solver, key)
+                if ref[key] == "":
+                    assert shown == "-"
+                    continue
+                col = scale[key]
+                assert _close(shown, float(ref[key]) * col.scale, col.integer), (key, shown)
+                seen += 1
+    assert seen >= len(COLUMNS) * 3 * len(_scenarios())
+    # the Markdown tables: the same numbers under each scenario's heading
+    md = (out / "report.md").read_text()
+    for sc in _scenarios():
+        part = md.split(f"### {sc}, velocity level", 1)[1].split("\n\n", 2)[1]
+        lines = [ln for ln in part.splitlines() if ln.startswith("|")]
+        head = [h.strip() for h in lines[0].strip("|").split("|")]
+        for ln in lines[2:]:
+            cells = [c.strip().strip("*") for c in ln.strip().strip("|").split("|")]
+            ref = rows[(sc, "velocity", cells[head.index("solver")])]
+            for col in COLUMNS:
+                j = next(i for i, h in enumerate(head) if h.startswith(col.header))
+                if ref[col.key] == "":
+                    assert cells[j] == "-"
+                else:
+                    assert _close(cells[j], float(ref[col.key]) * col.scale, col.integer)
+
+
+def test_best_values_bold(built: report.ReportResult) -> None:
+    md = (built.out / "report.md").read_text()
+    part = md.split("### exp1, velocity level", 1)[1].split("\n\n", 2)[1]
+    lines = [ln for ln in part.splitlines() if ln.startswith("|")][2:]
+    n_cols = len(lines[0].strip("|").split("|"))
+    for j in range(2, 2 + len(COLUMNS)):
+        col = [ln.strip().strip("|").split("|")[j].strip() for ln in lines]
+        assert any(c.startswith("**") for c in col), f"no best value marked in column {j}"
+    assert n_cols == 3 + len(COLUMNS)
+
+
+def test_second_report_reuses_runs(built: report.ReportResult, tmp_path: Path) -> None:
+    out = tmp_path / "again"
+    shutil.copytree(built.out, out)
+    res = report.build_report(
+        out,
+        scenarios=_scenarios(),
+        solvers=SOLVERS,
+        levels=["velocity"],
+        jobs=1,
+        verify=False,
+        duration_scale=SCALE,
+        progress=False,
+        render=False,
+    )
+    ran = [r for r in res.records if r.spec.solver != "no-such-solver"]
+    assert ran and all(r.cached for r in ran)
+    before = {(r.spec.label): r.metrics for r in built.records}
+    for r in ran:
+        assert r.metrics["max_command_jump"] == before[r.spec.label]["max_command_jump"]
+
+
+def test_interrupted_report_does_not_look_complete(
+    built: report.ReportResult, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    out = tmp_path / "killed"
+    shutil.copytree(built.out, out)
+    assert (out / "index.html").is_file()
+
+    def killed(*args: Any, **kwargs: Any) -> Any:
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(report, "execute", killed)
+    with pytest.raises(KeyboardInterrupt):
+        report.build_report(
+            out,
+            scenarios=["exp1"],
+            solvers=["continuous"],
+            verify=False,
+            duration_scale=SCALE,
+            progress=False,
+            render=False,
+        )
+    assert not (out / "index.html").exists()
+    assert not (out / "report.md").exists()
+
+
+def _chromium(*args: str, tmp: Path) -> subprocess.CompletedProcess[str]:
+    cmd = [
+        str(CHROMIUM),
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        f"--user-data-dir={tmp / 'chrome-profile'}",
+        *args,
+    ]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+
+
+_CHECK = """<script>
+window.addEventListener("load", function () {
+  var imgs = Array.prototype.slice.call(document.images);
+  var bad = imgs.filter(function (i) { return !i.complete || i.naturalWidth === 0; })
+                .map(function (i) { return i.getAttribute("src"); });
+  var p = document.createElement("pre");
+  p.id = "image-check";
+  p.textContent = JSON.stringify({n: imgs.length, broken: bad});
+  document.body.appendChild(p);
+});
+</script>
+<img src="figures/this-file-does-not-exist.png" alt="negative control">
+</body>"""
+
+
+@pytest.mark.skipif(
+    not CHROMIUM.exists(),
+    reason="no browser: /usr/bin/chromium is missing "
+    "(apt-get install chromium; .ci/run installs it)",
+)
+def test_page_in_headless_browser(built: report.ReportResult, tmp_path: Path) -> None:
+    out = built.out
+    shot = tmp_path / "page.png"
+    r = _chromium(
+        "--screenshot=" + str(shot),
+        "--window-size=1200,2000",
+        (out / "index.html").resolve().as_uri(),
+        tmp=tmp_path,
+    )
+    assert shot.is_file(), r.stderr[-2000:]
+    import matplotlib.image as mpimg
+
+    img = mpimg.imread(shot)
+    assert img.shape[0] >= 1000 and img.shape[1] >= 1000
+    rgb = img[..., :3]
+    assert float(rgb.std()) > 0.02, "the screenshot is blank"
+    assert len(np.unique((rgb * 255).astype(np.uint8).reshape(-1, 3), axis=0)) > 50
+    # every <img> loads: a copy of the page beside it, with a script that lists the images
+    # whose naturalWidth is 0 (and one deliberately missing image as a negative control)
+    check = out / "_image_check.html"
+    check.write_text((out / "index.html").read_text().replace("</body>", _CHECK))
+    try:
+        r = _chromium(
+            "--dump-dom", "--virtual-time-budget=10000", check.resolve().as_uri(), tmp=tmp_path
+        )
+    finally:
+        check.unlink()
+    m = re.search(r'<pre id="image-check">(.*?)</pre>', r.stdout, re.S)
+    assert m, f"the check script did not run: {r.stderr[-2000:]}"
+    res = json.loads(m.group(1).replace("&quot;", '"').replace("&amp;", "&"))
+    assert res["n"] == len(_parse(out).images) + 1
+    assert res["broken"] == ["figures/this-file-does-not-exist.png"]
