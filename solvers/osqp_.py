@@ -7,6 +7,9 @@ iterate (``warm_starting``). Polishing is off by default: OSQP 1.1.3 prints
 "Polishing not needed" to stdout whenever no constraint is active, even with
 ``verbose=False``. The retry after a failed attempt (OSQP ends "solved inaccurate" at
 its iteration limit on degenerate levels) polishes and allows ten times the iterations.
+``adaptive_rho_interval = 25``: OSQP 1.x's default (0) adapts :math:`\rho` on a timing
+basis, which makes answers depend on the machine's load and, here, left a final
+least-norm level "solved inaccurate" after 200000 iterations.
 
 With osqp >= 1.0 the step calls the compiled solver held by ``OSQP._solver``
 directly when it has the expected methods: the public ``update``/``solve`` wrap it
@@ -69,6 +72,7 @@ class OsqpBackend(Backend):
             polish_key: polish,
             "verbose": False,
             "warm_starting": True,
+            "adaptive_rho_interval": 25,
             **settings,
         }
         self.retry_settings = {**self.settings, polish_key: True, "max_iter": 10 * max_iter}

@@ -3,6 +3,16 @@
 The QP object is built with ``initial_guess = WARM_START_WITH_PREVIOUS_RESULT`` set
 *before* ``init()`` (setting it afterwards crashes proxsuite 0.8.0); later steps call
 ``update()`` then ``solve()``, which starts from the previous primal-dual point.
+
+ProxQP's default termination ignores the duality gap: it reports PROXQP_SOLVED at
+points with primal and dual residuals of 1e-10 whose objective is 3e-4 above the
+optimum (complementarity violated, a bound left while its multiplier is non-zero).
+``check_duality_gap`` is therefore on, with the gap tolerances equal to ``eps_abs`` and
+``eps_rel``. Its default ``eps_primal_inf = 1e-4`` declares some feasible, degenerate
+levels "PROXQP_PRIMAL_INFEASIBLE" (a primal residual of 4e-3 after nine iterations,
+and still at 1e-12): 1e-14 here; truly infeasible QPs then end at ``max_iter`` and
+contopt's LP decides. The retry after a failed attempt starts from ProxQP's own
+equality-constrained initial guess instead of the previous result.
 """
 
 from __future__ import annotations
@@ -18,15 +28,19 @@ _INFEASIBLE = proxqp.QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE
 
 
 class ProxqpBackend(Backend):
-    """Dense ProxQP with warm starts (``eps_abs`` default 1e-9, ``eps_rel`` 0)."""
+    """Dense ProxQP with warm starts (``eps_abs`` and ``eps_rel`` default 1e-9)."""
 
     name = "proxqp"
 
     def __init__(
-        self, eps_abs: float = 1e-9, eps_rel: float = 0.0, max_iter: int = 10_000, **settings: Any
+        self, eps_abs: float = 1e-9, eps_rel: float = 1e-9, max_iter: int = 10_000, **settings: Any
     ) -> None:
         super().__init__()
         self.settings = {
+            "check_duality_gap": True,
+            "eps_primal_inf": 1e-14,
+            "eps_duality_gap_abs": eps_abs,
+            "eps_duality_gap_rel": eps_rel,
             "eps_abs": eps_abs,
             "eps_rel": eps_rel,
             "max_iter": max_iter,
@@ -40,14 +54,15 @@ class ProxqpBackend(Backend):
         A, b = (qp.Aeq, qp.beq) if neq else (None, None)
         C, l, u = (qp.G, qp.l, qp.u) if nin else (None, None, None)
         key = (slot, nz, neq, nin)
-        solver = self._cached(key)
+        solver = None if retry else self._cached(key)
         if solver is None:
             solver = proxqp.dense.QP(nz, neq, nin)
             for k, v in self.settings.items():
                 setattr(solver.settings, k, v)
-            solver.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            if not retry:  # the retry starts from ProxQP's own equality-constrained guess
+                solver.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+                self._store(key, solver)
             solver.init(H, g, A, b, C, l, u)
-            self._store(key, solver)
         else:
             solver.update(H, g, A, b, C, l, u)
         solver.solve()
