@@ -44,7 +44,9 @@ class CvxpyBackend(Backend):
     def __init__(self, solver: str = "CLARABEL", **settings: Any) -> None:
         super().__init__()
         self.solver = solver
-        self.settings = settings
+        # see qpsolvers_: Clarabel's default gap tolerance leaves degenerate bounds 3e-4 inside
+        defaults = {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12} if solver == "CLARABEL" else {}
+        self.settings = {**defaults, **settings}
 
     def solve(self, slot: Any, qp: LevelQP, retry: bool = False) -> QPResult:
         fl, fu = np.isfinite(qp.l), np.isfinite(qp.u)

@@ -10,9 +10,11 @@ optimum (complementarity violated, a bound left while its multiplier is non-zero
 ``check_duality_gap`` is therefore on, with the gap tolerances equal to ``eps_abs`` and
 ``eps_rel``. Its default ``eps_primal_inf = 1e-4`` declares some feasible, degenerate
 levels "PROXQP_PRIMAL_INFEASIBLE" (a primal residual of 4e-3 after nine iterations,
-and still at 1e-12): 1e-14 here; truly infeasible QPs then end at ``max_iter`` and
-contopt's LP decides. The retry after a failed attempt starts from ProxQP's own
-equality-constrained initial guess instead of the previous result.
+and still at 1e-12): 1e-14 here, and the same for ``eps_dual_inf`` (the weighted QP,
+whose Hessian has eigenvalues of 1e-12, came back "PROXQP_DUAL_INFEASIBLE"); truly
+infeasible QPs then end at ``max_iter`` and contopt's LP decides. The retry after a
+failed attempt starts from ProxQP's own equality-constrained initial guess instead of
+the previous result.
 """
 
 from __future__ import annotations
@@ -39,6 +41,7 @@ class ProxqpBackend(Backend):
         self.settings = {
             "check_duality_gap": True,
             "eps_primal_inf": 1e-14,
+            "eps_dual_inf": 1e-14,
             "eps_duality_gap_abs": eps_abs,
             "eps_duality_gap_rel": eps_rel,
             "eps_abs": eps_abs,

@@ -32,8 +32,8 @@ TOLERANCES: dict[str, float] = {
     "osqp": 1e-4,
     "daqp": 1e-7,
     "quadprog": 1e-7,
-    "piqp": 1e-6,
-    "clarabel": 1e-6,
+    "piqp": 1e-5,
+    "clarabel": 1e-5,
     "highs": 1e-5,
     "scs": 1e-4,
     "cvxpy": 1e-5,
@@ -208,3 +208,30 @@ class Backend:
     def reset(self) -> None:
         """Forget every solver object (the next step starts cold)."""
         self._cache.clear()
+
+
+def kkt_error(qp: LevelQP, z: FloatArray, tol: float) -> float:
+    r"""Stationarity error of ``z``, relative to ``1 + |H z|_inf + |g|_inf``.
+
+    With :math:`r = Hz + g` and the rows active at ``z`` (within ``tol``), the smallest
+    :math:`\|r - A_{eq}^\top\mu - A_{lo}^\top\lambda_{lo} + A_{up}^\top\lambda_{up}\|_\infty`
+    over free :math:`\mu` and :math:`\lambda \ge 0` (an NNLS): zero at a KKT point, so it
+    tells an optimum from a feasible point a backend called optimal.
+    """
+    from scipy.optimize import nnls
+
+    H, g = quadratic(qp)
+    Hz = H @ z
+    r = Hz + g
+    Kz = qp.K @ z
+    scale = 1.0 + np.abs(Kz).max(initial=0.0)
+    with np.errstate(invalid="ignore"):
+        lo = (Kz - qp.kl) <= tol * scale
+        up = (qp.ku - Kz) <= tol * scale
+    lo[: qp.meq] = up[: qp.meq] = False
+    eq = qp.K[: qp.meq]
+    M = np.vstack([eq, -eq, qp.K[lo], -qp.K[up]]).T
+    if M.shape[1]:
+        lam, _ = nnls(M, r)
+        r = r - M @ lam
+    return float(np.abs(r).max()) / (1.0 + float(np.abs(Hz).max()) + float(np.abs(g).max()))

@@ -31,7 +31,9 @@ RETRY_REGULARISATION = 1e-10
 
 _DEFAULTS: dict[str, dict[str, Any]] = {
     "quadprog": {},
-    "clarabel": {},  # tighter tolerances end "AlmostSolved" on degenerate levels
+    # duality gap 1e-12: with the default 1e-8, a degenerate active bound is left 3e-4
+    # inside (an interior point stops at about the square root of the gap tolerance)
+    "clarabel": {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12},
     # HiGHS 1.16: its QP solver sometimes cycles on these small degenerate QPs (tighter
     # feasibility tolerances than the default 1e-7 make it worse): a 50 ms time limit
     # bounds the cost of a failure (a step takes it 2-10 ms)
@@ -42,7 +44,10 @@ _DEFAULTS: dict[str, dict[str, Any]] = {
 #: (default 1e-7) biases its answers by up to 2e-3 on ill-conditioned levels and turns
 #: some QPs "Unbounded"; without it some QPs end "Solve error": the first attempt goes
 #: without, the retry with the default.
-_RETRY: dict[str, dict[str, Any]] = {"highs": {"qp_regularization_value": 1e-7}}
+_RETRY: dict[str, dict[str, Any]] = {
+    "highs": {"qp_regularization_value": 1e-7},
+    "clarabel": {"tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8},  # tighter ends "AlmostSolved"
+}
 _NEEDS_PD = {"quadprog", "highs"}
 _SPARSE = {"clarabel", "highs", "scs"}
 _WARM = {"scs"}

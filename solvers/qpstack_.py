@@ -26,7 +26,7 @@ from contopt.exceptions import ContoptError, SolverError
 from contopt.tasks import CompiledLevel
 
 from .base import StackSolver
-from .qpdata_ import TOLERANCES, Backend, LevelQP, QPResult, diagnose, primal_error
+from .qpdata_ import TOLERANCES, Backend, LevelQP, QPResult, diagnose, kkt_error, primal_error
 
 
 class StackRows:
@@ -130,17 +130,23 @@ class QPStackSolver(StackSolver):
     ----------
     tolerance : float, optional
         Relative tolerance of contopt's checks; default ``TOLERANCES[backend]``.
+    check_kkt : bool
+        Also check each QP's KKT conditions (:func:`~.qpdata_.kkt_error`, an NNLS per QP,
+        some 30 us): off by default for speed, on in the tests.
     **settings
         Passed to the backend (e.g. ``eps_abs`` for ProxQP or OSQP).
     """
 
     backend_name: ClassVar[str] = ""
 
-    def __init__(self, tolerance: float | None = None, **settings: Any) -> None:
+    def __init__(
+        self, tolerance: float | None = None, check_kkt: bool = False, **settings: Any
+    ) -> None:
         from .hqp_ import make_backend
 
         self.backend: Backend = make_backend(self.backend_name, **settings)
         self.tol = TOLERANCES[self.backend_name] if tolerance is None else float(tolerance)
+        self.check_kkt = bool(check_kkt)
 
     def _solve_qp(self, slot: Any, qp: LevelQP, level: int | None, what: str) -> QPResult:
         """Solve one QP and check its answer; raise a contopt error on any failure.
@@ -185,4 +191,11 @@ class QPStackSolver(StackSolver):
                 f"constraint residual {err:.3g} above the tolerance {self.tol:g} "
                 f"although the backend reported {res.status!r}"
             )
+        if self.check_kkt:
+            err = kkt_error(qp, z, self.tol)  # type: ignore[arg-type]
+            if err > self.tol:
+                return res, (
+                    f"stationarity error {err:.3g} above the tolerance {self.tol:g}: not an "
+                    f"optimum although the backend reported {res.status!r}"
+                )
         return res, None

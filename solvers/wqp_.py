@@ -2,20 +2,21 @@ r"""Weighted-QP baseline ``wqp-<backend>``: the single QP of pink and mink.
 
 .. math::
 
-    \min_x\ \sum_k c_k\,\|E_k x - e_k\|^2 + \delta\,c_{\min}\,\|Mx\|^2
+    \min_x\ \sum_k c_k\,\|E_k x - e_k\|^2 + \delta\,\|Mx\|^2
     \quad\text{s.t.}\quad lo_k \le C_k x \le up_k\ \text{for every level } k,
 
 with :math:`M = I` (velocity) or :math:`L^\top` (torque, so the damping is
-:math:`\delta c_{\min}\,\ddot q^\top A\ddot q`). Priorities become weights: by default
+:math:`\delta\,\ddot q^\top A\ddot q`). Priorities become weights: by default
 :math:`c_k = r^k` for the level :math:`k` below the top (``level_ratio`` :math:`r =
 10^{-4}`). If any level of the stack carries a user weight (``Task(weight=...)``
 other than 1), the user's weights are the whole story: :math:`c_k = \text{weight}_k^2`
-for every level. The damping :math:`\delta` (default :math:`10^{-12}`) is relative to
-the smallest factor :math:`c_{\min}` of a level with task rows, so that it never
-competes with a task. Every
-inequality of every level is a hard constraint: contradictory ones raise
-:class:`~contopt.exceptions.InfeasibleProblem` naming the first level whose rows,
-with those above, have no common point.
+for every level. The factors are divided by the largest one of a level with task rows
+(the minimiser is unchanged). The damping :math:`\delta` (default :math:`10^{-12}`, as
+in pink) is relative to that largest factor: a damping relative to the smallest factor
+(:math:`10^{-24}` with four levels) leaves the Hessian so nearly singular that ProxQP
+calls the QP unbounded. Every inequality of every level is a hard constraint:
+contradictory ones raise :class:`~contopt.exceptions.InfeasibleProblem` naming the
+first level whose rows, with those above, have no common point.
 
 With the default ratio the levels below the second weigh :math:`10^{-8}`,
 :math:`10^{-12}`, ... : below the tolerance of iterative backends (ProxQP, OSQP, PIQP,
@@ -108,8 +109,7 @@ class WqpSolver(QPStackSolver):
         c = self.factors(levels)
         sq = np.repeat(np.sqrt(c), np.diff(S.e_off))
         M = np.eye(n) if L is None else L.T
-        c_min = min((ck for ck, lv in zip(c, levels, strict=True) if lv.A.shape[0]), default=1.0)
-        F = np.vstack([sq[:, None] * S.E, np.sqrt(self.damping * c_min) * M])
+        F = np.vstack([sq[:, None] * S.E, np.sqrt(self.damping) * M])
         f = np.concatenate([sq * S.lo[: S.me], np.zeros(n)])
         qp = LevelQP(F, f, S.C, S.lo[S.me :], S.up[S.me :], 0)
         try:

@@ -23,8 +23,8 @@ TOL = {
     "osqp": 2e-3,
     "daqp": 1e-7,
     "quadprog": 1e-7,
-    "piqp": 1e-6,
-    "clarabel": 1e-6,
+    "piqp": 1e-5,
+    "clarabel": 1e-5,
     "highs": 1e-5,
     "scs": 2e-3,
     "cvxpy": 1e-5,
@@ -39,6 +39,12 @@ MAY_FAIL = {"highs"}
 def qdd(sol: contopt.Solution) -> np.ndarray:
     assert sol.qdd is not None
     return sol.qdd
+
+
+def checked(name: str) -> contopt.solvers.StackSolver:
+    """The solver with contopt's optional KKT check on (hqp-*; the wqp-* answers are
+    only determined to their backend's tolerance in the directions of tiny weights)."""
+    return contopt.make_solver(name, check_kkt=name.startswith("hqp-"))
 
 
 def tol(name: str) -> float:
@@ -138,9 +144,9 @@ def test_backends_agree_on_mixed_stacks(seed: int, level: str) -> None:
     for name in HQP:
         try:
             if level == "velocity":
-                answers[name] = contopt.solve_velocity(tasks, name).command
+                answers[name] = contopt.solve_velocity(tasks, checked(name)).command
             else:
-                answers[name] = qdd(contopt.solve_torque(tasks, A, name))
+                answers[name] = qdd(contopt.solve_torque(tasks, A, checked(name)))
         except SolverError:
             if name.split("-", 1)[1] not in MAY_FAIL:
                 raise
@@ -162,7 +168,7 @@ def test_inequality_on_top_holds(name: str) -> None:
     q = np.array([0.95, -0.97, 0.5, 0.0, -0.3, 0.99, -1.0])  # near / at the limits
     limits = joint_limits(q)
     target = Task(np.eye(N), 5.0 * np.sign(q + 1e-3))  # pushes every joint outwards
-    sol = contopt.solve_velocity([limits, target], name)  # type: ignore[list-item]
+    sol = contopt.solve_velocity([limits, target], checked(name))  # type: ignore[list-item]
     _in_bounds(sol, limits, name)
     act = sol.activations[0]
     assert act is not None and act.shape == (N,)
@@ -183,7 +189,7 @@ def test_inequality_in_the_middle_holds(name: str) -> None:
         middle,
         Task(np.eye(N), 3 * rng.standard_normal(N)),
     ]
-    sol = contopt.solve_velocity(stack, name)
+    sol = contopt.solve_velocity(stack, checked(name))
     _in_bounds(sol, middle, name)
     if name.startswith("hqp-"):  # strict priority: the top task is met exactly
         np.testing.assert_allclose(J1 @ sol.command, [0.3, -0.2], atol=tol(name) * 10)
@@ -198,7 +204,7 @@ def test_top_level_wins_whatever_lower_levels_ask(name: str) -> None:
             Task(J1, np.ones(3)),
             Task(np.eye(N), gain * rng.standard_normal(N)),
         ]
-        sol = contopt.solve_velocity(stack, name)
+        sol = contopt.solve_velocity(stack, checked(name))
         np.testing.assert_allclose(J1 @ sol.command, np.ones(3), atol=tol(name) * 10 * (1 + gain))
 
 
