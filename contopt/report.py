@@ -83,6 +83,9 @@ from .report_write import (
     write_csv,
 )
 
+#: A run slower than this many times real time is stopped (plus :data:`BUDGET_BASE` s).
+BUDGET_FACTOR = 10.0
+BUDGET_BASE = 10.0
 #: The main solvers of ``--quick`` (those installed are used).
 QUICK_SOLVERS = ("continuous", "pinv", "hqp-daqp", "hqp-proxqp", "wqp-daqp")
 LEVELS = ("velocity", "torque")
@@ -126,7 +129,11 @@ class ReportResult:
 
 # ---------------------------------------------------------------------- entry points
 def main_report(args: argparse.Namespace) -> int:
-    """``contopt report``: build the report from the parsed command line."""
+    """``contopt report``: build the report from the parsed command line.
+
+    Reads ``scenarios``, ``solvers``, ``level``, ``jobs``, ``quick``, ``out``,
+    ``no_verify`` and, when the parser has it, ``duration_scale``.
+    """
     cmd = "contopt " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else None
     res = build_report(
         out=args.out,
@@ -136,6 +143,7 @@ def main_report(args: argparse.Namespace) -> int:
         jobs=args.jobs,
         quick=args.quick,
         verify=not args.no_verify,
+        duration_scale=getattr(args, "duration_scale", None),
         command=cmd if cmd and " report" in cmd else None,
     )
     n_reused = sum(r.cached for r in res.records)
@@ -156,6 +164,7 @@ def build_report(
     verify: bool = True,
     *,
     duration_scale: float | None = None,
+    budget: float | None = None,
     command: str | None = None,
     dpi: int | None = None,
     render: bool = True,
@@ -183,6 +192,9 @@ def build_report(
         Run (or reuse) the verification suite.
     duration_scale : float, optional
         Time scale of every scenario (overrides the default 1, or the quick scale).
+    budget : float, optional
+        Wall time [s] after which a run is stopped and recorded as failed, with its
+        metrics over the part simulated (default :func:`run_budget`; ``math.inf``: none).
     command : str, optional
         The command line recorded in the report (default: rebuilt from the arguments).
     dpi : int, optional
@@ -212,7 +224,7 @@ def build_report(
     dpi = dpi or (64 if quick else 80)
     command = command or _command(outdir, scenarios, solvers, levels, jobs, quick, verify)
 
-    plan = make_plan(scenarios, solvers, levels, quick, duration_scale)
+    plan = make_plan(scenarios, solvers, levels, quick, duration_scale, budget)
     runnable = [s for s in plan.specs if s.solver not in plan.missing]
     extras: list[Extra] = []
     verify_info: dict[str, Any] = {"status": "skipped (--no-verify)"} if not verify else {}
@@ -343,12 +355,23 @@ def default_levels(sc: Any, quick: bool) -> list[str]:
     return [own] if quick else [own] + [lv for lv in LEVELS if lv != own]
 
 
+def run_budget(duration: float) -> float:
+    """Default wall-time budget [s] of a run simulating ``duration`` seconds.
+
+    :data:`BUDGET_BASE` + :data:`BUDGET_FACTOR` x ``duration``: a control law that needs
+    more than about 10 ms per 1 ms control step is stopped (and its row says so) instead
+    of holding the report up for minutes.
+    """
+    return BUDGET_BASE + BUDGET_FACTOR * duration
+
+
 def make_plan(
     scenarios: Sequence[str] | None,
     solvers: Sequence[str] | None,
     levels: Sequence[str] | None,
     quick: bool,
     duration_scale: float | None = None,
+    budget: float | None = None,
 ) -> Plan:
     """Load the scenarios (a bad one raises ScenarioError) and list the runs."""
     from .simulation import list_scenarios, load_scenario
@@ -388,6 +411,7 @@ def make_plan(
             duration=p.duration,
             duration_scale=p.duration_scale,
             text=p.scenario.text,
+            budget=run_budget(p.duration) if budget is None else float(budget),
             overrides=dict(p.scenario.overrides),
         )
         for p in plans

@@ -274,9 +274,9 @@ def _render_all(jobs: list[dict[str, Any]]) -> dict[str, Any]:
             cloud = np.vstack(pts_all)
             lo, hi = cloud.min(axis=0), cloud.max(axis=0)
             cam.lookat[:] = 0.5 * (lo + hi)
-            cam.distance = max(0.9, 1.15 * float(np.linalg.norm(hi - lo)))
+            cam.distance = max(1.0, 1.5 * float(np.linalg.norm(hi - lo)))
             cam.azimuth = 135.0
-            cam.elevation = -25.0
+            cam.elevation = -18.0
             has_camera = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "camera") >= 0
             cam_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "camera")
             fovy = float(m.cam_fovy[cam_id]) if has_camera else 60.0

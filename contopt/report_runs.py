@@ -27,9 +27,10 @@ import signal
 import sys
 import time
 import traceback
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from functools import lru_cache
 from multiprocessing import get_context
@@ -39,6 +40,7 @@ from typing import Any
 import numpy as np
 
 import contopt
+from contopt.exceptions import SolverError
 
 #: Metrics named in the report's contract, first in ``metrics.csv``.
 MAIN_KEYS = (
@@ -81,6 +83,8 @@ class RunSpec:
         Time scale applied to the scenario (:meth:`Scenario.time_scaled`).
     text : str
         The scenario file's text.
+    budget : float
+        Wall time [s] after which the run is stopped (:func:`execute_run`).
     overrides : dict
         Overrides given with the scenario (``"NAME:key=value"``).
     """
@@ -92,6 +96,7 @@ class RunSpec:
     duration: float
     duration_scale: float
     text: str
+    budget: float = math.inf
     overrides: dict[str, Any] = field(default_factory=dict, hash=False, compare=False)
 
     @property
@@ -108,6 +113,7 @@ class RunSpec:
             "level": self.level,
             "duration": round(self.duration, 9),
             "duration_scale": round(self.duration_scale, 9),
+            "budget": None if math.isinf(self.budget) else round(self.budget, 3),
             "code": code_fingerprint(),
         }
         blob = json.dumps(ident, sort_keys=True, default=str).encode()
@@ -120,8 +126,9 @@ class RunSpec:
 
     def cost(self) -> float:
         """A guess at the run's compute time, to start the long runs first."""
-        slow = 20.0 if self.solver.endswith("cvxpy") else 1.0
-        return self.duration * slow * (1.5 if self.level == "torque" else 1.0)
+        slow = 20.0 if self.solver.endswith(("cvxpy", "highs", "scs", "clarabel")) else 1.0
+        guess = self.duration * slow * (1.5 if self.level == "torque" else 1.0)
+        return min(guess, self.budget)
 
 
 @dataclass
@@ -236,7 +243,12 @@ def prune_cache(runs_dir: Path, keep: Iterable[Path]) -> int:
 
 # ---------------------------------------------------------------------- worker side
 class RunTimeout(BaseException):
-    """Raised inside a worker when a run exceeds its wall-time allowance."""
+    """Raised inside a worker when a run exceeds its hard wall-time allowance."""
+
+
+class BudgetExceeded(SolverError):
+    """The run's wall-time budget is spent: the loop records it as failed and keeps the
+    trace up to that step (raised by the solver wrapper of :func:`_budgeted_solvers`)."""
 
 
 def _on_alarm(signum: int, frame: Any) -> None:
@@ -244,8 +256,50 @@ def _on_alarm(signum: int, frame: Any) -> None:
 
 
 def time_allowance(spec: RunSpec) -> float:
-    """Wall time [s] after which a run is stopped and recorded as failed."""
-    return 120.0 + 100.0 * spec.duration
+    """Hard wall-time limit [s] of a run (a run that never returns from one step)."""
+    soft = spec.budget if math.isfinite(spec.budget) else 100.0 * spec.duration
+    return 120.0 + 3.0 * soft
+
+
+@contextmanager
+def _budgeted_solvers(budget: float) -> Iterator[None]:
+    """Within the block, solvers built for a simulation stop the run after ``budget`` s.
+
+    The controller builds its solver once (``contopt.sim_control.make_solver``); the
+    wrapper makes each ``solve_velocity`` / ``solve_torque`` raise
+    :class:`BudgetExceeded` once ``budget`` seconds have passed since the solver was
+    built. ``run_loop`` records that like any solver error: ``failed`` with the time
+    reached, and the trace (and metrics) up to there.
+    """
+    import contopt.sim_control as sim_control
+
+    if not math.isfinite(budget):
+        yield
+        return
+    original = sim_control.make_solver
+
+    def make(name: Any, **options: Any) -> Any:
+        solver = original(name, **options)
+        deadline = time.perf_counter() + budget
+        for meth in ("solve_velocity", "solve_torque"):
+            bound = getattr(solver, meth)
+
+            def guarded(*args: Any, _bound: Any = bound, **kw: Any) -> Any:
+                if time.perf_counter() > deadline:
+                    raise BudgetExceeded(
+                        f"stopped after the run's budget of {budget:.0f} s of wall time "
+                        "(the metrics cover the part simulated)"
+                    )
+                return _bound(*args, **kw)
+
+            setattr(solver, meth, guarded)
+        return solver
+
+    sim_control.make_solver = make  # type: ignore[assignment]
+    try:
+        yield
+    finally:
+        sim_control.make_solver = original
 
 
 def execute_run(spec: RunSpec, runs_dir: str) -> dict[str, Any]:
@@ -268,13 +322,14 @@ def execute_run(spec: RunSpec, runs_dir: str) -> dict[str, Any]:
         signal.setitimer(signal.ITIMER_REAL, allowance)
     store = True
     try:
-        res = simulate(
-            spec.source,
-            spec.solver,
-            spec.level,
-            duration=spec.duration,
-            duration_scale=spec.duration_scale,
-        )
+        with _budgeted_solvers(spec.budget):
+            res = simulate(
+                spec.source,
+                spec.solver,
+                spec.level,
+                duration=spec.duration,
+                duration_scale=spec.duration_scale,
+            )
         write_outputs(res, tmp)
         metrics = res.metrics
     except RunTimeout:
@@ -303,9 +358,13 @@ def execute_run(spec: RunSpec, runs_dir: str) -> dict[str, Any]:
 
 
 def _worker_init() -> None:
+    """One BLAS thread; the workers' standard output (solver banners) goes nowhere."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     os.environ.setdefault("MKL_NUM_THREADS", "1")
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, 1)
+    os.close(devnull)
 
 
 # ---------------------------------------------------------------------- progress

@@ -329,3 +329,18 @@ def test_page_in_headless_browser(built: report.ReportResult, tmp_path: Path) ->
     res = json.loads(m.group(1).replace("&quot;", '"').replace("&amp;", "&"))
     assert res["n"] == len(_parse(out).images) + 1
     assert res["broken"] == ["figures/this-file-does-not-exist.png"]
+
+
+def test_worker_crash_is_a_row_not_a_crash(tmp_path: Path) -> None:
+    """A task that kills its worker process breaks the pool: the runs in flight are run
+    again one by one, and the task that killed its worker is recorded as such."""
+    import os
+
+    from contopt.report_runs import Extra, execute
+
+    plan = report.make_plan(["exp1"], ["continuous"], ["velocity"], False, 0.02)
+    recs, extra = execute(
+        plan.specs, tmp_path / "runs", jobs=2, extras=[Extra("crash", os._exit, (3,), 1e9)]
+    )
+    assert "died" in extra["crash"]["error"]
+    assert not recs[0].metrics.get("failed") and recs[0].metrics["steps"] > 0
