@@ -440,5 +440,5 @@ class Controller:
 def _solver_options(solver: str, sc: Scenario) -> dict[str, Any]:
     """Options for :func:`make_solver`: InverseOptions for continuous / pinv only."""
     if solver in ("continuous", "pinv"):
-        return {"options": InverseOptions(rcond=sc.rcond, damping=sc.damping)}
+        return {"options": InverseOptions(rcond=sc.rcond, damping=sc.damping_for(solver) or 0.0)}
     return {}

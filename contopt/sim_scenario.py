@@ -33,6 +33,7 @@ Layout (every key except ``stack`` has a default)::
     [solver]
     damping = 0.0                 # InverseOptions(damping) of continuous / pinv
     rcond = 1e-10
+    pinv = { damping = 0.0 }      # optional per-solver overrides (continuous / pinv)
 
     [quick]
     duration_scale = 0.5          # time scale of the quick variant (see Scenario.time_scaled)
@@ -179,6 +180,7 @@ class Scenario:
     servo_gain: float
     damping: float
     rcond: float
+    solver_damping: dict[str, float]
     quick_scale: float
     levels: tuple[tuple[TaskSpec, ...], ...]
     moves: tuple[MoveTarget, ...] = ()
@@ -239,6 +241,12 @@ class Scenario:
         if not options:
             return self
         return _apply_overrides(self, options, self.source or self.name)
+
+    def damping_for(self, solver: str) -> float | None:
+        """Damping of the continuous inverse / pseudo-inverse for ``solver`` (None: n/a)."""
+        if solver not in ("continuous", "pinv"):
+            return None
+        return self.solver_damping.get(solver, self.damping)
 
     @property
     def main_task(self) -> TaskSpec | None:
@@ -359,7 +367,14 @@ def parse_scenario(text: str, source: str | Path | None = None) -> Scenario:
     servo = r.table("servo")
     servo.only({"kind", "gain"})
     solver = r.table("solver")
-    solver.only({"damping", "rcond"})
+    solver.only({"damping", "rcond", "continuous", "pinv"})
+    per_solver = {}
+    for sname in ("continuous", "pinv"):
+        sub = solver.table(sname)
+        sub.only({"damping"})
+        v = sub.number("damping", None, nonneg=True, optional=True)
+        if v is not None:
+            per_solver[sname] = v
     quick = r.table("quick")
     quick.only({"duration_scale"})
     levels = _read_stack(r, to_rad, len(q0))
@@ -381,6 +396,7 @@ def parse_scenario(text: str, source: str | Path | None = None) -> Scenario:
         servo_gain=servo.number("gain", 200.0, positive=True),
         damping=solver.number("damping", 0.0, nonneg=True),
         rcond=solver.number("rcond", 1e-10, nonneg=True),
+        solver_damping=per_solver,
         quick_scale=quick.number("duration_scale", 0.5, positive=True),
         levels=levels,
         moves=moves,
@@ -558,6 +574,8 @@ def _apply_overrides(sc: Scenario, options: dict[str, Any], where: str) -> Scena
         if v is None:
             raise ScenarioError(f"{where}: override {key}: unexpected value {value!r}")
         changes[attr] = v
+        if key == "damping":
+            changes["solver_damping"] = {}
     return dataclasses.replace(sc, **changes, overrides={**sc.overrides, **options})
 
 

@@ -185,7 +185,7 @@ def simulate(
         "seed": sc.seed,
         "time_scale": sc.time_scale,
         "limits_priority": sc.limits_priority,
-        "damping": sc.damping if solver in ("continuous", "pinv") else None,
+        "damping": sc.damping_for(solver),
         "servo": sc.servo_kind if lvl == "velocity" else None,
         "main_level": main_level,
     }
