@@ -212,10 +212,14 @@ def _row_mixture(
         if Y is not None:
             Y[np.ix_(active, active)] = Ca @ Xa
         return X, Y
-    G = Ca @ Ca.T
-    d2 = np.diag(G).copy()
-    offdiag = G - np.diag(d2)
-    if not (np.abs(offdiag) > COUPLING_TOL * np.sqrt(np.outer(d2, d2))).any():
+    # more nonzero rows than columns cannot be mutually orthogonal: skip the test
+    orthogonal = False
+    if Ca.shape[0] <= Ca.shape[1] or not Ca.any(axis=1).all():
+        G = Ca @ Ca.T
+        d2 = np.diag(G).copy()
+        offdiag = G - np.diag(d2)
+        orthogonal = not (np.abs(offdiag) > COUPLING_TOL * np.sqrt(np.outer(d2, d2))).any()
+    if orthogonal:
         # mutually orthogonal active rows (joint limits): X = sum_i h_i c_i^T / |c_i|^2
         if opts.damping > 0.0:
             g = np.where(np.sqrt(d2) > tol, 1.0 / (d2 + opts.damping**2), 0.0)
