@@ -86,11 +86,11 @@ def reference_velocity(stack: Stack) -> tuple[FloatArray, list[FloatArray]]:
     projs = []
     for J, r, h in zip(stack.Js, stack.refs, stack.hs, strict=True):
         Ji, ri = _active(J, r, h)
-        PA = np.eye(n) - (_pinv(rows, np.linalg.norm(rows)) @ rows if rows.size else 0.0)
-        dq = dq + _pinv(Ji @ PA, np.linalg.norm(J)) @ (ri - Ji @ dq)
+        PA = np.eye(n) - (_pinv(rows, float(np.linalg.norm(rows))) @ rows if rows.size else 0.0)
+        dq = dq + _pinv(Ji @ PA, float(np.linalg.norm(J))) @ (ri - Ji @ dq)
         rows = np.vstack([rows, Ji])
         projs.append(
-            np.eye(n) - _pinv(rows, np.linalg.norm(rows)) @ rows if rows.size else np.eye(n)
+            np.eye(n) - _pinv(rows, float(np.linalg.norm(rows))) @ rows if rows.size else np.eye(n)
         )
     return dq, projs
 

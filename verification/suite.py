@@ -33,7 +33,7 @@ from . import properties as pr
 from . import reference as ref
 from . import strategies as sg
 
-PROFILES = {
+PROFILES: dict[str, dict[str, Any]] = {
     "ci": dict(
         derandomize=True,
         deadline=None,
@@ -399,6 +399,7 @@ def cases() -> list[Case]:
     )
 
     def left_lit(x: sg.Instance) -> dict:
+        assert x.W is not None
         err = float(np.abs(continuous_inverse_left(x.J, x.W) - ref.literal_left(x.J, x.W)).max())
         tol = 1e-9 * pr.inverse_scale(x.J) ** 3 * 10
         if err > tol:
@@ -524,12 +525,13 @@ def cases() -> list[Case]:
                 max_examples=15,
             )
         )
-    damped = {"options": InverseOptions(damping=DAMPING)}
-    for name, opts, exp, exs in [
-        (f"continuous(damping={DAMPING})", damped, "pass", []),
+    damped_opts: dict[str, Any] = {"options": InverseOptions(damping=DAMPING)}
+    path_cases: list[tuple[str, dict[str, Any], str, list]] = [
+        (f"continuous(damping={DAMPING})", damped_opts, "pass", []),
         ("continuous", {}, "fail", [RANK_LOSS_PATH]),
         ("pinv", {}, "fail", []),
-    ]:
+    ]
+    for name, opts, exp, exs in path_cases:
         solver = name.split("(")[0]
         out.append(
             Case(
@@ -561,7 +563,7 @@ def cases() -> list[Case]:
                 shrink=False,
             )
         )
-    for name, solve, exp in [
+    for name, tsolve, exp in [
         ("continuous", _torque("continuous"), "pass"),
         ("pinv", _torque("pinv"), "pass"),
         ("printed (21)", hy.printed_osc, "fail"),
@@ -572,7 +574,7 @@ def cases() -> list[Case]:
                 name,
                 exp,
                 stacks("binary"),
-                lambda s, f=solve: hy.check_osc_agreement(f, s, s.A),
+                lambda s, f=tsolve: hy.check_osc_agreement(f, s, s.A),
                 "(21), (31)",
                 "at binary activations: equals the classical operational-space hierarchy",
                 max_examples=15,
@@ -584,7 +586,7 @@ def cases() -> list[Case]:
                 name,
                 exp,
                 stacks("binary"),
-                lambda s, f=solve: hy.check_dynamic_consistency(f, s, s.A),
+                lambda s, f=tsolve: hy.check_dynamic_consistency(f, s, s.A),
                 "(21), (31)",
                 "a lower level's torque does not change a higher level's task acceleration",
                 max_examples=15,
