@@ -272,9 +272,12 @@ class Controller:
         self.limits: JointLimits | None = next(
             (b for bs in self.levels for b in bs if isinstance(b, JointLimits)), None
         )
-        self.obstacles: ObstacleAvoidance | None = next(
-            (b for bs in self.levels for b in bs if isinstance(b, ObstacleAvoidance)), None
-        )
+        self.obstacles: ObstacleAvoidance | None = None
+        self._obstacle_slot: tuple[int, int] | None = None
+        for i, bs in enumerate(self.levels):
+            for j, b in enumerate(bs):
+                if isinstance(b, ObstacleAvoidance) and self.obstacles is None:
+                    self.obstacles, self._obstacle_slot = b, (i, j)
 
     # ---------------------------------------------------------------- building
     def _builder(self, t: TaskSpec, q0: FloatArray, sc: Scenario) -> Builder:
@@ -367,6 +370,13 @@ class Controller:
                     sq += float(err @ err)
             out[i] = np.sqrt(sq)
         return out
+
+    def obstacle_distances(self, q: FloatArray, stack: list[list[StackEntry]]) -> FloatArray:
+        """Surface distances (n_pairs,) [m] of the obstacle entry (its ``value``), or ()."""
+        if self._obstacle_slot is None:
+            return np.zeros(0)
+        i, j = self._obstacle_slot
+        return stack[i][j].value  # type: ignore[union-attr]
 
     # ---------------------------------------------------------------- rows of the constraint level
     def row_names(self) -> list[str]:

@@ -197,7 +197,7 @@ def run_loop(
             buf["task_error"][k] = controller.errors(q, stack)
             buf["activations"][k] = controller.row_activations(sol.activations, stack)
             if n_pairs:
-                buf["obstacle_distance"][k] = controller.obstacles.distances(q)  # type: ignore[union-attr]
+                buf["obstacle_distance"][k] = controller.obstacle_distances(q, stack)
             done = k + 1
 
             d.xfrc_applied[:] = 0.0

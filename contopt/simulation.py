@@ -56,6 +56,7 @@ __all__ = [
     "parse_scenario",
     "quick",
     "simulate",
+    "simulate_many",
     "write_outputs",
 ]
 
@@ -203,6 +204,36 @@ def simulate(
     if out is not None:
         result.out = write_outputs(result, out)
     return result
+
+
+def _simulate_kwargs(kwargs: dict[str, Any]) -> RunResult:
+    return simulate(**kwargs)
+
+
+def simulate_many(runs: list[dict[str, Any]], jobs: int = 1) -> list[RunResult]:
+    """Run several :func:`simulate` calls, ``jobs`` at a time in separate processes.
+
+    Parameters
+    ----------
+    runs : list of dict
+        Keyword arguments of :func:`simulate` for each run (``scenario`` may be a loaded
+        :class:`Scenario`).
+    jobs : int
+        Worker processes (``spawn`` start method, one BLAS thread each); 1 runs them here.
+
+    Returns
+    -------
+    list of RunResult
+        In the order of ``runs``. An exception in a run (a malformed scenario, an unknown
+        solver) is raised here.
+    """
+    if jobs <= 1 or len(runs) <= 1:
+        return [simulate(**kw) for kw in runs]
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
+        return list(pool.map(_simulate_kwargs, runs))
 
 
 def _empty_outcome(n: int, n_levels: int, n_rows: int) -> LoopOutcome:
