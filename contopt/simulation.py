@@ -322,7 +322,8 @@ def write_outputs(result: RunResult, out: str | Path) -> Path:
     d.mkdir(parents=True, exist_ok=True)
     (d / "metrics.json").write_text(json.dumps(_json_safe(result.metrics), indent=2) + "\n")
     (d / "trace_meta.json").write_text(json.dumps(_json_safe(result.meta), indent=2) + "\n")
-    np.savez_compressed(d / "trace.npz", **result.trace.as_arrays())
+    arrays: dict[str, Any] = result.trace.as_arrays()
+    np.savez_compressed(d / "trace.npz", **arrays)
     return d
 
 
