@@ -94,6 +94,7 @@ class LoopOutcome:
     failed: str | None = None
     failed_time: float | None = None
     mujoco_warnings: list[str] = field(default_factory=list)
+    contact_steps: int = 0
 
 
 def run_loop(
@@ -218,6 +219,8 @@ def run_loop(
                     else:
                         d.ctrl[:] = cmd
                     mujoco.mj_step(m, d)
+            if d.ncon:
+                out.contact_steps += 1
             cause = _divergence(d, warn0, scenario.max_joint_speed, messages)
             if cause is not None:
                 out.diverged, out.diverged_time, out.diverged_cause = True, t + dt, cause

@@ -47,6 +47,7 @@ METRIC_KEYS = (
     "failed",
     "failed_time",
     "mujoco_warnings",
+    "contact_steps",
 )
 
 
@@ -140,4 +141,5 @@ def compute_metrics(
     m["failed"] = outcome.failed
     m["failed_time"] = outcome.failed_time
     m["mujoco_warnings"] = list(outcome.mujoco_warnings)
+    m["contact_steps"] = outcome.contact_steps  # steps with a MuJoCo contact (floor)
     return m

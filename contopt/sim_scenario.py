@@ -21,7 +21,7 @@ Layout (every key except ``stack`` has a default)::
     control_period = 0.001        # [s], a multiple of the model's timestep
     angle_unit = "deg"            # unit of q0 and posture q_ref: "deg" | "rad"
     q0 = [0, 30, 0, 60, 0, 45, 0]
-    seed = 0
+    seed = 0                      # recorded; the built-in scenarios draw nothing at random
     limits_priority = "as_written" # "top" | "bottom" | "as_written"
     max_joint_speed = 50.0        # [rad/s] divergence bound
     hard_stops = false            # keep MuJoCo's joint-range constraints (mechanical stops)

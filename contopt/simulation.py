@@ -226,6 +226,11 @@ def simulate_many(runs: list[dict[str, Any]], jobs: int = 1) -> list[RunResult]:
     list of RunResult
         In the order of ``runs``. An exception in a run (a malformed scenario, an unknown
         solver) is raised here.
+
+    Notes
+    -----
+    As with any ``spawn`` pool, the calling script must be importable (call it under
+    ``if __name__ == "__main__":`` in a file, not from ``python -`` / stdin).
     """
     if jobs <= 1 or len(runs) <= 1:
         return [simulate(**kw) for kw in runs]

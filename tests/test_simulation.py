@@ -47,8 +47,8 @@ CLAIMS = {
     "plateau": 0.05,  # exp2 top: relative change of the error over the last 20 % before it
     "returned": 0.02,  # exp2 top: final error / error before the return (0.0027 / 0.29)
     "violated": 0.1,  # [rad] exp2 bottom: violation (0.28)
-    "yield_deg": 10.0,  # force: E1 motion in the first half of the push (27 deg)
-    "locked": 0.3,  # force: |dE1| at the end of the push / its peak in the first half
+    "yield_deg": 10.0,  # force: E1 motion in the first half of the push (19 deg)
+    "locked": 0.3,  # force: |dE1| at the end of the push / its peak in the first half (0.02)
     "recovered": 1e-3,  # force: final feature error (1.5e-4)
 }
 
@@ -106,10 +106,13 @@ def test_every_run_has_every_metric(runs: dict[str, RunResult]) -> None:
             assert done < res.metrics["duration"], key
 
 
-@pytest.mark.parametrize("name", ["exp1", "force", "obstacle"])
-def test_continuous_completes(runs: dict[str, RunResult], name: str) -> None:
+@pytest.mark.parametrize("name", ["exp1", "exp2", "exp2-bottom", "force", "obstacle"])
+def test_continuous_completes_without_touching_the_floor(
+    runs: dict[str, RunResult], name: str
+) -> None:
     m = _m(runs, f"{name}/continuous")
     assert not m["diverged"] and m["failed"] is None, (m["diverged_cause"], m["failed"])
+    assert m["contact_steps"] == 0  # the claims are the controller's, not the floor's
 
 
 # ------------------------------------------------------------------ experiment 1
@@ -201,6 +204,8 @@ def test_force_yields_then_resists_then_recovers(runs: dict[str, RunResult]) -> 
     peak = np.abs(tr.dq[k0:half, e1]).max()
     end = np.abs(tr.dq[k1 - (k1 - k0) // 5 : k1, e1]).mean()
     assert end <= CLAIMS["locked"] * peak
+    # ... and not the floor: no MuJoCo contact during the run
+    assert m["contact_steps"] == 0
     # recovers: back on target, every joint out of its band
     assert m["final_task_error"] <= CLAIMS["recovered"]
     assert np.nan_to_num(tr.activations[-1]).max() == 0.0
