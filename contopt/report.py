@@ -14,10 +14,16 @@
 * ``verify/``: the verification suite's report (``run_verify(profile="ci")``), unless
   ``--no-verify``; a fresh one (made by the same code) is reused.
 
-Without arguments: every built-in scenario at its own level and at the other one, with
-every available solver, at full length. ``--quick``: each scenario's quick variant (its
-``[quick] duration_scale``), at its own level only, with the main solvers
-(:data:`QUICK_SOLVERS`).
+Without arguments: every built-in scenario (and the variants of
+:data:`DEFAULT_VARIANTS`: exp2 with the limits under the task, the paper's Fig. 5) at
+its own level and at the other one where it makes sense (:func:`default_levels`), with
+every available solver. Every run uses its scenario's ``[quick] duration_scale``
+(:data:`DEFAULT_SCALE`): :meth:`Scenario.time_scaled` keeps the path in configuration
+space and the claims of the scenario while the simulated time shrinks (the full-length
+default takes about half an hour on two cores, this one a third of it). A run more than about 4
+times slower than real time is stopped (:func:`run_budget`). ``--quick``: the same time
+scale, each scenario at its own level only, the main solvers (:data:`QUICK_SOLVERS`).
+``build_report(duration_scale=1)`` runs the experiments at their full length.
 
 A report killed half-way does not look complete: ``index.html`` and ``report.md`` are
 removed when a report starts and written last, through a temporary file and a rename.
@@ -83,9 +89,16 @@ from .report_write import (
     write_csv,
 )
 
+#: Variants run by default beside the built-in scenarios (when they exist): exp2 with
+#: the joint limits under the visual task is the paper's Fig. 5 ("the joint limits are
+#: then violated"), against Figs. 6-7 with the limits on top.
+DEFAULT_VARIANTS = {"exp2": ["limits_priority='bottom'"]}
+#: Time scale of the default report: a number, or "quick" for each scenario's own
+#: ``[quick] duration_scale``.
+DEFAULT_SCALE: float | str = "quick"
 #: A run slower than this many times real time is stopped (plus :data:`BUDGET_BASE` s).
-BUDGET_FACTOR = 10.0
-BUDGET_BASE = 10.0
+BUDGET_FACTOR = 4.0
+BUDGET_BASE = 5.0
 #: The main solvers of ``--quick`` (those installed are used).
 QUICK_SOLVERS = ("continuous", "pinv", "hqp-daqp", "hqp-proxqp", "wqp-daqp")
 LEVELS = ("velocity", "torque")
@@ -163,7 +176,7 @@ def build_report(
     quick: bool = False,
     verify: bool = True,
     *,
-    duration_scale: float | None = None,
+    duration_scale: float | str | None = None,
     budget: float | None = None,
     command: str | None = None,
     dpi: int | None = None,
@@ -190,8 +203,10 @@ def build_report(
         Quick variants of the scenarios, main solvers, own level only.
     verify : bool
         Run (or reuse) the verification suite.
-    duration_scale : float, optional
-        Time scale of every scenario (overrides the default 1, or the quick scale).
+    duration_scale : float or "quick", optional
+        Time scale of every scenario (:meth:`Scenario.time_scaled`); ``"quick"``: each
+        scenario's own ``[quick] duration_scale``. Default :data:`DEFAULT_SCALE`, or
+        ``"quick"`` with ``quick``.
     budget : float, optional
         Wall time [s] after which a run is stopped and recorded as failed, with its
         metrics over the part simulated (default :func:`run_budget`; ``math.inf``: none).
@@ -214,6 +229,7 @@ def build_report(
     for lv in levels or ():
         if lv not in LEVELS:
             raise InputError("--level", "velocity or torque", repr(lv))
+    plan = make_plan(scenarios, solvers, levels, quick, duration_scale, budget)
     outdir = Path(out)
     outdir.mkdir(parents=True, exist_ok=True)
     for name in ("index.html", "report.md"):  # not complete until written again
@@ -223,8 +239,6 @@ def build_report(
     figdir.mkdir()
     dpi = dpi or (64 if quick else 80)
     command = command or _command(outdir, scenarios, solvers, levels, jobs, quick, verify)
-
-    plan = make_plan(scenarios, solvers, levels, quick, duration_scale, budget)
     runnable = [s for s in plan.specs if s.solver not in plan.missing]
     extras: list[Extra] = []
     verify_info: dict[str, Any] = {"status": "skipped (--no-verify)"} if not verify else {}
@@ -324,8 +338,11 @@ class ScenarioPlan:
 
     @property
     def name(self) -> str:
-        """The scenario's name."""
-        return str(self.scenario.name)
+        """The scenario's name, with its overrides: ``exp2:limits_priority=bottom``."""
+        ov = self.scenario.overrides
+        if not ov:
+            return str(self.scenario.name)
+        return f"{self.scenario.name}:" + ",".join(f"{k}={v}" for k, v in ov.items())
 
 
 @dataclass
@@ -344,25 +361,39 @@ class Plan:
 
 
 def default_levels(sc: Any, quick: bool) -> list[str]:
-    """A scenario's own level, then (without ``quick``) the other one.
+    """A scenario's own level, then (without ``quick``) the other one where it makes sense.
 
-    Every task kind of the scenarios (joint limits, visual, frame position, posture,
-    obstacles) has a velocity and a torque form, so the other level always makes
-    sense; at the torque level the gains become :math:`k_p = \\lambda^2`,
-    :math:`k_d = 2\\lambda` (see :mod:`contopt.sim_scenario`).
+    Every task kind has a velocity and a torque form (at the torque level the gains
+    become :math:`k_p = \\lambda^2`, :math:`k_d = 2\\lambda`), so the other level is run,
+    except for a scenario with external forces: those are about how the robot yields to
+    a push under the torque-level law (Fig. 4); behind a stiff velocity servo the push
+    is simply rejected, so such a scenario runs at its own level only.
     """
     own = str(sc.level)
-    return [own] if quick else [own] + [lv for lv in LEVELS if lv != own]
+    if quick or sc.forces:
+        return [own]
+    return [own] + [lv for lv in LEVELS if lv != own]
 
 
 def run_budget(duration: float) -> float:
     """Default wall-time budget [s] of a run simulating ``duration`` seconds.
 
-    :data:`BUDGET_BASE` + :data:`BUDGET_FACTOR` x ``duration``: a control law that needs
-    more than about 10 ms per 1 ms control step is stopped (and its row says so) instead
-    of holding the report up for minutes.
+    :data:`BUDGET_BASE` + :data:`BUDGET_FACTOR` x ``duration``: a run more than about 4
+    times slower than real time (a law needing 4 ms or more for a 1 ms control step,
+    with the simulation) is stopped and its row says so, instead of holding the report
+    up for minutes; its step times are kept for the timing figure.
     """
     return BUDGET_BASE + BUDGET_FACTOR * duration
+
+
+def _scale(sc: Any, duration_scale: float | str | None, quick: bool) -> float:
+    if duration_scale is None:
+        duration_scale = "quick" if quick else DEFAULT_SCALE
+    if duration_scale == "quick":
+        return float(sc.quick_scale)
+    if isinstance(duration_scale, str):
+        raise InputError("duration_scale", "a number > 0 or 'quick'", repr(duration_scale))
+    return float(duration_scale)
 
 
 def make_plan(
@@ -370,13 +401,20 @@ def make_plan(
     solvers: Sequence[str] | None,
     levels: Sequence[str] | None,
     quick: bool,
-    duration_scale: float | None = None,
+    duration_scale: float | str | None = None,
     budget: float | None = None,
 ) -> Plan:
     """Load the scenarios (a bad one raises ScenarioError) and list the runs."""
     from .simulation import list_scenarios, load_scenario
 
-    names = list(scenarios) if scenarios else list_scenarios()
+    if scenarios:
+        names = list(scenarios)
+    else:
+        names = []
+        for n in list_scenarios():
+            names.append(n)
+            if not quick:
+                names += [f"{n}:{v}" for v in DEFAULT_VARIANTS.get(n, [])]
     available = contopt.available_solvers()
     if solvers:
         chosen = list(dict.fromkeys(solvers))
@@ -399,7 +437,7 @@ def make_plan(
     plans = []
     for src in names:
         sc = load_scenario(src)
-        scale = duration_scale if duration_scale is not None else (sc.quick_scale if quick else 1.0)
+        scale = _scale(sc, duration_scale, quick)
         lvls = list(dict.fromkeys(levels)) if levels else default_levels(sc, quick)
         plans.append(ScenarioPlan(src, sc, lvls, float(scale), float(sc.duration * scale)))
     specs = [
@@ -715,6 +753,11 @@ def solver_settings(name: str) -> Any:
         return f"not available: {exc}"
 
 
+def _damping(sc: Any, solver: str) -> float | None:
+    damping_for = getattr(sc, "damping_for", None)
+    return damping_for(solver) if damping_for is not None else sc.damping
+
+
 def _git() -> dict[str, Any] | None:
     root = Path(contopt.__file__).resolve().parent.parent
     try:
@@ -772,7 +815,14 @@ def make_config(
                 "duration_scale": p.duration_scale,
                 "duration_s": p.duration,
                 "overrides": p.scenario.overrides,
-                "solver_options": {"damping": p.scenario.damping, "rcond": p.scenario.rcond},
+                "solver_options": {
+                    "rcond": p.scenario.rcond,
+                    "damping": {
+                        s: _damping(p.scenario, s)
+                        for s in plan.solvers
+                        if s in ("continuous", "pinv")
+                    },
+                },
                 "text": p.scenario.text,
             }
             for p in plan.scenarios
@@ -840,6 +890,13 @@ def page(
             "(`continuous`), the pseudo-inverse hierarchy with binary activations "
             "(`pinv`), lexicographic hierarchical QPs (`hqp-<backend>`) and weighted QPs "
             "(`wqp-<backend>`)."
+            + (
+                " Each scenario runs time-scaled (its `[quick] duration_scale`: the same "
+                "path in configuration space in a fraction of the time, gains divided by the "
+                "scale), as given under each scenario."
+                if any(sp.duration_scale != 1 for sp in plan.scenarios)
+                else ""
+            )
         ),
         Para(
             f"Command: `{command}`. {config['date']}, {len(records)} runs "

@@ -163,7 +163,7 @@ def _layout(
     left: float = 0.55,
     right: float = 0.15,
     bottom: float = 0.42,
-    hgap: float = 0.55,
+    hgap: float = 0.72,
     wgap: float = 0.55,
 ) -> None:
     """Place the panels with margins and gaps given in inches.
@@ -281,8 +281,9 @@ def solver_colours(solvers: Sequence[str]) -> dict[str, Any]:
     ``hqp-`` and ``wqp-`` solvers (drawn solid and dashed, :func:`solver_dash`).
     """
     fixed = {"continuous": "black", "pinv": "tab:red"}
-    palette = [c for c in plt.get_cmap("tab10").colors if c != plt.get_cmap("tab10")(3)[:3]]
-    palette += list(plt.get_cmap("Dark2").colors)
+    tab10, dark2 = plt.get_cmap("tab10"), plt.get_cmap("Dark2")
+    palette = [tab10(i) for i in range(10) if i != 3]  # 3 is pinv's red
+    palette += [dark2(i) for i in range(8)]
     backends: dict[str, Any] = {}
     out: dict[str, Any] = {}
     for s in solvers:

@@ -10,7 +10,8 @@ pictures.
 Each picture is a strip: on top the arm seen from a fixed viewpoint, below the view of
 the end-effector camera (``<camera name="camera">``) with the visual target's points
 drawn in (red) and the desired centroid marked (+), at the same instants. Obstacle
-spheres are drawn translucent.
+spheres are drawn translucent, external forces that are on as purple arrows pointing at
+the body's centre of mass.
 """
 
 from __future__ import annotations
@@ -143,11 +144,12 @@ def key_instants(
         d = np.minimum(q - qmin[ok], qmax[ok] - q) / (qmax[ok] - qmin[ok])
         cands.append((int(np.argmin(d.min(axis=1))), "closest to a limit"))
     cands.append((T - 1, "end"))
-    gap = max(1, T // 25)
+    gap = max(1, T // 60)
+    priority = {"start": 0, "end": 1, "target moved": 2, "force on": 2, "force off": 2}
     out: list[tuple[int, str]] = []
     for k, lab in sorted(((min(max(k, 0), T - 1), lab) for k, lab in cands)):
-        if out and k - out[-1][0] < gap:
-            if lab in ("closest to a limit", "end"):
+        if out and k - out[-1][0] < gap:  # nearly the same instant: keep the likelier one
+            if priority.get(lab, 3) < priority.get(out[-1][1], 3):
                 out[-1] = (k, lab)
             continue
         out.append((k, lab))
@@ -196,7 +198,13 @@ def _spheres(sc: Any) -> list[tuple[np.ndarray, float]]:
     return out
 
 
-def _add_geoms(scene: Any, pts: np.ndarray, spheres: list[tuple[np.ndarray, float]]) -> None:
+def _add_geoms(
+    scene: Any,
+    pts: np.ndarray,
+    spheres: list[tuple[np.ndarray, float]],
+    arrows: Sequence[tuple[np.ndarray, np.ndarray]] = (),
+) -> None:
+    """Draw the target's points (and its outline), obstacle spheres and force arrows."""
     import mujoco
 
     eye = np.eye(3).flatten()
@@ -243,6 +251,35 @@ def _add_geoms(scene: Any, pts: np.ndarray, spheres: list[tuple[np.ndarray, floa
                     np.array([0.85, 0.05, 0.05, 1.0], dtype=np.float32),
                 )
                 mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_CAPSULE, 0.004, a, b)
+    for a, b in arrows:
+        g = new()
+        if g is not None:
+            mujoco.mjv_initGeom(
+                g,
+                mujoco.mjtGeom.mjGEOM_ARROW,
+                np.zeros(3),
+                np.zeros(3),
+                eye,
+                np.array([0.55, 0.1, 0.75, 1.0], dtype=np.float32),
+            )
+            mujoco.mjv_connector(g, mujoco.mjtGeom.mjGEOM_ARROW, 0.012, a, b)
+
+
+def _force_arrows(sc: Any, m: Any, d: Any, t: float) -> list[tuple[np.ndarray, np.ndarray]]:
+    """External forces on at ``t``: arrows ending at the body's centre of mass."""
+    import mujoco
+
+    out = []
+    for f in sc.forces:
+        if f.start - 1e-9 <= t < f.stop:
+            bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f.body)
+            F = np.asarray(f.force, dtype=float)
+            norm = float(np.linalg.norm(F))
+            if bid < 0 or norm == 0:
+                continue
+            tip = d.xipos[bid].copy()
+            out.append((tip - 0.25 * F / norm, tip))
+    return out
 
 
 def _render_all(jobs: list[dict[str, Any]]) -> dict[str, Any]:
@@ -290,7 +327,7 @@ def _render_all(jobs: list[dict[str, Any]]) -> dict[str, Any]:
                 mujoco.mj_forward(m, d)
                 pts, desired, kind = _targets(sc, fr["t"])
                 renderer.update_scene(d, camera=cam)
-                _add_geoms(renderer.scene, pts, spheres)
+                _add_geoms(renderer.scene, pts, spheres, _force_arrows(sc, m, d, fr["t"]))
                 axes[0, k].imshow(renderer.render())
                 axes[0, k].set_title(f"t = {fr['t']:.2f} s\n{fr['label']}", fontsize=7)
                 if has_camera:

@@ -18,6 +18,7 @@ re-run one by one, and the one that kills its process is recorded as ``failed``.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -427,8 +428,10 @@ def execute(
 ) -> tuple[list[RunRecord], dict[str, Any]]:
     """Run ``specs`` (reusing cached runs) and ``extras`` in worker processes.
 
-    Returns the records in the order of ``specs`` and the extras' results by name (an
-    extra that raises gives ``{"error": message}``).
+    The runs share ``jobs`` workers; each extra (the verification suite, which does not
+    depend on the runs) has a worker of its own beside them. Returns the records in the
+    order of ``specs`` and the extras' results by name (an extra that raises gives
+    ``{"error": message}``).
     """
     runs_dir.mkdir(parents=True, exist_ok=True)
     records: dict[int, RunRecord] = {}
@@ -472,15 +475,21 @@ def _run_batch(
     progress: Progress | None,
     isolated: bool = False,
 ) -> list[tuple[str, Any]]:
-    """Run ``items`` in one pool; return those left unfinished when the pool broke."""
+    """Run ``items``; return those left unfinished when their pool broke."""
     futures: dict[Future[Any], tuple[str, Any]] = {}
     left: list[tuple[str, Any]] = []
-    with _pool(min(jobs, len(items))) as ex:
+    n_runs = sum(kind == "run" for kind, _ in items)
+    n_extras = len(items) - n_runs
+    with contextlib.ExitStack() as stack:
+        run_pool = stack.enter_context(_pool(min(jobs, n_runs))) if n_runs else None
+        extra_pool = stack.enter_context(_pool(n_extras)) if n_extras else None
         for kind, x in items:
             if kind == "run":
-                fut = ex.submit(execute_run, specs[x], str(runs_dir))
+                assert run_pool is not None
+                fut = run_pool.submit(execute_run, specs[x], str(runs_dir))
             else:
-                fut = ex.submit(x.fn, *x.args)
+                assert extra_pool is not None
+                fut = extra_pool.submit(x.fn, *x.args)
             futures[fut] = (kind, x)
         for fut in as_completed(futures):
             kind, x = futures[fut]
