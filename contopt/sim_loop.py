@@ -30,7 +30,8 @@ after a bad acceleration, so finite values alone do not prove health), or a join
 speed beyond the scenario's ``max_joint_speed``. The run then stops with the time and
 the cause recorded. A :class:`~contopt.exceptions.ContoptError` from the controller
 (``SolverError``, ``InfeasibleProblem``, the target leaving the camera's half space)
-also ends the run, recorded as ``failed``. MuJoCo's own warning messages are captured
+also ends the run, recorded as ``failed`` (so does a ``numpy.linalg.LinAlgError`` from a
+factorisation). MuJoCo's own warning messages are captured
 instead of being written to ``MUJOCO_LOG.TXT``.
 """
 
@@ -183,7 +184,7 @@ def run_loop(
                     b = robot.bias(q, dq)
                     sol = controller.solver.solve_torque(stack, M, b)  # type: ignore[arg-type]
                 cmd = sol.command
-            except ContoptError as exc:
+            except (ContoptError, np.linalg.LinAlgError) as exc:  # the law failed this step
                 out.failed = f"{type(exc).__name__} at t = {t:.3f} s: {_one_line(exc)}"
                 out.failed_time = t
                 break
@@ -221,7 +222,7 @@ def run_loop(
                     mujoco.mj_step(m, d)
             if d.ncon:
                 out.contact_steps += 1
-            cause = _divergence(d, warn0, scenario.max_joint_speed, messages)
+            cause = _divergence(d, warn0, scenario.max_joint_speed, messages, robot.joint_names)
             if cause is not None:
                 out.diverged, out.diverged_time, out.diverged_cause = True, t + dt, cause
                 break
@@ -237,7 +238,7 @@ def run_loop(
 
 
 def _divergence(
-    d: mujoco.MjData, warn0: np.ndarray, max_speed: float, msgs: list[str]
+    d: mujoco.MjData, warn0: np.ndarray, max_speed: float, msgs: list[str], names: list[str]
 ) -> str | None:
     """The cause of a divergence after a step, or None (a few microseconds when healthy)."""
     total = float(d.qpos.sum() + d.qvel.sum() + d.qacc.sum())
@@ -254,7 +255,9 @@ def _divergence(
     speed = float(np.abs(d.qvel).max())
     if speed > max_speed:
         j = int(np.abs(d.qvel).argmax())
-        return f"joint {j} speed {speed:.3g} rad/s beyond the sanity bound {max_speed:g} rad/s"
+        return (
+            f"joint {names[j]} speed {speed:.3g} rad/s beyond the sanity bound {max_speed:g} rad/s"
+        )
     return None
 
 
