@@ -922,8 +922,8 @@ def page(
             "and active), safety (the largest joint-limit violation), the main task's "
             "final error, and the median compute time of a control step. The position is "
             "the mean rank over the five columns; runs that failed or diverged are not "
-            "ranked. Here: the mean position over every scenario and level. Best in "
-            "**bold**."
+            "ranked. Here: the mean position over every scenario and level, a run that "
+            "failed or diverged counting as last. Best in **bold**."
         ),
         overall_table(groups, plan.solvers),
     ]
@@ -947,12 +947,19 @@ def page(
         pic = f"{_stem(sp.name, sp.scenario.level)}-arm.png"
         if pic in written:
             b.append(Image(f"figures/{pic}", f"{sp.name}: the arm at key instants"))
-            b.append(
-                Para(
+            main = sp.scenario.main_task
+            if main is not None and main.kind == "visual":
+                cap = (
                     "The arm at key instants (top) and the end-effector camera's view "
                     "(bottom: the target's points in red, the desired centroid +)."
                 )
-            )
+            else:
+                cap = "The arm at key instants (the position target in red)."
+            if sp.scenario.forces:
+                cap += " The push, while it is on: purple arrow."
+            if any(t.kind == "obstacle" for lv_ in sp.scenario.levels for t in lv_):
+                cap += " The obstacle: translucent sphere."
+            b.append(Para(cap))
         elif gl is not None and gl.backend is None:
             b.append(Para(f"No pictures of the arm: {gl.describe()}."))
         elif pictures.get("errors"):
@@ -984,8 +991,10 @@ def page(
                 "level's error is its bound violation).",
                 "activations": "Activation of the constraint rows as each law used them "
                 "(continuous: h of eq. (33); pinv: binary; QP: active set).",
+                "obstacle": "Distance of each robot body to the obstacle, with the margin "
+                "(red) and the activation band above it (shaded).",
             }
-            for kind in ("joints", "command", "task_error", "activations"):
+            for kind in ("joints", "command", "task_error", "activations", "obstacle"):
                 if kind in f:
                     b.append(Image(f"figures/{f[kind]}", f"{sp.name} {lv}: {kind}"))
                     b.append(Para(captions[kind]))

@@ -409,6 +409,64 @@ def activation_figure(panels: list[Panel], title: str, path: Path, dpi: int = 80
     return _save(fig, path, dpi)
 
 
+def _obstacle_band(meta: dict[str, Any]) -> tuple[float, float] | None:
+    """(margin, buffer) [m] of the scenario's first obstacle task, from its text."""
+    from .sim_scenario import parse_scenario
+
+    try:
+        sc = parse_scenario(meta.get("scenario_text", ""))
+    except Exception:  # noqa: BLE001 - a figure without the band
+        return None
+    for lv in sc.levels:
+        for t in lv:
+            if t.kind == "obstacle":
+                return float(t.params["margin"]), float(t.params["buffer"])
+    return None
+
+
+def obstacle_figure(panels: list[Panel], title: str, path: Path, dpi: int = 80) -> Path | None:
+    """Distance of each robot capsule to the obstacles, with the margin and the band.
+
+    None (no figure) when no run has obstacle distances.
+    """
+    has = [
+        p
+        for p in panels
+        if p.has_trace
+        and p.arrays is not None
+        and p.arrays.get("obstacle_distance", np.zeros((0, 0))).shape[1] > 0
+    ]
+    if not has:
+        return None
+    fig, axes = _panels_figure(len(panels))
+    names: list[str] = []
+    for ax, p in zip(axes, panels, strict=True):
+        _title(ax, p)
+        if p not in has or p.arrays is None or p.meta is None:
+            _empty(ax, p)
+            continue
+        dist = p.arrays["obstacle_distance"]
+        pairs = p.meta.get("obstacle_pairs") or [[f"pair {j}", 0] for j in range(dist.shape[1])]
+        names = [f"{a}/{b}" for a, b in pairs]
+        band = _obstacle_band(p.meta)
+        if band is not None:
+            margin, buf = band
+            ax.axhspan(margin, margin + buf, color="tab:orange", alpha=0.12, lw=0)
+            ax.axhline(margin, color="tab:red", lw=1.0)
+            top = margin + 3 * buf
+            ax.set_ylim(min(0.0, float(dist.min()) - 0.01), min(float(dist.max()) + 0.02, top))
+        _events(ax, p.meta)
+        _plot(ax, p.arrays["t"], dist, colors=_joint_colours(dist.shape[1]), lw=0.8)
+        ax.tick_params(labelsize=7)
+    for ax in axes:
+        ax.set_xlabel("t [s]", fontsize=7)
+    band_patch = plt.Rectangle((0, 0), 1, 1, color="tab:orange", alpha=0.3)
+    limit = plt.Line2D([], [], color="tab:red", lw=1.0)
+    _joint_legend(fig, names, [(limit, "margin"), (band_patch, "activation band")])
+    _top(fig, f"{title}: distance of each body to the obstacle [m]")
+    return _save(fig, path, dpi)
+
+
 def timing_figure(
     data: dict[str, dict[str, np.ndarray]], path: Path, colours: dict[str, Any], dpi: int = 80
 ) -> Path:
@@ -489,6 +547,9 @@ def group_figures(
         ).name,
         "activations": activation_figure(panels, title, d / f"{stem}-activations.png", dpi).name,
     }
+    obstacle = obstacle_figure(panels, title, d / f"{stem}-obstacle.png", dpi)
+    if obstacle is not None:
+        made["obstacle"] = obstacle.name
     times = {
         p.solver: p.arrays["step_time"] for p in panels if p.has_trace and p.arrays is not None
     }

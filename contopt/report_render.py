@@ -143,6 +143,9 @@ def key_instants(
         q = arrays["q"][:, ok]
         d = np.minimum(q - qmin[ok], qmax[ok] - q) / (qmax[ok] - qmin[ok])
         cands.append((int(np.argmin(d.min(axis=1))), "closest to a limit"))
+    od = arrays.get("obstacle_distance")
+    if od is not None and od.ndim == 2 and od.shape[1] and od.shape[0] == T:
+        cands.append((int(np.argmin(od.min(axis=1))), "closest to the obstacle"))
     cands.append((T - 1, "end"))
     gap = max(1, T // 60)
     priority = {"start": 0, "end": 1, "target moved": 2, "force on": 2, "force off": 2}
@@ -318,6 +321,7 @@ def _render_all(jobs: list[dict[str, Any]]) -> dict[str, Any]:
             cam_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "camera")
             fovy = float(m.cam_fovy[cam_id]) if has_camera else 60.0
             spheres = _spheres(sc)
+            has_camera = has_camera and sc.main_task is not None and sc.main_task.kind == "visual"
             rows = 2 if has_camera else 1
             fig, axes = plt.subplots(
                 rows, len(frames), figsize=(2.3 * len(frames), 1.9 * rows), squeeze=False

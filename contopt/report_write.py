@@ -188,6 +188,9 @@ def summary_table(
         if col.key == "max_command_jump" and unit:
             h = f"{h} [{unit}]"
         headers.append(f"{h} ({col.criterion})")
+    obstacles = any(_value(r.metrics, "min_obstacle_distance") is not None for r in records)
+    if obstacles:
+        headers.append("min obstacle distance [m] (margin)")
     headers.append("status")
     rows = []
     for i, (r, score) in enumerate(ranked):
@@ -206,6 +209,12 @@ def summary_table(
                     key=col.key,
                     value=m.get(col.key),
                 )
+            )
+        if obstacles:
+            d, margin = _value(m, "min_obstacle_distance"), _value(m, "obstacle_margin")
+            text = fmt(d) + (f" ({fmt(margin)})" if margin is not None and d is not None else "")
+            row.append(
+                Cell(text, key="min_obstacle_distance", value=m.get("min_obstacle_distance"))
             )
         st = status_of(m)
         row.append(Cell(_short(st, 90)))
@@ -226,6 +235,7 @@ def overall_table(groups: dict[tuple[str, str], list[RunRecord]], solvers: Seque
             )
             d["n"] += 1
             if score is None:
+                d["ranks"].append(len(recs))  # a failed or diverged run counts as last
                 continue
             d["ok"] += 1
             d["ranks"].append(pos + 1)

@@ -180,9 +180,12 @@ def test_html_and_markdown_tables_match_csv(built: report.ReportResult) -> None:
                     continue
                 assert raw == ref[key], (solver, key)
                 if ref[key] == "":
-                    assert shown == "-"
+                    assert shown.startswith("-")
                     continue
-                col = scale[key]
+                col = scale.get(key)
+                if col is None:  # an extra column: value as shown, then the margin
+                    assert _close(shown.split()[0], float(ref[key]), False), (key, shown)
+                    continue
                 assert _close(shown, float(ref[key]) * col.scale, col.integer), (key, shown)
                 seen += 1
     assert seen >= len(COLUMNS) * 3 * len(_scenarios())
