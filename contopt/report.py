@@ -213,7 +213,7 @@ def build_report(
     command : str, optional
         The command line recorded in the report (default: rebuilt from the arguments).
     dpi : int, optional
-        Resolution of the figures (default 80, 64 with ``quick``).
+        Resolution of the figures (default 80, 72 with ``quick``).
     render : bool
         Render the pictures of the arm (when an OpenGL platform works).
     progress : bool
@@ -237,7 +237,7 @@ def build_report(
     figdir = outdir / "figures"
     shutil.rmtree(figdir, ignore_errors=True)
     figdir.mkdir()
-    dpi = dpi or (64 if quick else 80)
+    dpi = dpi or (72 if quick else 80)
     command = command or _command(outdir, scenarios, solvers, levels, jobs, quick, verify)
     runnable = [s for s in plan.specs if s.solver not in plan.missing]
     extras: list[Extra] = []
@@ -985,14 +985,14 @@ def page(
             f = figures.get((sp.name, lv), {})
             captions = {
                 "joints": "Joint positions normalised to their range (0 and 1: the limits, "
-                "red; shaded: the buffer bands of eq. (33)), as in Figs. 2-7.",
+                "black; shaded: the buffer bands of eq. (33)), as in Figs. 2-7.",
                 "command": f"The command [{unit}] sent to the robot.",
                 "task_error": "Error of each level of the stack (log scale; an inequality "
                 "level's error is its bound violation).",
                 "activations": "Activation of the constraint rows as each law used them "
                 "(continuous: h of eq. (33); pinv: binary; QP: active set).",
                 "obstacle": "Distance of each robot body to the obstacle, with the margin "
-                "(red) and the activation band above it (shaded).",
+                "(black) and the activation band above it (shaded).",
             }
             for kind in ("joints", "command", "task_error", "activations", "obstacle"):
                 if kind in f:

@@ -234,8 +234,8 @@ def joints_figure(panels: list[Panel], title: str, path: Path, dpi: int = 80) ->
                 ax.axhspan(0.0, a, color="tab:orange", alpha=0.10, lw=0)
             for b in np.unique(np.round(hi, 4)):
                 ax.axhspan(b, 1.0, color="tab:orange", alpha=0.10, lw=0)
-        ax.axhline(0.0, color="tab:red", lw=1.0)
-        ax.axhline(1.0, color="tab:red", lw=1.0)
+        ax.axhline(0.0, color="black", lw=1.2)
+        ax.axhline(1.0, color="black", lw=1.2)
         _events(ax, p.meta)
         _plot(ax, p.arrays["t"], qn, colors=_joint_colours(qn.shape[1]), lw=0.8)
         lo_y = min(-0.05, float(np.nanmin(qn)) - 0.03)
@@ -245,7 +245,7 @@ def joints_figure(panels: list[Panel], title: str, path: Path, dpi: int = 80) ->
     for ax in axes:
         ax.set_xlabel("t [s]", fontsize=7)
     band = plt.Rectangle((0, 0), 1, 1, color="tab:orange", alpha=0.25)
-    limit = plt.Line2D([], [], color="tab:red", lw=1.0)
+    limit = plt.Line2D([], [], color="black", lw=1.2)
     _joint_legend(fig, names, [(limit, "limit"), (band, "buffer")])
     _top(fig, f"{title}: joint positions / range")
     return _save(fig, path, dpi)
@@ -452,7 +452,7 @@ def obstacle_figure(panels: list[Panel], title: str, path: Path, dpi: int = 80) 
         if band is not None:
             margin, buf = band
             ax.axhspan(margin, margin + buf, color="tab:orange", alpha=0.12, lw=0)
-            ax.axhline(margin, color="tab:red", lw=1.0)
+            ax.axhline(margin, color="black", lw=1.2)
             top = margin + 3 * buf
             ax.set_ylim(min(0.0, float(dist.min()) - 0.01), min(float(dist.max()) + 0.02, top))
         _events(ax, p.meta)
@@ -461,7 +461,7 @@ def obstacle_figure(panels: list[Panel], title: str, path: Path, dpi: int = 80) 
     for ax in axes:
         ax.set_xlabel("t [s]", fontsize=7)
     band_patch = plt.Rectangle((0, 0), 1, 1, color="tab:orange", alpha=0.3)
-    limit = plt.Line2D([], [], color="tab:red", lw=1.0)
+    limit = plt.Line2D([], [], color="black", lw=1.2)
     _joint_legend(fig, names, [(limit, "margin"), (band_patch, "activation band")])
     _top(fig, f"{title}: distance of each body to the obstacle [m]")
     return _save(fig, path, dpi)

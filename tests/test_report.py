@@ -217,9 +217,17 @@ def test_best_values_bold(built: report.ReportResult) -> None:
     assert n_cols == 3 + len(COLUMNS)
 
 
-def test_second_report_reuses_runs(built: report.ReportResult, tmp_path: Path) -> None:
+def test_second_report_reuses_runs_and_goes_on_without_gl(
+    built: report.ReportResult, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The same configuration again: every run comes from runs/. No OpenGL platform
+    works (a backend name MuJoCo refuses): the page says so, without pictures."""
+    import contopt.report_render as render
+
     out = tmp_path / "again"
     shutil.copytree(built.out, out)
+    monkeypatch.setattr(render, "BACKENDS", ("no-such-gl",))
+    monkeypatch.delenv("MUJOCO_GL", raising=False)
     res = report.build_report(
         out,
         scenarios=_scenarios(),
@@ -229,13 +237,17 @@ def test_second_report_reuses_runs(built: report.ReportResult, tmp_path: Path) -
         verify=False,
         duration_scale=SCALE,
         progress=False,
-        render=False,
     )
     ran = [r for r in res.records if r.spec.solver != "no-such-solver"]
     assert ran and all(r.cached for r in ran)
     before = {(r.spec.label): r.metrics for r in built.records}
     for r in ran:
         assert r.metrics["max_command_jump"] == before[r.spec.label]["max_command_jump"]
+    assert res.gl is not None and res.gl.backend is None
+    page = (out / "index.html").read_text()
+    assert "No pictures of the arm: no OpenGL platform worked" in page
+    assert "-arm.png" not in page
+    assert not list((out / "figures").glob("*-arm.png"))
 
 
 def test_interrupted_report_does_not_look_complete(
