@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -9,45 +11,86 @@ from .exceptions import InputError
 
 FloatArray = NDArray[np.float64]
 
+#: Largest magnitude accepted for the entries of a matrix or vector argument. The
+#: operators form Gram matrices and products of their diagonals (fourth powers of the
+#: entries), which overflow past about 1e76 and then give wrong answers without a
+#: warning; 1e50 leaves room for any physical unit.
+MAX_MAGNITUDE = 1e50
+
 
 def _describe(a: np.ndarray) -> str:
     return f"array of shape {a.shape} and dtype {a.dtype}"
+
+
+def as_float_array(x: ArrayLike, name: str, expected: str = "a real array") -> FloatArray:
+    """Return ``x`` as a float array of any shape.
+
+    Complex, string, object and ragged inputs are refused (numpy would drop an
+    imaginary part with a mere warning, and read ``"1.5"`` as a number).
+    """
+    try:
+        a = np.asarray(x)
+    except (TypeError, ValueError) as exc:  # ragged nested sequences
+        raise InputError(name, expected, type(x).__name__) from exc
+    if a.dtype.kind not in "biuf":  # bool, signed, unsigned, float
+        got = f"complex values ({a.dtype})" if a.dtype.kind == "c" else _describe(a)
+        raise InputError(name, expected, got)
+    return a.astype(float, copy=False)
+
+
+def _check_entries(a: FloatArray, name: str) -> None:
+    """Refuse NaN, inf and entries beyond :data:`MAX_MAGNITUDE`."""
+    if a.size and not float(np.abs(a).max()) <= MAX_MAGNITUDE:
+        if not np.isfinite(a).all():
+            raise InputError(name, "finite entries (no NaN or inf)", "non-finite entries")
+        raise InputError(
+            name, f"entries of magnitude at most {MAX_MAGNITUDE:g}", f"{np.abs(a).max():.3g}"
+        )
 
 
 def as_matrix(
     x: ArrayLike, name: str, rows: int | None = None, cols: int | None = None
 ) -> FloatArray:
     """Return ``x`` as a finite float 2-D array, checking its shape."""
-    try:
-        a = np.asarray(x, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InputError(name, "a real 2-D array", type(x).__name__) from exc
+    a = as_float_array(x, name, "a real 2-D array")
     if a.ndim != 2:
         raise InputError(name, "a 2-D array", _describe(a))
     if rows is not None and a.shape[0] != rows:
         raise InputError(name, f"{rows} rows", _describe(a))
     if cols is not None and a.shape[1] != cols:
         raise InputError(name, f"{cols} columns", _describe(a))
-    if not np.isfinite(a).all():
-        raise InputError(name, "finite entries (no NaN or inf)", "non-finite entries")
+    _check_entries(a, name)
     return a
 
 
 def as_vector(x: ArrayLike, name: str, size: int | None = None) -> FloatArray:
     """Return ``x`` as a finite float 1-D array, checking its size."""
-    try:
-        a = np.asarray(x, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InputError(name, "a real 1-D array", type(x).__name__) from exc
+    a = as_float_array(x, name, "a real 1-D array")
     if a.ndim == 0:
         a = a.reshape(1)
     if a.ndim != 1:
         raise InputError(name, "a 1-D array", _describe(a))
     if size is not None and a.shape[0] != size:
         raise InputError(name, f"{size} entries", _describe(a))
-    if not np.isfinite(a).all():
-        raise InputError(name, "finite entries (no NaN or inf)", "non-finite entries")
+    _check_entries(a, name)
     return a
+
+
+def as_broadcast(x: ArrayLike, name: str, size: int, nan_hint: str = "") -> FloatArray:
+    """Return a scalar or ``size`` entries as a new float vector of ``size`` entries.
+
+    Infinite entries are kept (bounds use them); NaN is refused, with ``nan_hint``
+    appended to the message.
+    """
+    expected = f"a scalar or {size} entries"
+    a = as_float_array(x, name, expected)
+    try:
+        out = np.broadcast_to(a, (size,)).astype(float)
+    except ValueError as exc:
+        raise InputError(name, expected, _describe(a)) from exc
+    if np.isnan(out).any():
+        raise InputError(name, "no NaN entries" + nan_hint, "NaN")
+    return out
 
 
 def as_activation(x: ArrayLike, name: str, size: int) -> FloatArray:
@@ -58,8 +101,10 @@ def as_activation(x: ArrayLike, name: str, size: int) -> FloatArray:
     return a
 
 
-def as_positive(x: float, name: str, allow_zero: bool = False) -> float:
-    """Return a finite positive scalar."""
+def as_positive(x: Any, name: str, allow_zero: bool = False) -> float:
+    """Return a finite positive scalar (a string is refused, even ``"1.5"``)."""
+    if isinstance(x, str | bytes):
+        raise InputError(name, "a real number", type(x).__name__)
     try:
         v = float(x)
     except (TypeError, ValueError) as exc:
@@ -78,7 +123,10 @@ def as_symmetric_activation(
     eigenbasis is the canonical one, chosen so that the operator stays continuous
     along diagonal paths even where eigenvalues cross). Otherwise ``W = U diag(sigma) U^T``.
     Eigenvalues within ``eig_tol`` outside [0, 1] are clipped; beyond it, an error.
+    Both tolerances must be finite and >= 0 (a NaN tolerance would pass any W).
     """
+    sym_tol = as_positive(sym_tol, "sym_tol", allow_zero=True)
+    eig_tol = as_positive(eig_tol, "eig_tol", allow_zero=True)
     a = as_matrix(W, name, size, size)
     scale = max(1.0, float(np.abs(a).max(initial=0.0)))
     asym = float(np.abs(a - a.T).max(initial=0.0))

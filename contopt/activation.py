@@ -16,7 +16,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._validate import FloatArray, as_positive, as_vector
+from ._validate import FloatArray, as_broadcast, as_float_array, as_positive, as_vector
 from .exceptions import InputError
 
 
@@ -31,7 +31,7 @@ def transition(x: ArrayLike, beta: float) -> FloatArray:
         Width of the transition, > 0.
     """
     b = as_positive(beta, "beta")
-    xa = np.asarray(x, dtype=float)
+    xa = as_float_array(x, "x")
     if np.isnan(xa).any():
         raise InputError("x", "no NaN entries", "NaN")
     out = np.where(xa >= b, 1.0, 0.0)
@@ -58,15 +58,40 @@ def bound_activations(
     (h_lower, h_upper) : tuple of arrays of shape (m,)
     """
     ev = as_vector(e, "e")
-    m = ev.size
-    lo = _bound(lower, "lower", m)
-    up = _bound(upper, "upper", m)
-    buf = np.broadcast_to(np.asarray(buffer, dtype=float), (m,)).astype(float)
-    if not np.isfinite(buf).all() or (buf <= 0).any():
-        raise InputError("buffer", "finite widths > 0", repr(buf))
-    if (lo > up).any():
-        raise InputError("lower/upper", "lower <= upper", "swapped bounds")
+    lo, up, buf = check_bounds(lower, upper, buffer, ev.size)
     return side_activations(ev, lo, up, buf)
+
+
+def check_bounds(
+    lower: ArrayLike, upper: ArrayLike, buffer: ArrayLike, m: int
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Check the bounds and bands of ``m`` bounded quantities; return them as vectors.
+
+    Each of ``lower``, ``upper``, ``buffer`` is a scalar or ``m`` entries. A bound may be
+    infinite on its own side only (``lower = +inf`` or ``upper = -inf`` is a bound nothing
+    meets, not the absence of one); ``lower <= upper``; the bands are finite, > 0 and at
+    most half of ``upper - lower`` where both bounds are finite (wider bands would
+    overlap, and both sides would push at once).
+    """
+    hint = " (use +/-inf for no bound)"
+    lo = as_broadcast(lower, "lower", m, hint)
+    up = as_broadcast(upper, "upper", m, hint)
+    if (lo == np.inf).any():
+        raise InputError("lower", "a finite bound or -inf (no bound)", "+inf")
+    if (up == -np.inf).any():
+        raise InputError("upper", "a finite bound or +inf (no bound)", "-inf")
+    if (lo > up).any():
+        i = int(np.flatnonzero(lo > up)[0])
+        raise InputError(
+            "lower/upper", "lower <= upper", f"lower[{i}]={lo[i]:g} > upper[{i}]={up[i]:g}"
+        )
+    buf = as_broadcast(buffer, "buffer", m)
+    if not np.isfinite(buf).all() or (buf <= 0).any():
+        raise InputError("buffer", "finite band widths > 0", repr(buf))
+    both = np.isfinite(lo) & np.isfinite(up)
+    if (2 * buf[both] > (up - lo)[both]).any():
+        raise InputError("buffer", "at most half of upper - lower", "a band wider than that")
+    return lo, up, buf
 
 
 def side_activations(
@@ -89,13 +114,6 @@ def _unit_transition(x: FloatArray) -> FloatArray:
     return out
 
 
-def _bound(x: ArrayLike, name: str, m: int) -> FloatArray:
-    a = np.broadcast_to(np.asarray(x, dtype=float), (m,)).astype(float)
-    if np.isnan(a).any():
-        raise InputError(name, "no NaN entries (use +/-inf for no bound)", "NaN")
-    return a
-
-
 def joint_limit_activation(
     q: ArrayLike, q_min: ArrayLike, q_max: ArrayLike, beta: float
 ) -> FloatArray:
@@ -108,8 +126,8 @@ def joint_limit_activation(
     """
     qv = as_vector(q, "q")
     n = qv.size
-    lo = as_vector(np.broadcast_to(np.asarray(q_min, dtype=float), (n,)), "q_min", n)
-    hi = as_vector(np.broadcast_to(np.asarray(q_max, dtype=float), (n,)), "q_max", n)
+    lo = as_vector(as_broadcast(q_min, "q_min", n), "q_min", n)
+    hi = as_vector(as_broadcast(q_max, "q_max", n), "q_max", n)
     if (hi <= lo).any():
         raise InputError(
             "q_min/q_max", "q_min < q_max for every joint", "an empty or swapped range"
