@@ -21,6 +21,7 @@ the PD form :math:`k_p(\cdot) - k_d\dot e - \dot J\dot q` is built with
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -28,7 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._validate import FloatArray, as_activation, as_matrix, as_positive, as_vector
-from .activation import side_activations
+from .activation import check_bounds, side_activations
 from .exceptions import InputError
 
 Level = Literal["velocity", "torque"]
@@ -67,6 +68,8 @@ class Task:
         m = self.J.shape[0]
         if m == 0:
             raise InputError("J", "a task with at least one row", "0 rows")
+        if self.J.shape[1] == 0:
+            raise InputError("J", "at least one column (joint)", "0 columns")
         self.ref = as_vector(ref, "ref", m)
         self.activation = None if activation is None else as_activation(activation, "activation", m)
         self.weight = as_positive(weight, "weight")
@@ -132,23 +135,10 @@ class Inequality:
         m = self.J.shape[0]
         if m == 0:
             raise InputError("J", "an inequality with at least one row", "0 rows")
+        if self.J.shape[1] == 0:
+            raise InputError("J", "at least one column (joint)", "0 columns")
         self.value = as_vector(value, "value", m)
-        self.lower = _bound(lower, "lower", m)
-        self.upper = _bound(upper, "upper", m)
-        if (self.lower > self.upper).any():
-            i = int(np.flatnonzero(self.lower > self.upper)[0])
-            raise InputError(
-                "lower/upper",
-                "lower <= upper",
-                f"lower[{i}]={self.lower[i]:g} > upper[{i}]={self.upper[i]:g}",
-            )
-        buf = np.broadcast_to(np.asarray(buffer, dtype=float), (m,)).astype(float)
-        if not np.isfinite(buf).all() or (buf <= 0).any():
-            raise InputError("buffer", "finite band widths > 0", repr(np.asarray(buffer)))
-        both = np.isfinite(self.lower) & np.isfinite(self.upper)
-        if (2 * buf[both] > (self.upper - self.lower)[both]).any():
-            raise InputError("buffer", "at most half of upper - lower", "a band wider than that")
-        self.buffer = buf
+        self.lower, self.upper, self.buffer = check_bounds(lower, upper, buffer, m)
         self.gain = as_positive(gain, "gain")
         self.velocity = None if velocity is None else as_vector(velocity, "velocity", m)
         self.drift = None if drift is None else as_vector(drift, "drift", m)
@@ -183,16 +173,6 @@ class Inequality:
 
     def __repr__(self) -> str:
         return f"Inequality(name={self.name!r}, rows={self.J.shape[0]}, n={self.n})"
-
-
-def _bound(x: ArrayLike, name: str, m: int) -> FloatArray:
-    try:
-        a = np.broadcast_to(np.asarray(x, dtype=float), (m,)).astype(float)
-    except ValueError as exc:
-        raise InputError(name, f"a scalar or {m} entries", repr(np.shape(x))) from exc
-    if np.isnan(a).any():
-        raise InputError(name, "no NaN entries (use +/-inf for no bound)", "NaN")
-    return a
 
 
 StackEntry = Task | Inequality
@@ -231,8 +211,10 @@ def _inequality_rows(
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     """Activated rows (J, ref, h) and damper rows (C, lo, up) of one inequality."""
     h_lo, h_up = t.activations()
-    fin_lo = np.isfinite(t.lower)
-    fin_up = np.isfinite(t.upper)
+    # a side is absent only where its bound is exactly -inf / +inf: a NaN bound (from a
+    # trusted() entry) stays in, reaches the reference and is refused by compile_stack
+    fin_lo = t.lower != -np.inf
+    fin_up = t.upper != np.inf
     lam = t.gain
     target_lo = t.lower + t.buffer
     target_up = t.upper - t.buffer
@@ -379,5 +361,41 @@ def compile_stack(
             elif t.n != n:
                 raise InputError(f"tasks[{i}].J", f"{n} columns like the levels above", f"{t.n}")
         assert n is not None
-        out.append(compile_level(group, n, level))
+        if n == 0:
+            raise InputError(f"tasks[{i}].J", "at least one column (joint)", "0 columns")
+        lv = compile_level(group, n, level)
+        if not _finite(lv):
+            raise InputError(
+                f"tasks[{i}]",
+                "finite Jacobians, references, activations and weights",
+                f"NaN or inf in {_non_finite_part(lv)} (an entry built with trusted()?)",
+            )
+        out.append(lv)
     return out
+
+
+def _finite(lv: CompiledLevel) -> bool:
+    """Whether every number of a compiled level is finite, by one sum per array.
+
+    A NaN or inf anywhere makes a sum non-finite (so would an overflowing sum of
+    entries near 1e308, refused anyway). The references hold the values, bounds, bands,
+    gains, velocities and drifts of the inequalities: a NaN in any of them shows there
+    (where it would otherwise silently switch the row's activation off).
+    """
+    s = float(np.add.reduce(lv.J, axis=None)) + float(np.add.reduce(lv.ref)) + lv.weight
+    if lv.h is not None:
+        s += float(np.add.reduce(lv.h))
+    if lv.C.shape[0]:
+        s += float(np.add.reduce(lv.C, axis=None))
+    return math.isfinite(s)
+
+
+def _non_finite_part(lv: CompiledLevel) -> str:
+    """Name of the first non-finite array of a level (for the error message)."""
+    parts = {"the Jacobian": lv.J, "the reference (or an inequality's data)": lv.ref}
+    parts.update({"the activations": lv.h} if lv.h is not None else {})
+    parts.update({"the inequality Jacobian": lv.C, "the weight": np.array(lv.weight)})
+    for what, a in parts.items():
+        if not np.isfinite(a).all():
+            return what
+    return "a sum of its entries (entries near the float range)"

@@ -111,5 +111,5 @@ def test_nan_in_jacobian_is_caught_before_the_command():
     stack = standard_stack(q)
     bad = Task.trusted(np.full((3, N), np.nan), np.zeros(3))  # bypasses the checks
     stack[1] = bad
-    with pytest.raises(contopt.SolverError, match="non-finite|NaN"):
+    with pytest.raises(contopt.InputError, match=r"tasks\[1\].*NaN"):  # refused at compile time
         contopt.solve_velocity(stack, "continuous")
