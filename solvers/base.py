@@ -2,14 +2,17 @@
 
 from __future__ import annotations
 
+import inspect
 import time
-from typing import ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 from scipy.linalg import cho_factor, solve_triangular
+from scipy.linalg.lapack import dpocon
 
 from contopt._validate import FloatArray, as_matrix, as_vector
 from contopt.exceptions import InputError, SolverError
+from contopt.inverse import InverseOptions
 from contopt.solution import Solution
 from contopt.tasks import CompiledLevel, StackEntry, compile_stack
 
@@ -26,6 +29,25 @@ class StackSolver:
     name: ClassVar[str] = ""
     family: ClassVar[str] = ""
     supports_torque: ClassVar[bool] = True
+
+    def __new__(cls, *args: Any, **options: Any) -> StackSolver:
+        """Check the options against the constructor's signature before building.
+
+        An unknown or missing option raises :class:`~contopt.exceptions.InputError`
+        naming the solver and the options it takes (Python's own ``TypeError`` would
+        leave the registry's callers, :func:`~contopt.solvers.make_solver`, with a
+        foreign exception).
+        """
+        try:
+            inspect.signature(cls.__init__).bind(None, *args, **options)
+        except TypeError as exc:
+            params = [p for p in inspect.signature(cls.__init__).parameters if p != "self"]
+            raise InputError(
+                f"options of solver {cls.name or cls.__name__!r}",
+                f"some of ({', '.join(params)})",
+                str(exc),
+            ) from exc
+        return super().__new__(cls)
 
     def velocity(self, levels: list[CompiledLevel]) -> Solution:
         raise NotImplementedError
@@ -77,8 +99,21 @@ class StackSolver:
         return f"<{type(self).__name__} {self.name!r}>"
 
 
+#: Largest condition number (1-norm estimate) of an inertia matrix accepted as positive
+#: definite. A matrix singular to working precision can pass a Cholesky factorisation on
+#: round-off; the mass-normalised Jacobians ``J L^-T`` are then round-off too and the
+#: solvers disagree by orders of magnitude. A robot's inertia has a condition number of
+#: some 1e3 (the PA10 here: at most 1.4e3).
+MAX_INERTIA_CONDITION = 1e12
+
+
 def inertia_factor(A: FloatArray) -> FloatArray:
-    """Lower Cholesky factor of a symmetric positive definite inertia matrix."""
+    """Lower Cholesky factor of a symmetric positive definite inertia matrix.
+
+    The condition number is estimated (LAPACK ``dpocon``) only when the pivots of the
+    factor spread by more than 1e3 (their squared ratio is a lower bound of it), so
+    that a well-conditioned inertia costs nothing more than its factorisation.
+    """
     if not np.isfinite(A).all():
         raise InputError("inertia", "finite entries", "NaN or inf")
     if np.abs(A - A.T).max() > 1e-9 * max(1.0, np.abs(A).max()):
@@ -89,7 +124,32 @@ def inertia_factor(A: FloatArray) -> FloatArray:
         raise InputError(
             "inertia", "a positive definite matrix", "a non positive definite one"
         ) from exc
+    d = np.abs(np.diag(c))
+    if d.size and not d.min() > 1e-3 * d.max():
+        rcond, _ = dpocon(c, float(np.abs(A).sum(axis=0).max()), uplo="L")
+        if not rcond * MAX_INERTIA_CONDITION > 1.0:
+            raise InputError(
+                "inertia",
+                f"a positive definite matrix (condition number below {MAX_INERTIA_CONDITION:g})",
+                f"a numerically singular one (condition estimate {1.0 / max(rcond, 1e-300):.3g})",
+            )
     return np.tril(c)
+
+
+def inverse_options(options: Any) -> InverseOptions:
+    """``options`` checked to be an :class:`~contopt.inverse.InverseOptions`."""
+    if not isinstance(options, InverseOptions):
+        raise InputError("options", "an InverseOptions instance", type(options).__name__)
+    return options
+
+
+def check_settings(settings: dict[str, Any], what: str) -> dict[str, Any]:
+    """Refuse backend settings whose value is a non-finite number (a NaN tolerance
+    turns a backend's stopping test off: some then return their starting point)."""
+    for key, v in settings.items():
+        if isinstance(v, float | np.floating) and not np.isfinite(v):
+            raise InputError(f"{what} setting {key!r}", "a finite number", repr(v))
+    return settings
 
 
 def normalise(J: FloatArray, L: FloatArray) -> FloatArray:

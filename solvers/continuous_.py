@@ -61,7 +61,7 @@ from contopt.inverse import DEFAULT, InverseOptions, activated_inverse, snap
 from contopt.solution import Solution
 from contopt.tasks import CompiledLevel
 
-from .base import StackSolver, from_normalised, normalise
+from .base import StackSolver, from_normalised, inverse_options, normalise
 
 
 def _is_diagonal(P: FloatArray) -> bool:
@@ -134,7 +134,7 @@ class ContinuousSolver(StackSolver):
     family = "continuous"
 
     def __init__(self, options: InverseOptions = DEFAULT, keep_projectors: bool = True) -> None:
-        self.options = options
+        self.options = inverse_options(options)
         self.keep_projectors = keep_projectors
 
     def velocity(self, levels: list[CompiledLevel]) -> Solution:

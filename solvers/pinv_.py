@@ -28,7 +28,7 @@ from contopt.inverse import DEFAULT, InverseOptions, batched_pinv
 from contopt.solution import Solution
 from contopt.tasks import CompiledLevel
 
-from .base import StackSolver, from_normalised, normalise
+from .base import StackSolver, from_normalised, inverse_options, normalise
 
 
 def binary_activation(lv: CompiledLevel) -> FloatArray | None:
@@ -71,7 +71,7 @@ class PinvSolver(StackSolver):
     family = "pinv"
 
     def __init__(self, options: InverseOptions = DEFAULT, keep_projectors: bool = True) -> None:
-        self.options = options
+        self.options = inverse_options(options)
         self.keep_projectors = keep_projectors
 
     def velocity(self, levels: list[CompiledLevel]) -> Solution:
