@@ -22,7 +22,7 @@ from typing import Any
 import daqp
 import numpy as np
 
-from .qpdata_ import Backend, LevelQP, QPResult, quadratic
+from .qpdata_ import Backend, LevelQP, QPResult, check_setting_names, quadratic
 
 _INF = 1e30
 _INFEASIBLE = -1
@@ -49,6 +49,9 @@ class DaqpBackend(Backend):
             "iter_limit": iter_limit,
             **settings,
         }
+        # daqp 0.11 ignores unknown keys of its settings dict: a misspelt one would be lost
+        known = set(daqp.Model().settings)
+        check_setting_names("daqp", self.settings, known.__contains__, f"{sorted(known)}")
 
     def solve(self, slot: Any, qp: LevelQP, retry: bool = False) -> QPResult:
         H, g = quadratic(qp)

@@ -54,7 +54,7 @@ import numpy as np
 import qpsolvers
 from scipy.linalg.lapack import dgesdd
 
-from contopt._validate import FloatArray
+from contopt._validate import FloatArray, as_positive
 from contopt.exceptions import SolverError
 from contopt.inverse import DEFAULT
 from contopt.solution import Solution
@@ -132,8 +132,8 @@ class HqpSolver(QPStackSolver):
         **settings: Any,
     ) -> None:
         super().__init__(tolerance, **settings)
-        self.rcond = rcond
-        self.margin = margin
+        self.rcond = as_positive(rcond, "rcond", allow_zero=True)
+        self.margin = as_positive(margin, "margin", allow_zero=True)
 
     def velocity(self, levels: list[CompiledLevel]) -> Solution:
         x, info, act = self._cascade(levels, None)
@@ -183,7 +183,7 @@ class HqpSolver(QPStackSolver):
             X = np.empty((n, 2))
             X[:, 0], X[:, 1] = x, x_new
             rho, scale = _level_cost(E, e, C, lo, up, X)
-            if rho[1] > rho[0] + self.tol * scale:
+            if not rho[1] <= rho[0] + self.tol * scale:  # NaN fails too
                 raise SolverError(
                     f"{self.name}: level {i}: the backend's point costs {rho[1]:.6g}, more than "
                     f"the feasible point of the level above ({rho[0]:.6g})",
@@ -206,7 +206,7 @@ class HqpSolver(QPStackSolver):
         for i in range(nlev):
             if status[i] == "determined":
                 optimum[i] = rho[i]
-        bad = np.flatnonzero(rho > optimum + self.tol * scales)
+        bad = np.flatnonzero(~(rho <= optimum + self.tol * scales))  # NaN is bad too
         if bad.size:
             i = int(bad[0])
             raise SolverError(
@@ -249,7 +249,7 @@ class HqpSolver(QPStackSolver):
         res = self._solve_qp(("final",), qp, None, "final least-norm level")
         z: FloatArray = res.z  # type: ignore[assignment]
         norms = np.linalg.norm(F @ np.column_stack([x, z]), axis=0)
-        if norms[1] > norms[0] + self.tol * max(1.0, norms[0]):
+        if not norms[1] <= norms[0] + self.tol * max(1.0, norms[0]):
             raise SolverError(
                 f"{self.name}: final level: norm {norms[1]:.6g} above that of a feasible point "
                 f"({norms[0]:.6g})",

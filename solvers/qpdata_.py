@@ -17,12 +17,13 @@ tolerance of :data:`TOLERANCES`, and :func:`diagnose` decides with an independen
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from contopt._validate import FloatArray
-from contopt.exceptions import InfeasibleProblem, SolverError
+from contopt.exceptions import InfeasibleProblem, InputError, SolverError
 
 #: Relative tolerance of contopt's checks, per backend: a constraint violation ``r`` of
 #: ``z`` passes when ``r <= tol * (1 + |K z|_inf)``, and a level's cost may exceed the
@@ -127,8 +128,8 @@ def primal_error(qp: LevelQP, z: FloatArray) -> float:
     if qp.K.shape[0] == 0:
         return 0.0
     Kz = qp.K @ z
-    err = np.maximum(qp.kl - Kz, Kz - qp.ku).max()
-    return float(err) / (1.0 + float(np.abs(Kz).max()))
+    err = float(np.maximum(qp.kl - Kz, Kz - qp.ku).max()) / (1.0 + float(np.abs(Kz).max()))
+    return err if err == err else np.inf  # NaN (from NaN data) is an infinite violation
 
 
 def is_feasible(
@@ -208,6 +209,16 @@ class Backend:
     def reset(self) -> None:
         """Forget every solver object (the next step starts cold)."""
         self._cache.clear()
+
+
+def check_setting_names(
+    backend: str, settings: dict[str, Any], known: Callable[[str], bool], where: str
+) -> None:
+    """Refuse settings a backend does not know (for backends that would ignore them);
+    ``where`` says where the valid names are listed."""
+    unknown = sorted(k for k in settings if not known(k))
+    if unknown:
+        raise InputError(f"{backend} settings", f"names of {where}", f"unknown {unknown}")
 
 
 def kkt_error(qp: LevelQP, z: FloatArray, tol: float) -> float:

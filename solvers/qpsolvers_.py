@@ -22,7 +22,7 @@ import numpy as np
 import qpsolvers
 import scipy.sparse as sp
 
-from .qpdata_ import Backend, LevelQP, QPResult, quadratic
+from .qpdata_ import Backend, LevelQP, QPResult, check_setting_names, quadratic
 
 #: Relative regularisation added to the Hessian for backends that need it positive
 #: definite, and (larger) on the retry after a failed attempt.
@@ -60,6 +60,12 @@ class QpsolversBackend(Backend):
         super().__init__()
         self.name = solver
         self.settings = {**_DEFAULTS.get(solver, {}), **settings}
+        if solver == "highs":  # HiGHS reports an unknown option on stdout and goes on
+            import highspy
+
+            options = highspy.HighsOptions()
+            known = lambda k: hasattr(options, k)  # noqa: E731
+            check_setting_names("highs", self.settings, known, "highspy.HighsOptions")
 
     def solve(self, slot: Any, qp: LevelQP, retry: bool = False) -> QPResult:
         H, g = quadratic(qp)

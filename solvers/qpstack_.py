@@ -21,11 +21,11 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from contopt._validate import FloatArray
+from contopt._validate import FloatArray, as_positive
 from contopt.exceptions import ContoptError, SolverError
 from contopt.tasks import CompiledLevel
 
-from .base import StackSolver
+from .base import StackSolver, check_settings
 from .qpdata_ import TOLERANCES, Backend, LevelQP, QPResult, diagnose, kkt_error, primal_error
 
 
@@ -144,8 +144,10 @@ class QPStackSolver(StackSolver):
     ) -> None:
         from .hqp_ import make_backend
 
+        check_settings(settings, f"{self.backend_name} backend")
         self.backend: Backend = make_backend(self.backend_name, **settings)
-        self.tol = TOLERANCES[self.backend_name] if tolerance is None else float(tolerance)
+        default = TOLERANCES[self.backend_name]
+        self.tol = default if tolerance is None else as_positive(tolerance, "tolerance")
         self.check_kkt = bool(check_kkt)
 
     def _solve_qp(self, slot: Any, qp: LevelQP, level: int | None, what: str) -> QPResult:
@@ -186,14 +188,14 @@ class QPStackSolver(StackSolver):
                 "" if finite or z is None else " with a non-finite point"
             )
         err = primal_error(qp, z)  # type: ignore[arg-type]
-        if err > self.tol:
+        if not err <= self.tol:  # NaN fails too
             return res, (
                 f"constraint residual {err:.3g} above the tolerance {self.tol:g} "
                 f"although the backend reported {res.status!r}"
             )
         if self.check_kkt:
             err = kkt_error(qp, z, self.tol)  # type: ignore[arg-type]
-            if err > self.tol:
+            if not err <= self.tol:
                 return res, (
                     f"stationarity error {err:.3g} above the tolerance {self.tol:g}: not an "
                     f"optimum although the backend reported {res.status!r}"

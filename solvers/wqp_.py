@@ -31,8 +31,8 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from contopt._validate import FloatArray
-from contopt.exceptions import InfeasibleProblem
+from contopt._validate import FloatArray, as_positive
+from contopt.exceptions import InfeasibleProblem, SolverError
 from contopt.solution import Solution
 from contopt.tasks import CompiledLevel
 
@@ -72,8 +72,8 @@ class WqpSolver(QPStackSolver):
         super().__init__(
             tolerance, **{**self.BACKEND_DEFAULTS.get(self.backend_name, {}), **settings}
         )
-        self.level_ratio = float(level_ratio)
-        self.damping = float(damping)
+        self.level_ratio = as_positive(level_ratio, "level_ratio")
+        self.damping = as_positive(damping, "damping", allow_zero=True)
 
     def velocity(self, levels: list[CompiledLevel]) -> Solution:
         x, info, act = self._weighted(levels, None)
@@ -123,6 +123,12 @@ class WqpSolver(QPStackSolver):
             raise
         x: FloatArray = res.z  # type: ignore[assignment]
         eq, vi, _, acts = S.evaluate(x, self.tol)
+        if not (np.isfinite(eq).all() and np.isfinite(vi).all()):
+            raise SolverError(
+                f"{self.name}: the residuals of the backend's point are not finite",
+                problem=qp.as_dict(),
+                result=res,
+            )
         info = {
             "backend": self.backend.name,
             "factors": c,
