@@ -1,0 +1,248 @@
+"""Markdown tables and PNG figures of the robustness campaigns (:mod:`.robustness`)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+OUTCOMES = ("contopt", "foreign", "answer", "crash", "timeout")
+LABELS = {"answer": "silent"}
+
+
+def _fmt(v: Any, digits: int = 3) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, float):
+        return f"{v:.{digits}g}"
+    return str(v)
+
+
+def _verdict(ok: bool) -> str:
+    return "**pass**" if ok else "**FAIL**"
+
+
+def _non_ok(rows: list[dict[str, Any]], keys: list[str], limit: int = 40) -> list[str]:
+    if not rows:
+        return ["Non-OK cases: none.", ""]
+    out = [f"Non-OK cases ({len(rows)}):", ""]
+    out += ["| " + " | ".join(keys) + " |", "|" + "---|" * len(keys)]
+    for r in rows[:limit]:
+        out.append("| " + " | ".join(_fmt(r.get(k)).replace("|", "/") for k in keys) + " |")
+    if len(rows) > limit:
+        out.append(f"| ... {len(rows) - limit} more in robustness.json |" + " |" * (len(keys) - 1))
+    return out + [""]
+
+
+def _malformed(d: dict[str, Any], h: str) -> list[str]:
+    o = d["outcomes"]
+    out = [
+        f"{h} 1. Malformed inputs: {_verdict(d['ok'])}",
+        "",
+        f"{d['cases']} cases ({d['malformed']} malformed, {d['controls']} well-formed controls) "
+        f"drawn from {d['distinct_probes']} probes ({d['probes_covered']} covered), each case in "
+        f"a worker process ({d['workers']} workers, {d['worker_restarts']} restarts), "
+        f"{d['seconds']:.1f} s ({d['cases_per_second']:.0f} cases/s).",
+        "",
+        "| contopt error | foreign exception | silent answer | crash | timeout "
+        "| controls answered |",
+        "|---|---|---|---|---|---|",
+        f"| {o['contopt']} ({100 * (d['contopt_rate'] or 0):.1f} %) | {o['foreign']} "
+        f"| {o['answer']} "
+        f"| {o['crash']} | {o['timeout']} | {d['controls_answered']} / {d['controls']} |",
+        "",
+        "| entry point | cases | " + " | ".join(LABELS.get(k, k) for k in OUTCOMES) + " |",
+        "|---|---|" + "---|" * len(OUTCOMES),
+    ]
+    for entry, c in d["by_entry"].items():
+        cells = " | ".join(str(c.get(k, 0)) for k in OUTCOMES)
+        out.append(f"| `{entry}` | {sum(c.values())} | {cells} |")
+    types = ", ".join(f"{k}: {v}" for k, v in sorted(d["error_types"].items()))
+    out += ["", f"contopt errors by type: {types}.", ""]
+    return out + _non_ok(d["non_ok"], ["entry", "argument", "defect", "outcome", "error", "where"])
+
+
+def _agreement(d: dict[str, Any], h: str) -> list[str]:
+    out = [
+        f"{h} 2. Cross-solver agreement: {_verdict(d['ok'])}",
+        "",
+        f"{d['stacks']} random feasible stacks (7 joints, 3 levels; {d['equality_stacks']} of "
+        f"tasks only, {d['inequality_stacks']} with inequalities), {d['seconds']:.1f} s. "
+        f"Reference: {d['reference']}. An answer agrees when |x - ref|_inf <= tol (1 + "
+        f"|ref|_inf), tol per backend (x{d['inequality_factor']:g} with inequalities). "
+        "*re-check rejected*: QP answers the backend called solved that contopt's checks "
+        "refused (the retry may have saved the step); *KKT flagged*: accepted answers the "
+        "optional KKT check (`check_kkt=True`, off by default) would refuse; *errors*: steps "
+        "that raised (a named SolverError).",
+        "",
+        "| backend | accuracy | stacks | agree | pass rate | mismatch | errors | median err "
+        "| max err | tol | QP solves | re-check rejected | KKT flagged | backend failed "
+        "| max time [ms] |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for b, runs in d["backends"].items():
+        for acc, r in runs.items():
+            if "stacks" not in r:
+                out.append(f"| {b} | {acc} | {r.get('note', '-')} |" + " |" * 12)
+                continue
+            out.append(
+                f"| {b} | {acc} | {r['stacks']} | {r['agree']} "
+                f"| {100 * (r['pass_rate'] or 0):.1f} % "
+                f"| {r['mismatch']} | {r['errors']} | {_fmt(r['median_error'], 2)} "
+                f"| {_fmt(r['max_error'], 2)} | {d['tolerances'][b]:g} | {r['qp_attempts']} "
+                f"| {r['recheck_rejected']} | {r['kkt_flagged']} | {r['backend_failed']} "
+                f"| {1e3 * r['max_seconds']:.0f} |"
+            )
+    rows = [
+        {"backend": b, "accuracy": a, **w}
+        for b, runs in d["backends"].items()
+        for a, r in runs.items()
+        for w in r.get("not_ok", [])
+    ]
+    keys = ["backend", "accuracy", "stack", "error", "relative_error", "message"]
+    return out + [""] + _non_ok(rows, keys, limit=20)
+
+
+def _solver_table(d: dict[str, Any], extra: list[tuple[str, str]]) -> list[str]:
+    head = ["solver", "cases", "ok", *(t for _, t in extra), "max time [ms]", "errors"]
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for s, t in d["solvers"].items():
+        errs = ", ".join(f"{k}: {v}" for k, v in sorted(t["errors"].items())) or "-"
+        cells = [s, t["cases"], t["ok"], *(t.get(k) for k, _ in extra)]
+        cells += [f"{1e3 * t['max_seconds']:.0f}", errs]
+        out.append("| " + " | ".join(_fmt(c) for c in cells) + " |")
+    return out + [""]
+
+
+def _nan(d: dict[str, Any], h: str) -> list[str]:
+    out = [
+        f"{h} 3. NaN injection: {_verdict(d['ok'])}",
+        "",
+        f"{d['cases']} cases, {d['caught']} ended in a contopt error before any command "
+        f"({d['seconds']:.1f} s). NaN in a Jacobian, a reference or bound, a sensor value "
+        "(an inequality's value), an inertia, entered through `trusted()`, at each of 3 "
+        "levels; and NaN in each solver's own result (a backend patched to return NaN with "
+        "a solved status; the continuous/pinv kernels patched).",
+        "",
+        "| place | outcome counts |",
+        "|---|---|",
+    ]
+    for place, c in d["by_place"].items():
+        out.append(f"| {place} | " + ", ".join(f"{k}: {v}" for k, v in sorted(c.items())) + " |")
+    out.append("")
+    return out + _solver_table(d, []) + _non_ok(d["non_ok"], ["spec", "why", "message"])
+
+
+def _infeasible(d: dict[str, Any], h: str) -> list[str]:
+    ev = ", ".join(f"{k}: {v:.6g}" for k, v in d["expected_violation"].items())
+    out = [
+        f"{h} 4. Infeasible level: {_verdict(d['ok'])}",
+        "",
+        f"{d['cases']} cases (every QP solver, velocity and torque, infeasible level 0, 1 or "
+        "2, contradictory within the level or with the level above): "
+        f"{d['as_documented']} as documented, slowest {1e3 * d['max_seconds']:.0f} ms. "
+        "wqp-*: InfeasibleProblem with `level` = that index; hqp-*: an answer with the "
+        f"level's least violation in `info['violations']` ({ev}) and the others at their "
+        "optimum.",
+        "",
+    ]
+    return out + _solver_table(d, []) + _non_ok(d["non_ok"], ["spec", "why", "message"])
+
+
+def _outside(d: dict[str, Any], h: str) -> list[str]:
+    out = [
+        f"{h} 5. Start outside the joint limits: {_verdict(d['ok'])}",
+        "",
+        f"{d['cases']} cases (every solver, velocity and torque, joints 0.05 and 10 ranges "
+        "beyond their limits, lower tasks pushing outwards): "
+        f"{d['pulled_back']} pulled every violated joint back, {d['named_errors']} ended in "
+        "a named error. *min rate ratio*: the smallest inward joint velocity over "
+        "`gain * violation` (the damper's rate; velocity level).",
+        "",
+    ]
+    extra = [
+        ("pulled_back", "pulled back"),
+        ("named_errors", "named errors"),
+        ("min_rate_ratio", "min rate ratio"),
+    ]
+    return out + _solver_table(d, extra) + _non_ok(d["non_ok"], ["spec", "why", "message"])
+
+
+def markdown_section(d: dict[str, Any], level: int = 2) -> str:
+    """The robustness figures as Markdown (``level``: heading level of the title)."""
+    h, hh = "#" * level, "#" * (level + 1)
+    c = d["config"]
+    lines = [
+        f"{h} Robustness ({_verdict(d['ok'])})",
+        "",
+        f"`contopt verify --robustness`: seed {c['seed']}, {c['workers']} worker processes, "
+        f"{d['seconds']:.0f} s in all.",
+        "",
+    ]
+    lines += _malformed(d["malformed_inputs"], hh)
+    lines += _agreement(d["agreement"], hh)
+    lines += _nan(d["nan_injection"], hh)
+    lines += _infeasible(d["infeasible_level"], hh)
+    lines += _outside(d["outside_limits"], hh)
+    for fig in d.get("figures", []):
+        lines += [f"![{Path(fig).stem}]({fig})", ""]
+    return "\n".join(lines) + "\n"
+
+
+def plot_figures(d: dict[str, Any], folder: Path) -> list[Path]:
+    """Outcomes per entry point, and the agreement errors per backend (PNG files)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    paths = []
+    m = d["malformed_inputs"]["by_entry"]
+    entries = list(m)
+    colours = {
+        "contopt": "#4c9f70",
+        "foreign": "#d1495b",
+        "answer": "#edae49",
+        "crash": "#30343f",
+        "timeout": "#8d6a9f",
+    }
+    fig, ax = plt.subplots(figsize=(8, 0.32 * len(entries) + 1.2))
+    left = np.zeros(len(entries))
+    for k in OUTCOMES:
+        v = np.array([m[e].get(k, 0) for e in entries], dtype=float)
+        ax.barh(entries, v, left=left, color=colours[k], label=LABELS.get(k, k))
+        left += v
+    ax.invert_yaxis()
+    ax.set_xlabel("cases")
+    ax.set_title("Malformed inputs: outcome per entry point")
+    ax.legend(loc="lower right", fontsize=8)
+    fig.tight_layout()
+    paths.append(folder / "malformed_inputs.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+
+    a = d["agreement"]
+    names = list(a["backends"])
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    x = np.arange(len(names))
+    for off, acc, col in ((-0.2, "default", "#00798c"), (0.2, "high", "#d1495b")):
+        vals = [a["backends"][b].get(acc, {}).get("max_error") for b in names]
+        ax.bar(
+            x[[v is not None for v in vals]] + off,
+            [v for v in vals if v is not None],
+            width=0.38,
+            color=col,
+            label=f"max error, {acc}",
+        )
+    tol = [a["tolerances"][b] * a["inequality_factor"] for b in names]
+    ax.scatter(x, tol, marker="_", s=400, color="k", label="tolerance (with inequalities)")
+    ax.set_yscale("log")
+    ax.set_xticks(x, names, rotation=30)
+    ax.set_ylabel("|x - ref|_inf / (1 + |ref|_inf)")
+    ax.set_title(f"hqp-* agreement on {a['stacks']} random stacks")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    paths.append(folder / "agreement.png")
+    fig.savefig(paths[-1], dpi=110)
+    plt.close(fig)
+    return paths
