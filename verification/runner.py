@@ -130,7 +130,13 @@ def run_verify(
     }
     payload = {"meta": meta, "results": [r.to_dict() for r in results], **extra}
     (outdir / "report.json").write_text(json.dumps(payload, indent=2, default=str))
-    (outdir / "report.md").write_text(render_markdown(results, meta))
+    md = render_markdown(results, meta)
+    rob = extra.get("robustness")
+    if isinstance(rob, dict):
+        from .robust_report import markdown_section
+
+        md += "\n" + markdown_section(rob)
+    (outdir / "report.md").write_text(md)
     bad = [r for r in results if not r.as_expected]
     print(f"verification report written to {outdir.resolve()}")
     print(
@@ -139,7 +145,11 @@ def run_verify(
     )
     for r in bad:
         print(f"  UNEXPECTED: {r.prop} [{r.operator}] expected {r.expect}: {r.message}")
-    return 0 if not bad else 1
+    rob_bad = isinstance(rob, dict) and not rob["ok"]
+    if isinstance(rob, dict):
+        failed = [k for k, v in rob.items() if isinstance(v, dict) and v.get("ok") is False]
+        print(f"robustness: {'FAIL in ' + ', '.join(failed) if rob_bad else 'pass'}")
+    return 0 if not (bad or rob_bad) else 1
 
 
 def _cell(r: CaseResult) -> str:

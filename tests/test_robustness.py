@@ -1,0 +1,279 @@
+"""Robustness: reduced runs of the campaigns of ``contopt verify --robustness`` and one
+regression test per defect they found (see ``verification/robustness.py``)."""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from contopt.verification import robustness as rb
+from contopt.verification.robust_pool import run_isolated
+
+import contopt
+from contopt import Inequality, Task
+
+pytestmark = pytest.mark.robustness
+
+N = 7
+#: A backend subset: the fast exact ones, a first-order one, and the two backends whose
+#: unknown settings used to be ignored (daqp, HiGHS).
+SUBSET = ("continuous", "pinv", "hqp-proxqp", "wqp-quadprog", "hqp-daqp", "wqp-highs")
+QUICK = rb.RobustnessConfig(
+    cases=200,
+    stacks=30,
+    solvers=tuple(s for s in SUBSET if s in contopt.available_solvers()),
+    backends=tuple(
+        b
+        for b in ("proxqp", "quadprog", "daqp", "osqp")
+        if f"hqp-{b}" in contopt.available_solvers()
+    ),
+    timeout_s=20.0,
+)
+
+
+def _stack(rng: np.random.Generator) -> list[Any]:
+    q = rng.uniform(-0.5, 0.5, N)
+    return [
+        Inequality(np.eye(N), q, -np.ones(N), np.ones(N)),
+        Task(rng.standard_normal((3, N)), rng.standard_normal(3)),
+        Task(np.eye(N), rng.standard_normal(N)),
+    ]
+
+
+# ------------------------------------------------------------------ the isolation
+
+
+def _crashy(spec: int) -> int:
+    if spec == 2:
+        ctypes.string_at(0)  # segmentation fault
+    if spec == 4:
+        time.sleep(30)
+    return spec * 10
+
+
+def test_pool_counts_a_crash_and_a_timeout_and_goes_on() -> None:
+    out, stats = run_isolated(_crashy, list(range(7)), workers=2, timeout_s=1.0)
+    assert [o.status for o in out] == ["done", "done", "crash", "done", "timeout", "done", "done"]
+    assert out[2].exitcode is not None and out[2].exitcode < 0  # killed by a signal
+    assert [o.value for o in out if o.status == "done"] == [0, 10, 30, 50, 60]
+    assert stats.crashes == 1 and stats.timeouts == 1 and stats.workers_started == 4
+
+
+# ------------------------------------------------------------------ reduced campaigns
+
+
+def test_malformed_campaign() -> None:
+    d = rb.malformed_campaign(QUICK)
+    assert d["cases"] == 200
+    assert d["outcomes"]["contopt"] == d["malformed"], d["non_ok"]
+    assert d["controls_answered"] == d["controls"], d["non_ok"]
+    assert d["ok"]
+
+
+def test_agreement_campaign() -> None:
+    d = rb.agreement_campaign(QUICK)
+    for backend, runs in d["backends"].items():
+        for acc, r in runs.items():
+            if "stacks" in r:
+                assert r["mismatch"] == 0 and r["errors"] == 0, (backend, acc, r["not_ok"])
+    assert d["ok"]
+
+
+def test_nan_injection_campaign() -> None:
+    d = rb.nan_campaign(QUICK)
+    assert d["caught"] == d["cases"], d["non_ok"]
+
+
+def test_infeasible_level_campaign() -> None:
+    d = rb.infeasible_campaign(QUICK)
+    assert d["as_documented"] == d["cases"], d["non_ok"]
+    assert d["max_seconds"] < 5.0
+
+
+def test_outside_limits_campaign() -> None:
+    d = rb.outside_campaign(QUICK)
+    assert d["ok"], d["non_ok"]
+    for name, t in d["solvers"].items():
+        assert t["pulled_back"] + t["named_errors"] == t["cases"], name
+        assert t["min_rate_ratio"] >= 1.0 - 1e-6, name  # at least the damper's rate
+
+
+def test_verify_report_has_a_robustness_section(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from contopt.verification import runner
+
+    tiny = rb.RobustnessConfig(
+        cases=40, stacks=4, solvers=("pinv", "hqp-proxqp"), backends=("proxqp",)
+    )
+    full = rb.run_robustness
+    monkeypatch.setattr(runner, "cases", lambda: [])
+    monkeypatch.setattr(rb, "run_robustness", lambda out: full(out, tiny))
+    assert runner.run_verify(tmp_path, robustness=True) == 0
+    md = (tmp_path / "report.md").read_text()
+    assert "## Robustness (**pass**)" in md and "### 1. Malformed inputs" in md
+    payload = json.loads((tmp_path / "report.json").read_text())
+    assert payload["robustness"]["malformed_inputs"]["cases"] == 40
+    assert (tmp_path / "robustness" / "agreement.png").stat().st_size > 0
+    assert (tmp_path / "robustness" / "robustness.json").exists()
+
+
+# ------------------------------------------------------------------ what the campaign found
+
+
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda: contopt.continuous_inverse(np.ones((2, 3)) * (1 + 1j), np.ones(2)),
+        lambda: Task(np.ones((2, N)), np.array([1j, 0.0])),
+        lambda: contopt.solve_torque([Task(np.eye(N), np.zeros(N))], np.eye(N) * (1 + 1j)),
+        lambda: contopt.transition(np.array([0.2 + 1j]), 0.5),
+    ],
+)
+def test_complex_data_is_refused(call: Any) -> None:
+    with pytest.raises(contopt.InputError, match="complex"):
+        call()
+
+
+def test_numeric_strings_are_refused() -> None:
+    with pytest.raises(contopt.InputError, match="J"):
+        contopt.continuous_inverse(np.ones((2, 3)).astype(str), np.ones(2))
+    with pytest.raises(contopt.InputError, match="weight"):
+        Task(np.ones((1, N)), [0.0], weight="2.0")  # type: ignore[arg-type]
+
+
+def test_entries_beyond_the_magnitude_limit_are_refused() -> None:
+    rng = np.random.default_rng(0)
+    J = rng.standard_normal((3, N))
+    # 1e100 used to overflow the coupling test of the continuous inverse: a silent 15 % error
+    with pytest.raises(contopt.InputError, match="magnitude"):
+        contopt.continuous_inverse(1e100 * J, np.full(3, 0.5))
+    X = contopt.continuous_inverse(1e40 * J, np.full(3, 0.5)) * 1e40
+    np.testing.assert_allclose(X, contopt.continuous_inverse(J, np.full(3, 0.5)), rtol=1e-9)
+
+
+@pytest.mark.parametrize(
+    "call,match",
+    [
+        (lambda: contopt.joint_limit_activation(np.zeros(3), -np.ones(2), 1.0, 0.5), "q_min"),
+        (lambda: contopt.bound_activations(np.zeros(3), np.zeros(2), 1.0, 0.1), "lower"),
+        (lambda: contopt.bound_activations(np.zeros(3), -1.0, 1.0, [0.1, 0.1]), "buffer"),
+        (lambda: contopt.bound_activations(np.zeros(3), -1.0, 1.0, "a"), "buffer"),
+        (lambda: contopt.transition([[1.0, 2.0], [3.0]], 0.5), "x"),
+        (lambda: Inequality(np.eye(3), np.zeros(3), [[1.0], [2.0, 3.0]], 1.0), "lower"),
+        (lambda: Inequality(np.eye(3), np.zeros(3), -1.0, 1.0, buffer=[0.1, 0.1]), "buffer"),
+    ],
+)
+def test_shape_errors_of_broadcast_arguments_are_named(call: Any, match: str) -> None:
+    with pytest.raises(contopt.InputError, match=match):
+        call()
+
+
+@pytest.mark.parametrize("make", [contopt.bound_activations, None])
+def test_impossible_bounds_and_overlapping_bands_are_refused(make: Any) -> None:
+    def build(lower: Any, upper: Any, buffer: float = 0.1) -> Any:
+        if make is None:
+            return Inequality(np.eye(3), np.zeros(3), lower, upper, buffer=buffer)
+        return make(np.zeros(3), lower, upper, buffer)
+
+    with pytest.raises(contopt.InputError, match="lower"):  # +inf lower: used to mean "none"
+        build(np.inf, np.inf)
+    with pytest.raises(contopt.InputError, match="upper"):
+        build(-np.inf, -np.inf)
+    with pytest.raises(contopt.InputError, match="buffer"):
+        build(-1.0, 1.0, 1.5)
+    build(-np.inf, 1.0)  # one-sided: fine
+
+
+def test_zero_columns_are_refused() -> None:
+    with pytest.raises(contopt.InputError, match="column"):
+        Task(np.zeros((2, 0)), np.zeros(2))
+    with pytest.raises(contopt.InputError, match="column"):
+        Inequality(np.zeros((2, 0)), np.zeros(2), -1.0, 1.0)
+    with pytest.raises(contopt.InputError, match="column"):
+        contopt.solve_velocity([Task.trusted(np.zeros((2, 0)), np.zeros(2))], "pinv")
+
+
+def test_nan_tolerances_of_w_are_refused() -> None:
+    J = np.ones((3, 4))
+    W = np.diag([1.5, 0.5, 0.0])
+    with pytest.raises(contopt.InputError, match="eig_tol"):
+        contopt.continuous_inverse_left(J, W, eig_tol=float("nan"))
+    with pytest.raises(contopt.InputError, match="sym_tol"):
+        contopt.continuous_inverse_left(J, np.eye(3), sym_tol="1e-9")  # type: ignore[arg-type]
+
+
+def test_solver_options_are_checked_when_built() -> None:
+    with pytest.raises(contopt.InputError, match="options of solver 'pinv'"):
+        contopt.make_solver("pinv", foo=1)
+    with pytest.raises(contopt.InputError, match="options"):
+        contopt.make_solver("continuous", options="fast")
+    qp = [s for s in contopt.available_solvers() if s.startswith(("hqp-", "wqp-"))]
+    for name in qp:
+        for bad in (float("nan"), -1.0, "1e-6"):
+            with pytest.raises(contopt.InputError, match="tolerance"):
+                contopt.make_solver(name, tolerance=bad)
+        with pytest.raises(contopt.InputError, match="setting"):
+            contopt.make_solver(name, some_tolerance=float("nan"))
+    if "hqp-proxqp" in qp:
+        with pytest.raises(contopt.InputError, match="rcond"):
+            contopt.make_solver("hqp-proxqp", rcond=float("nan"))
+        with pytest.raises(contopt.InputError, match="level_ratio"):
+            contopt.make_solver("wqp-proxqp", level_ratio=float("nan"))
+
+
+@pytest.mark.parametrize("name", ["hqp-daqp", "wqp-highs"])
+def test_unknown_backend_settings_are_refused(name: str) -> None:
+    if name not in contopt.available_solvers():
+        pytest.skip(f"{name} not installed")
+    with pytest.raises(contopt.InputError, match="unknown"):  # used to be ignored silently
+        contopt.make_solver(name, eps_absolute=1e-12)
+
+
+def test_numerically_singular_inertia_is_refused() -> None:
+    rng = np.random.default_rng(2)
+    tasks = _stack(rng)
+    for seed in range(20):  # rank n - 1: Cholesky often goes through on round-off
+        B = np.random.default_rng(seed).standard_normal((N, N - 1))
+        with pytest.raises(contopt.InputError, match="inertia"):
+            contopt.solve_torque(tasks, B @ B.T, "pinv")
+    B = rng.standard_normal((N, N))
+    A = B @ B.T + 1e-6 * np.eye(N)  # ill-conditioned but regular: accepted
+    assert contopt.solve_torque(tasks, A, "pinv").is_finite()
+
+
+@pytest.mark.parametrize("where", ["value", "lower", "buffer", "gain"])
+def test_nan_in_a_trusted_inequality_is_refused(where: str) -> None:
+    """A NaN sensor value used to switch the row's activation off without a word."""
+    args: dict[str, Any] = {
+        "J": np.eye(N),
+        "value": np.zeros(N),
+        "lower": -np.ones(N),
+        "upper": np.ones(N),
+        "buffer": np.full(N, 0.1),
+        "gain": 10.0,
+    }
+    if where == "gain":
+        args["gain"] = float("nan")
+    else:
+        args[where] = args[where].copy()
+        args[where][3] = np.nan
+    stack: list[Any] = [Inequality.trusted(**args), Task(np.eye(N), np.ones(N))]
+    for solver in ("continuous", "pinv"):
+        with pytest.raises(contopt.InputError, match=r"tasks\[0\]"):
+            contopt.solve_velocity(stack, solver)
+
+
+def test_qp_recheck_treats_nan_as_a_violation() -> None:
+    from contopt.solvers.qpdata_ import make_qp, primal_error
+
+    qp = make_qp(
+        np.eye(2), np.zeros(2), np.zeros((0, 2)), np.zeros(0), np.eye(2), -np.ones(2), np.ones(2)
+    )
+    assert primal_error(qp, np.array([np.nan, 0.0])) == np.inf
+    assert primal_error(qp, np.array([0.5, 0.0])) <= 0.0  # inside: a negative violation
