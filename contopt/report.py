@@ -495,15 +495,22 @@ def verification_fingerprint() -> str:
 def fresh_verification(dest: Path) -> str | None:
     """Where a verification report made by the current code was found, or None.
 
-    ``dest/report.json`` with the current :func:`verification_fingerprint` (written
-    by an earlier report), else ``reports/verify/report.json`` (``contopt verify``'s
-    default folder, under the working directory) newer than every source file, which
-    is then copied into ``dest``.
+    In order: ``dest`` itself, the ``verify/`` folder of another report beside ``dest``'s
+    report (``reports/*/verify``), both recognised by their ``fingerprint.txt`` (the
+    :func:`verification_fingerprint` of the code they ran), then ``reports/verify``
+    (``contopt verify``'s default folder, under the working directory) when newer than
+    every source file. A report found elsewhere is copied into ``dest``.
     """
     fp = verification_fingerprint()
-    stamp = dest / "fingerprint.txt"
-    if (dest / "report.json").is_file() and stamp.is_file() and stamp.read_text().strip() == fp:
-        return str(dest)
+    cands = [dest] + sorted(p for p in dest.parent.parent.glob("*/verify") if p != dest)
+    for cand in cands:
+        stamp = cand / "fingerprint.txt"
+        if not ((cand / "report.json").is_file() and stamp.is_file()):
+            continue
+        if stamp.read_text().strip() == fp:
+            if cand != dest:
+                _copy_verification(cand, dest, fp)
+            return str(cand)
     other = Path("reports/verify")
     rj = other / "report.json"
     if other.resolve() != dest.resolve() and rj.is_file():
@@ -513,13 +520,17 @@ def fresh_verification(dest: Path) -> str | None:
         except (OSError, ValueError, KeyError):
             return None
         if rj.stat().st_mtime > newest and profile == "ci":
-            dest.mkdir(parents=True, exist_ok=True)
-            for name in ("report.json", "report.md"):
-                if (other / name).is_file():
-                    shutil.copy2(other / name, dest / name)
-            stamp.write_text(fp + "\n")
+            _copy_verification(other, dest, fp)
             return str(other)
     return None
+
+
+def _copy_verification(src: Path, dest: Path, fp: str) -> None:
+    dest.mkdir(parents=True, exist_ok=True)
+    for name in ("report.json", "report.md"):
+        if (src / name).is_file():
+            shutil.copy2(src / name, dest / name)
+    (dest / "fingerprint.txt").write_text(fp + "\n")
 
 
 def run_verification(dest: str) -> dict[str, Any]:
@@ -532,6 +543,7 @@ def run_verification(dest: str) -> dict[str, Any]:
     d = Path(dest)
     d.mkdir(parents=True, exist_ok=True)
     (d / "fingerprint.txt").unlink(missing_ok=True)
+    fp = verification_fingerprint()  # of the code imported now, the code that is tested
     t0 = time.perf_counter()
     with (
         (d / "verify.log").open("w") as log,
@@ -539,7 +551,7 @@ def run_verification(dest: str) -> dict[str, Any]:
         contextlib.redirect_stderr(log),
     ):
         rc = run_verify(d, profile="ci")
-    (d / "fingerprint.txt").write_text(verification_fingerprint() + "\n")
+    (d / "fingerprint.txt").write_text(fp + "\n")
     return {"status": f"ran (exit status {rc}, {time.perf_counter() - t0:.0f} s)"}
 
 
