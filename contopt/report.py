@@ -27,28 +27,24 @@ scale, each scenario at its own level only, the main solvers (:data:`QUICK_SOLVE
 
 A report killed half-way does not look complete: ``index.html`` and ``report.md`` are
 removed when a report starts and written last, through a temporary file and a rename.
-See :mod:`contopt.report_figures` (the figures), :mod:`contopt.report_render` (the
-pictures of the arm), :mod:`contopt.report_write` (tables, Markdown, HTML).
+The pieces: :mod:`contopt.report_runs` (runs, cache, workers),
+:mod:`contopt.report_figures` (the figures), :mod:`contopt.report_render` (the pictures
+of the arm), :mod:`contopt.report_verify` (the verification summary),
+:mod:`contopt.report_config` (``config.json``), :mod:`contopt.report_page` (the page's
+content) and :mod:`contopt.report_write` (tables, Markdown, HTML).
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
-import dataclasses
-import datetime as _dt
 import json
-import os
-import platform
 import shlex
 import shutil
-import subprocess
 import sys
 import time
 from collections.abc import Sequence
 from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 from dataclasses import dataclass
-from importlib import metadata
 from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
@@ -59,30 +55,22 @@ import contopt
 
 from . import report_figures as figs
 from .exceptions import InputError, SolverNotAvailable
+from .report_config import make_config
+from .report_page import page, stem
 from .report_render import GLStatus, key_instants, probe_gl, render_strips
 from .report_runs import (
     Extra,
     Progress,
     RunRecord,
     RunSpec,
-    code_fingerprint,
     execute,
     failed_metrics,
     prune_cache,
 )
+from .report_verify import fresh_verification, run_verification
 from .report_write import (
-    Block,
-    Bullets,
-    Heading,
-    Image,
-    Para,
-    Pre,
-    Table,
-    anchor,
     fmt,
-    overall_table,
     status_of,
-    summary_table,
     to_html,
     to_markdown,
     write_atomic,
@@ -102,26 +90,6 @@ BUDGET_BASE = 5.0
 #: The main solvers of ``--quick`` (those installed are used).
 QUICK_SOLVERS = ("continuous", "pinv", "hqp-daqp", "hqp-proxqp", "wqp-daqp")
 LEVELS = ("velocity", "torque")
-#: Backend packages whose versions go to config.json.
-PACKAGES = (
-    "numpy",
-    "scipy",
-    "mujoco",
-    "pin",
-    "qpsolvers",
-    "proxsuite",
-    "osqp",
-    "daqp",
-    "quadprog",
-    "piqp",
-    "clarabel",
-    "highspy",
-    "scs",
-    "cvxpy",
-    "matplotlib",
-    "hypothesis",
-    "threadpoolctl",
-)
 
 
 @dataclass
@@ -466,162 +434,7 @@ def _groups(records: list[RunRecord]) -> dict[tuple[str, str], list[RunRecord]]:
     return groups
 
 
-# ---------------------------------------------------------------------- verification
-def _source_files(include_verification: bool = True) -> list[Path]:
-    import contopt.solvers as solvers
-
-    roots = [Path(contopt.__file__).parent, Path(solvers.__file__).parent]
-    if include_verification:
-        import contopt.verification as verification
-
-        roots.append(Path(verification.__file__).parent)
-    files = []
-    for root in roots:
-        files += [p for p in root.rglob("*.py") if not p.name.startswith(("report", "bench"))]
-    return files
-
-
-def verification_fingerprint() -> str:
-    """Digest of the sources the verification suite depends on."""
-    import hashlib
-
-    h = hashlib.sha256(contopt.__version__.encode())
-    for p in sorted(_source_files()):
-        h.update(p.name.encode())
-        h.update(p.read_bytes())
-    return h.hexdigest()[:16]
-
-
-def fresh_verification(dest: Path) -> str | None:
-    """Where a verification report made by the current code was found, or None.
-
-    In order: ``dest`` itself, the ``verify/`` folder of another report beside ``dest``'s
-    report (``reports/*/verify``), both recognised by their ``fingerprint.txt`` (the
-    :func:`verification_fingerprint` of the code they ran), then ``reports/verify``
-    (``contopt verify``'s default folder, under the working directory) when newer than
-    every source file. A report found elsewhere is copied into ``dest``.
-    """
-    fp = verification_fingerprint()
-    cands = [dest] + sorted(p for p in dest.parent.parent.glob("*/verify") if p != dest)
-    for cand in cands:
-        stamp = cand / "fingerprint.txt"
-        if not ((cand / "report.json").is_file() and stamp.is_file()):
-            continue
-        if stamp.read_text().strip() == fp:
-            if cand != dest:
-                _copy_verification(cand, dest, fp)
-            return str(cand)
-    other = Path("reports/verify")
-    rj = other / "report.json"
-    if other.resolve() != dest.resolve() and rj.is_file():
-        newest = max(p.stat().st_mtime for p in _source_files())
-        try:
-            profile = json.loads(rj.read_text())["meta"]["profile"]
-        except (OSError, ValueError, KeyError):
-            return None
-        if rj.stat().st_mtime > newest and profile == "ci":
-            _copy_verification(other, dest, fp)
-            return str(other)
-    return None
-
-
-def _copy_verification(src: Path, dest: Path, fp: str) -> None:
-    dest.mkdir(parents=True, exist_ok=True)
-    for name in ("report.json", "report.md"):
-        if (src / name).is_file():
-            shutil.copy2(src / name, dest / name)
-    (dest / "fingerprint.txt").write_text(fp + "\n")
-
-
-def run_verification(dest: str) -> dict[str, Any]:
-    """Run the suite with the ``ci`` profile into ``dest`` (in a worker process).
-
-    Its own progress output goes to ``dest/verify.log``.
-    """
-    from contopt.verification.runner import run_verify
-
-    d = Path(dest)
-    d.mkdir(parents=True, exist_ok=True)
-    (d / "fingerprint.txt").unlink(missing_ok=True)
-    fp = verification_fingerprint()  # of the code imported now, the code that is tested
-    t0 = time.perf_counter()
-    with (
-        (d / "verify.log").open("w") as log,
-        contextlib.redirect_stdout(log),
-        contextlib.redirect_stderr(log),
-    ):
-        rc = run_verify(d, profile="ci")
-    (d / "fingerprint.txt").write_text(fp + "\n")
-    return {"status": f"ran (exit status {rc}, {time.perf_counter() - t0:.0f} s)"}
-
-
-def verification_blocks(dest: Path, outdir: Path, info: dict[str, Any]) -> list[Block]:
-    """The verification section: properties, operators that pass, counterexamples."""
-    blocks: list[Block] = [Heading(2, "Verification", "verification")]
-    status = info.get("status") or info.get("error") or ""
-    rj = dest / "report.json"
-    if not rj.is_file():
-        blocks.append(Para(f"No verification report ({status or 'not run'})."))
-        return blocks
-    data = json.loads(rj.read_text())
-    res = data.get("results", [])
-    meta = data.get("meta", {})
-    rel = os.path.relpath(dest, outdir)
-    n_ok = sum(bool(r.get("as_expected")) for r in res)
-    blocks.append(
-        Para(
-            f"The property suite (`contopt verify`, profile `{meta.get('profile', '?')}`, "
-            f"{meta.get('date', '?')}; {status}): **{n_ok} / {len(res)} cases as expected**. "
-            "Each property is checked by hypothesis on each operator; the known-bad operators "
-            "(the plain pseudo-inverse, the printed equations) are expected to fail, which "
-            f"shows the properties can fail. Full report: [{rel}/report.md]({rel}/report.md)."
-        )
-    )
-    props: dict[str, list[dict[str, Any]]] = {}
-    for r in res:
-        props.setdefault(r["prop"], []).append(r)
-    rows = []
-    for prop, rs in props.items():
-        passing = ", ".join(f"`{r['operator']}`" for r in rs if r.get("held"))
-        failing = ", ".join(f"`{r['operator']}`" for r in rs if not r.get("held"))
-        unexpected = [r["operator"] for r in rs if not r.get("as_expected")]
-        from .report_write import Cell
-
-        rows.append(
-            [
-                Cell(prop),
-                Cell(_plain(passing) or "-"),
-                Cell(_plain(failing) or "-"),
-                Cell("yes" if not unexpected else "NO: " + ", ".join(unexpected)),
-            ]
-        )
-    blocks.append(
-        Table(
-            ["property", "operators that pass", "operators that fail", "as expected"],
-            rows,
-            attrs={"class": "verify"},
-        )
-    )
-    fails = [r for r in res if not r.get("held")]
-    if fails:
-        blocks.append(Heading(3, "Counterexamples (shrunk by hypothesis)", "counterexamples"))
-        for r in fails:
-            text = f"{r.get('message') or ''}\n\n{r.get('counterexample') or ''}"
-            if len(text) > 1500:
-                text = text[:1500] + "\n..."
-            blocks.append(
-                Pre(text, summary=f"{r['prop']} on `{r['operator']}` (expected {r.get('expect')})")
-            )
-    return blocks
-
-
-def _plain(s: str) -> str:
-    return s.replace("`", "")
-
-
 # ---------------------------------------------------------------------- figures
-def _stem(scenario: str, level: str) -> str:
-    return "".join(c if c.isalnum() or c in "-_" else "_" for c in f"{scenario}-{level}")
 
 
 def draw_figures(
@@ -650,7 +463,7 @@ def draw_figures(
             for r in recs
         ]
         tasks.append(
-            ((sc, lv), (f"{sc}, {lv} level", _stem(sc, lv), items, colours, str(figdir), dpi))
+            ((sc, lv), (f"{sc}, {lv} level", stem(sc, lv), items, colours, str(figdir), dpi))
         )
     if jobs > 1 and len(tasks) > 1:
         with ProcessPoolExecutor(min(jobs, len(tasks)), mp_context=get_context("spawn")) as ex:
@@ -701,7 +514,7 @@ def draw_pictures(
                     "source": sp.source,
                     "duration_scale": sp.duration_scale,
                     "frames": frames,
-                    "out": str(figdir / f"{_stem(sp.name, lv)}-arm.png"),
+                    "out": str(figdir / f"{stem(sp.name, lv)}-arm.png"),
                     "dpi": dpi,
                     "title": f"{sp.name}, {lv} level, {r.spec.solver}",
                     "key": [sp.name, lv],
@@ -714,341 +527,6 @@ def draw_pictures(
     res = render_strips(jobs, gl, outdir / ".render")
     shutil.rmtree(outdir / ".render", ignore_errors=True)
     return res
-
-
-# ---------------------------------------------------------------------- config.json
-def _versions() -> dict[str, str | None]:
-    v: dict[str, str | None] = {
-        "contopt": contopt.__version__,
-        "code": code_fingerprint(),
-        "python": platform.python_version(),
-    }
-    for p in PACKAGES:
-        try:
-            v[p] = metadata.version(p)
-        except metadata.PackageNotFoundError:
-            v[p] = None
-    try:
-        import qpsolvers
-
-        v["qpsolvers backends"] = ", ".join(qpsolvers.available_solvers)
-    except ImportError:
-        v["qpsolvers backends"] = None
-    return v
-
-
-def _settings(obj: Any, depth: int = 0) -> Any:
-    if obj is None or isinstance(obj, bool | int | float | str):
-        return obj
-    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
-        return {
-            "class": type(obj).__name__,
-            **{k: _settings(v, depth + 1) for k, v in dataclasses.asdict(obj).items()},
-        }
-    if isinstance(obj, dict):
-        return {str(k): _settings(v, depth + 1) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_settings(v, depth + 1) for v in obj][:20]
-    if isinstance(obj, np.ndarray):
-        return f"array{obj.shape}"
-    if depth >= 2 or not hasattr(obj, "__dict__"):
-        return type(obj).__name__
-    d = {k: _settings(v, depth + 1) for k, v in vars(obj).items() if not k.startswith("_")}
-    return {"class": type(obj).__name__, **d}
-
-
-def solver_settings(name: str) -> Any:
-    """The settings of a freshly built solver (public attributes, two levels deep)."""
-    try:
-        return _settings(contopt.make_solver(name))
-    except Exception as exc:  # noqa: BLE001 - recorded
-        return f"not available: {exc}"
-
-
-def _damping(sc: Any, solver: str) -> float | None:
-    damping_for = getattr(sc, "damping_for", None)
-    return damping_for(solver) if damping_for is not None else sc.damping
-
-
-def _git() -> dict[str, Any] | None:
-    root = Path(contopt.__file__).resolve().parent.parent
-    try:
-        head = subprocess.run(
-            ["git", "-C", str(root), "rev-parse", "HEAD"],
-            capture_output=True,
-            text=True,
-            timeout=10,
-        )
-        dirty = subprocess.run(
-            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-            capture_output=True,
-            text=True,
-            timeout=10,
-        )
-    except (OSError, subprocess.TimeoutExpired):
-        return None
-    if head.returncode != 0:
-        return None
-    return {"commit": head.stdout.strip(), "modified_files": len(dirty.stdout.splitlines())}
-
-
-def make_config(
-    plan: Plan,
-    records: list[RunRecord],
-    command: str,
-    jobs: int,
-    quick: bool,
-    gl: GLStatus | None,
-    verify_info: dict[str, Any],
-    seconds: float,
-) -> dict[str, Any]:
-    """Everything needed to reproduce the report (written to ``config.json``)."""
-    return {
-        "command": command,
-        "argv": sys.argv,
-        "date": _dt.datetime.now().isoformat(timespec="seconds"),
-        "seconds_before_writing": round(seconds, 1),
-        "quick": quick,
-        "jobs": jobs,
-        "machine": {
-            "platform": platform.platform(),
-            "cpus": os.cpu_count(),
-            "OPENBLAS_CORETYPE": os.environ.get("OPENBLAS_CORETYPE"),
-        },
-        "versions": _versions(),
-        "git": _git(),
-        "scenarios": {
-            p.name: {
-                "source": p.source,
-                "file": p.scenario.source,
-                "seed": p.scenario.seed,
-                "own_level": p.scenario.level,
-                "levels": p.levels,
-                "duration_scale": p.duration_scale,
-                "duration_s": p.duration,
-                "overrides": p.scenario.overrides,
-                "solver_options": {
-                    "rcond": p.scenario.rcond,
-                    "damping": {
-                        s: _damping(p.scenario, s)
-                        for s in plan.solvers
-                        if s in ("continuous", "pinv")
-                    },
-                },
-                "text": p.scenario.text,
-            }
-            for p in plan.scenarios
-        },
-        "solvers": {s: solver_settings(s) for s in plan.solvers},
-        "missing_solvers": plan.missing,
-        "runs": [
-            {
-                "scenario": r.spec.scenario,
-                "level": r.spec.level,
-                "solver": r.spec.solver,
-                "key": r.spec.key(),
-                "cached": r.cached,
-                "seed": r.metrics.get("seed"),
-                "status": status_of(r.metrics) or "ok",
-                "folder": None if r.folder is None else r.folder.name,
-            }
-            for r in records
-        ],
-        "rendering": None if gl is None else {"backend": gl.backend, "tried": gl.tried},
-        "verification": verify_info,
-    }
-
-
-# ---------------------------------------------------------------------- the page
-def _header_comment(text: str) -> str:
-    lines = []
-    for line in text.splitlines():
-        if not line.startswith("#"):
-            break
-        lines.append(line.lstrip("# ").rstrip())
-    return lines[0] if lines else ""
-
-
-def _bench_link(outdir: Path) -> str | None:
-    for base in (Path.cwd(), Path(contopt.__file__).resolve().parent.parent):
-        bench = base / "reports" / "bench"
-        if bench.is_dir():
-            target = bench / "README.md" if (bench / "README.md").is_file() else bench
-            return os.path.relpath(target, outdir.resolve())
-    return None
-
-
-def page(
-    plan: Plan,
-    groups: dict[tuple[str, str], list[RunRecord]],
-    figures: dict[Any, dict[str, str]],
-    pictures: dict[str, Any],
-    gl: GLStatus | None,
-    verify_info: dict[str, Any],
-    outdir: Path,
-    command: str,
-    config: dict[str, Any],
-) -> list[Block]:
-    """The report's content, for both writers."""
-    v = config["versions"]
-    records = [r for recs in groups.values() for r in recs]
-    n_bad = sum(bool(status_of(r.metrics)) for r in records)
-    b: list[Block] = [
-        Heading(1, "contopt report: continuous control law against its baselines"),
-        Para(
-            'Simulated experiments of Mansard & Khatib, "Continuous control law from '
-            'unilateral constraints" (ICRA 2008), section VI, run in MuJoCo with every '
-            "control law behind the same controller interface: the continuous law (31) "
-            "(`continuous`), the pseudo-inverse hierarchy with binary activations "
-            "(`pinv`), lexicographic hierarchical QPs (`hqp-<backend>`) and weighted QPs "
-            "(`wqp-<backend>`)."
-            + (
-                " Each scenario runs time-scaled (its `[quick] duration_scale`: the same "
-                "path in configuration space in a fraction of the time, gains divided by the "
-                "scale), as given under each scenario."
-                if any(sp.duration_scale != 1 for sp in plan.scenarios)
-                else ""
-            )
-        ),
-        Para(
-            f"Command: `{command}`. {config['date']}, {len(records)} runs "
-            f"({sum(r.cached for r in records)} reused from `runs/`, {n_bad} failed or "
-            f"diverged), contopt {v['contopt']} (code `{v['code']}`), numpy {v['numpy']}, "
-            f"mujoco {v['mujoco']}, pinocchio {v['pin']}, qpsolvers {v['qpsolvers']}. "
-            "Data: [metrics.csv](metrics.csv) (every metric of every run), "
-            "[config.json](config.json) (versions, seeds, scenario files, solver settings)."
-        ),
-        Bullets(
-            [
-                f"[{sp.name}](#{anchor('scenario ' + sp.name)}): "
-                f"{sp.scenario.description or _header_comment(sp.scenario.text)}"
-                for sp in plan.scenarios
-            ]
-            + ["[Compute time](#compute-time)", "[Verification](#verification)"]
-        ),
-        Heading(2, "Summary over all scenarios", "summary"),
-        Para(
-            "Each scenario and level ranks the solvers on five columns, lower is better in "
-            "each: smoothness (the largest change of the command between two control "
-            "steps, and the number of times a constraint row switches between inactive "
-            "and active), safety (the largest joint-limit violation), the main task's "
-            "final error, and the median compute time of a control step. The position is "
-            "the mean rank over the five columns; runs that failed or diverged are not "
-            "ranked. Here: the mean position over every scenario and level, a run that "
-            "failed or diverged counting as last. Best in **bold**."
-        ),
-        overall_table(groups, plan.solvers),
-    ]
-    written = {str(Path(p).name) for p in pictures.get("written", [])}
-    for sp in plan.scenarios:
-        b.append(Heading(2, f"Scenario {sp.name}", anchor("scenario " + sp.name)))
-        desc = sp.scenario.description or ""
-        comment = _header_comment(sp.scenario.text)
-        b.append(
-            Para(
-                " ".join(x for x in (comment, desc and f"{desc[0].upper()}{desc[1:]}.") if x)
-                + f" Own level: {sp.scenario.level}; simulated {sp.duration:g} s"
-                + (
-                    f" (time scale {sp.duration_scale:g} of the scenario)"
-                    if sp.duration_scale != 1
-                    else ""
-                )
-                + f"; seed {sp.scenario.seed}."
-            )
-        )
-        pic = f"{_stem(sp.name, sp.scenario.level)}-arm.png"
-        if pic in written:
-            b.append(Image(f"figures/{pic}", f"{sp.name}: the arm at key instants"))
-            main = sp.scenario.main_task
-            if main is not None and main.kind == "visual":
-                cap = (
-                    "The arm at key instants (top) and the end-effector camera's view "
-                    "(bottom: the target's points in red, the desired centroid +)."
-                )
-            else:
-                cap = "The arm at key instants (the position target in red)."
-            if sp.scenario.forces:
-                cap += " The push, while it is on: purple arrow."
-            if any(t.kind == "obstacle" for lv_ in sp.scenario.levels for t in lv_):
-                cap += " The obstacle: translucent sphere."
-            b.append(Para(cap))
-        elif gl is not None and gl.backend is None:
-            b.append(Para(f"No pictures of the arm: {gl.describe()}."))
-        elif pictures.get("errors"):
-            err = next((e for k, e in pictures["errors"].items() if k.endswith(pic)), None)
-            if err:
-                b.append(Para(f"No pictures of the arm: {err}"))
-        for lv in sp.levels:
-            recs = groups.get((sp.name, lv), [])
-            if not recs:
-                continue
-            unit = "rad/s" if lv == "velocity" else "N m"
-            b.append(
-                Heading(
-                    3,
-                    f"{sp.name}, {lv} level" + (" (its own)" if lv == sp.scenario.level else ""),
-                    anchor(f"{sp.name} {lv}"),
-                )
-            )
-            b.append(summary_table(recs, unit, sp.name, lv))
-            fails = [r for r in recs if status_of(r.metrics)]
-            if fails:
-                b.append(Bullets([f"`{r.spec.solver}`: {status_of(r.metrics)}" for r in fails]))
-            f = figures.get((sp.name, lv), {})
-            captions = {
-                "joints": "Joint positions normalised to their range (0 and 1: the limits, "
-                "black; shaded: the buffer bands of eq. (33)), as in Figs. 2-7.",
-                "command": f"The command [{unit}] sent to the robot.",
-                "task_error": "Error of each level of the stack (log scale; an inequality "
-                "level's error is its bound violation).",
-                "activations": "Activation of the constraint rows as each law used them "
-                "(continuous: h of eq. (33); pinv: binary; QP: active set).",
-                "obstacle": "Distance of each robot body to the obstacle, with the margin "
-                "(black) and the activation band above it (shaded).",
-            }
-            for kind in ("joints", "command", "task_error", "activations", "obstacle"):
-                if kind in f:
-                    b.append(Image(f"figures/{f[kind]}", f"{sp.name} {lv}: {kind}"))
-                    b.append(Para(captions[kind]))
-    b.append(Heading(2, "Compute time", "compute-time"))
-    if "timing" in figures:
-        b.append(Image(f"figures/{figures['timing']['timing']}", "compute time per step"))
-    b.append(
-        Para(
-            "Per-step compute time of the controller (building the stack and solving it), "
-            f"pooled over the scenarios, measured with one BLAS thread and {config['jobs']} "
-            "run(s) at a time on this machine: compare ratios within this report. "
-            + (
-                f"Benchmarks of the solvers alone: [{_bench_link(outdir)}]({_bench_link(outdir)})."
-                if _bench_link(outdir)
-                else "No benchmark folder `reports/bench/` was found."
-            )
-        )
-    )
-    b += verification_blocks(outdir / "verify", outdir, verify_info)
-    b.append(Heading(2, "Notes", "notes"))
-    notes = [
-        "Metric definitions: `contopt.sim_metrics` (jumps are the infinity norm of the "
-        "command's change between consecutive control steps, including the steps where the "
-        "target moves; `max_command_jump_outside_events` in metrics.csv leaves those out).",
-        "Pictures: " + (gl.describe() if gl is not None else "not rendered") + ".",
-        "Runs are cached in `runs/` by a hash of the scenario text, solver, level, duration "
-        "and the simulation code: a run whose configuration has not changed is reused.",
-    ]
-    b.append(Bullets(notes))
-    return b
-
-
-def table_cells(table: Table) -> list[dict[str, Any]]:
-    """``{"solver": ..., key: value}`` per row of a summary table (used by the tests)."""
-    rows = []
-    for row in table.rows:
-        d: dict[str, Any] = {}
-        for c in row:
-            if c.key is not None:
-                d[c.key] = c.value
-        rows.append(d)
-    return rows
 
 
 __all__ = [

@@ -124,6 +124,8 @@ class Cell:
 
 @dataclass
 class Heading:
+    """A section heading (``level`` 1-3), with an optional anchor id."""
+
     level: int
     text: str
     anchor: str | None = None
@@ -131,16 +133,22 @@ class Heading:
 
 @dataclass
 class Para:
+    """A paragraph of inline text."""
+
     text: str
 
 
 @dataclass
 class Bullets:
+    """A bulleted list of inline texts."""
+
     items: list[str]
 
 
 @dataclass
 class Table:
+    """A table of :class:`Cell` rows; ``attrs`` become HTML attributes of ``<table>``."""
+
     headers: list[str]
     rows: list[list[Cell]]
     caption: str = ""
@@ -149,6 +157,8 @@ class Table:
 
 @dataclass
 class Image:
+    """A figure, linked relatively to the report folder."""
+
     src: str  # relative to the report folder
     alt: str
     width: int | None = None
@@ -156,6 +166,8 @@ class Image:
 
 @dataclass
 class Pre:
+    """Preformatted text (counterexamples)."""
+
     text: str
     summary: str | None = None  # HTML: a collapsed <details> with this summary
 
@@ -332,6 +344,7 @@ def write_csv(records: Sequence[RunRecord], path: Path, base: Path) -> Path:
 
 # ---------------------------------------------------------------------- Markdown
 def _md_inline(s: str) -> str:
+    """Inline text is written in Markdown's own syntax already."""
     return s
 
 
