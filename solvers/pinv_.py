@@ -57,7 +57,10 @@ def pinv_hierarchy(
         Mp = batched_pinv(M, tol, opts.damping)
         r = ref - J @ dq
         dq = dq + Mp @ (r if h is None else h * r)
-        P = P - Mp @ M
+        # the projector uses the exact (truncated) inverse even when the command is
+        # damped: a damped I - J#J is not a projector and lets lower levels override
+        # this one (a full-rank posture would undo the top task)
+        P = P - (Mp if opts.damping == 0.0 else batched_pinv(M, tol, 0.0)) @ M
         P = 0.5 * (P + P.T)
         if keep_projectors:
             projectors.append(P.copy())
