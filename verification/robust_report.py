@@ -215,7 +215,7 @@ def plot_figures(d: dict[str, Any], folder: Path) -> list[Path]:
     ax.invert_yaxis()
     ax.set_xlabel("cases")
     ax.set_title("Malformed inputs: outcome per entry point")
-    ax.legend(loc="lower right", fontsize=8)
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     fig.tight_layout()
     paths.append(folder / "malformed_inputs.png")
     fig.savefig(paths[-1], dpi=110)
