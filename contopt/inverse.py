@@ -51,6 +51,7 @@ least-squares) inverse; at binary h it equals :math:`(HJ)^\top(HJJ^\top H +
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -95,9 +96,11 @@ class InverseOptions:
     def __post_init__(self) -> None:
         for name in ("rcond", "damping"):
             v = getattr(self, name)
-            if not (isinstance(v, int | float) and np.isfinite(v) and v >= 0):
+            ok = isinstance(v, numbers.Real) and not isinstance(v, bool)
+            if not (ok and np.isfinite(v) and v >= 0):
                 raise InputError(name, "a finite number >= 0", repr(v))
-        if not (isinstance(self.max_subsets, int) and self.max_subsets >= 1):
+        k = self.max_subsets
+        if not (isinstance(k, numbers.Integral) and not isinstance(k, bool) and k >= 1):
             raise InputError("max_subsets", "an integer >= 1", repr(self.max_subsets))
 
 
@@ -218,7 +221,7 @@ def _row_mixture(
         G = Ca @ Ca.T
         d2 = np.diag(G).copy()
         offdiag = G - np.diag(d2)
-        orthogonal = not (np.abs(offdiag) > COUPLING_TOL * np.sqrt(np.outer(d2, d2))).any()
+        orthogonal = not (np.abs(offdiag) > COUPLING_TOL * np.outer(np.sqrt(d2), np.sqrt(d2))).any()
     if orthogonal:
         # mutually orthogonal active rows (joint limits): X = sum_i h_i c_i^T / |c_i|^2
         if opts.damping > 0.0:
