@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Sequence
 
@@ -61,7 +62,18 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--scenarios", nargs="*", default=None)
     rep.add_argument("--solvers", nargs="*", default=None)
     rep.add_argument("--level", nargs="*", choices=["velocity", "torque"], default=None)
-    rep.add_argument("--jobs", type=int, default=1)
+    rep.add_argument(
+        "--jobs",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="parallel worker processes (default: the number of cores)",
+    )
+    rep.add_argument(
+        "--duration-scale",
+        type=float,
+        default=None,
+        help="time scale of the scenarios (default: each scenario's own quick scale; 1 = full)",
+    )
     rep.add_argument("--quick", action="store_true", help="short scenarios, main solvers")
     rep.add_argument("--out", default="reports/latest")
     rep.add_argument("--no-verify", action="store_true", help="skip the verification summary")
