@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import inspect
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Any, ClassVar
 
 import numpy as np
@@ -60,14 +62,8 @@ class StackSolver:
     def solve_velocity(self, tasks: list[StackEntry]) -> Solution:
         t0 = time.perf_counter()
         levels = compile_stack(tasks, "velocity")
-        try:
+        with _linalg_failures(self.name, levels):
             sol = self.velocity(levels)
-        except np.linalg.LinAlgError as exc:
-            raise SolverError(
-                f"solver {self.name!r}: linear algebra failed ({exc}); a NaN or inf in a "
-                "Jacobian or reference is the usual cause",
-                problem=levels,
-            ) from exc
         sol.time_s = time.perf_counter() - t0
         _check_finite(sol, self.name)
         return sol
@@ -83,14 +79,8 @@ class StackSolver:
         if not self.supports_torque:
             raise SolverError(f"solver {self.name!r} has no torque-level variant")
         L = inertia_factor(A)
-        try:
+        with _linalg_failures(self.name, levels):
             sol = self.torque(levels, L, b)
-        except np.linalg.LinAlgError as exc:
-            raise SolverError(
-                f"solver {self.name!r}: linear algebra failed ({exc}); a NaN or inf in a "
-                "Jacobian or reference is the usual cause",
-                problem=levels,
-            ) from exc
         sol.time_s = time.perf_counter() - t0
         _check_finite(sol, self.name)
         return sol
@@ -160,6 +150,19 @@ def normalise(J: FloatArray, L: FloatArray) -> FloatArray:
 def from_normalised(u: FloatArray, L: FloatArray) -> FloatArray:
     """``qdd = L^{-T} u``."""
     return solve_triangular(L.T, u, lower=False, check_finite=False)
+
+
+@contextmanager
+def _linalg_failures(name: str, levels: list[CompiledLevel]) -> Iterator[None]:
+    """Re-raise a LAPACK failure (NaN or inf reached a factorisation) as SolverError."""
+    try:
+        yield
+    except np.linalg.LinAlgError as exc:
+        raise SolverError(
+            f"solver {name!r}: linear algebra failed ({exc}); a NaN or inf in a "
+            "Jacobian or reference is the usual cause",
+            problem=levels,
+        ) from exc
 
 
 def _check_finite(sol: Solution, name: str) -> None:
