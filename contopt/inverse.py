@@ -149,7 +149,11 @@ def _wsum(w: FloatArray, P: FloatArray) -> FloatArray:
 
 
 def _enumerate(
-    Ca: FloatArray, ha: FloatArray, partial: np.ndarray, tol: float, opts: InverseOptions,
+    Ca: FloatArray,
+    ha: FloatArray,
+    partial: np.ndarray,
+    tol: float,
+    opts: InverseOptions,
     want_proj: bool,
 ) -> tuple[FloatArray, FloatArray | None]:
     """Mixture over the subsets of the partial rows of ``Ca`` (the others always in)."""
@@ -163,9 +167,49 @@ def _enumerate(
     w = subset_weights(masks, ha[partial])
     rowmask = np.ones((1 << k, Ca.shape[0]))
     rowmask[:, partial] = masks
+    r = Ca.shape[0]
+    if k >= 3 and r <= Ca.shape[1]:
+        K = Ca @ Ca.T
+        ev = np.linalg.eigvalsh(K)
+        if ev[0] > GRAM_COND * ev[-1] and np.sqrt(ev[0]) > tol:
+            return _enumerate_gram(Ca, K, rowmask, w, opts.damping, want_proj)
     M = rowmask[:, :, None] * Ca[None, :, :]  # (2^k, r, c)
     P = batched_pinv(M, tol, opts.damping)  # (2^k, c, r)
     return _wsum(w, P), (_wsum(w, M @ P) if want_proj else None)
+
+
+#: The Gram path is taken when lambda_min(C C^T) > GRAM_COND * lambda_max (cond(C) < 1e3):
+#: its round-off, eps * cond(C)^2, then stays below 1e-10 relative.
+GRAM_COND = 1e-6
+
+
+def _enumerate_gram(
+    Ca: FloatArray,
+    K: FloatArray,
+    rowmask: FloatArray,
+    w: FloatArray,
+    damping: float,
+    want_proj: bool,
+) -> tuple[FloatArray, FloatArray | None]:
+    r"""Subset inverses of independent rows through their Gram matrix ``K = C C^T``.
+
+    With every subset of rows independent, :math:`(DC)^+ = C^\top D A^{-1}` with
+    :math:`A = DKD + \lambda^2 D + (I - D)` (block diagonal: :math:`(K_{SS} +
+    \lambda^2 I)^{-1}` on the subset, identity elsewhere), and
+    :math:`(DC)(DC)^+ = DKDA^{-1}`: one batched ``solve`` of r x r systems instead of
+    an SVD of every r x c subset matrix (the torque-level stacks, whose mass-normalised
+    rows are independent but not orthogonal).
+    """
+    r = Ca.shape[0]
+    DKD = rowmask[:, :, None] * K[None] * rowmask[:, None, :]
+    diag = damping * damping * rowmask + (1.0 - rowmask)
+    A = DKD + diag[:, :, None] * np.eye(r)[None]
+    Ainv = np.linalg.solve(A, np.broadcast_to(np.eye(r), A.shape))
+    DAinv = rowmask[:, :, None] * Ainv  # (2^k, r, r)
+    X = Ca.T @ _wsum(w, DAinv)
+    if not want_proj:
+        return X, None
+    return X, _wsum(w, DKD @ Ainv)
 
 
 def coupling_components(C: FloatArray) -> np.ndarray:

@@ -106,14 +106,21 @@ def test_damping_bounds_the_inverse_near_singularity():
 
 
 def _count_svd(monkeypatch):
+    """Count the subset factorisations, through the SVD kernel or the Gram kernel."""
     calls = []
     orig = inv.batched_pinv
+    orig_gram = inv._enumerate_gram
 
     def spy(M, tol, damping):
         calls.append(M.shape[0] if M.ndim == 3 else 1)
         return orig(M, tol, damping)
 
+    def spy_gram(Ca, K, rowmask, w, damping, want_proj):
+        calls.append(rowmask.shape[0])
+        return orig_gram(Ca, K, rowmask, w, damping, want_proj)
+
     monkeypatch.setattr(inv, "batched_pinv", spy)
+    monkeypatch.setattr(inv, "_enumerate_gram", spy_gram)
     return calls
 
 
