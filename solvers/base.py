@@ -14,7 +14,7 @@ from scipy.linalg.lapack import dpocon
 
 from contopt._validate import FloatArray, as_matrix, as_vector
 from contopt.exceptions import InputError, SolverError
-from contopt.inverse import InverseOptions
+from contopt.inverse import DEFAULT, InverseOptions
 from contopt.solution import Solution
 from contopt.tasks import CompiledLevel, StackEntry, compile_stack
 
@@ -95,6 +95,46 @@ class StackSolver:
 #: solvers disagree by orders of magnitude. A robot's inertia has a condition number of
 #: some 1e3 (the PA10 here: at most 1.4e3).
 MAX_INERTIA_CONDITION = 1e12
+
+
+class ProjectionSolver(StackSolver):
+    """A law computed by a projector recursion (``continuous``, ``pinv``).
+
+    Subclasses give the recursion (:meth:`hierarchy`) and the activations they use
+    (:meth:`row_activations`); the torque level is the same recursion on the
+    mass-normalised Jacobians ``J L^-T``, with ``tau = L u + bias``.
+    """
+
+    def hierarchy(
+        self, Js: list[FloatArray], refs: list[FloatArray], hs: list[FloatArray | None]
+    ) -> tuple[FloatArray, list[FloatArray]]:
+        """Command and per-level projectors of the recursion."""
+        raise NotImplementedError
+
+    def __init__(self, options: InverseOptions = DEFAULT, keep_projectors: bool = True) -> None:
+        self.options = inverse_options(options)
+        self.keep_projectors = keep_projectors
+
+    def row_activations(self, levels: list[CompiledLevel]) -> list[FloatArray | None]:
+        return [lv.h for lv in levels]
+
+    def velocity(self, levels: list[CompiledLevel]) -> Solution:
+        hs = self.row_activations(levels)
+        dq, projs = self.hierarchy([lv.J for lv in levels], [lv.ref for lv in levels], hs)
+        return Solution(solver=self.name, level="velocity", dq=dq, projectors=projs, activations=hs)
+
+    def torque(self, levels: list[CompiledLevel], L: FloatArray, bias: FloatArray) -> Solution:
+        hs = self.row_activations(levels)
+        Jt = [normalise(lv.J, L) for lv in levels]
+        u, projs = self.hierarchy(Jt, [lv.ref for lv in levels], hs)
+        return Solution(
+            solver=self.name,
+            level="torque",
+            tau=L @ u + bias,
+            qdd=from_normalised(u, L),
+            projectors=projs,
+            activations=hs,
+        )
 
 
 def inertia_factor(A: FloatArray) -> FloatArray:

@@ -58,10 +58,8 @@ import numpy as np
 
 from contopt._validate import FloatArray
 from contopt.inverse import DEFAULT, InverseOptions, activated_inverse, snap
-from contopt.solution import Solution
-from contopt.tasks import CompiledLevel
 
-from .base import StackSolver, from_normalised, inverse_options, normalise
+from .base import ProjectionSolver
 
 
 def _is_diagonal(P: FloatArray) -> bool:
@@ -127,48 +125,13 @@ def continuous_hierarchy(
     return dq, projectors
 
 
-class ContinuousSolver(StackSolver):
+class ContinuousSolver(ProjectionSolver):
     """The paper's continuous law (``continuous``)."""
 
     name = "continuous"
     family = "continuous"
 
-    def __init__(self, options: InverseOptions = DEFAULT, keep_projectors: bool = True) -> None:
-        self.options = inverse_options(options)
-        self.keep_projectors = keep_projectors
-
-    def velocity(self, levels: list[CompiledLevel]) -> Solution:
-        dq, projs = continuous_hierarchy(
-            [lv.J for lv in levels],
-            [lv.ref for lv in levels],
-            [lv.h for lv in levels],
-            self.options,
-            self.keep_projectors,
-        )
-        return Solution(
-            solver=self.name,
-            level="velocity",
-            dq=dq,
-            projectors=projs,
-            activations=[lv.h for lv in levels],
-        )
-
-    def torque(self, levels: list[CompiledLevel], L: FloatArray, bias: FloatArray) -> Solution:
-        Jt = [normalise(lv.J, L) for lv in levels]
-        u, projs = continuous_hierarchy(
-            Jt,
-            [lv.ref for lv in levels],
-            [lv.h for lv in levels],
-            self.options,
-            self.keep_projectors,
-        )
-        qdd = from_normalised(u, L)
-        tau = L @ u + bias
-        return Solution(
-            solver=self.name,
-            level="torque",
-            tau=tau,
-            qdd=qdd,
-            projectors=projs,
-            activations=[lv.h for lv in levels],
-        )
+    def hierarchy(
+        self, Js: list[FloatArray], refs: list[FloatArray], hs: list[FloatArray | None]
+    ) -> tuple[FloatArray, list[FloatArray]]:
+        return continuous_hierarchy(Js, refs, hs, self.options, self.keep_projectors)

@@ -25,10 +25,9 @@ import numpy as np
 
 from contopt._validate import FloatArray
 from contopt.inverse import DEFAULT, InverseOptions, batched_pinv
-from contopt.solution import Solution
 from contopt.tasks import CompiledLevel
 
-from .base import StackSolver, from_normalised, inverse_options, normalise
+from .base import ProjectionSolver
 
 
 def binary_activation(lv: CompiledLevel) -> FloatArray | None:
@@ -67,41 +66,16 @@ def pinv_hierarchy(
     return dq, projectors
 
 
-class PinvSolver(StackSolver):
+class PinvSolver(ProjectionSolver):
     """Classical pseudo-inverse laws (``pinv``)."""
 
     name = "pinv"
     family = "pinv"
 
-    def __init__(self, options: InverseOptions = DEFAULT, keep_projectors: bool = True) -> None:
-        self.options = inverse_options(options)
-        self.keep_projectors = keep_projectors
+    def hierarchy(
+        self, Js: list[FloatArray], refs: list[FloatArray], hs: list[FloatArray | None]
+    ) -> tuple[FloatArray, list[FloatArray]]:
+        return pinv_hierarchy(Js, refs, hs, self.options, self.keep_projectors)
 
-    def velocity(self, levels: list[CompiledLevel]) -> Solution:
-        hs = [binary_activation(lv) for lv in levels]
-        dq, projs = pinv_hierarchy(
-            [lv.J for lv in levels],
-            [lv.ref for lv in levels],
-            hs,
-            self.options,
-            self.keep_projectors,
-        )
-        return Solution(solver=self.name, level="velocity", dq=dq, projectors=projs, activations=hs)
-
-    def torque(self, levels: list[CompiledLevel], L: FloatArray, bias: FloatArray) -> Solution:
-        hs = [binary_activation(lv) for lv in levels]
-        u, projs = pinv_hierarchy(
-            [normalise(lv.J, L) for lv in levels],
-            [lv.ref for lv in levels],
-            hs,
-            self.options,
-            self.keep_projectors,
-        )
-        return Solution(
-            solver=self.name,
-            level="torque",
-            tau=L @ u + bias,
-            qdd=from_normalised(u, L),
-            projectors=projs,
-            activations=hs,
-        )
+    def row_activations(self, levels: list[CompiledLevel]) -> list[FloatArray | None]:
+        return [binary_activation(lv) for lv in levels]
