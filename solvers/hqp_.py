@@ -57,7 +57,6 @@ from scipy.linalg.lapack import dgesdd
 from contopt._validate import FloatArray, as_positive
 from contopt.exceptions import SolverError
 from contopt.inverse import DEFAULT
-from contopt.solution import Solution
 from contopt.tasks import CompiledLevel
 
 from . import register, register_missing
@@ -135,22 +134,7 @@ class HqpSolver(QPStackSolver):
         self.rcond = as_positive(rcond, "rcond", allow_zero=True)
         self.margin = as_positive(margin, "margin", allow_zero=True)
 
-    def velocity(self, levels: list[CompiledLevel]) -> Solution:
-        x, info, act = self._cascade(levels, None)
-        return Solution(solver=self.name, level="velocity", dq=x, activations=act, info=info)
-
-    def torque(self, levels: list[CompiledLevel], L: FloatArray, bias: FloatArray) -> Solution:
-        qdd, info, act = self._cascade(levels, L)
-        return Solution(
-            solver=self.name,
-            level="torque",
-            tau=L @ (L.T @ qdd) + bias,
-            qdd=qdd,
-            activations=act,
-            info=info,
-        )
-
-    def _cascade(
+    def _solve(
         self, levels: list[CompiledLevel], L: FloatArray | None
     ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]]:
         S = StackRows(levels)

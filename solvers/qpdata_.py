@@ -40,6 +40,20 @@ TOLERANCES: dict[str, float] = {
     "cvxpy": 1e-5,
 }
 
+#: Agreement expected between a backend's answer and the exact one, per backend (the
+#: tests and the robustness campaign both use it; first-order methods are looser).
+AGREEMENT: dict[str, float] = {
+    "proxqp": 1e-6,
+    "osqp": 2e-3,
+    "daqp": 1e-7,
+    "quadprog": 1e-7,
+    "piqp": 1e-5,
+    "clarabel": 1e-5,
+    "highs": 1e-5,
+    "scs": 2e-3,
+    "cvxpy": 1e-5,
+}
+
 
 class LevelQP(NamedTuple):
     """One QP in least-squares form over ``nz`` variables.

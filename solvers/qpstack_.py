@@ -23,6 +23,7 @@ import numpy as np
 
 from contopt._validate import FloatArray, as_positive
 from contopt.exceptions import ContoptError, SolverError
+from contopt.solution import Solution
 from contopt.tasks import CompiledLevel
 
 from .base import StackSolver, check_settings
@@ -149,6 +150,27 @@ class QPStackSolver(StackSolver):
         default = TOLERANCES[self.backend_name]
         self.tol = default if tolerance is None else as_positive(tolerance, "tolerance")
         self.check_kkt = bool(check_kkt)
+
+    def _solve(
+        self, levels: list[CompiledLevel], L: FloatArray | None
+    ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]]:
+        """The answer (dq, or qdd when ``L`` is given), its info and the activations."""
+        raise NotImplementedError
+
+    def velocity(self, levels: list[CompiledLevel]) -> Solution:
+        x, info, act = self._solve(levels, None)
+        return Solution(solver=self.name, level="velocity", dq=x, activations=act, info=info)
+
+    def torque(self, levels: list[CompiledLevel], L: FloatArray, bias: FloatArray) -> Solution:
+        qdd, info, act = self._solve(levels, L)
+        return Solution(
+            solver=self.name,
+            level="torque",
+            tau=L @ (L.T @ qdd) + bias,
+            qdd=qdd,
+            activations=act,
+            info=info,
+        )
 
     def _solve_qp(self, slot: Any, qp: LevelQP, level: int | None, what: str) -> QPResult:
         """Solve one QP and check its answer; raise a contopt error on any failure.

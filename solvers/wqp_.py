@@ -33,7 +33,6 @@ import numpy as np
 
 from contopt._validate import FloatArray, as_positive
 from contopt.exceptions import InfeasibleProblem, SolverError
-from contopt.solution import Solution
 from contopt.tasks import CompiledLevel
 
 from .qpdata_ import LevelQP, is_feasible
@@ -75,21 +74,6 @@ class WqpSolver(QPStackSolver):
         self.level_ratio = as_positive(level_ratio, "level_ratio")
         self.damping = as_positive(damping, "damping", allow_zero=True)
 
-    def velocity(self, levels: list[CompiledLevel]) -> Solution:
-        x, info, act = self._weighted(levels, None)
-        return Solution(solver=self.name, level="velocity", dq=x, activations=act, info=info)
-
-    def torque(self, levels: list[CompiledLevel], L: FloatArray, bias: FloatArray) -> Solution:
-        qdd, info, act = self._weighted(levels, L)
-        return Solution(
-            solver=self.name,
-            level="torque",
-            tau=L @ (L.T @ qdd) + bias,
-            qdd=qdd,
-            activations=act,
-            info=info,
-        )
-
     def factors(self, levels: list[CompiledLevel]) -> list[float]:
         """Cost factors :math:`c_k` of the levels, divided by the largest among the levels
         with task rows (the minimiser is unchanged; absolute solver tolerances then
@@ -101,7 +85,7 @@ class WqpSolver(QPStackSolver):
         top = max((ck for ck, lv in zip(c, levels, strict=True) if lv.A.shape[0]), default=1.0)
         return [ck / top for ck in c]
 
-    def _weighted(
+    def _solve(
         self, levels: list[CompiledLevel], L: FloatArray | None
     ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]]:
         S = StackRows(levels)

@@ -6,6 +6,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from contopt.solvers.qpdata_ import AGREEMENT
 
 import contopt
 from contopt import Inequality, Task
@@ -17,18 +18,8 @@ HQP = [s for s in contopt.available_solvers() if s.startswith("hqp-")]
 WQP = [s for s in contopt.available_solvers() if s.startswith("wqp-")]
 QP = HQP + WQP
 
-#: Agreement expected with the exact answer, per backend (first-order methods are looser).
-TOL = {
-    "proxqp": 1e-6,
-    "osqp": 2e-3,
-    "daqp": 1e-7,
-    "quadprog": 1e-7,
-    "piqp": 1e-5,
-    "clarabel": 1e-5,
-    "highs": 1e-5,
-    "scs": 2e-3,
-    "cvxpy": 1e-5,
-}
+#: Agreement expected with the exact answer, per backend (one table, in qpdata_).
+TOL = AGREEMENT
 
 
 #: Backends allowed to raise SolverError on some random stacks (never to answer wrongly):

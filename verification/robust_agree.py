@@ -27,7 +27,7 @@ import time
 from typing import Any
 
 import numpy as np
-from contopt.solvers.qpdata_ import kkt_error
+from contopt.solvers.qpdata_ import AGREEMENT, kkt_error
 
 import contopt
 from contopt import Inequality, Task
@@ -36,17 +36,6 @@ N = 7
 LEVELS = 3
 
 #: Agreement expected with the reference, per backend (first-order methods are looser).
-AGREEMENT: dict[str, float] = {
-    "proxqp": 1e-6,
-    "osqp": 2e-3,
-    "daqp": 1e-7,
-    "quadprog": 1e-7,
-    "piqp": 1e-5,
-    "clarabel": 1e-5,
-    "highs": 1e-5,
-    "scs": 2e-3,
-    "cvxpy": 1e-5,
-}
 #: Multiplier of :data:`AGREEMENT` on stacks with inequalities (as in the tests).
 INEQUALITY_FACTOR = 10.0
 
