@@ -57,6 +57,7 @@ from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy.linalg.lapack import dsyevd as _dsyevd
 
 from ._validate import FloatArray, as_activation, as_matrix, as_symmetric_activation
 from .exceptions import EnumerationTooLarge, InputError
@@ -148,6 +149,23 @@ def _wsum(w: FloatArray, P: FloatArray) -> FloatArray:
     return (w @ P.reshape(P.shape[0], -1)).reshape(P.shape[1:])
 
 
+def eigh(S: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Eigenvalues (ascending) and eigenvectors of a symmetric matrix, by LAPACK's
+    ``dsyevd`` directly (numpy's wrapper costs as much as the decomposition here)."""
+    w, v, info = _dsyevd(S, compute_v=1, lower=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dsyevd failed (info={info})")
+    return w, v
+
+
+def eigvalsh(S: FloatArray) -> FloatArray:
+    """Eigenvalues (ascending) of a symmetric matrix, by LAPACK's ``dsyevd``."""
+    w, _, info = _dsyevd(S, compute_v=0, lower=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dsyevd failed (info={info})")
+    return w
+
+
 def _enumerate(
     Ca: FloatArray,
     ha: FloatArray,
@@ -155,36 +173,64 @@ def _enumerate(
     tol: float,
     opts: InverseOptions,
     want_proj: bool,
+    K: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray | None]:
-    """Mixture over the subsets of the partial rows of ``Ca`` (the others always in)."""
-    k = int(partial.sum())
+    """Mixture over the subsets of the partial rows of ``Ca`` (the others always in).
+
+    ``K`` is the Gram matrix ``Ca Ca^T`` when the caller has it. The subset inverses
+    go through one of three kernels, each a single batched LAPACK call: the row Gram
+    matrices when the rows are independent, the column Gram matrices when the rows
+    always in already have full column rank, the SVD otherwise (see
+    :func:`_gram_rows`, :func:`_gram_cols`).
+    """
+    k = int(np.count_nonzero(partial))
     if (1 << k) > opts.max_subsets:
         raise EnumerationTooLarge(
             f"{k} coupled partially active rows need 2^{k} subsets "
             f"(max_subsets={opts.max_subsets}); use damping or fewer partial rows"
         )
+    r, c = Ca.shape
     masks = subset_masks(k)  # (2^k, k)
     w = subset_weights(masks, ha[partial])
-    rowmask = np.ones((1 << k, Ca.shape[0]))
+    rowmask = np.ones((1 << k, r))
     rowmask[:, partial] = masks
-    r = Ca.shape[0]
-    if k >= 3 and r <= Ca.shape[1]:
-        K = Ca @ Ca.T
-        ev = np.linalg.eigvalsh(K)
-        if ev[0] > GRAM_COND * ev[-1] and np.sqrt(ev[0]) > tol:
-            return _enumerate_gram(Ca, K, rowmask, w, opts.damping, want_proj)
     M = rowmask[:, :, None] * Ca[None, :, :]  # (2^k, r, c)
+    if r <= c:
+        if K is None:
+            K = Ca @ Ca.T
+        if _well_conditioned(K, tol):
+            return _gram_rows(M, K, rowmask, w, opts.damping, want_proj)
+    else:
+        fixed = Ca[~partial]
+        if fixed.shape[0] >= c:
+            Gf = fixed.T @ fixed
+            if _well_conditioned(Gf, tol, float(np.einsum("ij,ij->", Ca, Ca))):
+                return _gram_cols(M, w, opts.damping, want_proj)
     P = batched_pinv(M, tol, opts.damping)  # (2^k, c, r)
     return _wsum(w, P), (_wsum(w, M @ P) if want_proj else None)
 
 
-#: The Gram path is taken when lambda_min(C C^T) > GRAM_COND * lambda_max (cond(C) < 1e3):
-#: its round-off, eps * cond(C)^2, then stays below 1e-10 relative.
+#: The Gram kernels are taken when the smallest eigenvalue of the Gram matrix that
+#: bounds every subset's from below exceeds GRAM_COND times the largest possible one
+#: (every subset matrix then has a condition number below 1e3): their round-off,
+#: eps * cond^2, stays below 1e-10 relative, and every singular value is far above
+#: the rank tolerance, so the rank decisions are those of the SVD.
 GRAM_COND = 1e-6
 
 
-def _enumerate_gram(
-    Ca: FloatArray,
+def _well_conditioned(G: FloatArray, tol: float, top: float | None = None) -> bool:
+    """Whether the Gram matrix ``G`` is safely positive definite (see GRAM_COND).
+
+    ``top`` bounds the largest eigenvalue of every subset Gram matrix (default: the
+    largest of ``G`` itself, which bounds its principal submatrices).
+    """
+    ev = eigvalsh(G)
+    hi = float(ev[-1]) if top is None else top
+    return bool(ev[0] > GRAM_COND * hi and ev[0] > tol * tol)
+
+
+def _gram_rows(
+    M: FloatArray,
     K: FloatArray,
     rowmask: FloatArray,
     w: FloatArray,
@@ -196,20 +242,36 @@ def _enumerate_gram(
     With every subset of rows independent, :math:`(DC)^+ = C^\top D A^{-1}` with
     :math:`A = DKD + \lambda^2 D + (I - D)` (block diagonal: :math:`(K_{SS} +
     \lambda^2 I)^{-1}` on the subset, identity elsewhere), and
-    :math:`(DC)(DC)^+ = DKDA^{-1}`: one batched ``solve`` of r x r systems instead of
-    an SVD of every r x c subset matrix (the torque-level stacks, whose mass-normalised
-    rows are independent but not orthogonal).
+    :math:`(DC)(DC)^+ = DKDA^{-1}`: one batched inverse of r x r matrices instead of
+    an SVD of every r x c subset matrix.
     """
-    r = Ca.shape[0]
+    r = K.shape[0]
     DKD = rowmask[:, :, None] * K[None] * rowmask[:, None, :]
     diag = damping * damping * rowmask + (1.0 - rowmask)
     A = DKD + diag[:, :, None] * np.eye(r)[None]
-    Ainv = np.linalg.solve(A, np.broadcast_to(np.eye(r), A.shape))
-    DAinv = rowmask[:, :, None] * Ainv  # (2^k, r, r)
-    X = Ca.T @ _wsum(w, DAinv)
+    Ainv = np.linalg.inv(A)
+    P = np.swapaxes(M, 1, 2) @ Ainv  # (2^k, c, r): C^T D A^-1
     if not want_proj:
-        return X, None
-    return X, _wsum(w, DKD @ Ainv)
+        return _wsum(w, P), None
+    return _wsum(w, P), _wsum(w, DKD @ Ainv)
+
+
+def _gram_cols(
+    M: FloatArray, w: FloatArray, damping: float, want_proj: bool
+) -> tuple[FloatArray, FloatArray | None]:
+    r"""Subset inverses of full-column-rank subset matrices through ``G = M^T M``.
+
+    When the rows always in have full column rank, so has every subset matrix
+    :math:`M = DC`, and :math:`M^+ = (M^\top M + \lambda^2 I)^{-1} M^\top` (the damped
+    form for :math:`\lambda > 0`): one batched inverse of c x c matrices.
+    """
+    c = M.shape[2]
+    Mt = np.swapaxes(M, 1, 2)
+    G = Mt @ M
+    if damping > 0.0:
+        G = G + (damping * damping) * np.eye(c)[None]
+    P = np.linalg.inv(G) @ Mt  # (2^k, c, r)
+    return _wsum(w, P), (_wsum(w, M @ P) if want_proj else None)
 
 
 def coupling_components(C: FloatArray) -> np.ndarray:
@@ -235,6 +297,18 @@ def coupling_components(C: FloatArray) -> np.ndarray:
     return np.argmax(R, axis=1)
 
 
+#: Below this many partial rows the coupling components are not looked for: one
+#: batched kernel call over the 2^k subsets costs less than the search.
+COMPONENT_MIN = 5
+
+
+def _closed_form_gains(n2: FloatArray, tol: float, damping: float) -> FloatArray:
+    """``1 / |c|^2`` (or ``1 / (|c|^2 + damping^2)``) of rows of squared norms n2, 0 below tol."""
+    if damping > 0.0:
+        return np.where(n2 > tol * tol, 1.0 / (n2 + damping * damping), 0.0)
+    return np.where(n2 > tol * tol, 1.0 / np.where(n2 > 0, n2, 1.0), 0.0)
+
+
 def _row_mixture(
     C: FloatArray, h: FloatArray, tol: float, opts: InverseOptions, want_proj: bool
 ) -> tuple[FloatArray, FloatArray | None]:
@@ -245,50 +319,69 @@ def _row_mixture(
     projectors onto the column spaces of the subset matrices).
     """
     r, c = C.shape
-    X = np.zeros((c, r))
-    Y = np.zeros((r, r)) if want_proj else None
-    active = np.flatnonzero(h > 0.0)
-    if active.size == 0:
-        return X, Y
-    Ca = C[active]
-    ha = h[active]
+    pos = h > 0.0
+    if pos.all():
+        active, Ca, ha = None, C, h
+    else:
+        active = np.flatnonzero(pos)
+        if active.size == 0:
+            return np.zeros((c, r)), (np.zeros((r, r)) if want_proj else None)
+        Ca, ha = C[active], h[active]
     partial = ha < 1.0
     if not partial.any():
         Xa = batched_pinv(Ca, tol, opts.damping)
-        X[:, active] = Xa
-        if Y is not None:
-            Y[np.ix_(active, active)] = Ca @ Xa
-        return X, Y
-    # more nonzero rows than columns cannot be mutually orthogonal: skip the test
-    orthogonal = False
-    if Ca.shape[0] <= Ca.shape[1] or not Ca.any(axis=1).all():
-        G = Ca @ Ca.T
-        d2 = np.diag(G).copy()
-        offdiag = G - np.diag(d2)
-        orthogonal = not (np.abs(offdiag) > COUPLING_TOL * np.outer(np.sqrt(d2), np.sqrt(d2))).any()
-    if orthogonal:
+        return _scatter(Xa, (Ca @ Xa) if want_proj else None, active, r, c)
+    K = None
+    if Ca.shape[0] <= c:
         # mutually orthogonal active rows (joint limits): X = sum_i h_i c_i^T / |c_i|^2
-        if opts.damping > 0.0:
-            g = np.where(np.sqrt(d2) > tol, 1.0 / (d2 + opts.damping**2), 0.0)
-        else:
-            g = np.where(np.sqrt(d2) > tol, 1.0 / np.where(d2 > 0, d2, 1.0), 0.0)
-        X[:, active] = Ca.T * (ha * g)
-        if Y is not None:
-            Y[active, active] = ha * g * d2
-        return X, Y
-    if int(partial.sum()) <= 2:
-        # splitting into components cannot save anything below 3 partial rows
-        Xa, Ya = _enumerate(Ca, ha, partial, tol, opts, want_proj)
-        X[:, active] = Xa
-        if Y is not None:
-            assert Ya is not None
-            Y[np.ix_(active, active)] = Ya
-        return X, Y
+        K = Ca @ Ca.T
+        d2 = np.diag(K)
+        off = np.abs(K - np.diag(d2))
+        if not (off > COUPLING_TOL * np.sqrt(np.outer(d2, d2))).any():
+            g = _closed_form_gains(d2, tol, opts.damping)
+            Xa = Ca.T * (ha * g)
+            return _scatter(Xa, np.diag(ha * g * d2) if want_proj else None, active, r, c)
+    if int(np.count_nonzero(partial)) < COMPONENT_MIN:
+        Xa, Ya = _enumerate(Ca, ha, partial, tol, opts, want_proj, K)
+        return _scatter(Xa, Ya, active, r, c)
+    return _by_components(Ca, ha, partial, tol, opts, want_proj, active, r, c)
+
+
+def _scatter(
+    Xa: FloatArray, Ya: FloatArray | None, active: np.ndarray | None, r: int, c: int
+) -> tuple[FloatArray, FloatArray | None]:
+    """Place the mixture of the active rows into the full (c, r) and (r, r) results."""
+    if active is None:
+        return Xa, Ya
+    X = np.zeros((c, r))
+    X[:, active] = Xa
+    if Ya is None:
+        return X, None
+    Y = np.zeros((r, r))
+    Y[np.ix_(active, active)] = Ya
+    return X, Y
+
+
+def _by_components(
+    Ca: FloatArray,
+    ha: FloatArray,
+    partial: np.ndarray,
+    tol: float,
+    opts: InverseOptions,
+    want_proj: bool,
+    active: np.ndarray | None,
+    r: int,
+    c: int,
+) -> tuple[FloatArray, FloatArray | None]:
+    """The mixture as a sum over the coupling components (their costs add)."""
+    ra = Ca.shape[0]
+    Xa = np.zeros((c, ra))
+    Ya = np.zeros((ra, ra)) if want_proj else None
     labels = coupling_components(Ca)
     comps = np.unique(labels)
     # components without partial rows: one pinv for all of them together (they are
     # mutually orthogonal, so the pinv of their stack is the concatenation)
-    has_partial = np.zeros(active.size, dtype=bool)
+    has_partial = np.zeros(ra, dtype=bool)
     for lab in comps:
         sel = labels == lab
         if partial[sel].any():
@@ -296,34 +389,31 @@ def _row_mixture(
     fixed = np.flatnonzero(~has_partial)
     if fixed.size:
         Xf = batched_pinv(Ca[fixed], tol, opts.damping)
-        X[:, active[fixed]] = Xf
-        if Y is not None:
-            Y[np.ix_(active[fixed], active[fixed])] = Ca[fixed] @ Xf
+        Xa[:, fixed] = Xf
+        if Ya is not None:
+            Ya[np.ix_(fixed, fixed)] = Ca[fixed] @ Xf
     # single partial rows forming a component alone: closed form h c^T / |c|^2
-    sizes = np.bincount(labels, minlength=active.size)
+    sizes = np.bincount(labels, minlength=ra)
     single = has_partial & (sizes[labels] == 1)
     if single.any():
         idx = np.flatnonzero(single)
         rows = Ca[idx]
         n2 = np.einsum("ij,ij->i", rows, rows)
-        if opts.damping > 0.0:
-            g = np.where(np.sqrt(n2) > tol, 1.0 / (n2 + opts.damping**2), 0.0)
-        else:
-            g = np.where(np.sqrt(n2) > tol, 1.0 / np.where(n2 > 0, n2, 1.0), 0.0)
-        X[:, active[idx]] = rows.T * (ha[idx] * g)
-        if Y is not None:
-            Y[active[idx], active[idx]] = ha[idx] * g * n2
+        g = _closed_form_gains(n2, tol, opts.damping)
+        Xa[:, idx] = rows.T * (ha[idx] * g)
+        if Ya is not None:
+            Ya[idx, idx] = ha[idx] * g * n2
     # coupled components with partial rows: enumerate the partial rows of each
     for lab in comps:
         sel = np.flatnonzero(labels == lab)
         if not has_partial[sel[0]] or sel.size == 1:
             continue
         Xc, Yc = _enumerate(Ca[sel], ha[sel], partial[sel], tol, opts, want_proj)
-        X[:, active[sel]] = Xc
-        if Y is not None:
+        Xa[:, sel] = Xc
+        if Ya is not None:
             assert Yc is not None
-            Y[np.ix_(active[sel], active[sel])] = Yc
-    return X, Y
+            Ya[np.ix_(sel, sel)] = Yc
+    return _scatter(Xa, Ya, active, r, c)
 
 
 def _joint_mixture(
@@ -388,8 +478,8 @@ def activated_inverse(
     """
     r, c = B.shape
     tol = opts.rcond * (float(np.sqrt(np.einsum("ij,ij->", B, B))) if scale is None else scale)
-    col_partial = h_cols is not None and bool(((h_cols > 0) & (h_cols < 1)).any())
-    row_partial = h_rows is not None and bool(((h_rows > 0) & (h_rows < 1)).any())
+    col_partial = h_cols is not None and _any_partial(h_cols)
+    row_partial = h_rows is not None and _any_partial(h_rows)
     if col_partial and row_partial:
         assert h_rows is not None and h_cols is not None
         return _joint_mixture(B, h_rows, h_cols, tol, opts)
@@ -400,9 +490,17 @@ def activated_inverse(
         Xt, Y = _row_mixture(Bm.T, h_cols, tol, opts, want_proj=want_proj)
         return Xt.T, Y
     Bm = B if h_cols is None else B * (h_cols >= 1.0)[None, :]
-    hr = np.ones(r) if h_rows is None else h_rows
-    X, _ = _row_mixture(Bm, hr, tol, opts, want_proj=False)
+    if h_rows is None:
+        # no partial activation anywhere: one pseudo-inverse
+        X = batched_pinv(Bm, tol, opts.damping)
+    else:
+        X, _ = _row_mixture(Bm, h_rows, tol, opts, want_proj=False)
     return X, (X @ Bm if want_proj else None)
+
+
+def _any_partial(h: FloatArray) -> bool:
+    """Whether some entry of h lies strictly between 0 and 1."""
+    return bool(np.count_nonzero(h * (1.0 - h)))
 
 
 # --------------------------------------------------------------------------- public API

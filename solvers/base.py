@@ -9,8 +9,7 @@ from contextlib import contextmanager
 from typing import Any, ClassVar
 
 import numpy as np
-from scipy.linalg import cho_factor, solve_triangular
-from scipy.linalg.lapack import dpocon
+from scipy.linalg.lapack import dpocon, dpotrf, dtrtrs
 
 from contopt._validate import FloatArray, as_matrix, as_vector
 from contopt.exceptions import InputError, SolverError
@@ -125,7 +124,7 @@ class ProjectionSolver(StackSolver):
 
     def torque(self, levels: list[CompiledLevel], L: FloatArray, bias: FloatArray) -> Solution:
         hs = self.row_activations(levels)
-        Jt = [normalise(lv.J, L) for lv in levels]
+        Jt = normalise_all([lv.J for lv in levels], L)
         u, projs = self.hierarchy(Jt, [lv.ref for lv in levels], hs)
         return Solution(
             solver=self.name,
@@ -148,12 +147,11 @@ def inertia_factor(A: FloatArray) -> FloatArray:
         raise InputError("inertia", "finite entries", "NaN or inf")
     if np.abs(A - A.T).max() > 1e-9 * max(1.0, np.abs(A).max()):
         raise InputError("inertia", "a symmetric matrix", "an asymmetric one")
-    try:
-        c, _ = cho_factor(A, lower=True, check_finite=False)
-    except np.linalg.LinAlgError as exc:
-        raise InputError(
-            "inertia", "a positive definite matrix", "a non positive definite one"
-        ) from exc
+    # LAPACK's dpotrf directly: scipy's cho_factor wrapper costs five times the
+    # factorisation at these sizes
+    c, info = dpotrf(A, lower=1, clean=1)
+    if info != 0:
+        raise InputError("inertia", "a positive definite matrix", "a non positive definite one")
     d = np.abs(np.diag(c))
     if d.size and not d.min() > 1e-3 * d.max():
         rcond, _ = dpocon(c, float(np.abs(A).sum(axis=0).max()), uplo="L")
@@ -163,7 +161,7 @@ def inertia_factor(A: FloatArray) -> FloatArray:
                 f"a positive definite matrix (condition number below {MAX_INERTIA_CONDITION:g})",
                 f"a numerically singular one (condition estimate {1.0 / max(rcond, 1e-300):.3g})",
             )
-    return np.tril(c)
+    return c
 
 
 def inverse_options(options: Any) -> InverseOptions:
@@ -183,13 +181,29 @@ def check_settings(settings: dict[str, Any], what: str) -> dict[str, Any]:
 
 
 def normalise(J: FloatArray, L: FloatArray) -> FloatArray:
-    """``J L^{-T}``: the Jacobian in the mass-normalised coordinates ``u = L^T qdd``."""
-    return solve_triangular(L, J.T, lower=True, check_finite=False).T
+    """``J L^{-T}``: the Jacobian in the mass-normalised coordinates ``u = L^T qdd``.
+
+    LAPACK's triangular solve ``dtrtrs`` directly (scipy's ``solve_triangular``
+    wrapper costs four times the solve at these sizes).
+    """
+    return dtrtrs(L, J.T, lower=1)[0].T
+
+
+def normalise_all(Js: list[FloatArray], L: FloatArray) -> list[FloatArray]:
+    """:func:`normalise` of every level's Jacobian, by one triangular solve."""
+    if len(Js) == 1:
+        return [normalise(Js[0], L)]
+    X = normalise(np.vstack(Js), L)
+    out, i = [], 0
+    for J in Js:
+        out.append(X[i : i + J.shape[0]])
+        i += J.shape[0]
+    return out
 
 
 def from_normalised(u: FloatArray, L: FloatArray) -> FloatArray:
     """``qdd = L^{-T} u``."""
-    return solve_triangular(L.T, u, lower=False, check_finite=False)
+    return dtrtrs(L, u, lower=1, trans=1)[0]
 
 
 @contextmanager

@@ -57,14 +57,14 @@ from __future__ import annotations
 import numpy as np
 
 from contopt._validate import FloatArray
-from contopt.inverse import DEFAULT, InverseOptions, activated_inverse, snap
+from contopt.inverse import DEFAULT, InverseOptions, activated_inverse, eigh, snap
 
 from .base import ProjectionSolver
 
 
 def _is_diagonal(P: FloatArray) -> bool:
-    n = P.shape[0]
-    return not np.any(P.reshape(-1)[:-1].reshape(n - 1, n + 1)[:, 1:]) if n > 1 else True
+    """Whether every off-diagonal entry of ``P`` is exactly 0."""
+    return int(np.count_nonzero(P)) == int(np.count_nonzero(np.diagonal(P)))
 
 
 def _orthonormal_columns(J: FloatArray) -> bool:
@@ -72,7 +72,8 @@ def _orthonormal_columns(J: FloatArray) -> bool:
     if m < n:
         return False
     G = J.T @ J
-    return bool(np.abs(G - np.eye(n)).max() < 1e-12)
+    G.flat[:: n + 1] -= 1.0
+    return bool(np.abs(G).max() < 1e-12)
 
 
 def continuous_hierarchy(
@@ -82,7 +83,12 @@ def continuous_hierarchy(
     opts: InverseOptions = DEFAULT,
     keep_projectors: bool = True,
 ) -> tuple[FloatArray, list[FloatArray]]:
-    """Kinematic continuous hierarchy: returns ``dq`` and the projector after each level."""
+    r"""Kinematic continuous hierarchy: returns ``dq`` and the projector after each level.
+
+    While the projector is diagonal (joint limits on top: it is ``diag(1 - h)``) the
+    columns are activated directly; once it is not, by its eigen-decomposition
+    :math:`P = U\Sigma U^\top` (eq. (14)).
+    """
     n = Js[0].shape[1]
     dq = np.zeros(n)
     diag: FloatArray | None = np.ones(n)  # P as a diagonal while it is one
@@ -97,14 +103,15 @@ def continuous_hierarchy(
                 dq += diag * (J.T @ resid)
                 diag = np.zeros(n)
             else:
-                full_cols = bool((diag == 1.0).all())
+                full_cols = float(diag.min()) == 1.0
                 X, Z = activated_inverse(J, h, None if full_cols else diag, opts, scale=scale)
                 assert Z is not None
                 dq += X @ resid
-                Pn = (np.diag(diag) if not full_cols else np.eye(n)) - Z
+                Pn = -Z
+                Pn.flat[:: n + 1] += diag
                 Pn = 0.5 * (Pn + Pn.T)
                 if _is_diagonal(Pn):
-                    diag = np.diag(Pn).copy()
+                    diag = np.diagonal(Pn).copy()
                 else:
                     diag, P = None, Pn
         else:
@@ -113,12 +120,14 @@ def continuous_hierarchy(
                 dq += P @ (J.T @ resid)
                 P = np.zeros((n, n))
             else:
-                sigma, U = np.linalg.eigh(P)
-                sigma = snap(np.clip(sigma, 0.0, 1.0))
+                sigma, U = eigh(P)
+                sigma = snap(sigma)  # also clips round-off outside [0, 1]
                 X, Z = activated_inverse(J @ U, h, sigma, opts, scale=scale)
                 assert Z is not None
                 dq += U @ (X @ resid)
-                Pn = (U * (sigma)) @ U.T - U @ Z @ U.T
+                S = -Z
+                S.flat[:: n + 1] += sigma
+                Pn = U @ S @ U.T
                 P = 0.5 * (Pn + Pn.T)
         if keep_projectors:
             projectors.append(np.diag(diag) if diag is not None else P.copy())  # type: ignore[union-attr]

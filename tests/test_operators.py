@@ -106,21 +106,26 @@ def test_damping_bounds_the_inverse_near_singularity():
 
 
 def _count_svd(monkeypatch):
-    """Count the subset factorisations, through the SVD kernel or the Gram kernel."""
+    """Count the subset factorisations, through the SVD kernel or the Gram kernels."""
     calls = []
     orig = inv.batched_pinv
-    orig_gram = inv._enumerate_gram
+    orig_rows, orig_cols = inv._gram_rows, inv._gram_cols
 
     def spy(M, tol, damping):
         calls.append(M.shape[0] if M.ndim == 3 else 1)
         return orig(M, tol, damping)
 
-    def spy_gram(Ca, K, rowmask, w, damping, want_proj):
-        calls.append(rowmask.shape[0])
-        return orig_gram(Ca, K, rowmask, w, damping, want_proj)
+    def spy_rows(M, K, rowmask, w, damping, want_proj):
+        calls.append(M.shape[0])
+        return orig_rows(M, K, rowmask, w, damping, want_proj)
+
+    def spy_cols(M, w, damping, want_proj):
+        calls.append(M.shape[0])
+        return orig_cols(M, w, damping, want_proj)
 
     monkeypatch.setattr(inv, "batched_pinv", spy)
-    monkeypatch.setattr(inv, "_enumerate_gram", spy_gram)
+    monkeypatch.setattr(inv, "_gram_rows", spy_rows)
+    monkeypatch.setattr(inv, "_gram_cols", spy_cols)
     return calls
 
 
