@@ -166,6 +166,56 @@ def eigvalsh(S: FloatArray) -> FloatArray:
     return w
 
 
+@dataclass(frozen=True)
+class _Pattern:
+    """The masks of the subsets of k partial rows among r (cached per pattern).
+
+    ``rowmask`` (2^k, r) holds 1 for the rows of each subset (rows always in
+    included); ``bits`` (2^k, k) the partial rows' membership; ``outer`` (2^k, r, r)
+    the products ``rowmask_i rowmask_j``; ``inside`` and ``outside`` (2^k, r, r) the
+    diagonal matrices of ``rowmask`` and ``1 - rowmask``.
+    """
+
+    rowmask: FloatArray
+    bits: np.ndarray
+    outer: FloatArray
+    inside: FloatArray
+    outside: FloatArray
+
+
+def _make_pattern(r: int, pidx: np.ndarray) -> _Pattern:
+    k = pidx.size
+    bits = subset_masks(k) > 0
+    rowmask = np.ones((1 << k, r))
+    rowmask[:, pidx] = bits
+    eye = np.eye(r)[None]
+    out = _Pattern(
+        rowmask=rowmask,
+        bits=bits,
+        outer=rowmask[:, :, None] * rowmask[:, None, :],
+        inside=rowmask[:, :, None] * eye,
+        outside=(1.0 - rowmask)[:, :, None] * eye,
+    )
+    for a in (out.rowmask, out.bits, out.outer, out.inside, out.outside):
+        a.flags.writeable = False
+    return out
+
+
+@lru_cache(maxsize=512)
+def _cached_pattern(r: int, key: bytes) -> _Pattern:
+    return _make_pattern(r, np.frombuffer(key, dtype=np.intp))
+
+
+#: Patterns with at most this many partial rows are cached (2^6 subsets of r x r masks).
+PATTERN_CACHE_K = 6
+
+
+def _pattern(r: int, pidx: np.ndarray) -> _Pattern:
+    if pidx.size <= PATTERN_CACHE_K:
+        return _cached_pattern(r, pidx.astype(np.intp).tobytes())
+    return _make_pattern(r, pidx)
+
+
 def _enumerate(
     Ca: FloatArray,
     ha: FloatArray,
@@ -183,23 +233,23 @@ def _enumerate(
     always in already have full column rank, the SVD otherwise (see
     :func:`_gram_rows`, :func:`_gram_cols`).
     """
-    k = int(np.count_nonzero(partial))
+    pidx = np.flatnonzero(partial)
+    k = pidx.size
     if (1 << k) > opts.max_subsets:
         raise EnumerationTooLarge(
             f"{k} coupled partially active rows need 2^{k} subsets "
             f"(max_subsets={opts.max_subsets}); use damping or fewer partial rows"
         )
     r, c = Ca.shape
-    masks = subset_masks(k)  # (2^k, k)
-    w = subset_weights(masks, ha[partial])
-    rowmask = np.ones((1 << k, r))
-    rowmask[:, partial] = masks
-    M = rowmask[:, :, None] * Ca[None, :, :]  # (2^k, r, c)
+    pat = _pattern(r, pidx)
+    hp = ha[pidx]
+    w = np.prod(np.where(pat.bits, hp, 1.0 - hp), axis=1)
+    M = pat.rowmask[:, :, None] * Ca  # (2^k, r, c)
     if r <= c:
         if K is None:
             K = Ca @ Ca.T
         if _well_conditioned(K, tol):
-            return _gram_rows(M, K, rowmask, w, opts.damping, want_proj)
+            return _gram_rows(M, K, pat, w, opts.damping, want_proj)
     else:
         fixed = Ca[~partial]
         if fixed.shape[0] >= c:
@@ -232,7 +282,7 @@ def _well_conditioned(G: FloatArray, tol: float, top: float | None = None) -> bo
 def _gram_rows(
     M: FloatArray,
     K: FloatArray,
-    rowmask: FloatArray,
+    pat: _Pattern,
     w: FloatArray,
     damping: float,
     want_proj: bool,
@@ -245,11 +295,9 @@ def _gram_rows(
     :math:`(DC)(DC)^+ = DKDA^{-1}`: one batched inverse of r x r matrices instead of
     an SVD of every r x c subset matrix.
     """
-    r = K.shape[0]
-    DKD = rowmask[:, :, None] * K[None] * rowmask[:, None, :]
-    diag = damping * damping * rowmask + (1.0 - rowmask)
-    A = DKD + diag[:, :, None] * np.eye(r)[None]
-    Ainv = np.linalg.inv(A)
+    DKD = K * pat.outer
+    fill = pat.outside if damping == 0.0 else pat.outside + (damping * damping) * pat.inside
+    Ainv = np.linalg.inv(DKD + fill)
     P = np.swapaxes(M, 1, 2) @ Ainv  # (2^k, c, r): C^T D A^-1
     if not want_proj:
         return _wsum(w, P), None
@@ -332,12 +380,16 @@ def _row_mixture(
         Xa = batched_pinv(Ca, tol, opts.damping)
         return _scatter(Xa, (Ca @ Xa) if want_proj else None, active, r, c)
     K = None
-    if Ca.shape[0] <= c:
-        # mutually orthogonal active rows (joint limits): X = sum_i h_i c_i^T / |c_i|^2
+    ra = Ca.shape[0]
+    if ra <= c:
+        # mutually orthogonal active rows (joint limits): X = sum_i h_i c_i^T / |c_i|^2.
+        # Tested as max |<c_i, c_j>| <= COUPLING_TOL min |c_i|^2 (which implies the
+        # pairwise test of coupling_components, in four calls instead of ten)
         K = Ca @ Ca.T
-        d2 = np.diag(K)
-        off = np.abs(K - np.diag(d2))
-        if not (off > COUPLING_TOL * np.sqrt(np.outer(d2, d2))).any():
+        d2 = np.diagonal(K)
+        off2 = K * K
+        off2.flat[:: ra + 1] = 0.0
+        if float(off2.max()) <= (COUPLING_TOL * float(d2.min())) ** 2:
             g = _closed_form_gains(d2, tol, opts.damping)
             Xa = Ca.T * (ha * g)
             return _scatter(Xa, np.diag(ha * g * d2) if want_proj else None, active, r, c)

@@ -115,13 +115,13 @@ def _count_svd(monkeypatch):
         calls.append(M.shape[0] if M.ndim == 3 else 1)
         return orig(M, tol, damping)
 
-    def spy_rows(M, K, rowmask, w, damping, want_proj):
+    def spy_rows(M, *args):
         calls.append(M.shape[0])
-        return orig_rows(M, K, rowmask, w, damping, want_proj)
+        return orig_rows(M, *args)
 
-    def spy_cols(M, w, damping, want_proj):
+    def spy_cols(M, *args):
         calls.append(M.shape[0])
-        return orig_cols(M, w, damping, want_proj)
+        return orig_cols(M, *args)
 
     monkeypatch.setattr(inv, "batched_pinv", spy)
     monkeypatch.setattr(inv, "_gram_rows", spy_rows)
