@@ -51,6 +51,7 @@ least-squares) inverse; at binary h it equals :math:`(HJ)^\top(HJJ^\top H +
 
 from __future__ import annotations
 
+import math
 import numbers
 from dataclasses import dataclass
 from functools import lru_cache
@@ -149,6 +150,11 @@ def _wsum(w: FloatArray, P: FloatArray) -> FloatArray:
     return (w @ P.reshape(P.shape[0], -1)).reshape(P.shape[1:])
 
 
+def frobenius(B: FloatArray) -> float:
+    """``||B||_F`` (``vdot``: a quarter of the cost of ``einsum`` or ``norm`` here)."""
+    return math.sqrt(float(np.vdot(B, B)))
+
+
 def eigh(S: FloatArray) -> tuple[FloatArray, FloatArray]:
     """Eigenvalues (ascending) and eigenvectors of a symmetric matrix, by LAPACK's
     ``dsyevd`` directly (numpy's wrapper costs as much as the decomposition here)."""
@@ -243,40 +249,56 @@ def _enumerate(
     r, c = Ca.shape
     pat = _pattern(r, pidx)
     hp = ha[pidx]
-    w = np.prod(np.where(pat.bits, hp, 1.0 - hp), axis=1)
+    w = np.multiply.reduce(np.where(pat.bits, hp, 1.0 - hp), axis=1)
     M = pat.rowmask[:, :, None] * Ca  # (2^k, r, c)
+    out: tuple[FloatArray, FloatArray | None] | None = None
     if r <= c:
-        if K is None:
-            K = Ca @ Ca.T
-        if _well_conditioned(K, tol):
-            return _gram_rows(M, K, pat, w, opts.damping, want_proj)
-    else:
-        fixed = Ca[~partial]
-        if fixed.shape[0] >= c:
-            Gf = fixed.T @ fixed
-            if _well_conditioned(Gf, tol, float(np.einsum("ij,ij->", Ca, Ca))):
-                return _gram_cols(M, w, opts.damping, want_proj)
+        out = _gram_rows(M, Ca @ Ca.T if K is None else K, pat, w, tol, opts.damping, want_proj)
+    elif r - k >= c:
+        out = _gram_cols(M, w, tol, opts.damping, want_proj)
+    if out is not None:
+        return out
     P = batched_pinv(M, tol, opts.damping)  # (2^k, c, r)
     return _wsum(w, P), (_wsum(w, M @ P) if want_proj else None)
 
 
-#: The Gram kernels are taken when the smallest eigenvalue of the Gram matrix that
-#: bounds every subset's from below exceeds GRAM_COND times the largest possible one
-#: (every subset matrix then has a condition number below 1e3): their round-off,
-#: eps * cond^2, stays below 1e-10 relative, and every singular value is far above
-#: the rank tolerance, so the rank decisions are those of the SVD.
+#: The Gram kernels are used when the smallest eigenvalue of the worst-conditioned
+#: subset Gram matrix exceeds GRAM_COND times a bound of the largest eigenvalue of
+#: every subset's (every subset matrix then has a condition number below 1e3): their
+#: round-off, eps * cond^2, stays below 1e-10 relative, and every singular value is far
+#: above the rank tolerance, so the rank decisions are those of the SVD.
 GRAM_COND = 1e-6
+
+
+def _gram_accepted(inv_worst: FloatArray, top: float, tol: float) -> bool:
+    r"""The guard of the Gram kernels, from the inverse of the worst-conditioned subset
+    Gram matrix ``G``: :math:`\lambda_{min}(G) \ge 1/\|G^{-1}\|_F`, so
+    ``||G^-1||_F * max(GRAM_COND * top, tol^2) < 1`` gives
+    :math:`\lambda_{min} > GRAM\_COND \cdot top` and :math:`\sigma_{min} > tol`
+    (``top`` bounds every subset's largest eigenvalue; a NaN fails the test).
+    """
+    g = math.sqrt(float(np.vdot(inv_worst, inv_worst)))
+    return bool(g * max(GRAM_COND * top, tol * tol) < 1.0)
 
 
 def _well_conditioned(G: FloatArray, tol: float, top: float | None = None) -> bool:
     """Whether the Gram matrix ``G`` is safely positive definite (see GRAM_COND).
 
     ``top`` bounds the largest eigenvalue of every subset Gram matrix (default: the
-    largest of ``G`` itself, which bounds its principal submatrices).
+    largest of ``G`` itself, which bounds its principal submatrices). Used when the
+    kernels are damped, where the inverses computed do not show the conditioning.
     """
     ev = eigvalsh(G)
     hi = float(ev[-1]) if top is None else top
     return bool(ev[0] > GRAM_COND * hi and ev[0] > tol * tol)
+
+
+def _inverses(A: FloatArray) -> FloatArray | None:
+    """Batched inverse, None where LAPACK finds a matrix singular."""
+    try:
+        return np.linalg.inv(A)
+    except np.linalg.LinAlgError:
+        return None
 
 
 def _gram_rows(
@@ -284,20 +306,27 @@ def _gram_rows(
     K: FloatArray,
     pat: _Pattern,
     w: FloatArray,
+    tol: float,
     damping: float,
     want_proj: bool,
-) -> tuple[FloatArray, FloatArray | None]:
+) -> tuple[FloatArray, FloatArray | None] | None:
     r"""Subset inverses of independent rows through their Gram matrix ``K = C C^T``.
 
     With every subset of rows independent, :math:`(DC)^+ = C^\top D A^{-1}` with
     :math:`A = DKD + \lambda^2 D + (I - D)` (block diagonal: :math:`(K_{SS} +
     \lambda^2 I)^{-1}` on the subset, identity elsewhere), and
     :math:`(DC)(DC)^+ = DKDA^{-1}`: one batched inverse of r x r matrices instead of
-    an SVD of every r x c subset matrix.
+    an SVD of every r x c subset matrix. Returns None when the rows are not safely
+    independent (:data:`GRAM_COND`; by interlacing, the subset of all rows is the
+    worst conditioned): the caller then takes the SVD.
     """
+    if damping > 0.0 and not _well_conditioned(K, tol):
+        return None
     DKD = K * pat.outer
     fill = pat.outside if damping == 0.0 else pat.outside + (damping * damping) * pat.inside
-    Ainv = np.linalg.inv(DKD + fill)
+    Ainv = _inverses(DKD + fill)
+    if Ainv is None or (damping == 0.0 and not _gram_accepted(Ainv[-1], float(K.trace()), tol)):
+        return None
     P = np.swapaxes(M, 1, 2) @ Ainv  # (2^k, c, r): C^T D A^-1
     if not want_proj:
         return _wsum(w, P), None
@@ -305,20 +334,29 @@ def _gram_rows(
 
 
 def _gram_cols(
-    M: FloatArray, w: FloatArray, damping: float, want_proj: bool
-) -> tuple[FloatArray, FloatArray | None]:
+    M: FloatArray, w: FloatArray, tol: float, damping: float, want_proj: bool
+) -> tuple[FloatArray, FloatArray | None] | None:
     r"""Subset inverses of full-column-rank subset matrices through ``G = M^T M``.
 
     When the rows always in have full column rank, so has every subset matrix
     :math:`M = DC`, and :math:`M^+ = (M^\top M + \lambda^2 I)^{-1} M^\top` (the damped
-    form for :math:`\lambda > 0`): one batched inverse of c x c matrices.
+    form for :math:`\lambda > 0`): one batched inverse of c x c matrices. Returns None
+    when the rows always in are not safely of full rank (the subset of those rows
+    alone, the first, is the worst conditioned; adding rows only raises the Gram
+    matrix): the caller then takes the SVD.
     """
     c = M.shape[2]
+    top = float(np.vdot(M[-1], M[-1]))
+    if damping > 0.0 and not _well_conditioned(M[0].T @ M[0], tol, top):
+        return None
     Mt = np.swapaxes(M, 1, 2)
     G = Mt @ M
     if damping > 0.0:
         G = G + (damping * damping) * np.eye(c)[None]
-    P = np.linalg.inv(G) @ Mt  # (2^k, c, r)
+    Ginv = _inverses(G)
+    if Ginv is None or (damping == 0.0 and not _gram_accepted(Ginv[0], top, tol)):
+        return None
+    P = Ginv @ Mt  # (2^k, c, r)
     return _wsum(w, P), (_wsum(w, M @ P) if want_proj else None)
 
 
@@ -529,7 +567,7 @@ def activated_inverse(
     to (default ``||B||_F``).
     """
     r, c = B.shape
-    tol = opts.rcond * (float(np.sqrt(np.einsum("ij,ij->", B, B))) if scale is None else scale)
+    tol = opts.rcond * (frobenius(B) if scale is None else scale)
     col_partial = h_cols is not None and _any_partial(h_cols)
     row_partial = h_rows is not None and _any_partial(h_rows)
     if col_partial and row_partial:

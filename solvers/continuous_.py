@@ -57,7 +57,7 @@ from __future__ import annotations
 import numpy as np
 
 from contopt._validate import FloatArray
-from contopt.inverse import DEFAULT, InverseOptions, activated_inverse, eigh, snap
+from contopt.inverse import DEFAULT, InverseOptions, activated_inverse, eigh, frobenius, snap
 
 from .base import ProjectionSolver
 
@@ -96,7 +96,7 @@ def continuous_hierarchy(
     projectors: list[FloatArray] = []
     for J, ref, h in zip(Js, refs, hs, strict=True):
         resid = ref - J @ dq
-        scale = float(np.sqrt(np.einsum("ij,ij->", J, J)))
+        scale = frobenius(J)
         if diag is not None:
             if h is None and _orthonormal_columns(J):
                 # J^T J = I: the column-activated inverse is W J^T, and P becomes 0

@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 
 from contopt._validate import FloatArray
-from contopt.inverse import DEFAULT, InverseOptions, batched_pinv
+from contopt.inverse import DEFAULT, InverseOptions, batched_pinv, frobenius
 from contopt.tasks import CompiledLevel
 
 from .base import ProjectionSolver
@@ -50,7 +50,7 @@ def pinv_hierarchy(
     P = np.eye(n)
     projectors = []
     for J, ref, h in zip(Js, refs, hs, strict=True):
-        tol = opts.rcond * float(np.sqrt(np.einsum("ij,ij->", J, J)))
+        tol = opts.rcond * frobenius(J)
         HJ = J if h is None else h[:, None] * J
         M = HJ @ P
         Mp = batched_pinv(M, tol, opts.damping)
