@@ -98,19 +98,30 @@ def side_activations(
     e: FloatArray, lower: FloatArray, upper: FloatArray, buffer: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
     """:func:`bound_activations` without argument checks (hot path)."""
-    h_lo = _unit_transition(1.0 - (e - lower) / buffer)
-    h_up = _unit_transition(1.0 - (upper - e) / buffer)
-    return h_lo, h_up
+    h = stacked_side_activations(e, lower, upper, buffer)
+    return h[: e.size], h[e.size :]
+
+
+def stacked_side_activations(
+    e: FloatArray, lower: FloatArray, upper: FloatArray, buffer: FloatArray
+) -> FloatArray:
+    """``concatenate(side_activations(...))``, in one pass over both sides."""
+    x = np.concatenate(((lower - e) / buffer, (e - upper) / buffer))
+    x += 1.0
+    return _unit_transition(x)
 
 
 def _unit_transition(x: FloatArray) -> FloatArray:
-    """f_1(x) without checks; NaN (from infinite bounds) maps to 0."""
-    out = np.where(x >= 1.0, 1.0, 0.0)
+    """f_1(x) without checks; NaN (from infinite bounds) maps to 0.
+
+    Inside (0, 1) neither ``1 / (1 - x)`` nor ``1 / x`` can overflow (both are at most
+    ``1 / eps``), so no floating-point state needs guarding.
+    """
+    out = (x >= 1.0).astype(float)
     inside = (x > 0.0) & (x < 1.0)
     if inside.any():
         xi = x[inside]
-        with np.errstate(over="ignore", divide="ignore"):
-            out[inside] = 0.5 * (1.0 + np.tanh(1.0 / (1.0 - xi) - 1.0 / xi))
+        out[inside] = 0.5 * (1.0 + np.tanh(1.0 / (1.0 - xi) - 1.0 / xi))
     return out
 
 

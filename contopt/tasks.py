@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ._validate import FloatArray, as_activation, as_matrix, as_positive, as_vector
-from .activation import check_bounds, side_activations
+from .activation import check_bounds, side_activations, stacked_side_activations
 from .exceptions import InputError
 
 Level = Literal["velocity", "torque"]
@@ -210,7 +210,7 @@ def _inequality_rows(
     t: Inequality, level: Level
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     """Activated rows (J, ref, h) and damper rows (C, lo, up) of one inequality."""
-    h_lo, h_up = t.activations()
+    h_both = stacked_side_activations(t.value, t.lower, t.upper, t.buffer)
     # a side is absent only where its bound is exactly -inf / +inf: a NaN bound (from a
     # trusted() entry) stays in, reaches the reference and is refused by compile_stack
     fin_lo = t.lower != -np.inf
@@ -233,7 +233,8 @@ def _inequality_rows(
         c_up = kp * (t.upper - t.value) - kd * edot - drift
     if fin_lo.all() and fin_up.all():
         return (np.concatenate((t.J, t.J)), np.concatenate((ref_lo, ref_up)),
-                np.concatenate((h_lo, h_up)), t.J, c_lo, c_up)
+                h_both, t.J, c_lo, c_up)
+    h_lo, h_up = h_both[: t.value.size], h_both[t.value.size :]
     Jr = np.vstack([t.J[fin_lo], t.J[fin_up]])
     ref = np.concatenate([ref_lo[fin_lo], ref_up[fin_up]])
     h = np.concatenate([h_lo[fin_lo], h_up[fin_up]])
