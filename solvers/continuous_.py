@@ -122,13 +122,20 @@ def continuous_hierarchy(
             else:
                 sigma, U = eigh(P)
                 sigma = snap(sigma)  # also clips round-off outside [0, 1]
-                X, Z = activated_inverse(J @ U, h, sigma, opts, scale=scale)
-                assert Z is not None
-                dq += U @ (X @ resid)
-                S = -Z
-                S.flat[:: n + 1] += sigma
-                Pn = U @ S @ U.T
-                P = 0.5 * (Pn + Pn.T)
+                # directions with sigma = 0 take no part in any subset: drop them (eigh
+                # sorts ascending, so they are the first columns of U)
+                z = int(np.searchsorted(sigma, 0.0, side="right"))
+                if z == n:
+                    P = np.zeros((n, n))
+                else:
+                    sigma, U = sigma[z:], U[:, z:]
+                    X, Z = activated_inverse(J @ U, h, sigma, opts, scale=scale)
+                    assert Z is not None
+                    dq += U @ (X @ resid)
+                    S = -Z
+                    S.flat[:: n - z + 1] += sigma
+                    Pn = U @ S @ U.T
+                    P = 0.5 * (Pn + Pn.T)
         if keep_projectors:
             projectors.append(np.diag(diag) if diag is not None else P.copy())  # type: ignore[union-attr]
     return dq, projectors
