@@ -203,3 +203,71 @@ def test_null_space_projector_is_mixture_of_projectors():
         np.eye(5) - np.linalg.pinv(J[[0, 1]]) @ J[[0, 1]]
     )
     np.testing.assert_allclose(P, ref, atol=1e-12)
+
+
+def _kernels_used(monkeypatch):
+    """Which subset kernel produced each enumeration: 'svd', 'rows' or 'cols'."""
+    used = []
+    orig = inv.batched_pinv
+    orig_rows, orig_cols = inv._gram_rows, inv._gram_cols
+
+    def spy(M, tol, damping):
+        if M.ndim == 3:
+            used.append("svd")
+        return orig(M, tol, damping)
+
+    def spy_rows(*args):
+        out = orig_rows(*args)
+        if out is not None:
+            used.append("rows")
+        return out
+
+    def spy_cols(*args):
+        out = orig_cols(*args)
+        if out is not None:
+            used.append("cols")
+        return out
+
+    monkeypatch.setattr(inv, "batched_pinv", spy)
+    monkeypatch.setattr(inv, "_gram_rows", spy_rows)
+    monkeypatch.setattr(inv, "_gram_cols", spy_cols)
+    return used
+
+
+@pytest.mark.parametrize("cond", [1.0, 1e2, 1e5, 1e9])
+def test_gram_kernels_fall_back_to_the_svd_when_ill_conditioned(monkeypatch, cond):
+    # rows of a 3 x 7 matrix with singular values 1 .. 1/cond, two of them partial
+    U, _ = np.linalg.qr(RNG.standard_normal((3, 3)))
+    V, _ = np.linalg.qr(RNG.standard_normal((7, 3)))
+    J = U @ np.diag([1.0, 0.5, 1.0 / cond]) @ V.T
+    h = np.array([1.0, 0.4, 0.7])
+    used = _kernels_used(monkeypatch)
+    X = contopt.continuous_inverse(J, h)
+    ref = literal_continuous_inverse(J, h)
+    assert used == (["rows"] if cond < 1e3 else ["svd"])
+    np.testing.assert_allclose(X, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
+
+
+@pytest.mark.parametrize(("cond", "kernel"), [(1.0, "cols"), (1e5, "svd")])
+def test_column_gram_kernel_matches_the_literal_form(monkeypatch, cond, kernel):
+    # a tall 7 x 3 matrix activated on its rows: the 4 rows always in span R^3 (cols kernel)
+    U, _ = np.linalg.qr(RNG.standard_normal((7, 3)))
+    V, _ = np.linalg.qr(RNG.standard_normal((3, 3)))
+    J = U @ np.diag([1.0, 0.3, 1.0 / cond]) @ V.T
+    h = np.array([1.0, 1.0, 1.0, 1.0, 0.2, 0.5, 0.9])
+    used = _kernels_used(monkeypatch)
+    X = contopt.continuous_inverse(J, h)
+    ref = literal_continuous_inverse(J, h)
+    assert used == [kernel]
+    np.testing.assert_allclose(X, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
+
+
+def test_gram_kernel_with_a_singular_subset_takes_the_svd(monkeypatch):
+    # rows 0 and 1 equal: the subset holding both is singular, LAPACK refuses the inverse
+    J = RNG.standard_normal((3, 6))
+    J[1] = J[0]
+    h = np.array([1.0, 0.5, 0.5])
+    used = _kernels_used(monkeypatch)
+    X = contopt.continuous_inverse(J, h)
+    assert used == ["svd"]
+    np.testing.assert_allclose(X, literal_continuous_inverse(J, h), atol=1e-10)
