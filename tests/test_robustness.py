@@ -64,6 +64,26 @@ def test_pool_counts_a_crash_and_a_timeout_and_goes_on() -> None:
     assert stats.crashes == 1 and stats.timeouts == 1 and stats.workers_started == 4
 
 
+_LEFT_BEHIND: list[int] = []
+
+
+def _leaky(spec: int) -> int:
+    """Returns how many earlier cases this process has seen."""
+    _LEFT_BEHIND.append(spec)
+    if spec == 2:
+        ctypes.string_at(0)
+    return len(_LEFT_BEHIND) - 1
+
+
+def test_pool_per_case_gives_every_case_a_fresh_process() -> None:
+    out, stats = run_isolated(_leaky, list(range(6)), workers=2, timeout_s=5.0, per_case=True)
+    assert [o.status for o in out] == ["done", "done", "crash", "done", "done", "done"]
+    assert [o.value for o in out if o.status == "done"] == [0, 0, 0, 0, 0]  # nothing left behind
+    assert stats.workers_started == 6 and stats.crashes == 1
+    shared, _ = run_isolated(_leaky, [0, 1, 3, 4], workers=1, timeout_s=5.0)
+    assert [o.value for o in shared] == [0, 1, 2, 3]  # a reused worker does see its history
+
+
 # ------------------------------------------------------------------ reduced campaigns
 
 

@@ -7,6 +7,10 @@ signal), and a fresh worker takes its place; a case that runs longer than
 ``timeout_s`` is a *timeout*: its worker is killed and replaced too. The other cases
 are not affected.
 
+With ``per_case=True`` every case gets a process of its own, forked for it and gone
+after it: no case can see what an earlier one left behind in a worker (a corrupted
+backend object, a changed global), at a few milliseconds per case.
+
 Workers are forked from the caller where the platform allows it (Linux), so they
 share the modules the caller imported (warm the backends up before calling); the case
 function must then be any callable. Elsewhere they are spawned, and the case function
@@ -57,8 +61,9 @@ class PoolStats:
     seconds: float
 
 
-def _serve(func: CaseFunction, conn: Connection, quiet: bool) -> None:
-    """Worker loop: receive ``(index, spec)``, send ``(index, value, seconds)``."""
+def _serve(func: CaseFunction, conn: Connection, quiet: bool, one_shot: bool = False) -> None:
+    """Worker loop: receive ``(index, spec)``, send ``(index, value, seconds)``
+    (``one_shot``: one case, then exit)."""
     if quiet:
         faulthandler.disable()  # pytest's writes a crash's traceback to a saved stderr
         devnull = os.open(os.devnull, os.O_WRONLY)
@@ -78,12 +83,18 @@ def _serve(func: CaseFunction, conn: Connection, quiet: bool) -> None:
         except BaseException as exc:  # noqa: BLE001  (a case function should not raise)
             value = {"worker_error": f"{type(exc).__name__}: {exc}"}
         conn.send((index, value, time.perf_counter() - t0))
+        if one_shot:
+            conn.close()
+            return
 
 
 class _Worker:
-    def __init__(self, ctx: Any, func: CaseFunction, quiet: bool) -> None:
+    def __init__(self, ctx: Any, func: CaseFunction, quiet: bool, one_shot: bool = False) -> None:
         parent, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_serve, args=(func, child, quiet), daemon=True)
+        self.one_shot = one_shot
+        self.proc = ctx.Process(
+            target=_serve, args=(func, child, quiet, one_shot), daemon=True
+        )
         self.proc.start()
         child.close()
         self.conn: Connection = parent
@@ -122,8 +133,12 @@ def run_isolated(
     workers: int = 2,
     timeout_s: float = 30.0,
     quiet: bool = True,
+    per_case: bool = False,
 ) -> tuple[list[Outcome], PoolStats]:
-    """Run ``func(spec)`` for every spec in worker processes; outcomes in spec order."""
+    """Run ``func(spec)`` for every spec in worker processes; outcomes in spec order.
+
+    ``per_case``: one fresh process per case (``workers`` of them at a time).
+    """
     t_start = time.perf_counter()
     ctx = _context()
     sys.stdout.flush()
@@ -136,7 +151,7 @@ def run_isolated(
     def start() -> _Worker:
         nonlocal started
         started += 1
-        return _Worker(ctx, func, quiet)
+        return _Worker(ctx, func, quiet, per_case)
 
     def feed(w: _Worker) -> None:
         if pending:
@@ -158,7 +173,10 @@ def run_isolated(
                     continue
                 index, spec = w.job
                 got = None
-                if w.conn in ready or w.proc.sentinel in ready:
+                # a worker may have sent its answer and exited since ``wait`` returned:
+                # read the pipe before looking at whether it is alive
+                dead = not w.proc.is_alive()
+                if dead or w.conn in ready or w.proc.sentinel in ready:
                     try:
                         if w.conn.poll():
                             got = w.conn.recv()
@@ -168,9 +186,17 @@ def run_isolated(
                     i, value, seconds = got
                     outcomes[i] = Outcome(i, spec, "done", value, None, seconds)
                     w.job = None
+                    if per_case:
+                        code = w.close()
+                        if code not in (0, None):  # died on its way out: the case crashed
+                            crashes += 1
+                            outcomes[i] = Outcome(i, spec, "crash", None, code, seconds)
+                        if pending:
+                            pool[k] = start()
+                            feed(pool[k])
+                        continue
                     feed(w)
                     continue
-                dead = not w.proc.is_alive()
                 late = now - w.t0 > timeout_s
                 if not (dead or late):
                     continue
@@ -179,8 +205,10 @@ def run_isolated(
                 crashes += dead
                 timeouts += not dead
                 outcomes[index] = Outcome(index, spec, status, None, code, now - w.t0)
-                pool[k] = start()
-                feed(pool[k])
+                w.job = None
+                if pending or not per_case:
+                    pool[k] = start()
+                    feed(pool[k])
     finally:
         for w in pool:
             w.close(kill=w.job is not None)

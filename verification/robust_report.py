@@ -40,7 +40,8 @@ def _malformed(d: dict[str, Any], h: str) -> list[str]:
         "",
         f"{d['cases']} cases ({d['malformed']} malformed, {d['controls']} well-formed controls) "
         f"drawn from {d['distinct_probes']} probes ({d['probes_covered']} covered), each case in "
-        f"a worker process ({d['workers']} workers, {d['worker_restarts']} restarts), "
+        f"its own forked process ({d['processes_started']} processes, {d['workers']} at a "
+        "time), "
         f"{d['seconds']:.1f} s ({d['cases_per_second']:.0f} cases/s).",
         "",
         "| contopt error | foreign exception | silent answer | crash | timeout "

@@ -73,15 +73,21 @@ def warm_up(solvers: list[str]) -> None:
             pass
 
 
-def _pool(func: Any, specs: list[Any], cfg: RobustnessConfig) -> tuple[list[Outcome], PoolStats]:
-    return run_isolated(func, specs, workers=cfg.workers, timeout_s=cfg.timeout_s)
+def _pool(
+    func: Any, specs: list[Any], cfg: RobustnessConfig, per_case: bool = False
+) -> tuple[list[Outcome], PoolStats]:
+    return run_isolated(
+        func, specs, workers=cfg.workers, timeout_s=cfg.timeout_s, per_case=per_case
+    )
 
 
-def _pool_figures(stats: PoolStats, workers: int) -> dict[str, Any]:
+def _pool_figures(stats: PoolStats, workers: int, per_case: bool = False) -> dict[str, Any]:
     return {
         "seconds": stats.seconds,
         "workers": workers,
-        "worker_restarts": max(0, stats.workers_started - workers),
+        "isolation": "one process per case" if per_case else "restartable worker processes",
+        "processes_started": stats.workers_started,
+        "worker_restarts": 0 if per_case else max(0, stats.workers_started - workers),
         "crashes": stats.crashes,
         "timeouts": stats.timeouts,
     }
@@ -102,7 +108,7 @@ def malformed_campaign(cfg: RobustnessConfig = FULL) -> dict[str, Any]:
     probes = ri.catalogue(solvers)
     order = ri.case_order(cfg.seed, len(probes))
     specs = [(cfg.seed, i, solvers) for i in range(cfg.cases)]
-    outcomes, stats = _pool(ri.run_case, specs, cfg)
+    outcomes, stats = _pool(ri.run_case, specs, cfg, per_case=True)
     rows = []
     for o in outcomes:
         if o.status == "done":
@@ -135,7 +141,7 @@ def malformed_campaign(cfg: RobustnessConfig = FULL) -> dict[str, Any]:
         "error_types": dict(Counter(r["error"] for r in malformed if r["outcome"] == "contopt")),
         "by_entry": {e: dict(c) for e, c in sorted(by_entry.items())},
         "non_ok": non_ok,
-        **_pool_figures(stats, cfg.workers),
+        **_pool_figures(stats, cfg.workers, per_case=True),
     }
     figures["cases_per_second"] = len(rows) / max(stats.seconds, 1e-9)
     figures["ok"] = not non_ok
