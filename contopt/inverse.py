@@ -296,7 +296,7 @@ def _well_conditioned(G: FloatArray, tol: float, top: float | None = None) -> bo
 def _inverses(A: FloatArray) -> FloatArray | None:
     """Batched inverse, None where LAPACK finds a matrix singular."""
     try:
-        return np.linalg.inv(A)
+        return np.asarray(np.linalg.inv(A), dtype=float)
     except np.linalg.LinAlgError:
         return None
 
