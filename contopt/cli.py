@@ -1,13 +1,38 @@
-"""Command line: ``contopt verify | bench | run | report``."""
+"""Command line: ``contopt verify | bench | run | report``.
+
+Every failure ends with one line on stderr and a non-zero status: a usage error (2), a
+contopt error such as a missing or malformed scenario file (2), an interruption by
+Ctrl-C (130) or SIGTERM (143). Outputs are written last (``metrics.json`` of a run,
+``index.html`` of a report), so an interrupted command leaves none that look complete.
+"""
 
 from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 from collections.abc import Sequence
+from types import FrameType
+from typing import NoReturn
 
 from .exceptions import ContoptError
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose usage errors are one line (and a pointer to --help)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+class Terminated(BaseException):
+    """SIGTERM received: unwinds like KeyboardInterrupt, so that nothing half-written
+    is left looking complete."""
+
+
+def _on_sigterm(signum: int, frame: FrameType | None) -> None:
+    raise Terminated()
 
 
 def _verify(args: argparse.Namespace) -> int:
@@ -35,7 +60,7 @@ def _report(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="contopt", description=__doc__)
+    p = OneLineParser(prog="contopt", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
 
     v = sub.add_parser("verify", help="run the property suite and write its report")
@@ -84,14 +109,23 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
     try:
         return int(args.func(args) or 0)
     except ContoptError as exc:
-        print(f"contopt {args.command}: error: {exc}", file=sys.stderr)
+        print(f"contopt {args.command}: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print(f"contopt {args.command}: interrupted", file=sys.stderr)
+        print(f"contopt {args.command}: interrupted; outputs left incomplete", file=sys.stderr)
         return 130
+    except Terminated:
+        print(
+            f"contopt {args.command}: terminated (SIGTERM); outputs left incomplete",
+            file=sys.stderr,
+        )
+        return 143
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":

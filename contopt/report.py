@@ -221,12 +221,14 @@ def build_report(
     bar = Progress(len(runnable) + len(extras)) if progress else None
     if bar is not None:
         bar.draw("starting workers")
-    with ThreadPoolExecutor(1) as tp:
-        gl_future = tp.submit(probe_gl) if render else None
-        recs, extra_res = execute(runnable, outdir / "runs", jobs, extras, bar)
-        gl = gl_future.result() if gl_future is not None else None
-    if bar is not None:
-        bar.close()
+    try:
+        with ThreadPoolExecutor(1) as tp:
+            gl_future = tp.submit(probe_gl) if render else None
+            recs, extra_res = execute(runnable, outdir / "runs", jobs, extras, bar)
+            gl = gl_future.result() if gl_future is not None else None
+    finally:
+        if bar is not None:
+            bar.close()  # ends the bar's line, also when interrupted
     if "verification suite" in extra_res:
         verify_info = extra_res["verification suite"]
     by_spec = {id(s): r for s, r in zip(runnable, recs, strict=True)}

@@ -483,6 +483,7 @@ def _run_batch(
     with contextlib.ExitStack() as stack:
         run_pool = stack.enter_context(_pool(min(jobs, n_runs))) if n_runs else None
         extra_pool = stack.enter_context(_pool(n_extras)) if n_extras else None
+        stack.enter_context(_stop_on_interrupt([p for p in (run_pool, extra_pool) if p]))
         for kind, x in items:
             if kind == "run":
                 assert run_pool is not None
@@ -511,6 +512,22 @@ def _run_batch(
             if progress is not None:
                 progress.step(label)
     return left
+
+
+@contextlib.contextmanager
+def _stop_on_interrupt(pools: list[ProcessPoolExecutor]) -> Iterator[None]:
+    """On the way out of an interrupted batch (Ctrl-C, SIGTERM), stop the workers now
+    instead of waiting for the runs in flight (the executor's exit would wait)."""
+    try:
+        yield
+    except BaseException:
+        for pool in pools:
+            # the executor forgets its processes on shutdown: take them first
+            procs = list((getattr(pool, "_processes", None) or {}).values())
+            pool.shutdown(wait=False, cancel_futures=True)
+            for proc in procs:
+                proc.terminate()
+        raise
 
 
 def _crashed(kind: str, x: Any, specs: list[RunSpec]) -> dict[str, Any]:

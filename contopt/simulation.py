@@ -325,10 +325,13 @@ def write_outputs(result: RunResult, out: str | Path) -> Path:
     """Write ``metrics.json``, ``trace.npz`` and ``trace_meta.json`` into ``out``."""
     d = Path(out)
     d.mkdir(parents=True, exist_ok=True)
-    (d / "metrics.json").write_text(json.dumps(_json_safe(result.metrics), indent=2) + "\n")
     (d / "trace_meta.json").write_text(json.dumps(_json_safe(result.meta), indent=2) + "\n")
     arrays: dict[str, Any] = result.trace.as_arrays()
     np.savez_compressed(d / "trace.npz", **arrays)
+    # metrics.json last, through a rename: a folder holding it is a complete run
+    tmp = d / ".metrics.json.tmp"
+    tmp.write_text(json.dumps(_json_safe(result.metrics), indent=2) + "\n")
+    tmp.replace(d / "metrics.json")
     return d
 
 
@@ -342,6 +345,7 @@ def main_run(args: argparse.Namespace) -> int:
     sc = load_scenario(args.scenario)
     level = getattr(args, "level", None) or sc.level
     out = args.out or str(Path("runs") / f"{sc.name}-{args.solver}-{level}")
+    (Path(out) / "metrics.json").unlink(missing_ok=True)  # not complete until written again
     t0 = time.perf_counter()
     res = simulate(sc, args.solver, level, out, getattr(args, "duration", None), progress=True)
     m = res.metrics

@@ -297,3 +297,27 @@ def test_qp_recheck_treats_nan_as_a_violation() -> None:
     )
     assert primal_error(qp, np.array([np.nan, 0.0])) == np.inf
     assert primal_error(qp, np.array([0.5, 0.0])) <= 0.0  # inside: a negative violation
+
+
+def test_command_line_campaign_reduced() -> None:
+    from contopt.verification.robust_cli import cli_campaign
+
+    d = cli_campaign(full=False)
+    assert d["cases"] == 3 and d["ok"], d["rows"]
+    killed = next(r for r in d["rows"] if r["case"] == "run killed half-way")
+    assert killed["status"] == 143 and "terminated" in killed["message"]
+    typed = next(r for r in d["rows"] if r["case"] == "field of the wrong type")
+    assert "typed.toml: duration: expected a finite number" in typed["message"]
+
+
+def test_cli_checks_can_fail() -> None:
+    """A traceback counts as several message lines; a wrong status or a missing word fails."""
+    from contopt.verification.robust_cli import CliCase, _messages, run_cli_case
+
+    tb = 'Traceback (most recent call last):\n  File "x.py", line 1\nValueError: bad\n'
+    assert len(_messages(tb)) == 3
+    bar = "\r[###...] 1/3 exp1 velocity pinv   3 s\r[######] 2/3 x   4 s\ncontopt: error: x\n"
+    assert _messages(bar) == ["contopt: error: x"]
+    r = run_cli_case(CliCase("wrong", ("run", "exp1", "--bogus"), 0, ("no such word",)))
+    assert not r["ok"]
+    assert any("exit status 2" in p for p in r["problems"])

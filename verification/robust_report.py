@@ -168,6 +168,29 @@ def _outside(d: dict[str, Any], h: str) -> list[str]:
     return out + _solver_table(d, extra) + _non_ok(d["non_ok"], ["spec", "why", "message"])
 
 
+def _command_line(d: dict[str, Any], h: str) -> list[str]:
+    out = [
+        f"{h} 6. The command line: {_verdict(d['ok'])}",
+        "",
+        f"{d['cases']} commands, each in its own `python -m contopt.cli` subprocess "
+        f"({d['seconds']:.0f} s): {d['passed']} gave the expected exit status with one line "
+        "on stderr naming the problem (for a scenario file: the file, the field and what "
+        "was expected); the two killed by SIGTERM half-way left no `metrics.json` / "
+        "`index.html` behind.",
+        "",
+        "| case | command | status | message | ok |",
+        "|---|---|---|---|---|",
+    ]
+    for r in d["rows"]:
+        msg = r["message"].replace("|", "\\|")
+        if len(msg) > 110:
+            msg = msg[:107] + "..."
+        ok = "yes" if r["ok"] else "NO: " + "; ".join(r["problems"])
+        cmd = r["command"].replace("|", "\\|")
+        out.append(f"| {r['case']} | `{cmd}` | {r['status']} | {msg} | {ok} |")
+    return out + [""]
+
+
 def markdown_section(d: dict[str, Any], level: int = 2) -> str:
     """The robustness figures as Markdown (``level``: heading level of the title)."""
     h, hh = "#" * level, "#" * (level + 1)
@@ -184,6 +207,8 @@ def markdown_section(d: dict[str, Any], level: int = 2) -> str:
     lines += _nan(d["nan_injection"], hh)
     lines += _infeasible(d["infeasible_level"], hh)
     lines += _outside(d["outside_limits"], hh)
+    if "command_line" in d:
+        lines += _command_line(d["command_line"], hh)
     for fig in d.get("figures", []):
         lines += [f"![{Path(fig).stem}]({fig})", ""]
     return "\n".join(lines) + "\n"

@@ -1,6 +1,6 @@
 """``contopt verify --robustness``: the hardening campaigns, their figures and report.
 
-Five campaigns, each a function of a :class:`RobustnessConfig` returning its figures
+Six campaigns, each a function of a :class:`RobustnessConfig` returning its figures
 (counts, rates, times) as a JSON-ready dict; every case runs in a worker process of
 :func:`~.robust_pool.run_isolated`, so that a crash or a hang in a backend is counted
 against that case only.
@@ -17,6 +17,9 @@ against that case only.
    its index (``wqp-*``) or as the documented soft violation (``hqp-*``), in bounded time.
 5. :func:`outside_campaign`: a start beyond the joint limits is pulled back (or a named
    error), never a foreign exception.
+6. :func:`command_line_campaign`: bad flags, missing or malformed scenario files and
+   commands killed half-way, each ``contopt`` command in a subprocess of its own
+   (:mod:`.robust_cli`).
 
 :func:`run_robustness` runs them all and writes ``robustness.json``, ``robustness.md``
 and two PNG figures in ``<out>/robustness``.
@@ -309,12 +312,20 @@ def outside_campaign(cfg: RobustnessConfig = FULL) -> dict[str, Any]:
 # ------------------------------------------------------------------ all of them
 
 
+def command_line_campaign(cfg: RobustnessConfig = FULL) -> dict[str, Any]:
+    """The command line in real subprocesses (:mod:`.robust_cli`)."""
+    from .robust_cli import cli_campaign
+
+    return cli_campaign(full=True, timeout_s=max(cfg.timeout_s, 120.0))
+
+
 CAMPAIGNS = {
     "malformed_inputs": malformed_campaign,
     "agreement": agreement_campaign,
     "nan_injection": nan_campaign,
     "infeasible_level": infeasible_campaign,
     "outside_limits": outside_campaign,
+    "command_line": command_line_campaign,
 }
 
 
