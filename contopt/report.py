@@ -211,12 +211,18 @@ def build_report(
     extras: list[Extra] = []
     verify_info: dict[str, Any] = {"status": "skipped (--no-verify)"} if not verify else {}
     if verify:
-        fresh = fresh_verification(outdir / "verify")
+        vprofile = "quick" if quick else "ci"
+        fresh = fresh_verification(outdir / "verify", vprofile)
         if fresh is not None:
             verify_info = {"status": f"reused ({fresh})"}
         else:
             extras.append(
-                Extra("verification suite", run_verification, (str(outdir / "verify"),), cost=1e6)
+                Extra(
+                    "verification suite",
+                    run_verification,
+                    (str(outdir / "verify"), vprofile),
+                    cost=1e6,
+                )
             )
     bar = Progress(len(runnable) + len(extras)) if progress else None
     if bar is not None:

@@ -1,9 +1,11 @@
 """The verification summary of a report: run the property suite or reuse a fresh one.
 
 :func:`run_verification` runs ``contopt.verification.runner.run_verify`` with the
-``ci`` profile (in a worker process of the report) and stamps the folder with
-:func:`verification_fingerprint`, a digest of the code it imported; a later report
-reuses a folder with the current fingerprint (:func:`fresh_verification`).
+``ci`` profile (``quick`` for ``contopt report --quick``: 10 examples per case and no
+shrinking, which the section says) in a worker process of the report, and stamps the
+folder with :func:`verification_fingerprint`, a digest of the code it imported; a later
+report reuses a folder with the current fingerprint and a profile at least as strong as
+the one it asks for (:func:`fresh_verification`).
 :func:`verification_blocks` writes the section: the properties, which operators pass,
 the counterexamples of those that fail.
 """
@@ -47,7 +49,18 @@ def verification_fingerprint() -> str:
     return h.hexdigest()[:16]
 
 
-def fresh_verification(dest: Path) -> str | None:
+#: The profiles a report asking for a profile accepts (a stronger one will do).
+ACCEPTS = {"quick": ("quick", "ci", "thorough"), "ci": ("ci", "thorough")}
+
+
+def _profile(folder: Path) -> str | None:
+    try:
+        return str(json.loads((folder / "report.json").read_text())["meta"]["profile"])
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+
+
+def fresh_verification(dest: Path, profile: str = "ci") -> str | None:
     """Where a verification report made by the current code was found, or None.
 
     In order: ``dest`` itself, the ``verify/`` folder of another report beside ``dest``'s
@@ -62,7 +75,7 @@ def fresh_verification(dest: Path) -> str | None:
         stamp = cand / "fingerprint.txt"
         if not ((cand / "report.json").is_file() and stamp.is_file()):
             continue
-        if stamp.read_text().strip() == fp:
+        if stamp.read_text().strip() == fp and _profile(cand) in ACCEPTS[profile]:
             if cand != dest:
                 _copy_verification(cand, dest, fp)
             return str(cand)
@@ -70,11 +83,7 @@ def fresh_verification(dest: Path) -> str | None:
     rj = other / "report.json"
     if other.resolve() != dest.resolve() and rj.is_file():
         newest = max(p.stat().st_mtime for p in _source_files())
-        try:
-            profile = json.loads(rj.read_text())["meta"]["profile"]
-        except (OSError, ValueError, KeyError):
-            return None
-        if rj.stat().st_mtime > newest and profile == "ci":
+        if rj.stat().st_mtime > newest and _profile(other) in ACCEPTS[profile]:
             _copy_verification(other, dest, fp)
             return str(other)
     return None
@@ -88,8 +97,8 @@ def _copy_verification(src: Path, dest: Path, fp: str) -> None:
     (dest / "fingerprint.txt").write_text(fp + "\n")
 
 
-def run_verification(dest: str) -> dict[str, Any]:
-    """Run the suite with the ``ci`` profile into ``dest`` (in a worker process).
+def run_verification(dest: str, profile: str = "ci") -> dict[str, Any]:
+    """Run the suite with ``profile`` into ``dest`` (in a worker process).
 
     Its own progress output goes to ``dest/verify.log``.
     """
@@ -105,7 +114,7 @@ def run_verification(dest: str) -> dict[str, Any]:
         contextlib.redirect_stdout(log),
         contextlib.redirect_stderr(log),
     ):
-        rc = run_verify(d, profile="ci")
+        rc = run_verify(d, profile=profile)
     (d / "fingerprint.txt").write_text(fp + "\n")
     return {"status": f"ran (exit status {rc}, {time.perf_counter() - t0:.0f} s)"}
 
@@ -130,6 +139,12 @@ def verification_blocks(dest: Path, outdir: Path, info: dict[str, Any]) -> list[
             "Each property is checked by hypothesis on each operator; the known-bad operators "
             "(the plain pseudo-inverse, the printed equations) are expected to fail, which "
             f"shows the properties can fail. Full report: [{rel}/report.md]({rel}/report.md)."
+            + (
+                " Profile `quick` is a preview (10 examples per case, counterexamples not "
+                "shrunk); `contopt verify` runs the `ci` profile."
+                if meta.get("profile") == "quick"
+                else ""
+            )
         )
     )
     props: dict[str, list[dict[str, Any]]] = {}

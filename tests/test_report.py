@@ -359,3 +359,17 @@ def test_worker_crash_is_a_row_not_a_crash(tmp_path: Path) -> None:
     )
     assert "died" in extra["crash"]["error"]
     assert not recs[0].metrics.get("failed") and recs[0].metrics["steps"] > 0
+
+
+def test_a_quick_verification_is_not_reused_by_a_full_report(tmp_path: Path) -> None:
+    from contopt.report_verify import fresh_verification, verification_fingerprint
+
+    dest = tmp_path / "rep" / "verify"
+    dest.mkdir(parents=True)
+    (dest / "report.json").write_text(json.dumps({"meta": {"profile": "quick"}, "results": []}))
+    (dest / "fingerprint.txt").write_text(verification_fingerprint() + "\n")
+    assert fresh_verification(dest, "quick") == str(dest)
+    assert fresh_verification(dest, "ci") is None  # a preview does not stand for the suite
+    (dest / "report.json").write_text(json.dumps({"meta": {"profile": "ci"}, "results": []}))
+    assert fresh_verification(dest, "ci") == str(dest)
+    assert fresh_verification(dest, "quick") == str(dest)  # a stronger one will do

@@ -42,6 +42,17 @@ PROFILES: dict[str, dict[str, Any]] = {
         print_blob=False,
         report_multiple_bugs=False,
     ),
+    # a preview (``contopt report --quick``): few examples, no shrinking of the
+    # counterexamples (shrinking is most of the time of the cases expected to fail)
+    "quick": dict(
+        derandomize=True,
+        deadline=None,
+        database=None,
+        max_examples=10,
+        print_blob=False,
+        report_multiple_bugs=False,
+        phases=[Phase.explicit, Phase.generate],
+    ),
     "thorough": dict(
         derandomize=False,
         deadline=None,
