@@ -20,8 +20,8 @@ its own level and at the other one where it makes sense (:func:`default_levels`)
 every available solver. Every run uses its scenario's ``[quick] duration_scale``
 (:data:`DEFAULT_SCALE`): :meth:`Scenario.time_scaled` keeps the path in configuration
 space and the claims of the scenario while the simulated time shrinks (the full-length
-default takes about half an hour on two cores, this one a third of it). A run more than about 4
-times slower than real time is stopped (:func:`run_budget`). ``--quick``: the same time
+default takes about half an hour on two cores, this one a sixth of it). A run more than
+about 1.5 times slower than real time is stopped (:func:`run_budget`). ``--quick``: the same time
 scale, each scenario at its own level only, the main solvers (:data:`QUICK_SOLVERS`).
 ``build_report(duration_scale=1)`` runs the experiments at their full length.
 
@@ -85,8 +85,12 @@ DEFAULT_VARIANTS = {"exp2": ["limits_priority='bottom'"]}
 #: ``[quick] duration_scale``.
 DEFAULT_SCALE: float | str = "quick"
 #: A run slower than this many times real time is stopped (plus :data:`BUDGET_BASE` s).
-BUDGET_FACTOR = 4.0
-BUDGET_BASE = 5.0
+#: The laws of the paper run at 1-3 x real time here (Python, 1 kHz control): the budget
+#: stops the backends that need several milliseconds per step (highs, cvxpy, and some
+#: levels of proxqp at their iteration limit), which would otherwise take most of the
+#: default report's time.
+BUDGET_FACTOR = 1.5
+BUDGET_BASE = 3.0
 #: The main solvers of ``--quick`` (those installed are used).
 QUICK_SOLVERS = ("continuous", "pinv", "hqp-daqp", "hqp-proxqp", "wqp-daqp")
 LEVELS = ("velocity", "torque")
@@ -354,10 +358,10 @@ def default_levels(sc: Any, quick: bool) -> list[str]:
 def run_budget(duration: float) -> float:
     """Default wall-time budget [s] of a run simulating ``duration`` seconds.
 
-    :data:`BUDGET_BASE` + :data:`BUDGET_FACTOR` x ``duration``: a run more than about 4
-    times slower than real time (a law needing 4 ms or more for a 1 ms control step,
-    with the simulation) is stopped and its row says so, instead of holding the report
-    up for minutes; its step times are kept for the timing figure.
+    :data:`BUDGET_BASE` + :data:`BUDGET_FACTOR` x ``duration``: a run more than about
+    1.5 times slower than real time (a law needing 1.5 ms or more for a 1 ms control
+    step, with the simulation) is stopped and its row says so, instead of holding the
+    report up for minutes; its step times are kept for the timing figure.
     """
     return BUDGET_BASE + BUDGET_FACTOR * duration
 
