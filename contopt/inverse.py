@@ -58,6 +58,7 @@ from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike
+from scipy.linalg.lapack import dgesdd as _dgesdd
 from scipy.linalg.lapack import dsyevd as _dsyevd
 
 from ._validate import FloatArray, as_activation, as_matrix, as_symmetric_activation
@@ -118,7 +119,13 @@ def batched_pinv(M: FloatArray, tol: float, damping: float) -> FloatArray:
     Singular values ``<= tol`` are dropped; ``damping > 0`` filters the others as
     ``s / (s^2 + damping^2)``.
     """
-    u, s, vt = np.linalg.svd(M, full_matrices=False)
+    if M.ndim == 2 and M.size:
+        # one matrix: LAPACK's dgesdd directly (half the cost of numpy's wrapper)
+        u, s, vt, info = _dgesdd(M, full_matrices=0)
+        if info != 0:
+            raise np.linalg.LinAlgError(f"dgesdd failed (info={info})")
+    else:
+        u, s, vt = np.linalg.svd(M, full_matrices=False)
     if damping > 0.0:
         inv = np.where(s > tol, s / (s * s + damping * damping), 0.0)
     else:
