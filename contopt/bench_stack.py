@@ -253,6 +253,27 @@ def run_stack(config: BenchConfig, repeat: int | None = None) -> BenchResult:
     notes = [f"{len(names)} solvers from contopt.available_solvers(): {', '.join(names)}"]
     for lv in levels:
         notes += _ratio_notes(lv, ks, cells[lv], names)
+    # the same steps with only the solvers of the ratios, timed in turn: a controller
+    # runs one law, and timing 19 in turn evicts each one's data and code from the caches
+    trio = [n for n in dict.fromkeys(x for pair in RATIO_PAIRS for x in pair) if n in names]
+    if len(names) > len(trio) >= 2:
+        timed3 = iter(
+            run_cases(
+                cases, trio, config.warmup, f"bench stack ({', '.join(trio)})", config.stall_timeout
+            )
+        )
+        cells3: dict[str, dict[int, dict[str, Cell]]] = {lv: {} for lv in levels}
+        for k in config.stack_ks:
+            for lv in levels:
+                cells3[lv][k] = next(timed3)
+        for lv in levels:
+            tables.append(
+                (
+                    f"### {lv} level, only {', '.join(trio)} timed in turn: median [us]",
+                    _table(ks, cells3[lv], trio, "k=", foot),
+                )
+            )
+            notes += _ratio_notes(f"{lv} (only {len(trio)} solvers)", ks, cells3[lv], trio)
     notes += foot.notes()
     fig, axes = new_figure(2, width=5.5 if len(names) < 8 else 6.2)
     for ax, lv in zip(axes, levels, strict=True):
@@ -280,6 +301,9 @@ def run_stack(config: BenchConfig, repeat: int | None = None) -> BenchResult:
         f"per (k, level): {config.warmup} warm-up steps then {steps} timed steps; the "
         "solvers are timed in turn at each step; one solver instance per level, built once "
         "with contopt.make_solver(name); time = solve_velocity / solve_torque call",
+        "then the same steps again with only the solvers of the ratios timed in turn "
+        "(each solver's data and code stay in the caches, as in a controller running one "
+        "law): the last two tables",
         "n/a: the solver has no torque variant (SolverError); error: message of what it "
         f"raised, or that it gave no answer within {config.stall_timeout:g} s (then killed "
         "and not timed further)",

@@ -167,7 +167,7 @@ def test_stuck_and_dying_solvers_are_recorded(monkeypatch: pytest.MonkeyPatch) -
     t0 = time.monotonic()
     res = run_stack(cfg)
     assert time.monotonic() - t0 < 20
-    for _, table in res.tables:
+    for _, table in res.tables[:2]:  # the tables of every solver (then the ratio pairs alone)
         rows = {r[0]: r[1:] for r in table.rows}
         assert all(c.startswith("error [") for c in rows["hang"] + rows["die"])
     assert any(n.startswith("[1] hang: error: no answer within 1 s") for n in res.notes)
