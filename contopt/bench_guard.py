@@ -17,6 +17,7 @@ from __future__ import annotations
 import gc
 import multiprocessing as mp
 import os
+import signal
 import sys
 import time
 from collections.abc import Callable, Hashable, Sequence
@@ -158,6 +159,7 @@ def _child(
     beat: _Beat,
     conn: Any,
 ) -> None:
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the command line's handler
     devnull = os.open(os.devnull, os.O_WRONLY)
     os.dup2(devnull, 1)
     sys.stdout = open(os.devnull, "w")  # lives as long as the child

@@ -179,54 +179,58 @@ def eigvalsh(S: FloatArray) -> FloatArray:
     return w
 
 
-@dataclass(frozen=True)
 class _Pattern:
     """The masks of the subsets of k partial rows among r (cached per pattern).
 
     ``rowmask`` (2^k, r) holds 1 for the rows of each subset (rows always in
-    included); ``bits`` (2^k, k) the partial rows' membership; ``outer`` (2^k, r, r)
-    the products ``rowmask_i rowmask_j``; ``inside`` and ``outside`` (2^k, r, r) the
-    diagonal matrices of ``rowmask`` and ``1 - rowmask``.
+    included); ``bits`` (2^k, k) the partial rows' membership. The (2^k, r, r) stacks of
+    the row Gram kernel are built on first use: ``outer`` (the products
+    ``rowmask_i rowmask_j``), ``inside`` and ``outside`` (the diagonal matrices of
+    ``rowmask`` and ``1 - rowmask``).
     """
 
-    rowmask: FloatArray
-    bits: np.ndarray
-    outer: FloatArray
-    inside: FloatArray
-    outside: FloatArray
+    __slots__ = ("rowmask", "bits", "_stacks")
+
+    def __init__(self, r: int, pidx: np.ndarray) -> None:
+        k = pidx.size
+        self.bits = subset_masks(k) > 0
+        self.rowmask = np.ones((1 << k, r))
+        self.rowmask[:, pidx] = self.bits
+        self.bits.flags.writeable = False
+        self.rowmask.flags.writeable = False
+        self._stacks: tuple[FloatArray, FloatArray, FloatArray] | None = None
+
+    def stacks(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``(outer, inside, outside)``."""
+        if self._stacks is None:
+            rm = self.rowmask
+            eye = np.eye(rm.shape[1])[None]
+            out = (
+                rm[:, :, None] * rm[:, None, :],
+                rm[:, :, None] * eye,
+                (1.0 - rm)[:, :, None] * eye,
+            )
+            for x in out:
+                x.flags.writeable = False
+            self._stacks = out
+        return self._stacks
 
 
-def _make_pattern(r: int, pidx: np.ndarray) -> _Pattern:
-    k = pidx.size
-    bits = subset_masks(k) > 0
-    rowmask = np.ones((1 << k, r))
-    rowmask[:, pidx] = bits
-    eye = np.eye(r)[None]
-    out = _Pattern(
-        rowmask=rowmask,
-        bits=bits,
-        outer=rowmask[:, :, None] * rowmask[:, None, :],
-        inside=rowmask[:, :, None] * eye,
-        outside=(1.0 - rowmask)[:, :, None] * eye,
-    )
-    for a in (out.rowmask, out.bits, out.outer, out.inside, out.outside):
-        a.flags.writeable = False
-    return out
-
-
-@lru_cache(maxsize=512)
+@lru_cache(maxsize=128)
 def _cached_pattern(r: int, key: bytes) -> _Pattern:
-    return _make_pattern(r, np.frombuffer(key, dtype=np.intp))
+    return _Pattern(r, np.frombuffer(key, dtype=np.intp))
 
 
-#: Patterns with at most this many partial rows are cached (2^6 subsets of r x r masks).
+#: Patterns of at most PATTERN_CACHE_K partial rows among at most PATTERN_CACHE_R rows
+#: are cached (at most 2^6 x 32 x 32 x 3 floats, 1.5 MB, each).
 PATTERN_CACHE_K = 6
+PATTERN_CACHE_R = 32
 
 
 def _pattern(r: int, pidx: np.ndarray) -> _Pattern:
-    if pidx.size <= PATTERN_CACHE_K:
+    if pidx.size <= PATTERN_CACHE_K and r <= PATTERN_CACHE_R:
         return _cached_pattern(r, pidx.astype(np.intp).tobytes())
-    return _make_pattern(r, pidx)
+    return _Pattern(r, pidx)
 
 
 def _enumerate(
@@ -329,8 +333,9 @@ def _gram_rows(
     """
     if damping > 0.0 and not _well_conditioned(K, tol):
         return None
-    DKD = K * pat.outer
-    fill = pat.outside if damping == 0.0 else pat.outside + (damping * damping) * pat.inside
+    outer, inside, outside = pat.stacks()
+    DKD = K * outer
+    fill = outside if damping == 0.0 else outside + (damping * damping) * inside
     Ainv = _inverses(DKD + fill)
     if Ainv is None or (damping == 0.0 and not _gram_accepted(Ainv[-1], float(K.trace()), tol)):
         return None

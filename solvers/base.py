@@ -186,7 +186,10 @@ def normalise(J: FloatArray, L: FloatArray) -> FloatArray:
     LAPACK's triangular solve ``dtrtrs`` directly (scipy's ``solve_triangular``
     wrapper costs four times the solve at these sizes).
     """
-    return dtrtrs(L, J.T, lower=1)[0].T
+    X, info = dtrtrs(L, J.T, lower=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dtrtrs: singular factor (info={info})")
+    return X.T
 
 
 def normalise_all(Js: list[FloatArray], L: FloatArray) -> list[FloatArray]:
@@ -203,7 +206,10 @@ def normalise_all(Js: list[FloatArray], L: FloatArray) -> list[FloatArray]:
 
 def from_normalised(u: FloatArray, L: FloatArray) -> FloatArray:
     """``qdd = L^{-T} u``."""
-    return dtrtrs(L, u, lower=1, trans=1)[0]
+    x, info = dtrtrs(L, u, lower=1, trans=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dtrtrs: singular factor (info={info})")
+    return x
 
 
 @contextmanager

@@ -113,3 +113,14 @@ def test_nan_in_jacobian_is_caught_before_the_command():
     stack[1] = bad
     with pytest.raises(contopt.InputError, match=r"tasks\[1\].*NaN"):  # refused at compile time
         contopt.solve_velocity(stack, "continuous")
+
+
+def test_a_singular_factor_is_refused_not_ignored() -> None:
+    # LAPACK's dtrtrs leaves the right-hand side untouched when L has a zero pivot
+    from contopt.solvers.base import from_normalised, normalise
+
+    L = np.array([[1.0, 0.0], [2.0, 0.0]])
+    with pytest.raises(np.linalg.LinAlgError):
+        normalise(np.array([[3.0, 4.0]]), L)
+    with pytest.raises(np.linalg.LinAlgError):
+        from_normalised(np.array([3.0, 4.0]), L)

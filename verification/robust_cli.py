@@ -11,6 +11,7 @@ message and time.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import re
 import signal
@@ -183,6 +184,7 @@ def run_cli_case(case: CliCase, timeout_s: float = 120.0) -> dict[str, Any]:
                 env=env,
                 stdout=out_fh,
                 stderr=subprocess.PIPE,
+                start_new_session=True,  # a timed-out case is killed with its workers
             )
             stderr, killed = _collect(proc, case.kill_after, timeout_s)
         stdout = out_path.read_text(errors="replace")
@@ -247,7 +249,8 @@ def _collect(
                 pass
             break
         if time.monotonic() > deadline:
-            proc.kill()
+            with contextlib.suppress(ProcessLookupError):
+                os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
             buf += b"\n(case timed out)\n"
             break

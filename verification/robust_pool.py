@@ -23,6 +23,7 @@ from __future__ import annotations
 import faulthandler
 import multiprocessing as mp
 import os
+import signal
 import sys
 import time
 from collections import deque
@@ -64,6 +65,9 @@ class PoolStats:
 def _serve(func: CaseFunction, conn: Connection, quiet: bool, one_shot: bool = False) -> None:
     """Worker loop: receive ``(index, spec)``, send ``(index, value, seconds)``
     (``one_shot``: one case, then exit)."""
+    # a worker forked from the command line inherits its SIGTERM handler (which turns
+    # the signal into an exception): here SIGTERM must end the worker, not a case
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     if quiet:
         faulthandler.disable()  # pytest's writes a crash's traceback to a saved stderr
         devnull = os.open(os.devnull, os.O_WRONLY)
