@@ -262,15 +262,24 @@ def time_allowance(spec: RunSpec) -> float:
     return 120.0 + 3.0 * soft
 
 
+#: A run is stopped early when, after PROJECT_AFTER seconds of wall time, its pace
+#: projects a total beyond PROJECT_MARGIN times its budget: it would be stopped anyway,
+#: and waiting for the budget would only spend the report's time.
+PROJECT_AFTER = 2.0
+PROJECT_MARGIN = 1.5
+
+
 @contextmanager
-def _budgeted_solvers(budget: float) -> Iterator[None]:
+def _budgeted_solvers(budget: float, steps: int | None = None) -> Iterator[None]:
     """Within the block, solvers built for a simulation stop the run after ``budget`` s.
 
     The controller builds its solver once (``contopt.sim_control.make_solver``); the
     wrapper makes each ``solve_velocity`` / ``solve_torque`` raise
     :class:`BudgetExceeded` once ``budget`` seconds have passed since the solver was
-    built. ``run_loop`` records that like any solver error: ``failed`` with the time
-    reached, and the trace (and metrics) up to there.
+    built, or earlier when the run has ``steps`` control steps in all and its pace
+    projects a total beyond :data:`PROJECT_MARGIN` x ``budget`` (checked from
+    :data:`PROJECT_AFTER` s on). ``run_loop`` records that like any solver error:
+    ``failed`` with the time reached, and the trace (and metrics) up to there.
     """
     import contopt.sim_control as sim_control
 
@@ -281,16 +290,29 @@ def _budgeted_solvers(budget: float) -> Iterator[None]:
 
     def make(name: Any, **options: Any) -> Any:
         solver = original(name, **options)
-        deadline = time.perf_counter() + budget
+        t0 = time.perf_counter()
+        deadline = t0 + budget
+        done = [0]
         for meth in ("solve_velocity", "solve_torque"):
             bound = getattr(solver, meth)
 
             def guarded(*args: Any, _bound: Any = bound, **kw: Any) -> Any:
-                if time.perf_counter() > deadline:
+                now = time.perf_counter()
+                if now > deadline:
                     raise BudgetExceeded(
                         f"stopped after the run's budget of {budget:.0f} s of wall time "
                         "(the metrics cover the part simulated)"
                     )
+                done[0] += 1
+                spent = now - t0
+                if steps and spent > PROJECT_AFTER and done[0] > 1:
+                    projected = spent * steps / (done[0] - 1)
+                    if projected > PROJECT_MARGIN * budget:
+                        raise BudgetExceeded(
+                            f"stopped: at its pace the run would take {projected:.0f} s of "
+                            f"wall time, beyond its budget of {budget:.0f} s (the metrics "
+                            "cover the part simulated)"
+                        )
                 return _bound(*args, **kw)
 
             setattr(solver, meth, guarded)
@@ -301,6 +323,17 @@ def _budgeted_solvers(budget: float) -> Iterator[None]:
         yield
     finally:
         sim_control.make_solver = original
+
+
+def _total_steps(spec: RunSpec) -> int | None:
+    """Control steps of a run (None when the scenario does not load here)."""
+    from contopt.simulation import load_scenario
+
+    try:
+        period = float(load_scenario(spec.source).control_period)
+    except Exception:  # noqa: BLE001 - the run itself reports a bad scenario
+        return None
+    return max(1, int(round(spec.duration / period)))
 
 
 def execute_run(spec: RunSpec, runs_dir: str) -> dict[str, Any]:
@@ -323,7 +356,7 @@ def execute_run(spec: RunSpec, runs_dir: str) -> dict[str, Any]:
         signal.setitimer(signal.ITIMER_REAL, allowance)
     store = True
     try:
-        with _budgeted_solvers(spec.budget):
+        with _budgeted_solvers(spec.budget, _total_steps(spec)):
             res = simulate(
                 spec.source,
                 spec.solver,

@@ -373,3 +373,32 @@ def test_a_quick_verification_is_not_reused_by_a_full_report(tmp_path: Path) -> 
     (dest / "report.json").write_text(json.dumps({"meta": {"profile": "ci"}, "results": []}))
     assert fresh_verification(dest, "ci") == str(dest)
     assert fresh_verification(dest, "quick") == str(dest)  # a stronger one will do
+
+
+def test_a_hopeless_run_is_stopped_before_its_budget(monkeypatch: pytest.MonkeyPatch) -> None:
+    import time
+
+    import contopt.report_runs as rr
+    import contopt.sim_control as sim_control
+
+    class Slow:
+        def solve_velocity(self, *args: Any) -> str:
+            time.sleep(0.01)
+            return "ok"
+
+        solve_torque = solve_velocity
+
+    monkeypatch.setattr(sim_control, "make_solver", lambda name, **kw: Slow())
+    monkeypatch.setattr(rr, "PROJECT_AFTER", 0.05)
+    # 10 ms a step, 10,000 steps: about 100 s projected against a budget of 10 s
+    with rr._budgeted_solvers(10.0, steps=10_000):
+        solver = sim_control.make_solver("any")
+        t0 = time.perf_counter()
+        with pytest.raises(rr.BudgetExceeded, match="at its pace"):
+            for _ in range(1000):
+                solver.solve_velocity()
+        assert time.perf_counter() - t0 < 1.0
+    # the same pace within the budget runs on
+    with rr._budgeted_solvers(10.0, steps=20):
+        solver = sim_control.make_solver("any")
+        assert all(solver.solve_velocity() == "ok" for _ in range(20))
