@@ -38,6 +38,13 @@ Shortcuts that give the QP's own answer without calling it: a level with no rows
 skipped; an inequality-only level already met by the current point has optimum 0; once
 ``rank V = n`` the point is fixed and the remaining levels are only evaluated.
 
+Every level's rows are first scaled by one factor giving them a unit root-mean-square
+norm (:class:`~.qpstack_.StackRows` with ``normalise=True``): the level's optimum set is
+the same, and the backends' absolute tolerances then mean the same thing whatever the
+units of the tasks. Without it, a level whose Jacobian and target are of order 1e-5 is
+"solved" by the starting point (every backend here returned 0 for it) and passes every
+check. Costs and violations in ``Solution.info`` are in the tasks' own units.
+
 Checks (never trusting a backend's status): each QP's point must be finite, meet its
 constraints within ``TOLERANCES[backend]`` and cost no more than the previous level's
 point (which is feasible for it); at the end each level's cost must be within tolerance
@@ -137,7 +144,7 @@ class HqpSolver(QPStackSolver):
     def _solve(
         self, levels: list[CompiledLevel], L: FloatArray | None
     ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]]:
-        S = StackRows(levels)
+        S = StackRows(levels, normalise=True)
         n, nlev = S.n, len(levels)
         x = np.zeros(n)
         V, N = np.zeros((0, n)), np.eye(n)  # locked row space (r, n), its complement (n, n - r)
@@ -168,9 +175,10 @@ class HqpSolver(QPStackSolver):
             X[:, 0], X[:, 1] = x, x_new
             rho, scale = _level_cost(E, e, C, lo, up, X)
             if not rho[1] <= rho[0] + self.tol * scale:  # NaN fails too
+                u = 1.0 / S.factors[i]
                 raise SolverError(
-                    f"{self.name}: level {i}: the backend's point costs {rho[1]:.6g}, more than "
-                    f"the feasible point of the level above ({rho[0]:.6g})",
+                    f"{self.name}: level {i}: the backend's point costs {rho[1] * u:.6g}, more "
+                    f"than the feasible point of the level above ({rho[0] * u:.6g})",
                     problem=qp.as_dict(),
                     result=res,
                 )
@@ -180,7 +188,8 @@ class HqpSolver(QPStackSolver):
             if c1:
                 self._widen(S.C[:c1] @ x, la[:c1], ua[:c1])
             if me:
-                V, N = _lock(E @ N, N, V, self.rcond * float(np.linalg.norm(levels[i].A)))
+                tol = self.rcond * S.factors[i] * float(np.linalg.norm(levels[i].A))
+                V, N = _lock(E @ N, N, V, tol)
         final: dict[str, Any] | None = None
         if solved and N.shape[1]:
             x, final = self._least_norm(x, V, S.C, la, ua, L)
@@ -191,19 +200,20 @@ class HqpSolver(QPStackSolver):
             if status[i] == "determined":
                 optimum[i] = rho[i]
         bad = np.flatnonzero(~(rho <= optimum + self.tol * scales))  # NaN is bad too
+        unit = 1.0 / S.factors  # back to the units of the tasks
         if bad.size:
             i = int(bad[0])
             raise SolverError(
-                f"{self.name}: level {i} ends with residual {rho[i]:.6g}, worse than its "
-                f"optimum {optimum[i]:.6g}: a lower level degraded it",
-                result={"x": x, "optimum": optimum, "status": status},
+                f"{self.name}: level {i} ends with residual {rho[i] * unit[i]:.6g}, worse than "
+                f"its optimum {optimum[i] * unit[i]:.6g}: a lower level degraded it",
+                result={"x": x, "optimum": optimum * unit, "status": status},
             )
         info = {
             "backend": self.backend.name,
-            "residuals": rho.tolist(),
-            "task_residuals": eq.tolist(),
-            "violations": vi.tolist(),
-            "optimum": optimum.tolist(),
+            "residuals": (rho * unit).tolist(),
+            "task_residuals": (eq * unit).tolist(),
+            "violations": (vi * unit).tolist(),
+            "optimum": (optimum * unit).tolist(),
             "iterations": iters,
             "status": status,
             "final": final,

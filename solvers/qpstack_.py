@@ -45,11 +45,31 @@ class StackRows:
         For each level, the mask of the rows of ``CompiledLevel.C`` kept (None: all).
     """
 
-    __slots__ = ("n", "W", "E", "C", "lo", "up", "e_off", "c_off", "keep", "me", "levels")
+    __slots__ = (
+        "n",
+        "W",
+        "E",
+        "C",
+        "lo",
+        "up",
+        "e_off",
+        "c_off",
+        "keep",
+        "me",
+        "levels",
+        "factors",
+    )
 
-    def __init__(self, levels: list[CompiledLevel]) -> None:
+    def __init__(self, levels: list[CompiledLevel], normalise: bool = False) -> None:
+        """``normalise``: scale each level's rows (equality and inequality rows, bounds
+        and targets alike) by one factor that gives them a unit root-mean-square norm,
+        ``factors[k]`` (1 for a level without rows). One positive factor per level
+        leaves that level's optimum set unchanged, and the backends, whose tolerances are
+        absolute, then see the same problem whatever the units of the tasks (a task
+        Jacobian of 1e-5 would otherwise be solved by the starting point)."""
         self.levels = levels
         self.n = n = levels[0].J.shape[1]
+        self.factors = np.ones(len(levels))
         Es: list[FloatArray] = []
         es: list[FloatArray] = []
         Cs: list[FloatArray] = []
@@ -69,6 +89,14 @@ class StackRows:
                 fin = np.isfinite(lo) | np.isfinite(up)
                 if not fin.all():
                     keep, C, lo, up = fin, C[fin], lo[fin], up[fin]
+            if normalise:
+                rows = Es[-1].shape[0] + C.shape[0]
+                sq = float(np.vdot(Es[-1], Es[-1])) + float(np.vdot(C, C))
+                if rows and sq > 0.0 and np.isfinite(sq):
+                    f = float(np.sqrt(rows / sq))
+                    self.factors[len(Cs)] = f
+                    Es[-1], es[-1] = f * Es[-1], f * es[-1]
+                    C, lo, up = f * C, f * lo, f * up
             Cs.append(C)
             los.append(lo)
             ups.append(up)

@@ -313,3 +313,22 @@ def test_info_reports_residuals_and_iterations() -> None:
     for key in ("residuals", "task_residuals", "violations", "optimum", "iterations"):
         assert len(sol.info[key]) == 3
     assert sol.info["qp_solves"] >= 3
+
+
+@pytest.mark.parametrize("name", HQP)
+@pytest.mark.parametrize("scale", [1e-5, 1e3])
+def test_answers_do_not_depend_on_the_units_of_the_tasks(name: str, scale: float) -> None:
+    """Tasks in other units (a Jacobian and target of 1e-5): the same least-squares cascade.
+
+    Without the per-level normalisation every backend returned the starting point 0 for
+    the 1e-5 stack, and contopt's absolute checks let it through."""
+    rng = np.random.default_rng(3)
+    stack = [
+        Task(scale * rng.standard_normal((3, N)), scale * rng.standard_normal(3)),
+        Task(scale * rng.standard_normal((N, N)), scale * rng.standard_normal(N)),
+    ]
+    ref = contopt.make_solver("pinv").solve_velocity(stack).dq
+    sol = contopt.make_solver(name).solve_velocity(stack)
+    assert np.abs(sol.dq - ref).max() <= 100 * tol(name) * np.abs(ref).max()
+    # the reported residuals are in the tasks' units
+    assert sol.info["residuals"][0] == pytest.approx(0.0, abs=1e-6 * scale)
