@@ -23,6 +23,12 @@ With the default ratio the levels below the second weigh :math:`10^{-8}`,
 SCS, Clarabel stop on gradients of about 1e-9), so the directions that only those
 levels determine come out arbitrary, and backends disagree there by O(1). That is the
 weighted baseline's loss of priority, not a defect of a backend.
+
+Units: unlike the ``hqp-*`` cascade (which normalises each level), the weighted QP is
+solved as defined, and its damping is absolute: with task Jacobians and targets of
+order 1e-5, the terms :math:`c_k\|E_kx - e_k\|^2` (1e-10 and below) fall under
+:math:`\delta\|x\|^2` and the answer shrinks towards 0. Express the tasks in units of
+order 1, or set ``damping`` accordingly.
 """
 
 from __future__ import annotations
