@@ -147,9 +147,10 @@ def subset_masks(k: int) -> FloatArray:
     return _masks(k) if k <= 20 else _masks.__wrapped__(k)
 
 
-def subset_weights(masks: FloatArray, h: FloatArray) -> FloatArray:
-    r"""Weights :math:`\prod_{i\in Q} h_i \prod_{j\notin Q}(1-h_j)` of every subset."""
-    return np.prod(np.where(masks > 0, h[None, :], 1.0 - h[None, :]), axis=1)
+def subset_weights(masks: np.ndarray, h: FloatArray) -> FloatArray:
+    r"""Weights :math:`\prod_{i\in Q} h_i \prod_{j\notin Q}(1-h_j)` of every subset
+    (``masks`` as :func:`subset_masks`, float or boolean)."""
+    return np.multiply.reduce(np.where(masks, h, 1.0 - h), axis=1)
 
 
 def _wsum(w: FloatArray, P: FloatArray) -> FloatArray:
@@ -259,8 +260,7 @@ def _enumerate(
         )
     r, c = Ca.shape
     pat = _pattern(r, pidx)
-    hp = ha[pidx]
-    w = np.multiply.reduce(np.where(pat.bits, hp, 1.0 - hp), axis=1)
+    w = subset_weights(pat.bits, ha[pidx])
     M = pat.rowmask[:, :, None] * Ca  # (2^k, r, c)
     out: tuple[FloatArray, FloatArray | None] | None = None
     if r <= c:

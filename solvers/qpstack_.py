@@ -77,26 +77,21 @@ class StackRows:
         ups: list[FloatArray] = []
         self.keep: list[np.ndarray | None] = []
         e_off, c_off = [0], [0]
-        for lv in levels:
-            if lv.w is None:
-                Es.append(lv.A)
-                es.append(lv.b)
-            else:
-                Es.append(lv.w[:, None] * lv.A)
-                es.append(lv.w * lv.b)
+        for k, lv in enumerate(levels):
+            E, e = (lv.A, lv.b) if lv.w is None else (lv.w[:, None] * lv.A, lv.w * lv.b)
             C, lo, up, keep = lv.C, lv.lo, lv.up, None
             if C.shape[0]:
                 fin = np.isfinite(lo) | np.isfinite(up)
                 if not fin.all():
                     keep, C, lo, up = fin, C[fin], lo[fin], up[fin]
             if normalise:
-                rows = Es[-1].shape[0] + C.shape[0]
-                sq = float(np.vdot(Es[-1], Es[-1])) + float(np.vdot(C, C))
+                rows = E.shape[0] + C.shape[0]
+                sq = float(np.vdot(E, E)) + float(np.vdot(C, C))
                 if rows and sq > 0.0 and np.isfinite(sq):
-                    f = float(np.sqrt(rows / sq))
-                    self.factors[len(Cs)] = f
-                    Es[-1], es[-1] = f * Es[-1], f * es[-1]
-                    C, lo, up = f * C, f * lo, f * up
+                    f = self.factors[k] = float(np.sqrt(rows / sq))
+                    E, e, C, lo, up = f * E, f * e, f * C, f * lo, f * up
+            Es.append(E)
+            es.append(e)
             Cs.append(C)
             los.append(lo)
             ups.append(up)

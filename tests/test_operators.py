@@ -105,28 +105,35 @@ def test_damping_bounds_the_inverse_near_singularity():
     )
 
 
-def _count_svd(monkeypatch):
-    """Count the subset factorisations, through the SVD kernel or the Gram kernels."""
+def _spy_kernels(monkeypatch):
+    """Record each subset factorisation as ``(kernel, subsets)``: ``"pinv"`` (one
+    matrix), ``"svd"`` (a batch), ``"rows"`` / ``"cols"`` (a Gram kernel that answered)."""
     calls = []
     orig = inv.batched_pinv
     orig_rows, orig_cols = inv._gram_rows, inv._gram_cols
 
     def spy(M, tol, damping):
-        calls.append(M.shape[0] if M.ndim == 3 else 1)
+        calls.append(("svd", M.shape[0]) if M.ndim == 3 else ("pinv", 1))
         return orig(M, tol, damping)
 
-    def spy_rows(M, *args):
-        calls.append(M.shape[0])
-        return orig_rows(M, *args)
+    def gram(kind, fn):
+        def spied(M, *args):
+            out = fn(M, *args)
+            if out is not None:
+                calls.append((kind, M.shape[0]))
+            return out
 
-    def spy_cols(M, *args):
-        calls.append(M.shape[0])
-        return orig_cols(M, *args)
+        return spied
 
     monkeypatch.setattr(inv, "batched_pinv", spy)
-    monkeypatch.setattr(inv, "_gram_rows", spy_rows)
-    monkeypatch.setattr(inv, "_gram_cols", spy_cols)
+    monkeypatch.setattr(inv, "_gram_rows", gram("rows", orig_rows))
+    monkeypatch.setattr(inv, "_gram_cols", gram("cols", orig_cols))
     return calls
+
+
+def _subsets(calls):
+    """How many subset matrices were factorised."""
+    return sum(n for _, n in calls)
 
 
 @pytest.mark.parametrize("k", [0, 1, 3, 5])
@@ -136,9 +143,9 @@ def test_cost_is_two_to_the_partial_coupled_rows(monkeypatch, k):
     h = np.zeros(m)
     h[:3] = 1.0
     h[3 : 3 + k] = RNG.uniform(0.1, 0.9, k)
-    calls = _count_svd(monkeypatch)
+    calls = _spy_kernels(monkeypatch)
     X = contopt.continuous_inverse(J, h)
-    assert sum(calls) == (1 << k if k else 1)
+    assert _subsets(calls) == (1 << k if k else 1)
     np.testing.assert_allclose(X, literal_continuous_inverse(J, h), atol=1e-9)
 
 
@@ -148,9 +155,9 @@ def test_orthogonal_groups_add_costs(monkeypatch):
     for g in range(3):
         J[2 * g : 2 * g + 2, 2 * g : 2 * g + 2] = RNG.standard_normal((2, 2))
     h = RNG.uniform(0.1, 0.9, 6)
-    calls = _count_svd(monkeypatch)
+    calls = _spy_kernels(monkeypatch)
     X = contopt.continuous_inverse(J, h)
-    assert sum(calls) == 3 * 4
+    assert _subsets(calls) == 3 * 4
     np.testing.assert_allclose(X, literal_continuous_inverse(J, h), atol=1e-10)
 
 
@@ -158,9 +165,9 @@ def test_orthonormal_rows_are_linear_in_h(monkeypatch):
     J = np.vstack([np.eye(7), np.eye(7)])  # joint-limit rows, lower and upper
     h = np.zeros(14)
     h[[0, 3, 12]] = [0.2, 1.0, 0.6]
-    calls = _count_svd(monkeypatch)
+    calls = _spy_kernels(monkeypatch)
     X = contopt.continuous_inverse(J, h)
-    assert sum(calls) <= 1  # only the fully active row, no enumeration
+    assert _subsets(calls) <= 1  # only the fully active row, no enumeration
     np.testing.assert_allclose(X, J.T * h, atol=1e-15)
 
 
@@ -205,33 +212,9 @@ def test_null_space_projector_is_mixture_of_projectors():
     np.testing.assert_allclose(P, ref, atol=1e-12)
 
 
-def _kernels_used(monkeypatch):
-    """Which subset kernel produced each enumeration: 'svd', 'rows' or 'cols'."""
-    used = []
-    orig = inv.batched_pinv
-    orig_rows, orig_cols = inv._gram_rows, inv._gram_cols
-
-    def spy(M, tol, damping):
-        if M.ndim == 3:
-            used.append("svd")
-        return orig(M, tol, damping)
-
-    def spy_rows(*args):
-        out = orig_rows(*args)
-        if out is not None:
-            used.append("rows")
-        return out
-
-    def spy_cols(*args):
-        out = orig_cols(*args)
-        if out is not None:
-            used.append("cols")
-        return out
-
-    monkeypatch.setattr(inv, "batched_pinv", spy)
-    monkeypatch.setattr(inv, "_gram_rows", spy_rows)
-    monkeypatch.setattr(inv, "_gram_cols", spy_cols)
-    return used
+def _kernels(calls):
+    """The kernel of each enumeration: 'svd', 'rows' or 'cols'."""
+    return [k for k, _ in calls if k != "pinv"]
 
 
 @pytest.mark.parametrize("cond", [1.0, 1e2, 1e5, 1e9])
@@ -241,10 +224,10 @@ def test_gram_kernels_fall_back_to_the_svd_when_ill_conditioned(monkeypatch, con
     V, _ = np.linalg.qr(RNG.standard_normal((7, 3)))
     J = U @ np.diag([1.0, 0.5, 1.0 / cond]) @ V.T
     h = np.array([1.0, 0.4, 0.7])
-    used = _kernels_used(monkeypatch)
+    calls = _spy_kernels(monkeypatch)
     X = contopt.continuous_inverse(J, h)
     ref = literal_continuous_inverse(J, h)
-    assert used == (["rows"] if cond < 1e3 else ["svd"])
+    assert _kernels(calls) == (["rows"] if cond < 1e3 else ["svd"])
     np.testing.assert_allclose(X, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
 
 
@@ -255,10 +238,10 @@ def test_column_gram_kernel_matches_the_literal_form(monkeypatch, cond, kernel):
     V, _ = np.linalg.qr(RNG.standard_normal((3, 3)))
     J = U @ np.diag([1.0, 0.3, 1.0 / cond]) @ V.T
     h = np.array([1.0, 1.0, 1.0, 1.0, 0.2, 0.5, 0.9])
-    used = _kernels_used(monkeypatch)
+    calls = _spy_kernels(monkeypatch)
     X = contopt.continuous_inverse(J, h)
     ref = literal_continuous_inverse(J, h)
-    assert used == [kernel]
+    assert _kernels(calls) == [kernel]
     np.testing.assert_allclose(X, ref, rtol=0, atol=1e-10 * np.abs(ref).max())
 
 
@@ -267,7 +250,7 @@ def test_gram_kernel_with_a_singular_subset_takes_the_svd(monkeypatch):
     J = RNG.standard_normal((3, 6))
     J[1] = J[0]
     h = np.array([1.0, 0.5, 0.5])
-    used = _kernels_used(monkeypatch)
+    calls = _spy_kernels(monkeypatch)
     X = contopt.continuous_inverse(J, h)
-    assert used == ["svd"]
+    assert _kernels(calls) == ["svd"]
     np.testing.assert_allclose(X, literal_continuous_inverse(J, h), atol=1e-10)

@@ -33,26 +33,19 @@ from . import properties as pr
 from . import reference as ref
 from . import strategies as sg
 
+_CI: dict[str, Any] = dict(
+    derandomize=True,
+    deadline=None,
+    database=None,
+    max_examples=30,
+    print_blob=False,
+    report_multiple_bugs=False,
+)
 PROFILES: dict[str, dict[str, Any]] = {
-    "ci": dict(
-        derandomize=True,
-        deadline=None,
-        database=None,
-        max_examples=30,
-        print_blob=False,
-        report_multiple_bugs=False,
-    ),
+    "ci": _CI,
     # a preview (``contopt report --quick``): few examples, no shrinking of the
     # counterexamples (shrinking is most of the time of the cases expected to fail)
-    "quick": dict(
-        derandomize=True,
-        deadline=None,
-        database=None,
-        max_examples=10,
-        print_blob=False,
-        report_multiple_bugs=False,
-        phases=[Phase.explicit, Phase.generate],
-    ),
+    "quick": {**_CI, "max_examples": 10, "phases": [Phase.explicit, Phase.generate]},
     "thorough": dict(
         derandomize=False,
         deadline=None,
