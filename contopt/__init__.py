@@ -5,8 +5,8 @@ continuous law, the pseudo-inverse hierarchy and hierarchical QPs, and the tools
 verify and compare them.
 """
 
-from .activation import bound_activations, joint_limit_activation, transition
-from .exceptions import (
+from contopt.activation import bound_activations, joint_limit_activation, transition
+from contopt.exceptions import (
     ContoptError,
     EnumerationTooLarge,
     InfeasibleProblem,
@@ -16,18 +16,17 @@ from .exceptions import (
     SolverError,
     SolverNotAvailable,
 )
-from .inverse import (
+from contopt.inverse import (
     InverseOptions,
     continuous_inverse,
     continuous_inverse_left,
     continuous_inverse_right,
     null_space_projector,
 )
-from .solution import Solution
-from .solvers import available_solvers as _available_solvers
-from .solvers import make_solver
-from .stack import solve_torque, solve_velocity
-from .tasks import Inequality, Task
+from contopt.solution import Solution
+from contopt.solvers import available_solvers as _available_solvers
+from contopt.solvers import make_solver, solve_torque, solve_velocity
+from contopt.stack import Inequality, Task
 
 __version__ = "0.1.0"
 

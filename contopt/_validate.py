@@ -7,7 +7,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .exceptions import InputError
+from contopt.exceptions import InputError
 
 FloatArray = NDArray[np.float64]
 

@@ -16,8 +16,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ._validate import FloatArray, as_broadcast, as_float_array, as_positive, as_vector
-from .exceptions import InputError
+from contopt._validate import FloatArray, as_broadcast, as_float_array, as_positive, as_vector
+from contopt.exceptions import InputError
 
 
 def transition(x: ArrayLike, beta: float) -> FloatArray:

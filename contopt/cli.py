@@ -17,7 +17,7 @@ from collections.abc import Sequence
 from types import FrameType
 from typing import NoReturn
 
-from .exceptions import ContoptError
+from contopt.exceptions import ContoptError
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -43,19 +43,19 @@ def _verify(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from . import bench
+    from contopt import bench
 
     return bench.main(args.what, out=args.out, repeat=args.repeat)
 
 
 def _run(args: argparse.Namespace) -> int:
-    from . import simulation
+    from contopt.sim import runner as simulation
 
     return simulation.main_run(args)
 
 
 def _report(args: argparse.Namespace) -> int:
-    from . import report
+    from contopt import report
 
     return report.main_report(args)
 

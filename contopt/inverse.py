@@ -61,8 +61,8 @@ from numpy.typing import ArrayLike
 from scipy.linalg.lapack import dgesdd as _dgesdd
 from scipy.linalg.lapack import dsyevd as _dsyevd
 
-from ._validate import FloatArray, as_activation, as_matrix, as_symmetric_activation
-from .exceptions import EnumerationTooLarge, InputError
+from contopt._validate import FloatArray, as_activation, as_matrix, as_symmetric_activation
+from contopt.exceptions import EnumerationTooLarge, InputError
 
 #: Default relative rank tolerance (of ``||J||_F``) of every subset pseudo-inverse.
 RCOND = 1e-10

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from ._validate import FloatArray
+from contopt._validate import FloatArray
 
 
 @dataclass

@@ -1,40 +1,175 @@
-"""One controller interface: ``solve_velocity`` and ``solve_torque`` for every solver."""
+r"""The two kinds of stack entries: bilateral :class:`Task` and unilateral :class:`Inequality`.
+
+A stack is a list of them, highest priority first. Each solver family reads an entry
+in its own natural form (:func:`compile_stack`):
+
+* the continuous and pseudo-inverse laws see an :class:`Inequality` as an *activated
+  task* (eq. (33)): one row per finite bound, with activation rising through
+  :math:`f_\beta` (eq. (34)) from 0 at ``buffer`` inside the bound to 1 at the bound,
+  and the reference of eq. (2), :math:`\dot e^* = -\lambda\,e'` on the unilateral
+  function :math:`e' = (\text{lower} + \text{buffer}) - e \le 0` (and its mirror for the
+  upper bound): it drives :math:`e` back to the inner edge of the band;
+* the QP solvers see it as a *velocity damper*, the inequality
+  :math:`\lambda(\text{lower} - e) \le J\dot q \le \lambda(\text{upper} - e)`.
+
+At torque level the reference is a task acceleration :math:`J\ddot q`: for a
+bilateral task the caller passes :math:`\ddot e^* - \dot J\dot q`; for an inequality
+the PD form :math:`k_p(\cdot) - k_d\dot e - \dot J\dot q` is built with
+:math:`k_p = \lambda^2`, :math:`k_d = 2\lambda` (critical damping), from the
+``velocity`` (:math:`\dot e`) and ``drift`` (:math:`\dot J\dot q`) given to the inequality.
+"""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Literal
 
 from numpy.typing import ArrayLike
 
-from contopt.solvers import StackSolver, make_solver
+from contopt._validate import FloatArray, as_activation, as_matrix, as_positive, as_vector
+from contopt.activation import check_bounds, side_activations
+from contopt.exceptions import InputError
 
-from .solution import Solution
-from .tasks import StackEntry
+Level = Literal["velocity", "torque"]
 
 
-def solve_velocity(
-    tasks: list[StackEntry], solver: str | StackSolver = "continuous", **options: Any
-) -> Solution:
-    """Joint velocity realising the stack ``tasks`` (highest priority first).
+class Task:
+    """Bilateral task ``J dq = ref`` (or ``J qdd = ref`` at torque level).
 
-    ``solver`` is a registered name (see :func:`available_solvers`) or a solver
-    instance from :func:`contopt.solvers.make_solver`; in a control loop pass an
-    instance, built once, so that QP solvers keep their state and warm starts.
+    Parameters
+    ----------
+    J : array_like, shape (m, n)
+        Task Jacobian.
+    ref : array_like, shape (m,)
+        Desired task velocity (velocity level) or task acceleration term
+        :math:`\\ddot e^* - \\dot J \\dot q` (torque level).
+    activation : array_like, shape (m,), optional
+        Row activations in [0, 1]; ``None`` is a bilateral task (all rows at 1).
+    weight : float
+        Weight of the task in the weighted-QP baseline (``wqp-*``); ignored elsewhere.
+    name : str
+        Label used in reports.
     """
-    return make_solver(solver, **options).solve_velocity(tasks)
+
+    __slots__ = ("J", "ref", "activation", "weight", "name")
+
+    def __init__(
+        self,
+        J: ArrayLike,
+        ref: ArrayLike,
+        activation: ArrayLike | None = None,
+        *,
+        weight: float = 1.0,
+        name: str = "",
+    ) -> None:
+        self.J = as_matrix(J, "J")
+        m = self.J.shape[0]
+        if m == 0:
+            raise InputError("J", "a task with at least one row", "0 rows")
+        if self.J.shape[1] == 0:
+            raise InputError("J", "at least one column (joint)", "0 columns")
+        self.ref = as_vector(ref, "ref", m)
+        self.activation = None if activation is None else as_activation(activation, "activation", m)
+        self.weight = as_positive(weight, "weight")
+        self.name = str(name)
+
+    @classmethod
+    def trusted(
+        cls,
+        J: FloatArray,
+        ref: FloatArray,
+        activation: FloatArray | None = None,
+        weight: float = 1.0,
+        name: str = "",
+    ) -> Task:
+        """Build without argument checks, for loops whose arrays are known valid."""
+        t = cls.__new__(cls)
+        t.J, t.ref, t.activation, t.weight, t.name = J, ref, activation, weight, name
+        return t
+
+    @property
+    def n(self) -> int:
+        return int(self.J.shape[1])
+
+    def __repr__(self) -> str:
+        return f"Task(name={self.name!r}, rows={self.J.shape[0]}, n={self.n})"
 
 
-def solve_torque(
-    tasks: list[StackEntry],
-    inertia: ArrayLike,
-    solver: str | StackSolver = "continuous",
-    bias: ArrayLike | None = None,
-    **options: Any,
-) -> Solution:
-    """Joint torque ``tau = A qdd + bias`` realising the stack at acceleration level.
+class Inequality:
+    """Unilateral task ``lower <= e <= upper`` with ``J = de/dq``.
 
-    Each task's ``ref`` is its desired :math:`J\\ddot q` (that is
-    :math:`\\ddot e^* - \\dot J\\dot q`); ``inertia`` is the joint-space mass matrix A,
-    ``bias`` the gravity and Coriolis forces (default zero).
+    Parameters
+    ----------
+    J : array_like, shape (m, n)
+    value : array_like, shape (m,)
+        Current value of ``e``.
+    lower, upper : array_like, shape (m,) or scalar
+        Bounds; use ``-inf`` / ``inf`` for a one-sided constraint.
+    buffer : array_like or float
+        Width of the transition band inside each bound, in the units of ``e`` (> 0).
+    gain : float
+        Gain :math:`\\lambda` [1/s] of the reference (continuous / pinv) and of the
+        velocity damper (QP).
+    velocity, drift : array_like, shape (m,), optional
+        :math:`\\dot e` and :math:`\\dot J \\dot q`, used at torque level only.
     """
-    return make_solver(solver, **options).solve_torque(tasks, inertia, bias)  # type: ignore[arg-type]
+
+    __slots__ = ("J", "value", "lower", "upper", "buffer", "gain", "velocity", "drift", "name")
+
+    def __init__(
+        self,
+        J: ArrayLike,
+        value: ArrayLike,
+        lower: ArrayLike,
+        upper: ArrayLike,
+        *,
+        buffer: ArrayLike = 0.1,
+        gain: float = 10.0,
+        velocity: ArrayLike | None = None,
+        drift: ArrayLike | None = None,
+        name: str = "",
+    ) -> None:
+        self.J = as_matrix(J, "J")
+        m = self.J.shape[0]
+        if m == 0:
+            raise InputError("J", "an inequality with at least one row", "0 rows")
+        if self.J.shape[1] == 0:
+            raise InputError("J", "at least one column (joint)", "0 columns")
+        self.value = as_vector(value, "value", m)
+        self.lower, self.upper, self.buffer = check_bounds(lower, upper, buffer, m)
+        self.gain = as_positive(gain, "gain")
+        self.velocity = None if velocity is None else as_vector(velocity, "velocity", m)
+        self.drift = None if drift is None else as_vector(drift, "drift", m)
+        self.name = str(name)
+
+    @classmethod
+    def trusted(
+        cls,
+        J: FloatArray,
+        value: FloatArray,
+        lower: FloatArray,
+        upper: FloatArray,
+        buffer: FloatArray,
+        gain: float,
+        velocity: FloatArray | None = None,
+        drift: FloatArray | None = None,
+        name: str = "",
+    ) -> Inequality:
+        """Build without argument checks (arrays of shape (m,) already valid)."""
+        t = cls.__new__(cls)
+        t.J, t.value, t.lower, t.upper, t.buffer = J, value, lower, upper, buffer
+        t.gain, t.velocity, t.drift, t.name = gain, velocity, drift, name
+        return t
+
+    @property
+    def n(self) -> int:
+        return int(self.J.shape[1])
+
+    def activations(self) -> tuple[FloatArray, FloatArray]:
+        """``(h_lower, h_upper)`` of eq. (33) in the units of e."""
+        return side_activations(self.value, self.lower, self.upper, self.buffer)
+
+    def __repr__(self) -> str:
+        return f"Inequality(name={self.name!r}, rows={self.J.shape[0]}, n={self.n})"
+
+
+StackEntry = Task | Inequality

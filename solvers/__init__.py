@@ -1,64 +1,75 @@
-"""Registry of the stack solvers.
+"""The stack solvers (installed as ``contopt.solvers``) and their registry.
 
-Each backend module registers its solvers when it imports; a solver whose
-dependency is missing is recorded with the extra that installs it, so that asking
-for it raises :class:`~contopt.exceptions.SolverNotAvailable` naming that extra.
+Laws: :mod:`.continuous` (the continuous inverse of the paper), :mod:`.pinv` (the
+classical pseudo-inverse hierarchy), :mod:`.hqp` (lexicographic cascade of QPs) and
+:mod:`.wqp` (one weighted QP), with :mod:`.projection`, :mod:`.qpstack` and :mod:`.qp`
+for what they share. QP backends: one module each in :mod:`.backends`.
+:func:`make_solver` builds one by name; :func:`solve_velocity` / :func:`solve_torque`
+are the one-call form.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Any
+from contopt.solvers import backends
+from contopt.solvers.continuous import ContinuousSolver
+from contopt.solvers.hqp import HqpSolver
+from contopt.solvers.pinv import PinvSolver
+from contopt.solvers.qpstack import QPStackSolver
+from contopt.solvers.registry import (
+    available_solvers,
+    make_solver,
+    missing_solvers,
+    register,
+    register_missing,
+)
+from contopt.solvers.solve import solve_torque, solve_velocity
+from contopt.solvers.wqp import WqpSolver
 
-from contopt.exceptions import SolverNotAvailable
+from contopt.interface import StackSolver
 
-from .base import StackSolver
-
-_FACTORIES: dict[str, Callable[..., StackSolver]] = {}
-_MISSING: dict[str, str] = {}
-
-
-def register(name: str, factory: Callable[..., StackSolver]) -> None:
-    """Register a solver factory under a stable name."""
-    _FACTORIES[name] = factory
-
-
-def register_missing(name: str, why: str) -> None:
-    """Record a known solver that cannot be built here, with the reason and remedy."""
-    _MISSING.setdefault(name, why)
-
-
-def available_solvers() -> list[str]:
-    """Names of the solvers that really work in this installation."""
-    return list(_FACTORIES)
+FAMILIES: dict[str, type[QPStackSolver]] = {"hqp": HqpSolver, "wqp": WqpSolver}
 
 
-def make_solver(name: str | StackSolver, **options: Any) -> StackSolver:
-    """Build the solver registered as ``name`` (an instance is returned as it is)."""
-    if isinstance(name, StackSolver):
-        return name
-    if not isinstance(name, str):
-        raise SolverNotAvailable(f"solver: expected a registered name, got {type(name).__name__}")
-    if name in _FACTORIES:
-        return _FACTORIES[name](**options)
-    if name in _MISSING:
-        raise SolverNotAvailable(f"solver {name!r} is not available here: {_MISSING[name]}")
-    raise SolverNotAvailable(
-        f"solver {name!r} is not registered; available: {', '.join(available_solvers())}"
+def qp_solver_class(family: str, backend: str) -> type[QPStackSolver]:
+    """The solver class ``<family>-<backend>``, e.g. ``hqp-daqp``."""
+    base = FAMILIES[family]
+    doc = (base.__doc__ or "").split("\n", 1)[0]
+    return type(
+        f"{base.__name__}_{backend}",
+        (base,),
+        {
+            "name": f"{family}-{backend}",
+            "backend_name": backend,
+            "__module__": base.__module__,
+            "__doc__": f"{doc} Backend: {backend}.",
+        },
     )
 
 
-def _load() -> None:
-    from . import continuous_, pinv_
+def register_builtin() -> None:
+    """Register the laws and, for every declared backend, its QP solvers."""
+    register("continuous", ContinuousSolver)
+    register("pinv", PinvSolver)
+    for spec in backends.specs():
+        for family in spec.families:
+            name = f"{family}-{spec.name}"
+            if spec.installed():
+                register(name, qp_solver_class(family, spec.name))
+            else:
+                register_missing(name, spec.install_hint())
 
-    register("continuous", continuous_.ContinuousSolver)
-    register("pinv", pinv_.PinvSolver)
-    try:
-        from . import hqp_  # noqa: F401  (registers hqp-* and wqp-*)
-    except ImportError as exc:  # qpsolvers itself missing
-        register_missing("hqp-*", f"install qpsolvers ({exc})")
 
+register_builtin()
 
-_load()
-
-__all__ = ["StackSolver", "available_solvers", "make_solver", "register", "register_missing"]
+__all__ = [
+    "StackSolver",
+    "available_solvers",
+    "make_solver",
+    "missing_solvers",
+    "qp_solver_class",
+    "register",
+    "register_missing",
+    "register_builtin",
+    "solve_torque",
+    "solve_velocity",
+]

@@ -17,9 +17,9 @@ from contopt.solvers import StackSolver
 
 import contopt
 from contopt import bench
-from contopt.bench_common import BenchConfig, Cell, Table
-from contopt.bench_inverse import case_activation, case_matrix
-from contopt.bench_stack import joint_setup, make_stack, run_stack
+from contopt.bench.common import BenchConfig, Cell, Table
+from contopt.bench.inverse import case_activation, case_matrix
+from contopt.bench.stack import joint_setup, make_stack, run_stack
 from contopt.cli import main as cli_main
 from contopt.exceptions import InputError
 from contopt.solution import Solution
@@ -34,8 +34,8 @@ TINY = BenchConfig(**{**BenchConfig.tiny().__dict__, "solvers": SOLVERS})
 
 @pytest.fixture
 def no_simulation(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Make ``import contopt.simulation`` fail, whether or not the module exists."""
-    monkeypatch.setitem(sys.modules, "contopt.simulation", None)
+    """Make ``import contopt.sim.runner`` fail, whether or not the module exists."""
+    monkeypatch.setitem(sys.modules, "contopt.sim.runner", None)
 
 
 def test_all_benchmarks_write_their_files(
@@ -129,7 +129,7 @@ def test_table_and_cell_rendering() -> None:
 
 
 def test_blas_threads_are_restored() -> None:
-    from contopt.bench_common import _openblas_libraries, blas_threads
+    from contopt.bench.common import _openblas_libraries, blas_threads
 
     before = [int(get()) for _, _, get in _openblas_libraries()]
     with blas_threads(1) as desc:
@@ -177,7 +177,7 @@ def test_stuck_and_dying_solvers_are_recorded(monkeypatch: pytest.MonkeyPatch) -
 
 
 def test_runs_with_a_simulation_module(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    fake = types.ModuleType("contopt.simulation")
+    fake = types.ModuleType("contopt.sim.runner")
 
     def main_run(args: Any) -> int:
         print("noise on stdout")
@@ -191,7 +191,7 @@ def test_runs_with_a_simulation_module(tmp_path: Path, monkeypatch: pytest.Monke
 
     fake.main_run = main_run  # type: ignore[attr-defined]
     fake.list_scenarios = lambda: ["reach", "limits"]  # type: ignore[attr-defined]
-    monkeypatch.setitem(sys.modules, "contopt.simulation", fake)
+    monkeypatch.setitem(sys.modules, "contopt.sim.runner", fake)
     cfg = BenchConfig(**{**TINY.__dict__, "solvers": ("continuous", "pinv")})
     assert bench.main(["runs"], out=str(tmp_path), config=cfg) == 0
     with (tmp_path / "runs.csv").open() as fh:

@@ -6,12 +6,12 @@ from typing import Any
 
 import numpy as np
 import pytest
-from contopt.solvers.qpdata_ import AGREEMENT
+from contopt.solvers.backends import AGREEMENT
 
 import contopt
 from contopt import Inequality, Task
-from contopt.exceptions import InfeasibleProblem, SolverError, SolverNotAvailable
-from contopt.tasks import StackEntry
+from contopt.exceptions import InfeasibleProblem, InputError, SolverError, SolverNotAvailable
+from contopt.stack import StackEntry
 
 N = 7
 HQP = [s for s in contopt.available_solvers() if s.startswith("hqp-")]
@@ -90,8 +90,8 @@ def test_equality_stack_matches_pinv(name: str, seed: int, posture: bool) -> Non
 def test_equality_stack_torque_matches_pinv(name: str, seed: int, posture: bool) -> None:
     tasks = equality_stack(seed, posture)
     A, b = spd(seed), np.random.default_rng(seed).standard_normal(N)
-    ref = contopt.solve_torque(tasks, A, "pinv", bias=b)
-    sol = contopt.solve_torque(tasks, A, name, bias=b)
+    ref = contopt.solve_torque(tasks, A, solver="pinv", bias=b)
+    sol = contopt.solve_torque(tasks, A, solver=name, bias=b)
     scale = 1 + np.abs(qdd(ref)).max()
     np.testing.assert_allclose(qdd(sol), qdd(ref), atol=tol(name) * scale)
     np.testing.assert_allclose(
@@ -137,7 +137,7 @@ def test_backends_agree_on_mixed_stacks(seed: int, level: str) -> None:
             if level == "velocity":
                 answers[name] = contopt.solve_velocity(tasks, checked(name)).command
             else:
-                answers[name] = qdd(contopt.solve_torque(tasks, A, checked(name)))
+                answers[name] = qdd(contopt.solve_torque(tasks, A, solver=checked(name)))
         except SolverError:
             if name.split("-", 1)[1] not in MAY_FAIL:
                 raise
@@ -206,7 +206,7 @@ def test_torque_inequality_holds(name: str) -> None:
         np.eye(N), q, -np.ones(N), np.ones(N), buffer=0.1, gain=10.0, velocity=np.zeros(N)
     )
     A = spd(3)
-    sol = contopt.solve_torque([limits, Task(np.eye(N), 50.0 * np.sign(q + 1e-3))], A, name)
+    sol = contopt.solve_torque([limits, Task(np.eye(N), 50.0 * np.sign(q + 1e-3))], A, solver=name)
     lo = 100.0 * (limits.lower - q)
     up = 100.0 * (limits.upper - q)
     slack = tol(name) * (1 + np.abs(qdd(sol)).max())
@@ -262,38 +262,64 @@ def test_unknown_solver_is_not_available() -> None:
 
 
 def test_every_backend_is_registered_or_explained() -> None:
-    import qpsolvers
-    from contopt.solvers.hqp_ import BACKENDS
+    from contopt.solvers import backends
 
-    for backend in BACKENDS:
-        for family in ("hqp", "wqp"):
-            name = f"{family}-{backend}"
-            if backend in qpsolvers.available_solvers:
+    for spec in backends.specs():
+        for family in spec.families:
+            name = f"{family}-{spec.name}"
+            if spec.installed():
                 assert contopt.make_solver(name).family == family
             else:
                 with pytest.raises(SolverNotAvailable, match="pip install"):
                     contopt.make_solver(name)
 
 
-def test_missing_backend_names_its_extra(monkeypatch: pytest.MonkeyPatch) -> None:
-    import qpsolvers
-    from contopt.solvers import hqp_
+def _registry_without(monkeypatch: pytest.MonkeyPatch, modules: set[str]) -> tuple[list, dict]:
+    """Register the built-in solvers again as if ``modules`` were not installed."""
+    import importlib.util
 
-    registered: list[str] = []
-    missing: dict[str, str] = {}
-    monkeypatch.setattr(hqp_, "register", lambda name, factory: registered.append(name))
-    monkeypatch.setattr(hqp_, "register_missing", lambda name, why: missing.setdefault(name, why))
-    available = [s for s in qpsolvers.available_solvers if s not in ("daqp", "highs")]
-    monkeypatch.setattr(qpsolvers, "available_solvers", available)
-    hqp_._register()
+    from contopt.solvers import registry
+
+    from contopt import solvers
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name in modules else real(name, *a)
+    )
+    monkeypatch.setattr(registry, "_FACTORIES", {})
+    monkeypatch.setattr(registry, "_MISSING", {})
+    solvers.register_builtin()
+    return registry.available_solvers(), registry.missing_solvers()
+
+
+def test_missing_backend_names_its_extra(monkeypatch: pytest.MonkeyPatch) -> None:
+    registered, missing = _registry_without(monkeypatch, {"daqp", "highspy"})
     assert "hqp-daqp" not in registered and "wqp-highs" not in registered
     assert missing["hqp-daqp"] == "pip install daqp (or contopt[fast])"
     assert missing["wqp-highs"] == "pip install highspy (or contopt[extra])"
-    from contopt import solvers
+    from contopt.solvers import registry
 
-    monkeypatch.setitem(solvers._MISSING, "hqp-notinstalled", missing["hqp-daqp"])
+    monkeypatch.setitem(registry._MISSING, "hqp-notinstalled", missing["hqp-daqp"])
     with pytest.raises(SolverNotAvailable, match=r"contopt\[fast\]"):
         contopt.make_solver("hqp-notinstalled")
+
+
+def test_missing_qpsolvers_names_the_extra_for_every_name(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Without qpsolvers the backends it reaches (quadprog, ...) are missing by their real
+    names, each naming what installs it; the native backends do not need it."""
+    registered, missing = _registry_without(monkeypatch, {"qpsolvers"})
+    assert "hqp-daqp" in registered and "hqp-proxqp" in registered
+    assert missing["hqp-quadprog"] == "pip install qpsolvers (or contopt[fast])"
+    assert missing["wqp-scs"] == "pip install qpsolvers (or contopt[extra])"
+    with pytest.raises(SolverNotAvailable, match=r"qpsolvers \(or contopt\[fast\]\)"):
+        contopt.make_solver("hqp-quadprog")
+    assert "hqp-*" not in missing
+
+
+def test_a_non_string_solver_name_is_an_input_error() -> None:
+    for bad in (3, None, ["pinv"]):
+        with pytest.raises(InputError, match="solver"):
+            contopt.make_solver(bad)  # type: ignore[arg-type]
 
 
 @pytest.mark.skipif("hqp-osqp" not in HQP, reason="osqp not installed")

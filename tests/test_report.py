@@ -24,10 +24,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-import contopt.report as report
-from contopt.report_runs import MAIN_KEYS
-from contopt.report_write import COLUMNS
-from contopt.simulation import list_scenarios
+import contopt.report.build as report
+from contopt.report.runs import MAIN_KEYS
+from contopt.report.write import COLUMNS
+from contopt.sim.runner import list_scenarios
 
 CHROMIUM = Path("/usr/bin/chromium")
 SOLVERS = ["continuous", "pinv", "hqp-daqp", "no-such-solver"]
@@ -222,7 +222,7 @@ def test_second_report_reuses_runs_and_goes_on_without_gl(
 ) -> None:
     """The same configuration again: every run comes from runs/. No OpenGL platform
     works (a backend name MuJoCo refuses): the page says so, without pictures."""
-    import contopt.report_render as render
+    import contopt.report.render as render
 
     out = tmp_path / "again"
     shutil.copytree(built.out, out)
@@ -351,7 +351,7 @@ def test_worker_crash_is_a_row_not_a_crash(tmp_path: Path) -> None:
     again one by one, and the task that killed its worker is recorded as such."""
     import os
 
-    from contopt.report_runs import Extra, execute
+    from contopt.report.runs import Extra, execute
 
     plan = report.make_plan(["exp1"], ["continuous"], ["velocity"], False, 0.02)
     recs, extra = execute(
@@ -362,7 +362,7 @@ def test_worker_crash_is_a_row_not_a_crash(tmp_path: Path) -> None:
 
 
 def test_a_quick_verification_is_not_reused_by_a_full_report(tmp_path: Path) -> None:
-    from contopt.report_verify import fresh_verification, verification_fingerprint
+    from contopt.report.verify import fresh_verification, verification_fingerprint
 
     dest = tmp_path / "rep" / "verify"
     dest.mkdir(parents=True)
@@ -378,8 +378,8 @@ def test_a_quick_verification_is_not_reused_by_a_full_report(tmp_path: Path) -> 
 def test_a_hopeless_run_is_stopped_before_its_budget(monkeypatch: pytest.MonkeyPatch) -> None:
     import time
 
-    import contopt.report_runs as rr
-    import contopt.sim_control as sim_control
+    import contopt.report.runs as rr
+    import contopt.sim.control as sim_control
 
     class Slow:
         def solve_velocity(self, *args: Any) -> str:

@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from contopt.simulation import simulate
+from contopt.sim.runner import simulate
 
 TIMING = ("time", "wall", "realtime", "share")
 

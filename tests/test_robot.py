@@ -20,7 +20,7 @@ from contopt.robot import (
     Posture,
     RobotModel,
 )
-from contopt.vision import MUJOCO_CAMERA_TO_OPTICAL
+from contopt.robot.vision import MUJOCO_CAMERA_TO_OPTICAL
 
 # Tolerances: engine agreement is exact up to round-off; central differences with step
 # H have truncation errors of order H^2 (first derivatives) and H^2 plus round-off / H^2

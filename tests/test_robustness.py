@@ -12,10 +12,10 @@ from typing import Any
 import numpy as np
 import pytest
 from contopt.verification import robustness as rb
-from contopt.verification.robust_pool import run_isolated
 
 import contopt
 from contopt import Inequality, Task
+from contopt.runtime.processes import run_isolated
 
 pytestmark = pytest.mark.robustness
 
@@ -261,10 +261,10 @@ def test_numerically_singular_inertia_is_refused() -> None:
     for seed in range(20):  # rank n - 1: Cholesky often goes through on round-off
         B = np.random.default_rng(seed).standard_normal((N, N - 1))
         with pytest.raises(contopt.InputError, match="inertia"):
-            contopt.solve_torque(tasks, B @ B.T, "pinv")
+            contopt.solve_torque(tasks, B @ B.T, solver="pinv")
     B = rng.standard_normal((N, N))
     A = B @ B.T + 1e-6 * np.eye(N)  # ill-conditioned but regular: accepted
-    assert contopt.solve_torque(tasks, A, "pinv").is_finite()
+    assert contopt.solve_torque(tasks, A, solver="pinv").is_finite()
 
 
 @pytest.mark.parametrize("where", ["value", "lower", "buffer", "gain"])
@@ -290,7 +290,7 @@ def test_nan_in_a_trusted_inequality_is_refused(where: str) -> None:
 
 
 def test_qp_recheck_treats_nan_as_a_violation() -> None:
-    from contopt.solvers.qpdata_ import make_qp, primal_error
+    from contopt.solvers.qp import make_qp, primal_error
 
     qp = make_qp(
         np.eye(2), np.zeros(2), np.zeros((0, 2)), np.zeros(0), np.eye(2), -np.ones(2), np.ones(2)
@@ -300,7 +300,7 @@ def test_qp_recheck_treats_nan_as_a_violation() -> None:
 
 
 def test_command_line_campaign_reduced() -> None:
-    from contopt.verification.robust_cli import cli_campaign
+    from contopt.verification.robustness.cli import cli_campaign
 
     d = cli_campaign(full=False)
     assert d["cases"] == 3 and d["ok"], d["rows"]
@@ -312,7 +312,7 @@ def test_command_line_campaign_reduced() -> None:
 
 def test_cli_checks_can_fail() -> None:
     """A traceback counts as several message lines; a wrong status or a missing word fails."""
-    from contopt.verification.robust_cli import CliCase, _messages, run_cli_case
+    from contopt.verification.robustness.cli import CliCase, _messages, run_cli_case
 
     tb = 'Traceback (most recent call last):\n  File "x.py", line 1\nValueError: bad\n'
     assert len(_messages(tb)) == 3

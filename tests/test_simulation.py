@@ -1,4 +1,4 @@
-"""contopt.simulation: the paper's claims measured on short (time-scaled) scenarios.
+"""contopt.sim.runner: the paper's claims measured on short (time-scaled) scenarios.
 
 Every simulation of this file runs once, in a pool of two processes, the first time a
 test asks for it (:func:`runs`). The claims are those of section VI of Mansard & Khatib
@@ -15,14 +15,14 @@ from typing import Any
 import numpy as np
 import pytest
 from contopt.solvers import register
-from contopt.solvers.pinv_ import PinvSolver
+from contopt.solvers.pinv import PinvSolver
 
 import contopt
 from contopt import ScenarioError
 from contopt.cli import main as cli_main
-from contopt.sim_control import VisualServo
-from contopt.sim_metrics import activation_switches
-from contopt.simulation import (
+from contopt.sim.control import VisualServo
+from contopt.sim.metrics import activation_switches
+from contopt.sim.runner import (
     METRIC_KEYS,
     RunResult,
     list_scenarios,
@@ -419,8 +419,7 @@ def test_target_behind_the_camera_is_a_recorded_failure(tmp_path: Path) -> None:
 
 # ------------------------------------------------------------------ the visual task
 def test_visual_task_matches_contopt_vision() -> None:
-    from contopt import vision
-    from contopt.robot import RobotModel
+    from contopt.robot import RobotModel, vision
 
     robot = RobotModel.pa10()
     sc = load_scenario("exp1")

@@ -5,6 +5,7 @@ import pytest
 
 import contopt
 from contopt import Inequality, Task
+from contopt.compile import compile_stack
 
 RNG = np.random.default_rng(7)
 N = 7
@@ -56,7 +57,7 @@ def test_unknown_solver():
 
 def test_inequality_rows():
     q = np.array([0.9, 0.0, -0.95, 0.0, 0.0, 0.0, 1.2])
-    lv = contopt.tasks.compile_stack(
+    lv = compile_stack(
         [Inequality(np.eye(N), q, Q_MIN, Q_MAX, buffer=0.2, gain=5.0)]
     )[0]
     assert lv.J.shape == (2 * N, N) and lv.C.shape == (N, N)
@@ -117,7 +118,7 @@ def test_nan_in_jacobian_is_caught_before_the_command():
 
 def test_a_singular_factor_is_refused_not_ignored() -> None:
     # LAPACK's dtrtrs leaves the right-hand side untouched when L has a zero pivot
-    from contopt.solvers.base import from_normalised, normalise
+    from contopt.solvers.projection import from_normalised, normalise
 
     L = np.array([[1.0, 0.0], [2.0, 0.0]])
     with pytest.raises(np.linalg.LinAlgError):

@@ -9,7 +9,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from contopt.exceptions import InputError
-from contopt.vision import (
+from contopt.robot.vision import (
     MUJOCO_CAMERA_TO_OPTICAL,
     FeatureKind,
     area,

@@ -19,10 +19,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+from contopt.verification.properties import PropertyFailure, _fail
 
 from contopt.inverse import RCOND, batched_pinv, continuous_inverse_right
-
-from .properties import PropertyFailure, _fail
 
 FloatArray = np.ndarray
 
@@ -42,7 +41,7 @@ class Stack:
 
     def tasks(self) -> list:
         """The stack as contopt Task objects (row activations on every level)."""
-        from contopt.tasks import Task
+        from contopt.stack import Task
 
         return [
             Task(J, r, None if np.all(h == 1.0) else h)

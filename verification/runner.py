@@ -10,10 +10,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+from contopt.verification.suite import PROFILES, CaseResult, cases, run_case
 
 import contopt
-
-from .suite import PROFILES, CaseResult, cases, run_case
 
 #: Each place where the code departs from the printed equation, with the reason and the
 #: (property, printed operator, corrected operator) cases that show it.
@@ -113,7 +112,7 @@ def run_verify(
     extra: dict = {}
     if robustness:
         try:
-            from .robustness import run_robustness  # type: ignore[import-not-found]
+            from contopt.verification.robustness import run_robustness  # type: ignore[import-not-found]
 
             extra["robustness"] = run_robustness(outdir)
         except ImportError:
@@ -133,7 +132,7 @@ def run_verify(
     md = render_markdown(results, meta)
     rob = extra.get("robustness")
     if isinstance(rob, dict):
-        from .robust_report import markdown_section
+        from contopt.verification.robustness.report import markdown_section
 
         md += "\n" + markdown_section(rob)
     (outdir / "report.md").write_text(md)

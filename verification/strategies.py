@@ -84,7 +84,7 @@ def jacobians(
     J = U @ S @ V.T
     J[np.abs(J) < 1e-14] = 0.0  # round-off of exact zeros, not tiny rows to invert
     if m <= 8:
-        from .properties import MAX_SCALE, inverse_scale
+        from contopt.verification.properties import MAX_SCALE, inverse_scale
 
         assume(inverse_scale(J) <= MAX_SCALE)
     return J

@@ -17,6 +17,10 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
+from contopt.verification import hierarchy as hy
+from contopt.verification import properties as pr
+from contopt.verification import reference as ref
+from contopt.verification import strategies as sg
 from hypothesis import HealthCheck, Phase, example, given, settings
 from hypothesis import strategies as st
 
@@ -27,11 +31,6 @@ from contopt.inverse import (
     continuous_inverse_left,
     continuous_inverse_right,
 )
-
-from . import hierarchy as hy
-from . import properties as pr
-from . import reference as ref
-from . import strategies as sg
 
 _CI: dict[str, Any] = dict(
     derandomize=True,

@@ -7,9 +7,9 @@ they agree; the task builders (:class:`JointLimits`, :class:`Posture`,
 (``builder.velocity(q)``) or torque level (``builder.torque(q, dq)``).
 """
 
-from .model import Capsule, RobotModel
-from .obstacles import ObstacleAvoidance
-from .tasks import FramePose, FramePosition, JointLimits, Posture
+from contopt.robot.model import Capsule, RobotModel
+from contopt.robot.tasks import FramePose, FramePosition, JointLimits, Posture
+from contopt.robot.tasks.obstacles import ObstacleAvoidance
 
 __all__ = [
     "Capsule",

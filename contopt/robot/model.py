@@ -28,8 +28,8 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import ArrayLike
 
-from .._validate import FloatArray, as_vector
-from ..exceptions import InputError
+from contopt._validate import FloatArray, as_vector
+from contopt.exceptions import InputError
 
 _REFERENCES = {
     "local_world_aligned": pin.ReferenceFrame.LOCAL_WORLD_ALIGNED,
@@ -169,8 +169,8 @@ class RobotModel:
 
     @classmethod
     def pa10(cls) -> RobotModel:
-        """The bundled 7-joint Mitsubishi PA-10 (``contopt/models/pa10.xml``)."""
-        with as_file(files("contopt") / "models" / "pa10.xml") as p:
+        """The bundled 7-joint Mitsubishi PA-10 (``contopt/robot/models/pa10.xml``)."""
+        with as_file(files("contopt.robot") / "models" / "pa10.xml") as p:
             return cls.from_mjcf(p)
 
     # ------------------------------------------------------------------ helpers

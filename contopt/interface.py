@@ -1,0 +1,156 @@
+r"""The controller interface: a law for a prioritised stack, called once per control step.
+
+:class:`StackSolver` is what every solver implements and what a user holds in a control
+loop (built once with :func:`contopt.make_solver`, called every step): its public
+entry points :meth:`~StackSolver.solve_velocity` and :meth:`~StackSolver.solve_torque`
+check and compile the stack (:func:`contopt.compile.compile_stack`), factor the inertia
+at torque level (:func:`inertia_factor`, :math:`A = LL^\top`), call the law, time it and
+refuse a non-finite command. A law implements :meth:`~StackSolver.velocity` and
+:meth:`~StackSolver.torque` on compiled levels.
+"""
+
+from __future__ import annotations
+
+import inspect
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from typing import Any, ClassVar
+
+import numpy as np
+from scipy.linalg.lapack import dpocon, dpotrf
+
+from contopt._validate import FloatArray, as_matrix, as_vector
+from contopt.compile import CompiledLevel, compile_stack
+from contopt.exceptions import InputError, SolverError
+from contopt.solution import Solution
+from contopt.stack import StackEntry
+
+
+class StackSolver:
+    """A control law for a prioritised stack.
+
+    Subclasses implement :meth:`velocity` (and :meth:`torque` when ``supports_torque``):
+    they receive compiled levels and return a :class:`~contopt.solution.Solution`.
+    An instance keeps state between calls (warm starts, solver objects): create it once
+    and call it every control step.
+    """
+
+    name: ClassVar[str] = ""
+    family: ClassVar[str] = ""
+    supports_torque: ClassVar[bool] = True
+
+    def __new__(cls, *args: Any, **options: Any) -> StackSolver:
+        """Check the options against the constructor's signature before building.
+
+        An unknown or missing option raises :class:`~contopt.exceptions.InputError`
+        naming the solver and the options it takes (Python's own ``TypeError`` would
+        leave the registry's callers, :func:`~contopt.solvers.make_solver`, with a
+        foreign exception).
+        """
+        try:
+            inspect.signature(cls.__init__).bind(None, *args, **options)
+        except TypeError as exc:
+            params = [p for p in inspect.signature(cls.__init__).parameters if p != "self"]
+            raise InputError(
+                f"options of solver {cls.name or cls.__name__!r}",
+                f"some of ({', '.join(params)})",
+                str(exc),
+            ) from exc
+        return super().__new__(cls)
+
+    def velocity(self, levels: list[CompiledLevel]) -> Solution:
+        raise NotImplementedError
+
+    def torque(self, levels: list[CompiledLevel], L: FloatArray, bias: FloatArray) -> Solution:
+        """``L`` is the lower Cholesky factor of the inertia ``A = L L^T``."""
+        raise SolverError(f"solver {self.name!r} has no torque-level variant")
+
+    # public entry points ---------------------------------------------------------
+    def solve_velocity(self, tasks: list[StackEntry]) -> Solution:
+        t0 = time.perf_counter()
+        levels = compile_stack(tasks, "velocity")
+        with _linalg_failures(self.name, levels):
+            sol = self.velocity(levels)
+        sol.time_s = time.perf_counter() - t0
+        _check_finite(sol, self.name)
+        return sol
+
+    def solve_torque(
+        self, tasks: list[StackEntry], inertia: FloatArray, *, bias: FloatArray | None = None
+    ) -> Solution:
+        """Torque ``tau = A qdd + bias`` realising the stack (``bias`` keyword-only)."""
+        t0 = time.perf_counter()
+        levels = compile_stack(tasks, "torque")
+        n = levels[0].J.shape[1]
+        A = as_matrix(inertia, "inertia", n, n)
+        b = np.zeros(n) if bias is None else as_vector(bias, "bias", n)
+        if not self.supports_torque:
+            raise SolverError(f"solver {self.name!r} has no torque-level variant")
+        L = inertia_factor(A)
+        with _linalg_failures(self.name, levels):
+            sol = self.torque(levels, L, b)
+        sol.time_s = time.perf_counter() - t0
+        _check_finite(sol, self.name)
+        return sol
+
+    def __repr__(self) -> str:
+        return f"<{type(self).__name__} {self.name!r}>"
+
+
+#: Largest condition number (1-norm estimate) of an inertia matrix accepted as positive
+#: definite. A matrix singular to working precision can pass a Cholesky factorisation on
+#: round-off; the mass-normalised Jacobians ``J L^-T`` are then round-off too and the
+#: solvers disagree by orders of magnitude. A robot's inertia has a condition number of
+#: some 1e3 (the PA10 here: at most 1.4e3).
+MAX_INERTIA_CONDITION = 1e12
+
+
+def inertia_factor(A: FloatArray) -> FloatArray:
+    """Lower Cholesky factor of a symmetric positive definite inertia matrix.
+
+    The condition number is estimated (LAPACK ``dpocon``) only when the pivots of the
+    factor spread by more than 1e3 (their squared ratio is a lower bound of it), so
+    that a well-conditioned inertia costs nothing more than its factorisation.
+    """
+    if not np.isfinite(A).all():
+        raise InputError("inertia", "finite entries", "NaN or inf")
+    if np.abs(A - A.T).max() > 1e-9 * max(1.0, np.abs(A).max()):
+        raise InputError("inertia", "a symmetric matrix", "an asymmetric one")
+    # LAPACK's dpotrf directly: scipy's cho_factor wrapper costs five times the
+    # factorisation at these sizes
+    c, info = dpotrf(A, lower=1, clean=1)
+    if info != 0:
+        raise InputError("inertia", "a positive definite matrix", "a non positive definite one")
+    d = np.abs(np.diag(c))
+    if d.size and not d.min() > 1e-3 * d.max():
+        rcond, _ = dpocon(c, float(np.abs(A).sum(axis=0).max()), uplo="L")
+        if not rcond * MAX_INERTIA_CONDITION > 1.0:
+            raise InputError(
+                "inertia",
+                f"a positive definite matrix (condition number below {MAX_INERTIA_CONDITION:g})",
+                f"a numerically singular one (condition estimate {1.0 / max(rcond, 1e-300):.3g})",
+            )
+    return c
+
+
+@contextmanager
+def _linalg_failures(name: str, levels: list[CompiledLevel]) -> Iterator[None]:
+    """Re-raise a LAPACK failure (NaN or inf reached a factorisation) as SolverError."""
+    try:
+        yield
+    except np.linalg.LinAlgError as exc:
+        raise SolverError(
+            f"solver {name!r}: linear algebra failed ({exc}); a NaN or inf in a "
+            "Jacobian or reference is the usual cause",
+            problem=levels,
+        ) from exc
+
+
+def _check_finite(sol: Solution, name: str) -> None:
+    if not sol.is_finite():
+        raise SolverError(
+            f"solver {name!r} returned a non-finite command (NaN or inf in the inputs or "
+            "the factorisations); it is not passed on",
+            result=sol,
+        )

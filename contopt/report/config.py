@@ -1,0 +1,186 @@
+"""``config.json`` of a report: versions, seeds, scenario files, solver settings, command."""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import os
+import platform
+import subprocess
+import sys
+from importlib import metadata
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+import contopt
+from contopt.report.render import GLStatus
+from contopt.report.runs import RunRecord, code_fingerprint
+from contopt.report.write import status_of
+
+if TYPE_CHECKING:
+    from contopt.report.build import Plan
+
+#: Backend packages whose versions go to config.json.
+PACKAGES = (
+    "numpy",
+    "scipy",
+    "mujoco",
+    "pin",
+    "qpsolvers",
+    "proxsuite",
+    "osqp",
+    "daqp",
+    "quadprog",
+    "piqp",
+    "clarabel",
+    "highspy",
+    "scs",
+    "cvxpy",
+    "matplotlib",
+    "hypothesis",
+    "threadpoolctl",
+)
+
+
+def _versions() -> dict[str, str | None]:
+    v: dict[str, str | None] = {
+        "contopt": contopt.__version__,
+        "code": code_fingerprint(),
+        "python": platform.python_version(),
+    }
+    for p in PACKAGES:
+        try:
+            v[p] = metadata.version(p)
+        except metadata.PackageNotFoundError:
+            v[p] = None
+    try:
+        import qpsolvers
+
+        v["qpsolvers backends"] = ", ".join(qpsolvers.available_solvers)
+    except ImportError:
+        v["qpsolvers backends"] = None
+    return v
+
+
+def _settings(obj: Any, depth: int = 0) -> Any:
+    if obj is None or isinstance(obj, bool | int | float | str):
+        return obj
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        return {
+            "class": type(obj).__name__,
+            **{k: _settings(v, depth + 1) for k, v in dataclasses.asdict(obj).items()},
+        }
+    if isinstance(obj, dict):
+        return {str(k): _settings(v, depth + 1) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_settings(v, depth + 1) for v in obj][:20]
+    if isinstance(obj, np.ndarray):
+        return f"array{obj.shape}"
+    if depth >= 2 or not hasattr(obj, "__dict__"):
+        return type(obj).__name__
+    d = {k: _settings(v, depth + 1) for k, v in vars(obj).items() if not k.startswith("_")}
+    return {"class": type(obj).__name__, **d}
+
+
+def solver_settings(name: str) -> Any:
+    """The settings of a freshly built solver (public attributes, two levels deep)."""
+    try:
+        return _settings(contopt.make_solver(name))
+    except Exception as exc:  # noqa: BLE001 - recorded
+        return f"not available: {exc}"
+
+
+def _damping(sc: Any, solver: str) -> float | None:
+    damping_for = getattr(sc, "damping_for", None)
+    return damping_for(solver) if damping_for is not None else sc.damping
+
+
+def _git() -> dict[str, Any] | None:
+    root = Path(contopt.__file__).resolve().parent.parent
+    try:
+        head = subprocess.run(
+            ["git", "-C", str(root), "rev-parse", "HEAD"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
+        dirty = subprocess.run(
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
+            capture_output=True,
+            text=True,
+            timeout=10,
+        )
+    except (OSError, subprocess.TimeoutExpired):
+        return None
+    if head.returncode != 0:
+        return None
+    return {"commit": head.stdout.strip(), "modified_files": len(dirty.stdout.splitlines())}
+
+
+def make_config(
+    plan: Plan,
+    records: list[RunRecord],
+    command: str,
+    jobs: int,
+    quick: bool,
+    gl: GLStatus | None,
+    verify_info: dict[str, Any],
+    seconds: float,
+) -> dict[str, Any]:
+    """Everything needed to reproduce the report (written to ``config.json``)."""
+    return {
+        "command": command,
+        "argv": sys.argv,
+        "date": _dt.datetime.now().isoformat(timespec="seconds"),
+        "seconds_before_writing": round(seconds, 1),
+        "quick": quick,
+        "jobs": jobs,
+        "machine": {
+            "platform": platform.platform(),
+            "cpus": os.cpu_count(),
+            "OPENBLAS_CORETYPE": os.environ.get("OPENBLAS_CORETYPE"),
+        },
+        "versions": _versions(),
+        "git": _git(),
+        "scenarios": {
+            p.name: {
+                "source": p.source,
+                "file": p.scenario.source,
+                "seed": p.scenario.seed,
+                "own_level": p.scenario.level,
+                "levels": p.levels,
+                "duration_scale": p.duration_scale,
+                "duration_s": p.duration,
+                "overrides": p.scenario.overrides,
+                "solver_options": {
+                    "rcond": p.scenario.rcond,
+                    "damping": {
+                        s: _damping(p.scenario, s)
+                        for s in plan.solvers
+                        if s in ("continuous", "pinv")
+                    },
+                },
+                "text": p.scenario.text,
+            }
+            for p in plan.scenarios
+        },
+        "solvers": {s: solver_settings(s) for s in plan.solvers},
+        "missing_solvers": plan.missing,
+        "runs": [
+            {
+                "scenario": r.spec.scenario,
+                "level": r.spec.level,
+                "solver": r.spec.solver,
+                "key": r.spec.key(),
+                "cached": r.cached,
+                "seed": r.metrics.get("seed"),
+                "status": status_of(r.metrics) or "ok",
+                "folder": None if r.folder is None else r.folder.name,
+            }
+            for r in records
+        ],
+        "rendering": None if gl is None else {"backend": gl.backend, "tried": gl.tried},
+        "verification": verify_info,
+    }

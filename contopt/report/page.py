@@ -1,0 +1,210 @@
+"""The content of a report page, as blocks for both writers (:mod:`contopt.report.write`)."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import contopt
+from contopt.report.render import GLStatus
+from contopt.report.runs import RunRecord
+from contopt.report.verify import verification_blocks
+from contopt.report.write import (
+    Block,
+    Bullets,
+    Heading,
+    Image,
+    Para,
+    anchor,
+    overall_table,
+    status_of,
+    summary_table,
+)
+
+if TYPE_CHECKING:
+    from contopt.report.build import Plan
+
+
+def stem(scenario: str, level: str) -> str:
+    """File-name stem of a scenario at a level: ``exp2_limits_priority_bottom-torque``."""
+    return "".join(c if c.isalnum() or c in "-_" else "_" for c in f"{scenario}-{level}")
+
+
+def _header_comment(text: str) -> str:
+    lines = []
+    for line in text.splitlines():
+        if not line.startswith("#"):
+            break
+        lines.append(line.lstrip("# ").rstrip())
+    return lines[0] if lines else ""
+
+
+def _bench_link(outdir: Path) -> str | None:
+    for base in (Path.cwd(), Path(contopt.__file__).resolve().parent.parent):
+        bench = base / "reports" / "bench"
+        if bench.is_dir():
+            target = bench / "README.md" if (bench / "README.md").is_file() else bench
+            return os.path.relpath(target, outdir.resolve())
+    return None
+
+
+def page(
+    plan: Plan,
+    groups: dict[tuple[str, str], list[RunRecord]],
+    figures: dict[Any, dict[str, str]],
+    pictures: dict[str, Any],
+    gl: GLStatus | None,
+    verify_info: dict[str, Any],
+    outdir: Path,
+    command: str,
+    config: dict[str, Any],
+) -> list[Block]:
+    """The report's content, for both writers."""
+    v = config["versions"]
+    records = [r for recs in groups.values() for r in recs]
+    n_bad = sum(bool(status_of(r.metrics)) for r in records)
+    b: list[Block] = [
+        Heading(1, "contopt report: continuous control law against its baselines"),
+        Para(
+            'Simulated experiments of Mansard & Khatib, "Continuous control law from '
+            'unilateral constraints" (ICRA 2008), section VI, run in MuJoCo with every '
+            "control law behind the same controller interface: the continuous law (31) "
+            "(`continuous`), the pseudo-inverse hierarchy with binary activations "
+            "(`pinv`), lexicographic hierarchical QPs (`hqp-<backend>`) and weighted QPs "
+            "(`wqp-<backend>`)."
+            + (
+                " Each scenario runs time-scaled (its `[quick] duration_scale`: the same "
+                "path in configuration space in a fraction of the time, gains divided by the "
+                "scale), as given under each scenario."
+                if any(sp.duration_scale != 1 for sp in plan.scenarios)
+                else ""
+            )
+        ),
+        Para(
+            f"Command: `{command}`. {config['date']}, {len(records)} runs "
+            f"({sum(r.cached for r in records)} reused from `runs/`, {n_bad} failed or "
+            f"diverged), contopt {v['contopt']} (code `{v['code']}`), numpy {v['numpy']}, "
+            f"mujoco {v['mujoco']}, pinocchio {v['pin']}, qpsolvers {v['qpsolvers']}. "
+            "Data: [metrics.csv](metrics.csv) (every metric of every run), "
+            "[config.json](config.json) (versions, seeds, scenario files, solver settings)."
+        ),
+        Bullets(
+            [
+                f"[{sp.name}](#{anchor('scenario ' + sp.name)}): "
+                f"{sp.scenario.description or _header_comment(sp.scenario.text)}"
+                for sp in plan.scenarios
+            ]
+            + ["[Compute time](#compute-time)", "[Verification](#verification)"]
+        ),
+        Heading(2, "Summary over all scenarios", "summary"),
+        Para(
+            "Each scenario and level ranks the solvers on five columns, lower is better in "
+            "each: smoothness (the largest change of the command between two control "
+            "steps, and the number of times a constraint row switches between inactive "
+            "and active), safety (the largest joint-limit violation), the main task's "
+            "final error, and the median compute time of a control step. The position is "
+            "the mean rank over the five columns; runs that failed or diverged are not "
+            "ranked. Here: the mean position over every scenario and level, a run that "
+            "failed or diverged counting as last. Best in **bold**."
+        ),
+        overall_table(groups, plan.solvers),
+    ]
+    written = {str(Path(p).name) for p in pictures.get("written", [])}
+    for sp in plan.scenarios:
+        b.append(Heading(2, f"Scenario {sp.name}", anchor("scenario " + sp.name)))
+        desc = sp.scenario.description or ""
+        comment = _header_comment(sp.scenario.text)
+        b.append(
+            Para(
+                " ".join(x for x in (comment, desc and f"{desc[0].upper()}{desc[1:]}.") if x)
+                + f" Own level: {sp.scenario.level}; simulated {sp.duration:g} s"
+                + (
+                    f" (time scale {sp.duration_scale:g} of the scenario)"
+                    if sp.duration_scale != 1
+                    else ""
+                )
+                + f"; seed {sp.scenario.seed}."
+            )
+        )
+        pic = f"{stem(sp.name, sp.scenario.level)}-arm.png"
+        if pic in written:
+            b.append(Image(f"figures/{pic}", f"{sp.name}: the arm at key instants"))
+            main = sp.scenario.main_task
+            if main is not None and main.kind == "visual":
+                cap = (
+                    "The arm at key instants (top) and the end-effector camera's view "
+                    "(bottom: the target's points in red, the desired centroid +)."
+                )
+            else:
+                cap = "The arm at key instants (the position target in red)."
+            if sp.scenario.forces:
+                cap += " The push, while it is on: purple arrow."
+            if any(t.kind == "obstacle" for lv_ in sp.scenario.levels for t in lv_):
+                cap += " The obstacle: translucent sphere."
+            b.append(Para(cap))
+        elif gl is not None and gl.backend is None:
+            b.append(Para(f"No pictures of the arm: {gl.describe()}."))
+        elif pictures.get("errors"):
+            err = next((e for k, e in pictures["errors"].items() if k.endswith(pic)), None)
+            if err:
+                b.append(Para(f"No pictures of the arm: {err}"))
+        for lv in sp.levels:
+            recs = groups.get((sp.name, lv), [])
+            if not recs:
+                continue
+            unit = "rad/s" if lv == "velocity" else "N m"
+            b.append(
+                Heading(
+                    3,
+                    f"{sp.name}, {lv} level" + (" (its own)" if lv == sp.scenario.level else ""),
+                    anchor(f"{sp.name} {lv}"),
+                )
+            )
+            b.append(summary_table(recs, unit, sp.name, lv))
+            fails = [r for r in recs if status_of(r.metrics)]
+            if fails:
+                b.append(Bullets([f"`{r.spec.solver}`: {status_of(r.metrics)}" for r in fails]))
+            f = figures.get((sp.name, lv), {})
+            captions = {
+                "joints": "Joint positions normalised to their range (0 and 1: the limits, "
+                "black; shaded: the buffer bands of eq. (33)), as in Figs. 2-7.",
+                "command": f"The command [{unit}] sent to the robot.",
+                "task_error": "Error of each level of the stack (log scale; an inequality "
+                "level's error is its bound violation).",
+                "activations": "Activation of the constraint rows as each law used them "
+                "(continuous: h of eq. (33); pinv: binary; QP: active set).",
+                "obstacle": "Distance of each robot body to the obstacle, with the margin "
+                "(black) and the activation band above it (shaded).",
+            }
+            for kind in ("joints", "command", "task_error", "activations", "obstacle"):
+                if kind in f:
+                    b.append(Image(f"figures/{f[kind]}", f"{sp.name} {lv}: {kind}"))
+                    b.append(Para(captions[kind]))
+    b.append(Heading(2, "Compute time", "compute-time"))
+    if "timing" in figures:
+        b.append(Image(f"figures/{figures['timing']['timing']}", "compute time per step"))
+    b.append(
+        Para(
+            "Per-step compute time of the controller (building the stack and solving it), "
+            f"pooled over the scenarios, measured with one BLAS thread and {config['jobs']} "
+            "run(s) at a time on this machine: compare ratios within this report. "
+            + (
+                f"Benchmarks of the solvers alone: [{_bench_link(outdir)}]({_bench_link(outdir)})."
+                if _bench_link(outdir)
+                else "No benchmark folder `reports/bench/` was found."
+            )
+        )
+    )
+    b += verification_blocks(outdir / "verify", outdir, verify_info)
+    b.append(Heading(2, "Notes", "notes"))
+    notes = [
+        "Metric definitions: `contopt.sim.metrics` (jumps are the infinity norm of the "
+        "command's change between consecutive control steps, including the steps where the "
+        "target moves; `max_command_jump_outside_events` in metrics.csv leaves those out).",
+        "Pictures: " + (gl.describe() if gl is not None else "not rendered") + ".",
+        "Runs are cached in `runs/` by a hash of the scenario text, solver, level, duration "
+        "and the simulation code: a run whose configuration has not changed is reused.",
+    ]
+    b.append(Bullets(notes))
+    return b

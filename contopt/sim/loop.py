@@ -1,0 +1,282 @@
+r"""The MuJoCo loop: the controller at the control period, MuJoCo's dynamics in between.
+
+Velocity level, ``servo = "dynamic"`` (default): the command :math:`\dot q_{cmd}` drives
+velocity-servoed joints. The servo is part of the simulated robot, computed here at every
+MuJoCo step from Pinocchio's model of the same arm:
+
+.. math:: \tau = M(q)\,k_v(\dot q_{cmd} - \dot q) + b(q, \dot q),
+
+so that :math:`\ddot q = k_v(\dot q_{cmd} - \dot q)` whatever the inertia (a plain
+gain diverges at 1 ms on the light distal links; see PITFALLS). With
+:math:`k_v = 200` /s the joint velocities follow the command with a 5 ms time constant,
+and MuJoCo's dynamics (inertia, gravity, external forces) stay in the loop.
+``servo = "kinematic"`` integrates :math:`q \leftarrow q + \Delta t\,\dot q_{cmd}` (and
+sets :math:`\dot q = \dot q_{cmd}`) with MuJoCo only evaluating positions: no dynamics.
+
+Torque level: :math:`\tau` from ``solve_torque`` with the inertia ``crba`` and the bias
+``rnea(q, dq, 0)`` of Pinocchio goes to the joint motors (``d.ctrl``, gear 1). External
+forces of the scenario go to ``d.xfrc_applied`` (world axes, at the body's centre of
+mass) while they are on.
+
+MuJoCo's joint-range constraints (the model's ``range``, a mechanical stop) are
+disabled unless the scenario sets ``hard_stops = true``: the joint limits are the
+controller's business, and a simulated stop would hide the violations that a law
+lets happen (exp2 with the limits at low priority). The robot's links still touch the
+floor.
+
+Divergence is checked after every control step: non-finite ``qpos``, ``qvel`` or
+``qacc``, a new MuJoCo warning (``d.warning[...].number``: MuJoCo resets the state
+after a bad acceleration, so finite values alone do not prove health), or a joint
+speed beyond the scenario's ``max_joint_speed``. The run then stops with the time and
+the cause recorded. A :class:`~contopt.exceptions.ContoptError` from the controller
+(``SolverError``, ``InfeasibleProblem``, the target leaving the camera's half space)
+also ends the run, recorded as ``failed`` (so does a ``numpy.linalg.LinAlgError`` from a
+factorisation). MuJoCo's own warning messages are captured
+instead of being written to ``MUJOCO_LOG.TXT``.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+import pinocchio as pin
+
+from contopt._validate import FloatArray
+from contopt.exceptions import ContoptError, ScenarioError
+from contopt.robot import RobotModel
+from contopt.sim.control import Controller
+from contopt.sim.scenario import Scenario
+
+_WARNINGS = np.array(
+    [
+        int(mujoco.mjtWarning.mjWARN_BADQACC),
+        int(mujoco.mjtWarning.mjWARN_BADQPOS),
+        int(mujoco.mjtWarning.mjWARN_BADQVEL),
+        int(mujoco.mjtWarning.mjWARN_BADCTRL),
+        int(mujoco.mjtWarning.mjWARN_INERTIA),
+    ]
+)
+
+
+@dataclass
+class Trace:
+    """What one run recorded, one row per control step (T steps)."""
+
+    t: FloatArray  # (T,) [s]
+    q: FloatArray  # (T, n) [rad]
+    dq: FloatArray  # (T, n) measured [rad/s]
+    command: FloatArray  # (T, n) dq_cmd [rad/s] or tau [N m]
+    task_error: FloatArray  # (T, n_levels)
+    activations: FloatArray  # (T, n_rows) of the constraint level
+    step_time: FloatArray  # (T,) [s] controller: stack + solve
+    solve_time: FloatArray  # (T,) [s] solver only (Solution.time_s)
+    obstacle_distance: FloatArray  # (T, n_pairs) [m], empty without obstacles
+
+    def as_arrays(self) -> dict[str, FloatArray]:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}
+
+
+@dataclass
+class LoopOutcome:
+    """The trace and how the run ended."""
+
+    trace: Trace
+    wall_time: float
+    controller_time: float
+    diverged: bool = False
+    diverged_time: float | None = None
+    diverged_cause: str | None = None
+    failed: str | None = None
+    failed_time: float | None = None
+    mujoco_warnings: list[str] = field(default_factory=list)
+    contact_steps: int = 0
+
+
+def run_loop(
+    scenario: Scenario,
+    robot: RobotModel,
+    controller: Controller,
+    level: str,
+    duration: float,
+    progress: Callable[[float, float], None] | None = None,
+) -> LoopOutcome:
+    """Simulate ``duration`` seconds; never raises on divergence or solver failure."""
+    m = robot.mj_model
+    if not scenario.hard_stops:
+        m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
+    d = mujoco.MjData(m)
+    n = robot.n
+    step = float(m.opt.timestep)
+    n_sub = int(round(scenario.control_period / step))
+    if n_sub < 1 or abs(n_sub * step - scenario.control_period) > 1e-12:
+        raise ScenarioError(
+            f"{scenario.source or scenario.name}: control_period: expected a multiple of the "
+            f"model's timestep {step:g} s, got {scenario.control_period:g}"
+        )
+    dt = n_sub * step
+    body_ids = []
+    for f in scenario.forces:
+        bid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f.body)
+        if bid < 0:
+            raise ScenarioError(
+                f"{scenario.source or scenario.name}: events: force body {f.body!r}: expected a "
+                f"body of the model"
+            )
+        body_ids.append(bid)
+    q0 = np.array(scenario.q0)
+    if q0.shape != (n,):
+        raise ScenarioError(
+            f"{scenario.source or scenario.name}: q0: expected {n} joint values, got {q0.size}"
+        )
+    d.qpos[:] = q0
+    d.qvel[:] = 0.0
+    mujoco.mj_forward(m, d)
+
+    T = int(round(duration / dt))
+    n_lv = len(controller.levels)
+    rows = controller.row_names()
+    n_pairs = 0 if controller.obstacles is None else len(controller.obstacles.pairs)
+    buf = {
+        "t": np.zeros(T),
+        "q": np.zeros((T, n)),
+        "dq": np.zeros((T, n)),
+        "command": np.zeros((T, n)),
+        "task_error": np.zeros((T, n_lv)),
+        "activations": np.zeros((T, len(rows))),
+        "step_time": np.zeros(T),
+        "solve_time": np.zeros(T),
+        "obstacle_distance": np.zeros((T, n_pairs)),
+    }
+    out = LoopOutcome(trace=None, wall_time=0.0, controller_time=0.0)  # type: ignore[arg-type]
+    warn0 = d.warning.number[_WARNINGS].copy()
+    messages: list[str] = []
+    previous_handler = mujoco.get_mju_user_warning()
+    mujoco.set_mju_user_warning(lambda msg: messages.append(str(msg).strip()))
+    moves = list(scenario.moves)
+    kv = scenario.servo_gain
+    pm = robot.pin_model
+    pdata = pm.createData()
+    kinematic = level == "velocity" and scenario.servo_kind == "kinematic"
+    report_every = max(1, T // 10)
+    done = 0
+    t_wall0 = time.perf_counter()
+    ctrl_total = 0.0
+    try:
+        for k in range(T):
+            t = k * dt
+            while moves and moves[0].at <= t + 1e-9:
+                controller.move_target(moves.pop(0).offset)
+            q = d.qpos.copy()
+            dq = d.qvel.copy()
+            c0 = time.perf_counter()
+            try:
+                stack = controller.stack(q, dq)
+                if level == "velocity":
+                    sol = controller.solver.solve_velocity(stack)  # type: ignore[arg-type]
+                else:
+                    M = robot.mass_matrix(q)
+                    b = robot.bias(q, dq)
+                    sol = controller.solver.solve_torque(stack, M, bias=b)  # type: ignore[arg-type]
+                cmd = sol.command
+            except (ContoptError, np.linalg.LinAlgError) as exc:  # the law failed this step
+                out.failed = f"{type(exc).__name__} at t = {t:.3f} s: {_one_line(exc)}"
+                out.failed_time = t
+                break
+            c1 = time.perf_counter()
+            ctrl_total += c1 - c0
+            buf["t"][k] = t
+            buf["q"][k] = q
+            buf["dq"][k] = dq
+            buf["command"][k] = cmd
+            buf["step_time"][k] = c1 - c0
+            buf["solve_time"][k] = sol.time_s
+            buf["task_error"][k] = controller.errors(q, stack)
+            buf["activations"][k] = controller.row_activations(sol.activations, stack)
+            if n_pairs:
+                buf["obstacle_distance"][k] = controller.obstacle_distances(q, stack)
+            done = k + 1
+
+            d.xfrc_applied[:] = 0.0
+            for f, bid in zip(scenario.forces, body_ids, strict=True):
+                if f.start <= t < f.stop:
+                    d.xfrc_applied[bid, :3] = f.force
+                    d.xfrc_applied[bid, 3:] = f.torque
+            if kinematic:
+                d.qpos[:] = q + dt * cmd
+                d.qvel[:] = cmd
+                mujoco.mj_forward(m, d)
+            else:
+                for _ in range(n_sub):
+                    if level == "velocity":
+                        # M(q) kv (cmd - dq) + b(q, dq) in one RNEA (armature included)
+                        dqs = d.qvel.copy()
+                        d.ctrl[:] = pin.rnea(pm, pdata, d.qpos.copy(), dqs, kv * (cmd - dqs))
+                    else:
+                        d.ctrl[:] = cmd
+                    mujoco.mj_step(m, d)
+            if d.ncon:
+                out.contact_steps += 1
+            cause = _divergence(d, warn0, scenario.max_joint_speed, messages, robot.joint_names)
+            if cause is not None:
+                out.diverged, out.diverged_time, out.diverged_cause = True, t + dt, cause
+                break
+            if progress is not None and (k + 1) % report_every == 0:
+                progress(t + dt, duration)
+    finally:
+        mujoco.set_mju_user_warning(previous_handler)
+    out.wall_time = time.perf_counter() - t_wall0
+    out.controller_time = ctrl_total
+    out.mujoco_warnings = messages
+    out.trace = Trace(**{key: v[:done] for key, v in buf.items()})
+    return out
+
+
+def _divergence(
+    d: mujoco.MjData, warn0: np.ndarray, max_speed: float, msgs: list[str], names: list[str]
+) -> str | None:
+    """The cause of a divergence after a step, or None (a few microseconds when healthy)."""
+    total = float(d.qpos.sum() + d.qvel.sum() + d.qacc.sum())
+    if not math.isfinite(total):
+        for name, arr in (("qpos", d.qpos), ("qvel", d.qvel), ("qacc", d.qacc)):
+            if not np.isfinite(arr).all():
+                return f"non-finite {name}"
+        return "overflow in qpos / qvel / qacc"
+    new = d.warning.number[_WARNINGS] > warn0
+    if new.any():
+        w = mujoco.mjtWarning(_WARNINGS[int(np.flatnonzero(new)[0])])
+        extra = f" ({msgs[-1]})" if msgs else ""
+        return f"MuJoCo warning {w.name}{extra}"
+    speed = float(np.abs(d.qvel).max())
+    if speed > max_speed:
+        j = int(np.abs(d.qvel).argmax())
+        return (
+            f"joint {names[j]} speed {speed:.3g} rad/s beyond the sanity bound {max_speed:g} rad/s"
+        )
+    return None
+
+
+def _one_line(exc: BaseException) -> str:
+    return " ".join(str(exc).split())
+
+
+def stderr_progress(label: str) -> Callable[[float, float], None]:
+    """A progress callback printing ``label: t = x / y s`` on stderr."""
+    t0 = time.perf_counter()
+
+    def report(t: float, total: float) -> None:
+        print(
+            f"{label}: t = {t:.2f} / {total:.2f} s (wall {time.perf_counter() - t0:.1f} s)",
+            file=sys.stderr,
+            flush=True,
+        )
+
+    return report
+
+
+__all__ = ["LoopOutcome", "Trace", "run_loop", "stderr_progress"]

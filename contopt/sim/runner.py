@@ -1,0 +1,375 @@
+"""Simulated experiments of Mansard & Khatib (ICRA 2008, section VI) in MuJoCo.
+
+Public entry points:
+
+* :func:`simulate` (Python): run one scenario with one solver, return a
+  :class:`RunResult` (``.metrics`` dict, ``.trace``), optionally write the outputs;
+* :func:`main_run` (``contopt run SCENARIO --solver NAME [--level L] --out DIR
+  [--duration S]``): the same from the command line, writing ``DIR/metrics.json``,
+  ``DIR/trace.npz`` and ``DIR/trace_meta.json``;
+* :func:`load_scenario`, :func:`list_scenarios`, :func:`quick` (the shortened variant of
+  a scenario used by tests and quick reports).
+
+The pieces: :mod:`contopt.sim.scenario` (TOML files), :mod:`contopt.sim.control`
+(task builders, the visual task, the stack), :mod:`contopt.sim.loop` (the MuJoCo loop,
+servo, events, divergence) and :mod:`contopt.sim.metrics`.
+
+``trace.npz`` arrays (T control steps, n joints): ``t`` (T,), ``q`` (T, n), ``dq``
+(T, n) measured, ``command`` (T, n) (``dq`` command at velocity level, ``tau`` at
+torque level), ``task_error`` (T, n_levels), ``activations`` (T, n_rows) of the
+unilateral rows of the constraint level (the level holding the joint limits and
+obstacles) as the solver used them, ``step_time`` (T,) the control law's compute time
+(building the stack and solving it), ``solve_time`` (T,) the solver alone,
+``obstacle_distance`` (T, n_pairs). ``trace_meta.json`` holds the names of the joints,
+levels and rows, ``q_min``, ``q_max``, the buffer band, the scenario text, solver,
+level, seed and control period.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from contopt.bench.common import blas_threads
+from contopt.exceptions import ScenarioError
+from contopt.robot import RobotModel
+from contopt.sim.control import Controller
+from contopt.sim.loop import LoopOutcome, Trace, run_loop, stderr_progress
+from contopt.sim.metrics import METRIC_KEYS, compute_metrics
+from contopt.sim.scenario import Scenario, list_scenarios, load_scenario, parse_scenario
+
+__all__ = [
+    "METRIC_KEYS",
+    "RunResult",
+    "Scenario",
+    "Trace",
+    "list_scenarios",
+    "load_scenario",
+    "main_run",
+    "parse_scenario",
+    "quick",
+    "simulate",
+    "simulate_many",
+    "write_outputs",
+]
+
+
+@dataclass
+class RunResult:
+    """The outcome of :func:`simulate`.
+
+    Attributes
+    ----------
+    metrics : dict
+        Every key of :data:`METRIC_KEYS` (and a few more); JSON-serialisable.
+    trace : Trace
+        The recorded arrays (see the module docstring).
+    meta : dict
+        Names, limits, buffer band, scenario text (what ``trace_meta.json`` holds).
+    out : Path or None
+        Folder the outputs were written to.
+    """
+
+    metrics: dict[str, Any]
+    trace: Trace
+    meta: dict[str, Any]
+    out: Path | None = None
+
+
+def quick(scenario: str | Path | Scenario) -> Scenario:
+    """The quick variant of a scenario: time-scaled by its ``[quick] duration_scale``.
+
+    See :meth:`Scenario.time_scaled`: durations and event times shrink, gains grow, so
+    the configuration-space path and the claims the scenario demonstrates are kept.
+    """
+    sc = load_scenario(scenario)
+    return sc.time_scaled(sc.quick_scale)
+
+
+def _load_robot(sc: Scenario) -> RobotModel:
+    if sc.robot == "pa10":
+        return RobotModel.pa10()
+    path = Path(sc.robot)
+    try:
+        return RobotModel.from_urdf(path) if path.suffix == ".urdf" else RobotModel.from_mjcf(path)
+    except ValueError as exc:
+        raise ScenarioError(f"{sc.source or sc.name}: robot: {exc}") from exc
+
+
+def simulate(
+    scenario: str | Path | Scenario,
+    solver: str = "continuous",
+    level: str | None = None,
+    out: str | Path | None = None,
+    duration: float | None = None,
+    duration_scale: float = 1.0,
+    *,
+    progress: bool = False,
+) -> RunResult:
+    """Run one scenario with one solver in MuJoCo.
+
+    Parameters
+    ----------
+    scenario : str, Path or Scenario
+        Built-in name, TOML path (see :func:`load_scenario`) or a loaded scenario.
+    solver : str
+        A registered solver (:func:`contopt.available_solvers`); built once.
+    level : {"velocity", "torque"}, optional
+        Default: the scenario's.
+    out : str or Path, optional
+        Folder for ``metrics.json``, ``trace.npz``, ``trace_meta.json``.
+    duration : float, optional
+        Simulated time [s] (after ``duration_scale``); default the scenario's.
+    duration_scale : float
+        Time scale of the experiment (:meth:`Scenario.time_scaled`).
+    progress : bool
+        Print progress on stderr.
+
+    Returns
+    -------
+    RunResult
+        A run that diverges or whose solver fails still returns, with ``diverged`` /
+        ``failed`` set in its metrics. A solver without the requested level's variant
+        returns an empty trace with ``failed`` = the reason.
+
+    Raises
+    ------
+    ScenarioError
+        A missing or malformed scenario.
+    SolverNotAvailable
+        An unknown solver name.
+    """
+    sc = load_scenario(scenario).time_scaled(duration_scale)
+    lvl = sc.level if level is None else level
+    if lvl not in ("velocity", "torque"):
+        raise ScenarioError(f"level: expected 'velocity' or 'torque', got {lvl!r}")
+    dur = sc.duration if duration is None else float(duration)
+    if not (math.isfinite(dur) and dur > 0):
+        raise ScenarioError(f"duration: expected a number > 0, got {duration!r}")
+    robot = _load_robot(sc)
+    controller = Controller(sc, robot, solver, lvl)
+    label = f"contopt run {sc.name} --solver {solver} --level {lvl}"
+    if lvl == "torque" and not controller.solver.supports_torque:
+        outcome = _empty_outcome(robot.n, len(controller.levels), len(controller.row_names()))
+        outcome.failed = f"solver {solver!r} has no torque-level variant"
+        outcome.failed_time = 0.0
+    else:
+        # one BLAS thread: at these sizes threads never pay, and on shared cores a
+        # multi-threaded OpenBLAS trsm takes milliseconds instead of microseconds
+        with blas_threads(1):
+            outcome = run_loop(
+                sc, robot, controller, lvl, dur, stderr_progress(label) if progress else None
+            )
+    meta = _meta(sc, robot, controller, solver, lvl, dur)
+    dt = meta["control_period"]
+    event_steps = [int(round(mv.at / dt)) for mv in sc.moves]
+    main_level = next(
+        (
+            i
+            for i, info in enumerate(controller.infos)
+            if any(k in ("visual", "frame_position") for k in info.kinds)
+        ),
+        None,
+    )
+    metrics: dict[str, Any] = {
+        "scenario": sc.name,
+        "solver": solver,
+        "level": lvl,
+        "duration": dur,
+        "seed": sc.seed,
+        "time_scale": sc.time_scale,
+        "limits_priority": sc.limits_priority,
+        "damping": sc.damping_for(solver),
+        "servo": sc.servo_kind if lvl == "velocity" else None,
+        "main_level": main_level,
+    }
+    metrics.update(
+        compute_metrics(
+            outcome,
+            q_min=robot.q_min,
+            q_max=robot.q_max,
+            main_level=main_level,
+            event_steps=event_steps,
+            obstacle_margin=None if controller.obstacles is None else controller.obstacles.margin,
+        )
+    )
+    result = RunResult(metrics=metrics, trace=outcome.trace, meta=meta)
+    if out is not None:
+        result.out = write_outputs(result, out)
+    return result
+
+
+def _simulate_kwargs(kwargs: dict[str, Any]) -> RunResult:
+    return simulate(**kwargs)
+
+
+def simulate_many(runs: list[dict[str, Any]], jobs: int = 1) -> list[RunResult]:
+    """Run several :func:`simulate` calls, ``jobs`` at a time in separate processes.
+
+    Parameters
+    ----------
+    runs : list of dict
+        Keyword arguments of :func:`simulate` for each run (``scenario`` may be a loaded
+        :class:`Scenario`).
+    jobs : int
+        Worker processes (``spawn`` start method, one BLAS thread each); 1 runs them here.
+
+    Returns
+    -------
+    list of RunResult
+        In the order of ``runs``. An exception in a run (a malformed scenario, an unknown
+        solver) is raised here.
+
+    Notes
+    -----
+    As with any ``spawn`` pool, the calling script must be importable (call it under
+    ``if __name__ == "__main__":`` in a file, not from ``python -`` / stdin).
+    """
+    if jobs <= 1 or len(runs) <= 1:
+        return [simulate(**kw) for kw in runs]
+    import multiprocessing as mp
+    from concurrent.futures import ProcessPoolExecutor
+
+    with ProcessPoolExecutor(max_workers=jobs, mp_context=mp.get_context("spawn")) as pool:
+        return list(pool.map(_simulate_kwargs, runs))
+
+
+def _empty_outcome(n: int, n_levels: int, n_rows: int) -> LoopOutcome:
+    z = np.zeros
+    tr = Trace(
+        t=z(0),
+        q=z((0, n)),
+        dq=z((0, n)),
+        command=z((0, n)),
+        task_error=z((0, n_levels)),
+        activations=z((0, n_rows)),
+        step_time=z(0),
+        solve_time=z(0),
+        obstacle_distance=z((0, 0)),
+    )
+    return LoopOutcome(trace=tr, wall_time=0.0, controller_time=0.0)
+
+
+def _meta(
+    sc: Scenario, robot: RobotModel, ctl: Controller, solver: str, level: str, duration: float
+) -> dict[str, Any]:
+    lim = ctl.limits
+    buffer = None
+    if lim is not None:
+        buffer = {
+            "beta": lim.beta,
+            "joints": [robot.joint_names[i] for i in lim.rows],
+            "width_rad": [float(x) for x in lim.buffer],
+            "inner_min": [float(x) for x in lim.lower + lim.buffer],
+            "inner_max": [float(x) for x in lim.upper - lim.buffer],
+        }
+    return {
+        "scenario": sc.name,
+        "scenario_source": sc.source,
+        "scenario_text": sc.text,
+        "overrides": sc.overrides,
+        "time_scale": sc.time_scale,
+        "solver": solver,
+        "level": level,
+        "seed": sc.seed,
+        "duration": duration,
+        "control_period": sc.control_period,
+        "joint_names": list(robot.joint_names),
+        "level_names": [info.name for info in ctl.infos],
+        "level_tasks": [info.task_names for info in ctl.infos],
+        "level_kinds": [info.kinds for info in ctl.infos],
+        "constraint_level": ctl.constraint_level,
+        "row_names": ctl.row_names(),
+        "q_min": [float(x) for x in robot.q_min],
+        "q_max": [float(x) for x in robot.q_max],
+        "buffer": buffer,
+        "obstacle_pairs": None if ctl.obstacles is None else [list(p) for p in ctl.obstacles.pairs],
+        "events": {
+            "move_target": [{"at": mv.at, "offset": list(mv.offset)} for mv in sc.moves],
+            "force": [
+                {
+                    "body": f.body,
+                    "start": f.start,
+                    "stop": f.stop,
+                    "force": list(f.force),
+                    "torque": list(f.torque),
+                }
+                for f in sc.forces
+            ],
+        },
+        "servo": {"kind": sc.servo_kind, "gain": sc.servo_gain} if level == "velocity" else None,
+        "command_unit": "rad/s" if level == "velocity" else "N m",
+    }
+
+
+def _json_safe(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        return None if math.isnan(x) else ("inf" if x > 0 else "-inf")
+    if isinstance(x, np.generic):
+        return _json_safe(x.item())
+    return x
+
+
+def write_outputs(result: RunResult, out: str | Path) -> Path:
+    """Write ``metrics.json``, ``trace.npz`` and ``trace_meta.json`` into ``out``."""
+    d = Path(out)
+    d.mkdir(parents=True, exist_ok=True)
+    (d / "trace_meta.json").write_text(json.dumps(_json_safe(result.meta), indent=2) + "\n")
+    arrays: dict[str, Any] = result.trace.as_arrays()
+    np.savez_compressed(d / "trace.npz", **arrays)
+    # metrics.json last, through a rename: a folder holding it is a complete run
+    tmp = d / ".metrics.json.tmp"
+    tmp.write_text(json.dumps(_json_safe(result.metrics), indent=2) + "\n")
+    tmp.replace(d / "metrics.json")
+    return d
+
+
+def main_run(args: argparse.Namespace) -> int:
+    """``contopt run``: simulate, write the outputs, print a one-line summary on stdout.
+
+    A solver without the scenario's level prints a one-line message and returns 0 (the
+    metrics record ``failed``); a missing scenario raises ScenarioError, which the
+    command line turns into a one-line error and a non-zero status.
+    """
+    sc = load_scenario(args.scenario)
+    level = getattr(args, "level", None) or sc.level
+    out = args.out or str(Path("runs") / f"{sc.name}-{args.solver}-{level}")
+    (Path(out) / "metrics.json").unlink(missing_ok=True)  # not complete until written again
+    t0 = time.perf_counter()
+    res = simulate(sc, args.solver, level, out, getattr(args, "duration", None), progress=True)
+    m = res.metrics
+    wall = time.perf_counter() - t0
+    if m["failed"] and m["steps"] == 0:
+        print(
+            f"contopt run {sc.name} --solver {args.solver}: not run: {m['failed']} "
+            f"(metrics in {out})"
+        )
+        return 0
+    status = "ok"
+    if m["diverged"]:
+        status = f"diverged at t = {m['diverged_time']:.3f} s: {m['diverged_cause']}"
+    elif m["failed"]:
+        status = f"failed: {m['failed']}"
+    print(
+        f"contopt run {sc.name} --solver {args.solver} --level {level}: {status}; "
+        f"final task error {_fmt(m['final_task_error'])}, max limit violation "
+        f"{_fmt(m['max_limit_violation'])} rad, max command jump {_fmt(m['max_command_jump'])}, "
+        f"{m['activation_switches']} switches, realtime x{_fmt(m['realtime_factor'])} "
+        f"(controller {_fmt(m['controller_share'])}), {wall:.1f} s -> {out}"
+    )
+    return 0
+
+
+def _fmt(x: Any) -> str:
+    return "n/a" if x is None else f"{x:.3g}"

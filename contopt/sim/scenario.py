@@ -1,0 +1,729 @@
+r"""Scenario files: a TOML description of one simulated experiment, read and checked.
+
+A scenario names the robot, its initial configuration, the control level, the duration
+and control period, the stack (an ordered list of priority levels, highest first) and
+timed events. Built-in scenarios (``contopt/scenarios/*.toml``) load by name, any other
+path loads a user's file; :func:`load_scenario` also accepts overrides of top-level
+options written ``"NAME:key=value,key=value"`` (values in TOML syntax), for example
+``"exp2:limits_priority='bottom'"``.
+
+Every field is checked when the file is read; a malformed file raises
+:class:`~contopt.exceptions.ScenarioError` naming the file, the field and what was
+expected. Unknown fields are refused (a typo is an error, not a silent default).
+
+Layout (every key except ``stack`` has a default)::
+
+    name = "exp1"                 # default: the file's stem
+    description = "..."
+    robot = "pa10"                # or a path to an MJCF / URDF file (relative to the TOML)
+    level = "velocity"            # "velocity" | "torque"
+    duration = 10.0               # [s]
+    control_period = 0.001        # [s], a multiple of the model's timestep
+    angle_unit = "deg"            # unit of q0 and posture q_ref: "deg" | "rad"
+    q0 = [0, 30, 0, 60, 0, 45, 0]
+    seed = 0                      # recorded; the built-in scenarios draw nothing at random
+    limits_priority = "as_written" # "top" | "bottom" | "as_written"
+    max_joint_speed = 50.0        # [rad/s] divergence bound
+    hard_stops = false            # keep MuJoCo's joint-range constraints (mechanical stops)
+
+    [servo]                       # velocity level only
+    kind = "dynamic"              # "dynamic" (torque servo in MuJoCo) | "kinematic"
+    gain = 200.0                  # kv [1/s]
+
+    [solver]
+    damping = 0.0                 # InverseOptions(damping) of continuous / pinv
+    rcond = 1e-10
+    pinv = { damping = 0.0 }      # optional per-solver overrides (continuous / pinv)
+
+    [quick]
+    duration_scale = 0.5          # time scale of the quick variant (see Scenario.time_scaled)
+
+    [[stack]]                     # one table per level; several tasks share a level
+    kind = "joint_limits"         #   with [[stack.tasks]] sub-tables instead of kind
+    buffer = 0.1
+    gain = 10.0
+
+    [[events]]
+    kind = "move_target"          # translate the main task's target
+    at = 1.0
+    offset = [0.0, 0.3, 0.0]      # [m] from the initial target
+
+    [[events]]
+    kind = "force"                # external wrench on a body, MuJoCo xfrc_applied
+    body = "link4"
+    start = 10.2
+    stop = 12.4
+    force = [0.0, 40.0, 0.0]      # [N], world axes, at the body's centre of mass
+    torque = [0.0, 0.0, 0.0]      # [N m]
+
+Task kinds and their parameters (gains are :math:`\lambda` [1/s]; at torque level
+:math:`k_p = \lambda^2`, :math:`k_d = 2\lambda`):
+
+* ``joint_limits``: ``buffer`` (:math:`\beta` of eq. (33), fraction of half the range),
+  ``gain``;
+* ``visual``: ``points`` (N >= 4 world points [m]), ``desired`` (:math:`x_g^*, y_g^*,
+  a_n^*`; :math:`a_n^*` is the desired depth [m]), ``gain``, ``frame`` (default the
+  ``"camera"`` site), optional ``a_star``;
+* ``frame_position``: ``frame``, ``target`` [m], ``gain``;
+* ``posture``: ``q_ref`` (default q0, in ``angle_unit``), ``gain``;
+* ``obstacle``: ``spheres`` (tables ``{center, radius}``), ``margin``, ``buffer`` [m],
+  ``gain``, optional ``bodies``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+from dataclasses import dataclass, field
+from importlib.resources import files
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from contopt.exceptions import ScenarioError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+LEVELS = ("velocity", "torque")
+TASK_KINDS = ("joint_limits", "visual", "frame_position", "posture", "obstacle")
+MAIN_KINDS = ("visual", "frame_position")
+LIMITS_PRIORITIES = ("as_written", "top", "bottom")
+SERVO_KINDS = ("dynamic", "kinematic")
+
+_TOP_KEYS = {
+    "name",
+    "description",
+    "robot",
+    "level",
+    "duration",
+    "control_period",
+    "angle_unit",
+    "q0",
+    "seed",
+    "limits_priority",
+    "max_joint_speed",
+    "hard_stops",
+    "servo",
+    "solver",
+    "quick",
+    "stack",
+    "events",
+    "notes",
+}
+_TASK_KEYS: dict[str, set[str]] = {
+    "joint_limits": {"kind", "name", "buffer", "gain"},
+    "visual": {"kind", "name", "points", "desired", "gain", "frame", "a_star", "weight"},
+    "frame_position": {"kind", "name", "frame", "target", "gain", "weight"},
+    "posture": {"kind", "name", "q_ref", "gain", "weight"},
+    "obstacle": {"kind", "name", "spheres", "margin", "buffer", "gain", "bodies"},
+}
+_EVENT_KEYS = {
+    "move_target": {"kind", "at", "offset", "task"},
+    "force": {"kind", "body", "start", "stop", "force", "torque"},
+}
+
+
+# ---------------------------------------------------------------------- data classes
+@dataclass(frozen=True)
+class TaskSpec:
+    """One stack entry as read from the file: ``kind`` and its checked parameters."""
+
+    kind: str
+    name: str
+    params: dict[str, Any]
+
+
+@dataclass(frozen=True)
+class MoveTarget:
+    """At time ``at`` [s], the main task's target becomes its initial value + ``offset``."""
+
+    at: float
+    offset: tuple[float, float, float]
+    task: str | None = None
+
+
+@dataclass(frozen=True)
+class Force:
+    """External wrench on ``body`` from ``start`` to ``stop`` [s] (world axes, at the CoM)."""
+
+    body: str
+    start: float
+    stop: float
+    force: tuple[float, float, float]
+    torque: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A checked scenario. Build it with :func:`load_scenario` (or :func:`parse_scenario`).
+
+    Angles are stored in radians whatever the file's ``angle_unit``. ``text`` is the TOML
+    text it was read from, ``source`` the file (``None`` for text given directly).
+    """
+
+    name: str
+    description: str
+    robot: str
+    level: str
+    duration: float
+    control_period: float
+    q0: tuple[float, ...]
+    seed: int
+    limits_priority: str
+    max_joint_speed: float
+    hard_stops: bool
+    servo_kind: str
+    servo_gain: float
+    damping: float
+    rcond: float
+    solver_damping: dict[str, float]
+    quick_scale: float
+    levels: tuple[tuple[TaskSpec, ...], ...]
+    moves: tuple[MoveTarget, ...] = ()
+    forces: tuple[Force, ...] = ()
+    text: str = ""
+    source: str | None = None
+    time_scale: float = 1.0
+    overrides: dict[str, Any] = field(default_factory=dict)
+
+    # -------------------------------------------------------------- variants
+    def time_scaled(self, scale: float) -> Scenario:
+        r"""The same experiment run ``scale`` times faster or slower (``scale < 1``: shorter).
+
+        The duration and every event time are multiplied by ``scale``, every task gain
+        is divided by it and every external force and torque divided by ``scale**2``.
+        With a perfect servo the closed loop :math:`\dot e = -\lambda e` (velocity) and
+        :math:`\ddot e = -k_p e - k_d \dot e + J A^{-1} J_f^T f` (torque, model-based
+        compensation) then follow the same path in configuration space, in ``scale``
+        times the time: the claims of the full scenario are kept. The control period
+        and the velocity servo's gain are those of the robot and are not scaled.
+        """
+        s = float(scale)
+        if not (np.isfinite(s) and s > 0):
+            raise ScenarioError(
+                f"{self.name}: duration_scale: expected a number > 0, got {scale!r}"
+            )
+        if s == 1.0:
+            return self
+        levels = tuple(
+            tuple(
+                dataclasses.replace(t, params={**t.params, "gain": t.params["gain"] / s})
+                for t in lv
+            )
+            for lv in self.levels
+        )
+        moves = tuple(dataclasses.replace(m, at=m.at * s) for m in self.moves)
+        forces = tuple(
+            dataclasses.replace(
+                f,
+                start=f.start * s,
+                stop=f.stop * s,
+                force=tuple(x / (s * s) for x in f.force),  # type: ignore[arg-type]
+                torque=tuple(x / (s * s) for x in f.torque),  # type: ignore[arg-type]
+            )
+            for f in self.forces
+        )
+        return dataclasses.replace(
+            self,
+            duration=self.duration * s,
+            levels=levels,
+            moves=moves,
+            forces=forces,
+            time_scale=self.time_scale * s,
+        )
+
+    def with_options(self, **options: Any) -> Scenario:
+        """A copy with top-level options replaced (``level``, ``limits_priority``, ...)."""
+        if not options:
+            return self
+        return _apply_overrides(self, options, self.source or self.name)
+
+    def damping_for(self, solver: str) -> float | None:
+        """Damping of the continuous inverse / pseudo-inverse for ``solver`` (None: n/a)."""
+        if solver not in ("continuous", "pinv"):
+            return None
+        return self.solver_damping.get(solver, self.damping)
+
+    @property
+    def main_task(self) -> TaskSpec | None:
+        """The first visual or frame-position entry (the task the events move)."""
+        for lv in self.levels:
+            for t in lv:
+                if t.kind in MAIN_KINDS:
+                    return t
+        return None
+
+    def ordered_levels(self) -> tuple[tuple[TaskSpec, ...], ...]:
+        """The levels with ``limits_priority`` applied.
+
+        ``"top"`` moves the level holding ``joint_limits`` first; ``"bottom"`` moves it
+        under every other level except a final ``posture``-only level, which stays last:
+        a full-rank posture leaves no freedom to anything below it (P = 0), so "bottom"
+        means the lowest level at which the limits still act. ``"as_written"`` keeps the
+        file's order.
+        """
+        levels = list(self.levels)
+        idx = [i for i, lv in enumerate(levels) if any(t.kind == "joint_limits" for t in lv)]
+        if self.limits_priority == "as_written" or not idx:
+            return tuple(levels)
+        lim = levels.pop(idx[0])
+        if self.limits_priority == "top":
+            levels.insert(0, lim)
+        else:
+            last_is_posture = bool(levels) and all(t.kind == "posture" for t in levels[-1])
+            levels.insert(len(levels) - 1 if last_is_posture else len(levels), lim)
+        return tuple(levels)
+
+
+# ---------------------------------------------------------------------- loading
+def scenario_dir() -> Path:
+    """Folder of the built-in scenarios."""
+    return Path(str(files("contopt.sim") / "scenarios"))
+
+
+def list_scenarios() -> list[str]:
+    """Names of the built-in scenarios."""
+    return sorted(p.stem for p in scenario_dir().glob("*.toml"))
+
+
+def load_scenario(scenario: str | Path | Scenario, **overrides: Any) -> Scenario:
+    """Load a built-in scenario by name, or a TOML file by path, and check it.
+
+    Parameters
+    ----------
+    scenario : str, Path or Scenario
+        ``"exp1"`` (built-in), ``"path/to/file.toml"``, optionally followed by
+        ``":key=value,..."`` overrides of top-level options in TOML syntax. A
+        :class:`Scenario` is returned as it is (with ``overrides`` applied).
+    **overrides
+        Top-level options to replace, e.g. ``limits_priority="bottom"``.
+
+    Raises
+    ------
+    ScenarioError
+        If the file is missing or malformed (the message names the file and the field).
+    """
+    if isinstance(scenario, Scenario):
+        return scenario.with_options(**overrides)
+    spec = str(scenario)
+    text_overrides: dict[str, Any] = {}
+    base = spec
+    if ":" in spec and not Path(spec).is_file():
+        base, _, rest = spec.partition(":")
+        if len(base) == 1 and rest.startswith(("\\", "/")):  # a Windows drive letter
+            base, rest = spec, ""
+        if rest:
+            try:
+                text_overrides = tomllib.loads("\n".join(p.strip() for p in rest.split(",")))
+            except tomllib.TOMLDecodeError as exc:
+                raise ScenarioError(
+                    f"{spec}: overrides: expected key=value pairs in TOML syntax "
+                    f"separated by commas ({exc})"
+                ) from exc
+    path = _resolve(base)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ScenarioError(f"{path}: cannot read the scenario file ({exc.strerror})") from exc
+    sc = parse_scenario(text, source=path)
+    return sc.with_options(**{**text_overrides, **overrides})
+
+
+def _resolve(spec: str) -> Path:
+    p = Path(spec)
+    if p.suffix == ".toml" or p.parent != Path(".") or p.is_file():
+        if not p.is_file():
+            raise ScenarioError(f"{p}: scenario file not found")
+        return p
+    builtin = scenario_dir() / f"{spec}.toml"
+    if builtin.is_file():
+        return builtin
+    raise ScenarioError(
+        f"{spec}: no such built-in scenario (built-in: {', '.join(list_scenarios())}) "
+        "and no such file"
+    )
+
+
+def parse_scenario(text: str, source: str | Path | None = None) -> Scenario:
+    """Check a scenario given as TOML text (``source`` names it in error messages)."""
+    where = str(source) if source is not None else "<scenario>"
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{where}: not valid TOML ({exc})") from exc
+    r = _Reader(where, data, "")
+    r.only(_TOP_KEYS)
+    default_name = Path(source).stem if source is not None else "scenario"
+    name = r.string("name", default_name)
+    level = r.choice("level", LEVELS, "velocity")
+    unit = r.choice("angle_unit", ("deg", "rad"), "rad")
+    to_rad = np.pi / 180.0 if unit == "deg" else 1.0
+    q0 = r.vector("q0", None)
+    q0 = tuple(float(x) * to_rad for x in q0)
+    servo = r.table("servo")
+    servo.only({"kind", "gain"})
+    solver = r.table("solver")
+    solver.only({"damping", "rcond", "continuous", "pinv"})
+    per_solver = {}
+    for sname in ("continuous", "pinv"):
+        sub = solver.table(sname)
+        sub.only({"damping"})
+        v = sub.number("damping", None, nonneg=True, optional=True)
+        if v is not None:
+            per_solver[sname] = v
+    quick = r.table("quick")
+    quick.only({"duration_scale"})
+    levels = _read_stack(r, to_rad, len(q0))
+    moves, forces = _read_events(r)
+    period = r.number("control_period", 0.001, positive=True)
+    sc = Scenario(
+        name=name,
+        description=r.string("description", ""),
+        robot=r.string("robot", "pa10"),
+        level=level,
+        duration=r.number("duration", None, positive=True),
+        control_period=period,
+        q0=q0,
+        seed=r.integer("seed", 0),
+        limits_priority=r.choice("limits_priority", LIMITS_PRIORITIES, "as_written"),
+        max_joint_speed=r.number("max_joint_speed", 50.0, positive=True),
+        hard_stops=r.boolean("hard_stops", False),
+        servo_kind=servo.choice("kind", SERVO_KINDS, "dynamic"),
+        servo_gain=servo.number("gain", 200.0, positive=True),
+        damping=solver.number("damping", 0.0, nonneg=True),
+        rcond=solver.number("rcond", 1e-10, nonneg=True),
+        solver_damping=per_solver,
+        quick_scale=quick.number("duration_scale", 0.5, positive=True),
+        levels=levels,
+        moves=moves,
+        forces=forces,
+        text=text,
+        source=None if source is None else str(source),
+    )
+    if sc.servo_kind == "dynamic" and sc.servo_gain * period >= 1.0:
+        raise ScenarioError(
+            f"{where}: servo.gain: expected gain * control_period < 1 for a stable servo, "
+            f"got {sc.servo_gain:g} * {period:g}"
+        )
+    if sc.moves and sc.main_task is None:
+        raise ScenarioError(
+            f"{where}: events: a move_target event needs a visual or frame_position task"
+        )
+    if sc.robot != "pa10" and source is not None and not Path(sc.robot).is_absolute():
+        sc = dataclasses.replace(sc, robot=str(Path(source).parent / sc.robot))
+    return sc
+
+
+def _read_stack(r: _Reader, to_rad: float, n_q0: int) -> tuple[tuple[TaskSpec, ...], ...]:
+    raw = r.get("stack")
+    if raw is None:
+        raise ScenarioError(f"{r.where}: stack: expected a list of [[stack]] levels, got nothing")
+    if not isinstance(raw, list) or not raw:
+        raise ScenarioError(
+            f"{r.where}: stack: expected a non-empty list of [[stack]] tables, got {_show(raw)}"
+        )
+    levels = []
+    for i, lv in enumerate(raw):
+        lr = _Reader(r.where, lv, f"stack[{i}]")
+        if not isinstance(lv, dict):
+            raise ScenarioError(f"{r.where}: stack[{i}]: expected a table, got {_show(lv)}")
+        if "tasks" in lv:
+            lr.only({"tasks"})
+            tasks = lv["tasks"]
+            if not isinstance(tasks, list) or not tasks:
+                raise ScenarioError(
+                    f"{r.where}: stack[{i}].tasks: expected a non-empty list of tables, "
+                    f"got {_show(tasks)}"
+                )
+            entries = [
+                _read_task(_Reader(r.where, t, f"stack[{i}].tasks[{j}]"), to_rad, n_q0)
+                for j, t in enumerate(tasks)
+            ]
+        else:
+            entries = [_read_task(lr, to_rad, n_q0)]
+        levels.append(tuple(entries))
+    names = [t.name for lv in levels for t in lv]
+    dup = sorted({x for x in names if names.count(x) > 1})
+    if dup:
+        raise ScenarioError(f"{r.where}: stack: expected distinct task names, got {dup} twice")
+    return tuple(levels)
+
+
+def _read_task(r: _Reader, to_rad: float, n_q0: int) -> TaskSpec:
+    if not isinstance(r.data, dict):
+        raise ScenarioError(f"{r.where}: {r.prefix}: expected a table, got {_show(r.data)}")
+    kind = r.choice("kind", TASK_KINDS, None)
+    r.only(_TASK_KEYS[kind])
+    name = r.string("name", kind)
+    p: dict[str, Any] = {}
+    if kind == "joint_limits":
+        p["buffer"] = r.number("buffer", 0.1, positive=True, maximum=1.0)
+        p["gain"] = r.number("gain", 10.0, positive=True)
+    elif kind == "visual":
+        pts = r.points("points", 3, at_least=4)
+        p["points"] = pts
+        p["desired"] = r.vector("desired", 3)
+        if p["desired"][2] <= 0:
+            raise ScenarioError(
+                f"{r.where}: {r.field('desired')}: expected a_n* (desired depth) > 0, "
+                f"got {p['desired'][2]:g}"
+            )
+        p["gain"] = r.number("gain", 1.0, positive=True)
+        p["frame"] = r.string("frame", "camera")
+        p["a_star"] = r.number("a_star", None, positive=True, optional=True)
+        p["weight"] = r.number("weight", 1.0, positive=True)
+    elif kind == "frame_position":
+        p["frame"] = r.string("frame", "ee")
+        p["target"] = r.vector("target", 3)
+        p["gain"] = r.number("gain", 1.0, positive=True)
+        p["weight"] = r.number("weight", 1.0, positive=True)
+    elif kind == "posture":
+        q_ref = r.vector("q_ref", n_q0, optional=True)
+        p["q_ref"] = None if q_ref is None else tuple(x * to_rad for x in q_ref)
+        p["gain"] = r.number("gain", 1.0, positive=True)
+        p["weight"] = r.number("weight", 1.0, positive=True)
+    else:  # obstacle
+        raw = r.get("spheres")
+        if not isinstance(raw, list) or not raw:
+            raise ScenarioError(
+                f"{r.where}: {r.field('spheres')}: expected a non-empty list of "
+                f"{{center = [x, y, z], radius = r}} tables, got {_show(raw)}"
+            )
+        spheres = []
+        for k, s in enumerate(raw):
+            sr = _Reader(r.where, s, f"{r.field('spheres')}[{k}]")
+            if not isinstance(s, dict):
+                raise ScenarioError(f"{r.where}: {sr.prefix}: expected a table, got {_show(s)}")
+            sr.only({"center", "radius"})
+            spheres.append((sr.vector("center", 3), sr.number("radius", None, nonneg=True)))
+        p["spheres"] = tuple(spheres)
+        p["margin"] = r.number("margin", 0.02, nonneg=True)
+        p["buffer"] = r.number("buffer", 0.1, positive=True)
+        p["gain"] = r.number("gain", 10.0, positive=True)
+        bodies = r.get("bodies")
+        if bodies is not None and (
+            not isinstance(bodies, list) or not all(isinstance(b, str) for b in bodies)
+        ):
+            raise r.fail("bodies", "a list of body names", bodies)
+        p["bodies"] = None if bodies is None else tuple(bodies)
+    return TaskSpec(kind, name, p)
+
+
+def _read_events(r: _Reader) -> tuple[tuple[MoveTarget, ...], tuple[Force, ...]]:
+    raw = r.get("events")
+    if raw is None:
+        return (), ()
+    if not isinstance(raw, list):
+        raise ScenarioError(
+            f"{r.where}: events: expected a list of [[events]] tables, got {_show(raw)}"
+        )
+    moves, forces = [], []
+    for i, ev in enumerate(raw):
+        er = _Reader(r.where, ev, f"events[{i}]")
+        if not isinstance(ev, dict):
+            raise ScenarioError(f"{r.where}: events[{i}]: expected a table, got {_show(ev)}")
+        kind = er.choice("kind", tuple(_EVENT_KEYS), None)
+        er.only(_EVENT_KEYS[kind])
+        if kind == "move_target":
+            task = er.get("task")
+            if task is not None and not isinstance(task, str):
+                raise ScenarioError(f"{r.where}: {er.field('task')}: expected a task name")
+            moves.append(
+                MoveTarget(er.number("at", None, nonneg=True), er.vector("offset", 3), task)
+            )
+        else:
+            start = er.number("start", None, nonneg=True)
+            stop = er.number("stop", None, nonneg=True)
+            if stop <= start:
+                raise er.fail("stop", f"stop > start ({start:g})", stop)
+            forces.append(
+                Force(
+                    er.string("body", None),
+                    start,
+                    stop,
+                    er.vector("force", 3),
+                    er.vector("torque", 3, optional=True) or (0.0, 0.0, 0.0),
+                )
+            )
+    moves.sort(key=lambda m: m.at)
+    return tuple(moves), tuple(forces)
+
+
+def _apply_overrides(sc: Scenario, options: dict[str, Any], where: str) -> Scenario:
+    allowed = {
+        "level": ("level", lambda v: _choice(v, LEVELS)),
+        "limits_priority": ("limits_priority", lambda v: _choice(v, LIMITS_PRIORITIES)),
+        "duration": ("duration", _positive),
+        "damping": ("damping", _nonneg),
+        "servo": ("servo_kind", lambda v: _choice(v, SERVO_KINDS)),
+        "servo_gain": ("servo_gain", _positive),
+        "max_joint_speed": ("max_joint_speed", _positive),
+        "hard_stops": ("hard_stops", lambda v: v if isinstance(v, bool) else None),
+        "seed": ("seed", lambda v: v if isinstance(v, int) and not isinstance(v, bool) else None),
+    }
+    changes: dict[str, Any] = {}
+    for key, value in options.items():
+        if key not in allowed:
+            raise ScenarioError(f"{where}: override {key!r}: expected one of {sorted(allowed)}")
+        attr, check = allowed[key]
+        v = check(value)
+        if v is None:
+            raise ScenarioError(f"{where}: override {key}: unexpected value {value!r}")
+        changes[attr] = v
+        if key == "damping":
+            changes["solver_damping"] = {}
+    return dataclasses.replace(sc, **changes, overrides={**sc.overrides, **options})
+
+
+def _choice(v: Any, options: tuple[str, ...]) -> str | None:
+    return v if isinstance(v, str) and v in options else None
+
+
+def _positive(v: Any) -> float | None:
+    ok = isinstance(v, int | float) and not isinstance(v, bool) and np.isfinite(v) and v > 0
+    return float(v) if ok else None
+
+
+def _nonneg(v: Any) -> float | None:
+    ok = isinstance(v, int | float) and not isinstance(v, bool) and np.isfinite(v) and v >= 0
+    return float(v) if ok else None
+
+
+def _show(v: Any) -> str:
+    s = repr(v)
+    return s if len(s) <= 60 else s[:57] + "..."
+
+
+class _Reader:
+    """Typed access to one TOML table, raising ScenarioError with file and field."""
+
+    def __init__(self, where: str, data: Any, prefix: str) -> None:
+        self.where = where
+        self.data = data if data is not None else {}
+        self.prefix = prefix
+
+    def field(self, key: str) -> str:
+        return f"{self.prefix}.{key}" if self.prefix else key
+
+    def fail(self, key: str, expected: str, got: Any) -> ScenarioError:
+        return ScenarioError(
+            f"{self.where}: {self.field(key)}: expected {expected}, got {_show(got)}"
+        )
+
+    def get(self, key: str) -> Any:
+        return self.data.get(key) if isinstance(self.data, dict) else None
+
+    def only(self, keys: set[str]) -> None:
+        if not isinstance(self.data, dict):
+            raise ScenarioError(
+                f"{self.where}: {self.prefix}: expected a table, got {_show(self.data)}"
+            )
+        extra = sorted(set(self.data) - keys)
+        if extra:
+            raise ScenarioError(
+                f"{self.where}: {self.field(extra[0])}: unknown field (expected one of "
+                f"{', '.join(sorted(keys))})"
+            )
+
+    def table(self, key: str) -> _Reader:
+        v = self.get(key)
+        if v is not None and not isinstance(v, dict):
+            raise self.fail(key, "a table", v)
+        return _Reader(self.where, v or {}, self.field(key))
+
+    def string(self, key: str, default: str | None) -> str:
+        v = self.get(key)
+        if v is None:
+            if default is None:
+                raise self.fail(key, "a string", None)
+            return default
+        if not isinstance(v, str):
+            raise self.fail(key, "a string", v)
+        return v
+
+    def choice(self, key: str, options: tuple[str, ...], default: str | None) -> str:
+        v = self.get(key)
+        if v is None and default is not None:
+            return default
+        if not isinstance(v, str) or v not in options:
+            raise self.fail(key, f"one of {', '.join(repr(o) for o in options)}", v)
+        return v
+
+    def number(
+        self,
+        key: str,
+        default: float | None,
+        *,
+        positive: bool = False,
+        nonneg: bool = False,
+        maximum: float | None = None,
+        optional: bool = False,
+    ) -> Any:
+        v = self.get(key)
+        if v is None:
+            if default is None and not optional:
+                raise self.fail(key, "a number", None)
+            return default
+        if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v):
+            raise self.fail(key, "a finite number", v)
+        if positive and v <= 0:
+            raise self.fail(key, "a number > 0", v)
+        if nonneg and v < 0:
+            raise self.fail(key, "a number >= 0", v)
+        if maximum is not None and v > maximum:
+            raise self.fail(key, f"a number <= {maximum:g}", v)
+        return float(v)
+
+    def boolean(self, key: str, default: bool) -> bool:
+        v = self.get(key)
+        if v is None:
+            return default
+        if not isinstance(v, bool):
+            raise self.fail(key, "true or false", v)
+        return v
+
+    def integer(self, key: str, default: int) -> int:
+        v = self.get(key)
+        if v is None:
+            return default
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise self.fail(key, "an integer", v)
+        return int(v)
+
+    def vector(self, key: str, size: int | None, optional: bool = False) -> Any:
+        v = self.get(key)
+        if v is None:
+            if optional:
+                return None
+            raise self.fail(
+                key, "a list of numbers" if size is None else f"a list of {size} numbers", None
+            )
+        ok = isinstance(v, list) and all(
+            isinstance(x, int | float) and not isinstance(x, bool) and np.isfinite(x) for x in v
+        )
+        if not ok or (size is not None and len(v) != size) or not v:
+            what = (
+                "a non-empty list of finite numbers"
+                if size is None
+                else f"a list of {size} finite numbers"
+            )
+            raise self.fail(key, what, v)
+        return tuple(float(x) for x in v)
+
+    def points(self, key: str, dim: int, at_least: int) -> tuple[tuple[float, ...], ...]:
+        v = self.get(key)
+        ok = isinstance(v, list) and all(
+            isinstance(p, list)
+            and len(p) == dim
+            and all(
+                isinstance(x, int | float) and not isinstance(x, bool) and np.isfinite(x) for x in p
+            )
+            for p in v
+        )
+        if not ok or len(v) < at_least:
+            raise self.fail(key, f"a list of at least {at_least} points [x, y, z] [m]", v)
+        return tuple(tuple(float(x) for x in p) for p in v)

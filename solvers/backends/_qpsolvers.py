@@ -1,0 +1,106 @@
+r"""The adapter shared by the backends reached through ``qpsolvers.solve_problem``.
+
+qpsolvers keeps no solver object between calls (it builds one per call); a backend
+with ``warm = True`` gets the previous step's point of the same slot and shape as
+``initvals``. Two-sided rows :math:`l \le Gz \le u` become :math:`Gz \le u`,
+:math:`-Gz \le -l` on their finite sides. A backend with ``needs_pd = True`` gets
+:math:`H + 10^{-12}\max(1, \max_i H_{ii}) I` (the only regularisation of the cascade;
+it leaves the level's optimum unchanged up to that relative amount); on the retry after
+a failed attempt every backend here gets :math:`10^{-10}` instead (quadprog calls some
+QPs of inequality-only levels, whose Hessian is zero on :math:`x`, "inconsistent" at
+:math:`10^{-12}`). Sparse backends get CSC matrices (qpsolvers warns otherwise). A QP
+without constraints gets one vacuous row so that the backend is really called.
+
+A backend module subclasses :class:`QpsolversBackend`, sets the class attributes and
+declares itself (``quadprog_.py`` is the smallest example).
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import Any, ClassVar
+
+import numpy as np
+import scipy.sparse as sp
+from contopt.solvers.backends.base import Backend
+from contopt.solvers.qp import LevelQP, QPResult, quadratic
+
+#: Relative regularisation added to the Hessian for backends that need it positive
+#: definite, and (larger) on the retry after a failed attempt.
+REGULARISATION = 1e-12
+RETRY_REGULARISATION = 1e-10
+
+
+class QpsolversBackend(Backend):
+    """One qpsolvers backend, called through :func:`qpsolvers.solve_problem`.
+
+    Class attributes: ``defaults`` (settings of the first attempt), ``retry`` (settings
+    replaced on the retry), ``needs_pd`` (regularise the Hessian), ``sparse`` (CSC
+    matrices), ``warm`` (previous point as ``initvals``).
+    """
+
+    defaults: ClassVar[dict[str, Any]] = {}
+    retry: ClassVar[dict[str, Any]] = {}
+    needs_pd: ClassVar[bool] = False
+    sparse: ClassVar[bool] = False
+    warm: ClassVar[bool] = False
+
+    def __init__(self, **settings: Any) -> None:
+        import qpsolvers  # imported when the adapter is built
+
+        super().__init__()
+        if self.name not in qpsolvers.available_solvers:
+            raise ImportError(f"qpsolvers {qpsolvers.__version__} cannot reach {self.name!r}")
+        self._qpsolvers = qpsolvers
+        self.settings = {**self.defaults, **settings}
+        self.check_settings(self.settings)
+
+    def check_settings(self, settings: dict[str, Any]) -> None:
+        """Refuse unknown setting names where the backend would ignore them (default: no
+        check; qpsolvers passes them on)."""
+
+    def solve(self, slot: Any, qp: LevelQP, retry: bool = False) -> QPResult:
+        H, g = quadratic(qp)
+        nz = H.shape[0]
+        if self.needs_pd or retry:
+            reg = RETRY_REGULARISATION if retry else REGULARISATION
+            H = H + reg * max(1.0, float(H.diagonal().max())) * np.eye(nz)
+        fu, fl = np.isfinite(qp.u), np.isfinite(qp.l)
+        G = np.vstack([qp.G[fu], -qp.G[fl]])
+        h = np.concatenate([qp.u[fu], -qp.l[fl]])
+        A, b = (qp.Aeq, qp.beq) if qp.Aeq.shape[0] else (None, None)
+        if G.shape[0] == 0 and A is None:
+            # one vacuous row 0 <= 1: without constraints qpsolvers bypasses the backend
+            # for its own least squares, which rejects a nearly singular P as unbounded
+            G, h = np.zeros((1, nz)), np.ones(1)
+        Gm: Any = G if G.shape[0] else None
+        Hm: Any = H
+        if self.sparse:
+            Hm = sp.csc_matrix(H)
+            Gm = None if Gm is None else sp.csc_matrix(G)
+            A = None if A is None else sp.csc_matrix(A)
+        qps = self._qpsolvers
+        problem = qps.Problem(Hm, g, Gm, h if Gm is not None else None, A, b)
+        key = (slot, nz, qp.Aeq.shape[0], G.shape[0])
+        x0 = self._cached(key) if self.warm else None
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            settings = {**self.settings, **self.retry} if retry else self.settings
+            sol = qps.solve_problem(problem, solver=self.name, initvals=x0, **settings)
+        z = None if sol.x is None else np.array(sol.x, dtype=float)
+        if z is not None and self.warm:
+            self._store(key, z)
+        extras = sol.extras or {}
+        it = extras.get("iterations", extras.get("iter"))
+        if isinstance(it, np.ndarray):
+            it = int(it.ravel()[0])
+        default = "found" if sol.found else "not found"
+        status = str(extras.get("status", extras.get("status_val", default)))
+        return QPResult(
+            z,
+            bool(sol.found),
+            "infeas" in status.lower(),
+            None if it is None else int(it),
+            status,
+            sol,
+        )

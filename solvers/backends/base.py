@@ -1,0 +1,135 @@
+"""What a QP backend is: its declaration (:class:`BackendSpec`) and its adapter (:class:`Backend`).
+
+A backend module of :mod:`contopt.solvers.backends` holds both: the adapter class that
+turns a :class:`~contopt.solvers.qp.LevelQP` into the backend's call, and a module
+attribute ``BACKEND = BackendSpec(...)`` declaring everything else about it (the
+packages it needs and the extra that installs them, contopt's tolerances for it, its
+settings for the robustness campaign). The registry, the agreement tables, the
+report's version list and the campaigns are built from these declarations; the
+wrapped package itself is imported only when an adapter is built.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+from contopt.solvers.qp import LevelQP, QPResult
+
+from contopt.exceptions import InputError
+
+
+@dataclass(frozen=True)
+class BackendSpec:
+    """The declaration of one QP backend.
+
+    Attributes
+    ----------
+    name : str
+        The backend's name in solver names: ``hqp-<name>``, ``wqp-<name>``.
+    requires : tuple of (module, distribution)
+        Modules the adapter imports and the pip distributions that provide them.
+    extra : str
+        The extra of contopt that installs them (``pip install contopt[<extra>]``).
+    factory : callable
+        ``factory(**settings) -> Backend``: the adapter class.
+    tolerance : float
+        Relative tolerance of contopt's checks of this backend's answers: a constraint
+        violation ``r`` of ``z`` passes when ``r <= tol * (1 + |K z|_inf)``, and a
+        level's cost may exceed the reference by ``tol`` times its scale.
+    agreement : float
+        Agreement expected between this backend's answer and the exact one (the tests
+        and the robustness campaign; first-order methods are looser).
+    high_accuracy : dict or None
+        Settings of the campaign's high-accuracy run (None: the backend has none).
+    probe_setting : str
+        A numeric setting that the malformed-input campaign sets to NaN (a NaN
+        tolerance turns a backend's stopping test off); a backend that takes no
+        setting names any, which must then be refused cleanly.
+    families : tuple of str
+        Solver families built on it (``"hqp"``, ``"wqp"``).
+    rank : int
+        Position in listings (``available_solvers``, reports): lower first.
+    """
+
+    name: str
+    requires: tuple[tuple[str, str], ...]
+    extra: str
+    factory: Callable[..., Backend]
+    tolerance: float
+    agreement: float
+    high_accuracy: dict[str, Any] | None = None
+    probe_setting: str = "eps_abs"
+    families: tuple[str, ...] = ("hqp", "wqp")
+    rank: int = 100
+    distributions: tuple[str, ...] = field(init=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "distributions", tuple(d for _, d in self.requires))
+
+    def missing(self) -> list[str]:
+        """The distributions whose module is not installed (found without importing it)."""
+        return [d for m, d in self.requires if importlib.util.find_spec(m) is None]
+
+    def installed(self) -> bool:
+        return not self.missing()
+
+    def install_hint(self) -> str:
+        """``pip install <missing distributions> (or contopt[<extra>])``."""
+        need = self.missing() or list(self.distributions)
+        return f"pip install {' '.join(need)} (or contopt[{self.extra}])"
+
+
+class Backend:
+    """A QP backend that keeps one solver object per ``(slot, shape)``.
+
+    ``slot`` names the QP's place in a control step (a level of the cascade, its final
+    least-norm level, the weighted QP) so that each keeps its own warm start from one
+    control step to the next; a new shape builds a new object (at most
+    :attr:`max_cached` are kept).
+    """
+
+    name: str = ""
+    max_cached: int = 64
+
+    #: ``solve(slot, qp, retry)``: ``retry`` is True on the second, cold attempt after a
+    #: failed one; a backend may then use more robust (slower) settings.
+
+    def __init__(self) -> None:
+        self._cache: dict[Any, Any] = {}
+
+    def solve(self, slot: Any, qp: LevelQP, retry: bool = False) -> QPResult:
+        raise NotImplementedError
+
+    def _cached(self, key: Any) -> Any:
+        return self._cache.get(key)
+
+    def _store(self, key: Any, obj: Any) -> None:
+        if len(self._cache) >= self.max_cached:
+            self._cache.clear()
+        self._cache[key] = obj
+
+    def forget(self, slot: Any) -> None:
+        """Drop the solver objects of ``slot`` (its next solve starts cold)."""
+        for key in [k for k in self._cache if k[0] == slot]:
+            del self._cache[key]
+
+    def reset(self) -> None:
+        """Forget every solver object (the next step starts cold)."""
+        self._cache.clear()
+
+
+
+
+def check_setting_names(
+    backend: str, settings: dict[str, Any], known: Callable[[str], bool], where: str
+) -> None:
+    """Refuse settings a backend does not know (for backends that would ignore them);
+    ``where`` says where the valid names are listed."""
+    unknown = sorted(k for k in settings if not known(k))
+    if unknown:
+        raise InputError(f"{backend} settings", f"names of {where}", f"unknown {unknown}")
+
+

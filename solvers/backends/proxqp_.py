@@ -1,0 +1,89 @@
+"""ProxQP backend: one ``proxsuite.proxqp.dense.QP`` per slot and shape, updated in place.
+
+The QP object is built with ``initial_guess = WARM_START_WITH_PREVIOUS_RESULT`` set
+*before* ``init()`` (setting it afterwards crashes proxsuite 0.8.0); later steps call
+``update()`` then ``solve()``, which starts from the previous primal-dual point.
+
+ProxQP's default termination ignores the duality gap: it reports PROXQP_SOLVED at
+points with primal and dual residuals of 1e-10 whose objective is 3e-4 above the
+optimum (complementarity violated, a bound left while its multiplier is non-zero).
+``check_duality_gap`` is therefore on, with the gap tolerances equal to ``eps_abs`` and
+``eps_rel``. Its default ``eps_primal_inf = 1e-4`` declares some feasible, degenerate
+levels "PROXQP_PRIMAL_INFEASIBLE" (a primal residual of 4e-3 after nine iterations,
+and still at 1e-12): 1e-14 here, and the same for ``eps_dual_inf`` (the weighted QP,
+whose Hessian has eigenvalues of 1e-12, came back "PROXQP_DUAL_INFEASIBLE"); truly
+infeasible QPs then end at ``max_iter`` and contopt's LP decides. The retry after a
+failed attempt starts from ProxQP's own equality-constrained initial guess instead of
+the previous result.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from contopt.solvers.backends.base import Backend, BackendSpec
+from contopt.solvers.qp import LevelQP, QPResult, quadratic
+
+
+class ProxqpBackend(Backend):
+    """Dense ProxQP with warm starts (``eps_abs`` and ``eps_rel`` default 1e-9)."""
+
+    name = "proxqp"
+
+    def __init__(
+        self, eps_abs: float = 1e-9, eps_rel: float = 1e-9, max_iter: int = 10_000, **settings: Any
+    ) -> None:
+        from proxsuite import proxqp  # the wrapped package: imported when the adapter is built
+
+        super().__init__()
+        self._proxqp = proxqp
+        self._solved = proxqp.QPSolverOutput.PROXQP_SOLVED
+        self._infeasible = proxqp.QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE
+        self.settings = {
+            "check_duality_gap": True,
+            "eps_primal_inf": 1e-14,
+            "eps_dual_inf": 1e-14,
+            "eps_duality_gap_abs": eps_abs,
+            "eps_duality_gap_rel": eps_rel,
+            "eps_abs": eps_abs,
+            "eps_rel": eps_rel,
+            "max_iter": max_iter,
+            "verbose": False,
+            **settings,
+        }
+
+    def solve(self, slot: Any, qp: LevelQP, retry: bool = False) -> QPResult:
+        H, g = quadratic(qp)
+        nz, neq, nin = H.shape[0], qp.meq, qp.K.shape[0] - qp.meq
+        A, b = (qp.Aeq, qp.beq) if neq else (None, None)
+        C, l, u = (qp.G, qp.l, qp.u) if nin else (None, None, None)
+        key = (slot, nz, neq, nin)
+        solver = None if retry else self._cached(key)
+        if solver is None:
+            proxqp = self._proxqp
+            solver = proxqp.dense.QP(nz, neq, nin)
+            for k, v in self.settings.items():
+                setattr(solver.settings, k, v)
+            if not retry:  # the retry starts from ProxQP's own equality-constrained guess
+                solver.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+                self._store(key, solver)
+            solver.init(H, g, A, b, C, l, u)
+        else:
+            solver.update(H, g, A, b, C, l, u)
+        solver.solve()
+        res = solver.results
+        st = res.info.status
+        ok, infeasible = st == self._solved, st == self._infeasible
+        return QPResult(res.x.copy(), ok, infeasible, int(res.info.iter), st.name, res)
+
+
+BACKEND = BackendSpec(
+    name="proxqp",
+    requires=(("proxsuite", "proxsuite"),),
+    extra="qp",
+    factory=ProxqpBackend,
+    tolerance=1e-6,
+    agreement=1e-6,
+    high_accuracy={"eps_abs": 1e-12, "eps_rel": 1e-12, "max_iter": 100_000},
+    rank=1,
+)

@@ -1,0 +1,152 @@
+r"""The continuous law: kinematic hierarchy (eqs. (15)-(16)) and operational space (eqs. (23)-(31)).
+
+Kinematic recursion, as implemented (:math:`P^0 = I`, :math:`\dot q_0 = 0`):
+
+.. math::
+
+    \dot q_i = \dot q_{i-1} + J_i^{H_i, P^{i-1}\oplus}\,(\dot e_i^* - J_i \dot q_{i-1}),
+    \qquad
+    P^i = U\big(\Sigma - \textstyle\sum_{R,S} w_R w_S\,(D_R J_i U D_S)^+(D_R J_i U D_S)\big)U^\top,
+
+with :math:`P^{i-1} = U\Sigma U^\top`, row subsets R weighted by the activation
+:math:`h_i` and eigen-direction subsets S weighted by :math:`\Sigma`, and the doubly
+activated inverse :math:`J^{H,P\oplus} = U\sum_{R,S} w_R w_S (D_R J U D_S)^+`.
+
+Departures from the printed equations, each checked by a property test:
+
+1. Eq. (16) prints :math:`P^i = P^{i-1} - J_i^{P^{i-1}\oplus} J_i`. At binary
+   activations that is :math:`P - P(J P)^+ J`, which is not symmetric and not the
+   null-space projector of the stacked Jacobian (the correct one, Siciliano-Slotine, is
+   :math:`P - (JP)^+ JP`). At continuous activations, right-multiplying by
+   :math:`P^{i-1}` is not enough either: the symmetric form with eigenvalues in [0, 1]
+   is the mixture above, where each subset's projector is taken with its own
+   :math:`D_S` (it lies under :math:`D_S`, and :math:`\sum_S w_S D_S = \Sigma`, so
+   :math:`0 \le P^i \le P^{i-1}`). At binary activations it is exactly
+   :math:`P - (JP)^+JP`.
+2. Eqs. (15)-(16) print :math:`e_i^*` for the reference task velocity
+   :math:`\dot e_i^*`, and (15) writes the first inverse :math:`J_1^{\oplus H}` (left
+   notation) for the row-activated :math:`J_1^{H\oplus}` of eq. (7).
+3. The paper activates rows at the top level only; here any level may carry row
+   activations (an inequality lower in the stack), handled by the doubly activated
+   inverse, which at binary values is :math:`P(H J P)^+ H`.
+
+Operational space. With :math:`A = LL^\top` and :math:`u = L^\top\ddot q`, the
+task :math:`J\ddot q = r` reads :math:`(JL^{-\top})u = r`, and minimising the
+acceleration energy :math:`\ddot q^\top A\ddot q = \|u\|^2` makes the
+operational-space hierarchy the kinematic one applied to :math:`\tilde J_i = J_i
+L^{-\top}`; then :math:`\tau = L u + b`. This is eqs. (28)-(31) (there with the
+symmetric root :math:`\sqrt A`; any factor gives the same torque since the inverse is
+covariant under an orthogonal change of coordinates). Departures:
+
+4. Eqs. (22)-(24) print :math:`(\ddot e^* - b)`; with eq. (17)'s
+   :math:`\ddot e + b = JA^{-1}\tau` the sign is :math:`+b` (as in (19), (30), (31)).
+5. Eq. (25) prints :math:`J^\top N_\oplus` where eq. (24) has :math:`J^\top\Lambda_\oplus`.
+6. Eq. (30) prints :math:`(J_2A^{-1})N^\parallel_\oplus A(\cdot)` and (31)
+   :math:`\sqrt A (J_iA^{-1/2})N^\parallel_\oplus(\cdot)`: the inverse sign is lost; the
+   law is :math:`\tau_i = \tau_{i-1} + \sqrt A\,(J_iA^{-1/2})^{N^\parallel_{i-1}\oplus}
+   (\ddot e_i^* + b_i - J_iA^{-1}\tau_{i-1})`, and the projector recursion under (31) is
+   the corrected recursion 1 applied to :math:`J_iA^{-1/2}`.
+7. Gravity and Coriolis forces are compensated outside the hierarchy
+   (:math:`\tau = A\ddot q + b`, as whole-body controllers do) instead of entering
+   each task's :math:`b_i`; both agree when the stack constrains every joint (a
+   posture task at the bottom), and this one does not let gravity act in the null space.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from contopt.solvers.projection import ProjectionSolver
+
+from contopt._validate import FloatArray
+from contopt.inverse import DEFAULT, InverseOptions, activated_inverse, eigh, frobenius, snap
+
+
+def _is_diagonal(P: FloatArray) -> bool:
+    """Whether every off-diagonal entry of ``P`` is exactly 0."""
+    return int(np.count_nonzero(P)) == int(np.count_nonzero(np.diagonal(P)))
+
+
+def _orthonormal_columns(J: FloatArray) -> bool:
+    m, n = J.shape
+    if m < n:
+        return False
+    G = J.T @ J
+    G.flat[:: n + 1] -= 1.0
+    return bool(np.abs(G).max() < 1e-12)
+
+
+def continuous_hierarchy(
+    Js: list[FloatArray],
+    refs: list[FloatArray],
+    hs: list[FloatArray | None],
+    opts: InverseOptions = DEFAULT,
+    keep_projectors: bool = True,
+) -> tuple[FloatArray, list[FloatArray]]:
+    r"""Kinematic continuous hierarchy: returns ``dq`` and the projector after each level.
+
+    While the projector is diagonal (joint limits on top: it is ``diag(1 - h)``) the
+    columns are activated directly; once it is not, by its eigen-decomposition
+    :math:`P = U\Sigma U^\top` (eq. (14)).
+    """
+    n = Js[0].shape[1]
+    dq = np.zeros(n)
+    diag: FloatArray | None = np.ones(n)  # P as a diagonal while it is one
+    P: FloatArray | None = None
+    projectors: list[FloatArray] = []
+    for J, ref, h in zip(Js, refs, hs, strict=True):
+        resid = ref - J @ dq
+        scale = frobenius(J)
+        if diag is not None:
+            if h is None and _orthonormal_columns(J):
+                # J^T J = I: the column-activated inverse is W J^T, and P becomes 0
+                dq += diag * (J.T @ resid)
+                diag = np.zeros(n)
+            else:
+                full_cols = float(diag.min()) == 1.0
+                X, Z = activated_inverse(J, h, None if full_cols else diag, opts, scale=scale)
+                assert Z is not None
+                dq += X @ resid
+                Pn = -Z
+                Pn.flat[:: n + 1] += diag
+                Pn = 0.5 * (Pn + Pn.T)
+                if _is_diagonal(Pn):
+                    diag = np.diagonal(Pn).copy()
+                else:
+                    diag, P = None, Pn
+        else:
+            assert P is not None
+            if h is None and _orthonormal_columns(J):
+                dq += P @ (J.T @ resid)
+                P = np.zeros((n, n))
+            else:
+                sigma, U = eigh(P)
+                sigma = snap(sigma)  # also clips round-off outside [0, 1]
+                # directions with sigma = 0 take no part in any subset: drop them (eigh
+                # sorts ascending, so they are the first columns of U)
+                z = int(np.searchsorted(sigma, 0.0, side="right"))
+                if z == n:
+                    P = np.zeros((n, n))
+                else:
+                    sigma, U = sigma[z:], U[:, z:]
+                    X, Z = activated_inverse(J @ U, h, sigma, opts, scale=scale)
+                    assert Z is not None
+                    dq += U @ (X @ resid)
+                    S = -Z
+                    S.flat[:: n - z + 1] += sigma
+                    Pn = U @ S @ U.T
+                    P = 0.5 * (Pn + Pn.T)
+        if keep_projectors:
+            projectors.append(np.diag(diag) if diag is not None else P.copy())  # type: ignore[union-attr]
+    return dq, projectors
+
+
+class ContinuousSolver(ProjectionSolver):
+    """The paper's continuous law (``continuous``)."""
+
+    name = "continuous"
+    family = "continuous"
+
+    def hierarchy(
+        self, Js: list[FloatArray], refs: list[FloatArray], hs: list[FloatArray | None]
+    ) -> tuple[FloatArray, list[FloatArray]]:
+        return continuous_hierarchy(Js, refs, hs, self.options, self.keep_projectors)

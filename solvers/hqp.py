@@ -1,0 +1,286 @@
+r"""Hierarchical QP baseline ``hqp-<backend>``: the lexicographic cascade of Kanoun,
+Lamiraux and Wieber (2011), one QP per priority level; registers ``wqp-*`` too.
+
+Level :math:`i` (rows :math:`E_i, e_i, C_i, lo_i, up_i` of :mod:`.qpstack`) solves,
+over :math:`z = (x, s)` with one slack per inequality row,
+
+.. math::
+
+    \min_{x,s}\ \|E_i x - e_i\|^2 + \|s\|^2 \quad\text{s.t.}\quad
+    lo_i - s \le C_i x \le up_i + s,\qquad
+    V x = V x_{i-1},\qquad lo'_j \le C_j x \le up'_j\ (j < i),
+
+so an inequality is a true inequality at any level (its slack is non-zero only where
+the level above leaves no room). At the optimum :math:`E_i x` and the violation
+:math:`w_i^* = \max(0, lo_i - C_i x, C_i x - up_i)` are unique, and the level is kept by
+the lower ones through
+
+* its equality rows, as :math:`V x = V x^*`: :math:`V` has orthonormal rows spanning the
+  stacked :math:`E_j` of every level above. It grows level by level with the SVD of
+  :math:`E_i N` (:math:`N` an orthonormal basis of the null space of :math:`V`), which is
+  the SVD of the stacked rows with the same rank decisions as the ``pinv`` hierarchy
+  (singular values below ``rcond * ||A_i||_F`` dropped), and is full row rank, as
+  quadprog and others require;
+* its inequality rows, as :math:`lo_j - w_j^* \le C_jx \le up_j + w_j^*`. After each level
+  the bounds of the levels above are widened, if needed, to contain the new point (by
+  at most the backend's tolerance, which is checked), so that every QP of the cascade
+  is feasible by construction, with a relative margin of :math:`10^{-10}` around the
+  point: it lies exactly on such bounds, some of them in the span of :math:`V`, and
+  quadprog reports these degenerate, feasible sets as "inconsistent".
+
+After the last level, if the equality rows leave freedom (``rank V < n``), a final level
+minimises :math:`\|x\|^2` (velocity) or :math:`\ddot q^\top A\ddot q = \|L^\top\ddot q\|^2`
+(torque) under all the constraints: on equality-only stacks the answer is the
+least-norm one of the ``pinv`` hierarchy. At torque level :math:`x = \ddot q` and
+:math:`\tau = A\ddot q + b`.
+
+Shortcuts that give the QP's own answer without calling it: a level with no rows is
+skipped; an inequality-only level already met by the current point has optimum 0; once
+``rank V = n`` the point is fixed and the remaining levels are only evaluated.
+
+Every level's rows are first scaled by one factor giving them a unit root-mean-square
+norm (:class:`~.qpstack.StackRows` with ``normalise=True``): the level's optimum set is
+the same, and the backends' absolute tolerances then mean the same thing whatever the
+units of the tasks. Without it, a level whose Jacobian and target are of order 1e-5 is
+"solved" by the starting point (every backend here returned 0 for it) and passes every
+check. Costs and violations in ``Solution.info`` are in the tasks' own units.
+
+Checks (never trusting a backend's status): each QP's point must be finite, meet its
+constraints within the backend's declared tolerance and cost no more than the previous level's
+point (which is feasible for it); at the end each level's cost must be within tolerance
+of its optimum.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from contopt.solvers.qp import LevelQP, make_qp
+from contopt.solvers.qpstack import QPStackSolver, StackRows
+from scipy.linalg.lapack import dgesdd
+
+from contopt._validate import FloatArray, as_positive
+from contopt.compile import CompiledLevel
+from contopt.exceptions import SolverError
+from contopt.inverse import DEFAULT
+
+
+class HqpSolver(QPStackSolver):
+    """Lexicographic cascade of QPs, one per level (see the module docstring).
+
+    Parameters
+    ----------
+    tolerance : float, optional
+        Relative tolerance of the checks (default: the backend's declared ``tolerance``).
+    rcond : float
+        Rank tolerance of the equality rows kept from one level to the next.
+    margin : float
+        Relative margin added to the inequality bounds kept from the levels above (see
+        the module docstring).
+    **settings
+        Backend settings.
+    """
+
+    family = "hqp"
+
+    def __init__(
+        self,
+        tolerance: float | None = None,
+        rcond: float = DEFAULT.rcond,
+        margin: float = 1e-10,
+        **settings: Any,
+    ) -> None:
+        super().__init__(tolerance, **settings)
+        self.rcond = as_positive(rcond, "rcond", allow_zero=True)
+        self.margin = as_positive(margin, "margin", allow_zero=True)
+
+    def _solve(
+        self, levels: list[CompiledLevel], L: FloatArray | None
+    ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]]:
+        S = StackRows(levels, normalise=True)
+        n, nlev = S.n, len(levels)
+        x = np.zeros(n)
+        V, N = np.zeros((0, n)), np.eye(n)  # locked row space (r, n), its complement (n, n - r)
+        la, ua = S.lo[S.me :].copy(), S.up[S.me :].copy()  # bounds of C, widened level by level
+        optimum = np.zeros(nlev)
+        iters: list[int | None] = [None] * nlev
+        status = ["empty"] * nlev
+        solved = 0
+        for i in range(nlev):
+            E, e, C, lo, up = S.level(i)
+            me, mo = E.shape[0], C.shape[0]
+            if me == 0 and mo == 0:
+                continue
+            if N.shape[1] == 0:
+                status[i] = "determined"
+                continue
+            c0, c1 = S.c_off[i], S.c_off[i + 1]
+            if me == 0:
+                Cx = C @ x
+                if bool(((lo <= Cx) & (Cx <= up)).all()):
+                    status[i] = "satisfied"
+                    self._widen(Cx, la[c0:c1], ua[c0:c1])
+                    continue
+            qp = _level_qp(E, e, C, lo, up, V, x, S.C[:c0], la[:c0], ua[:c0])
+            res = self._solve_qp(("level", i), qp, i, f"level {i}")
+            x_new = res.z[:n]  # type: ignore[index]
+            X = np.empty((n, 2))
+            X[:, 0], X[:, 1] = x, x_new
+            rho, scale = _level_cost(E, e, C, lo, up, X)
+            if not rho[1] <= rho[0] + self.tol * scale:  # NaN fails too
+                u = 1.0 / S.factors[i]
+                raise SolverError(
+                    f"{self.name}: level {i}: the backend's point costs {rho[1] * u:.6g}, more "
+                    f"than the feasible point of the level above ({rho[0] * u:.6g})",
+                    problem=qp.as_dict(),
+                    result=res,
+                )
+            x = x_new
+            optimum[i], iters[i], status[i] = rho[1], res.iterations, res.status
+            solved += 1
+            if c1:
+                self._widen(S.C[:c1] @ x, la[:c1], ua[:c1])
+            if me:
+                tol = self.rcond * S.factors[i] * float(np.linalg.norm(levels[i].A))
+                V, N = _lock(E @ N, N, V, tol)
+        final: dict[str, Any] | None = None
+        if solved and N.shape[1]:
+            x, final = self._least_norm(x, V, S.C, la, ua, L)
+            solved += 1
+        eq, vi, scales, acts = S.evaluate(x, self.tol)
+        rho = np.hypot(eq, vi)
+        for i in range(nlev):
+            if status[i] == "determined":
+                optimum[i] = rho[i]
+        bad = np.flatnonzero(~(rho <= optimum + self.tol * scales))  # NaN is bad too
+        unit = 1.0 / S.factors  # back to the units of the tasks
+        if bad.size:
+            i = int(bad[0])
+            raise SolverError(
+                f"{self.name}: level {i} ends with residual {rho[i] * unit[i]:.6g}, worse than "
+                f"its optimum {optimum[i] * unit[i]:.6g}: a lower level degraded it",
+                result={"x": x, "optimum": optimum * unit, "status": status},
+            )
+        info = {
+            "backend": self.backend.name,
+            "residuals": (rho * unit).tolist(),
+            "task_residuals": (eq * unit).tolist(),
+            "violations": (vi * unit).tolist(),
+            "optimum": (optimum * unit).tolist(),
+            "iterations": iters,
+            "status": status,
+            "final": final,
+            "qp_solves": solved,
+        }
+        return x, info, acts
+
+    def _widen(self, Cx: FloatArray, la: FloatArray, ua: FloatArray) -> None:
+        """Widen the kept bounds ``la, ua`` (in place) to contain ``Cx`` with the margin."""
+        t = self.margin * (1.0 + np.abs(Cx))
+        np.minimum(la, Cx - t, out=la)
+        np.maximum(ua, Cx + t, out=ua)
+
+    def _least_norm(
+        self,
+        x: FloatArray,
+        V: FloatArray,
+        Ca: FloatArray,
+        la: FloatArray,
+        ua: FloatArray,
+        L: FloatArray | None,
+    ) -> tuple[FloatArray, dict[str, Any]]:
+        """The least-norm point under every kept constraint, and the QP's iterations/status."""
+        n = x.size
+        F = np.eye(n) if L is None else np.ascontiguousarray(L.T)
+        qp = make_qp(F, np.zeros(n), V, V @ x, Ca, la, ua)
+        res = self._solve_qp(("final",), qp, None, "final least-norm level")
+        z: FloatArray = res.z  # type: ignore[assignment]
+        norms = np.linalg.norm(F @ np.column_stack([x, z]), axis=0)
+        if not norms[1] <= norms[0] + self.tol * max(1.0, norms[0]):
+            raise SolverError(
+                f"{self.name}: final level: norm {norms[1]:.6g} above that of a feasible point "
+                f"({norms[0]:.6g})",
+                problem=qp.as_dict(),
+                result=res,
+            )
+        return z, {"iterations": res.iterations, "status": res.status}
+
+
+def _level_cost(
+    E: FloatArray, e: FloatArray, C: FloatArray, lo: FloatArray, up: FloatArray, X: FloatArray
+) -> tuple[FloatArray, float]:
+    """Costs of one level at the columns of ``X`` (n, k), and their tolerance scale."""
+    sq = np.zeros(X.shape[1])
+    big = 0.0
+    if E.shape[0]:
+        RE = E @ X
+        RE -= e[:, None]
+        sq += (RE * RE).sum(axis=0)
+        big = float(np.abs(RE).max())
+    if C.shape[0]:
+        RC = C @ X
+        d = np.maximum(lo[:, None] - RC, RC - up[:, None])
+        np.maximum(d, 0.0, out=d)
+        sq += (d * d).sum(axis=0)
+        big = max(big, float(np.abs(RC).max()))
+    return np.sqrt(sq), float(np.sqrt(E.shape[0] + C.shape[0])) * (1.0 + big)
+
+
+def _level_qp(
+    E: FloatArray,
+    e: FloatArray,
+    C: FloatArray,
+    lo: FloatArray,
+    up: FloatArray,
+    V: FloatArray,
+    x: FloatArray,
+    Ca: FloatArray,
+    la: FloatArray,
+    ua: FloatArray,
+) -> LevelQP:
+    """The QP of one level over ``z = (x, s)``, constraints stacked as ``[V; G]``.
+
+    ``G`` holds ``C x + s >= lo`` for the finite ``lo``, ``C x - s <= up`` for the finite
+    ``up`` (no vacuous row: PIQP warns on stdout about them), then the rows kept from
+    the levels above.
+    """
+    n = x.size
+    me, mo, ma, r = E.shape[0], C.shape[0], Ca.shape[0], V.shape[0]
+    beq = V @ x
+    if mo == 0:  # no slack: z = x
+        return LevelQP(
+            E, e, np.vstack([V, Ca]), np.concatenate([beq, la]), np.concatenate([beq, ua]), r
+        )
+    il = np.flatnonzero(np.isfinite(lo))
+    iu = np.flatnonzero(np.isfinite(up))
+    nl, nu = il.size, iu.size
+    nz = n + mo
+    F = np.zeros((me + mo, nz))
+    F[:me, :n] = E
+    k = np.arange(mo)
+    F[me + k, n + k] = 1.0
+    f = np.zeros(me + mo)
+    f[:me] = e
+    K = np.zeros((r + nl + nu + ma, nz))
+    K[:r, :n] = V
+    g0 = r + nl + nu
+    K[r : r + nl, :n] = C[il]
+    K[r + np.arange(nl), n + il] = 1.0
+    K[r + nl : g0, :n] = C[iu]
+    K[r + nl + np.arange(nu), n + iu] = -1.0
+    K[g0:, :n] = Ca
+    kl = np.concatenate([beq, lo[il], np.full(nu, -np.inf), la])
+    ku = np.concatenate([beq, np.full(nl, np.inf), up[iu], ua])
+    return LevelQP(F, f, K, kl, ku, r)
+
+
+def _lock(M: FloatArray, N: FloatArray, V: FloatArray, tol: float) -> tuple[FloatArray, FloatArray]:
+    """Add the row space of ``M = E N`` (in the coordinates of ``N``) to ``V``."""
+    _, s, vt, info = dgesdd(M, compute_uv=1, full_matrices=1)
+    if info != 0:
+        raise SolverError(f"SVD of the locked rows failed (LAPACK info {info})")
+    k = int((s > tol).sum())
+    if k == 0:
+        return V, N
+    return np.vstack([V, vt[:k] @ N.T]), N @ vt[k:].T

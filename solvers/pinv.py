@@ -1,0 +1,80 @@
+r"""The classical laws the paper compares against (``pinv``).
+
+* eq. (3): a unilateral row is in the task (h = 1) as soon as it enters its band
+  (continuous activation > 0) and out otherwise, :math:`\dot q = (HJ)^+H\dot e^*`;
+  row activations given explicitly to a :class:`~contopt.stack.Task` are used as they
+  are, which is the operator ``pinv(diag(h) J) diag(h)``;
+* eq. (6), the recursive hierarchy of Siciliano and Slotine,
+  :math:`\dot q_i = \dot q_{i-1} + (H_iJ_iP_{i-1})^+H_i(\dot e_i^* - J_i\dot q_{i-1})`,
+  :math:`P_i = P_{i-1} - (H_iJ_iP_{i-1})^+(H_iJ_iP_{i-1})`. Eq. (5) prints
+  :math:`J_1\dot e_1^*` and :math:`J_2J_1\dot e_1^*` where :math:`J_1^+` is meant;
+* eqs. (21)-(22), the operational-space hierarchy, computed as the same recursion on
+  :math:`J_iL^{-\top}` with :math:`A = LL^\top` (the corrected (21):
+  :math:`\tau_i = \tau_{i-1} + N_{i-1}^\top J_i^\top\Lambda_{i|i-1}(\ddot e_i^* + b_i -
+  J_iA^{-1}\tau_{i-1})` with :math:`\Omega_{i|i-1} = J_iA^{-1}N_{i-1}^\top J_i^\top`;
+  the printed form drops the :math:`N_{i-1}^\top` in front of :math:`J_i^\top`, the
+  transpose on the last :math:`J_i` of :math:`\Omega_{i|i-1}`, and the index of
+  :math:`b_i`; the verification suite checks the two computations agree).
+
+Rank decisions use the same tolerance as the continuous law (``rcond * ||J||_F``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from contopt.solvers.projection import ProjectionSolver
+
+from contopt._validate import FloatArray
+from contopt.compile import CompiledLevel
+from contopt.inverse import DEFAULT, InverseOptions, batched_pinv, frobenius
+
+
+def binary_activation(lv: CompiledLevel) -> FloatArray | None:
+    """Activation of eq. (3): unilateral rows are 1 inside their band, 0 outside."""
+    if lv.h is None:
+        return None
+    return np.where(lv.unilateral, (lv.h > 0.0).astype(float), lv.h)
+
+
+def pinv_hierarchy(
+    Js: list[FloatArray],
+    refs: list[FloatArray],
+    hs: list[FloatArray | None],
+    opts: InverseOptions = DEFAULT,
+    keep_projectors: bool = True,
+) -> tuple[FloatArray, list[FloatArray]]:
+    """Recursive pseudo-inverse hierarchy (eq. (6)) with row activations (eq. (3))."""
+    n = Js[0].shape[1]
+    dq = np.zeros(n)
+    P = np.eye(n)
+    projectors = []
+    for J, ref, h in zip(Js, refs, hs, strict=True):
+        tol = opts.rcond * frobenius(J)
+        HJ = J if h is None else h[:, None] * J
+        M = HJ @ P
+        Mp = batched_pinv(M, tol, opts.damping)
+        r = ref - J @ dq
+        dq = dq + Mp @ (r if h is None else h * r)
+        # the projector uses the exact (truncated) inverse even when the command is
+        # damped: a damped I - J#J is not a projector and lets lower levels override
+        # this one (a full-rank posture would undo the top task)
+        P = P - (Mp if opts.damping == 0.0 else batched_pinv(M, tol, 0.0)) @ M
+        P = 0.5 * (P + P.T)
+        if keep_projectors:
+            projectors.append(P.copy())
+    return dq, projectors
+
+
+class PinvSolver(ProjectionSolver):
+    """Classical pseudo-inverse laws (``pinv``)."""
+
+    name = "pinv"
+    family = "pinv"
+
+    def hierarchy(
+        self, Js: list[FloatArray], refs: list[FloatArray], hs: list[FloatArray | None]
+    ) -> tuple[FloatArray, list[FloatArray]]:
+        return pinv_hierarchy(Js, refs, hs, self.options, self.keep_projectors)
+
+    def row_activations(self, levels: list[CompiledLevel]) -> list[FloatArray | None]:
+        return [binary_activation(lv) for lv in levels]

@@ -1,0 +1,257 @@
+r"""What the QP stack solvers (``hqp-*``, ``wqp-*``) share: the rows of a stack, their
+costs, the active rows, and one guarded call into a backend.
+
+Level :math:`k` gives equality rows :math:`E_k = \mathrm{diag}(w)A_k`,
+:math:`e_k = \mathrm{diag}(w)b_k` (``w`` the task activations, all ones when ``None``)
+and inequality rows :math:`lo_k \le C_kx \le up_k`; rows of ``C`` with both bounds
+infinite are dropped. The cost of a level at :math:`x` is
+
+.. math::
+
+    \rho_k(x)^2 = \|E_kx - e_k\|^2 + \|\max(0,\ lo_k - C_kx,\ C_kx - up_k)\|^2.
+
+All rows of a step are stacked once, :math:`W = [E_0; \dots; E_K; C_0; \dots; C_K]`,
+so that every level's cost comes from one product :math:`Wx` (at these sizes each numpy
+call costs microseconds; fewer calls is what makes a step fast).
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+from contopt.solvers.backends import get as backend_spec
+from contopt.solvers.backends import make_backend
+from contopt.solvers.backends.base import Backend
+from contopt.solvers.qp import LevelQP, QPResult, diagnose, kkt_error, primal_error
+
+from contopt._validate import FloatArray, as_positive
+from contopt.compile import CompiledLevel
+from contopt.exceptions import ContoptError, InputError, SolverError
+from contopt.interface import StackSolver
+from contopt.solution import Solution
+
+
+class StackRows:
+    """The QP rows of every level of a stack, stacked.
+
+    Attributes
+    ----------
+    W : ndarray (me + mc, n)
+        ``[E_0; ...; E_K; C_0; ...; C_K]``; ``E`` and ``C`` are views of its two blocks.
+    lo, up : ndarray (me + mc,)
+        Bounds of the rows of ``W``: ``e`` for equality rows, ``lo``/``up`` for the others.
+    e_off, c_off : list of int
+        Offsets of each level's rows in ``E`` and in ``C``.
+    keep : list
+        For each level, the mask of the rows of ``CompiledLevel.C`` kept (None: all).
+    """
+
+    __slots__ = (
+        "n",
+        "W",
+        "E",
+        "C",
+        "lo",
+        "up",
+        "e_off",
+        "c_off",
+        "keep",
+        "me",
+        "levels",
+        "factors",
+    )
+
+    def __init__(self, levels: list[CompiledLevel], normalise: bool = False) -> None:
+        """``normalise``: scale each level's rows (equality and inequality rows, bounds
+        and targets alike) by one factor that gives them a unit root-mean-square norm,
+        ``factors[k]`` (1 for a level without rows). One positive factor per level
+        leaves that level's optimum set unchanged, and the backends, whose tolerances are
+        absolute, then see the same problem whatever the units of the tasks (a task
+        Jacobian of 1e-5 would otherwise be solved by the starting point)."""
+        self.levels = levels
+        self.n = n = levels[0].J.shape[1]
+        self.factors = np.ones(len(levels))
+        Es: list[FloatArray] = []
+        es: list[FloatArray] = []
+        Cs: list[FloatArray] = []
+        los: list[FloatArray] = []
+        ups: list[FloatArray] = []
+        self.keep: list[np.ndarray | None] = []
+        e_off, c_off = [0], [0]
+        for k, lv in enumerate(levels):
+            E, e = (lv.A, lv.b) if lv.w is None else (lv.w[:, None] * lv.A, lv.w * lv.b)
+            C, lo, up, keep = lv.C, lv.lo, lv.up, None
+            if C.shape[0]:
+                fin = np.isfinite(lo) | np.isfinite(up)
+                if not fin.all():
+                    keep, C, lo, up = fin, C[fin], lo[fin], up[fin]
+            if normalise:
+                rows = E.shape[0] + C.shape[0]
+                sq = float(np.vdot(E, E)) + float(np.vdot(C, C))
+                if rows and sq > 0.0 and np.isfinite(sq):
+                    f = self.factors[k] = float(np.sqrt(rows / sq))
+                    E, e, C, lo, up = f * E, f * e, f * C, f * lo, f * up
+            Es.append(E)
+            es.append(e)
+            Cs.append(C)
+            los.append(lo)
+            ups.append(up)
+            self.keep.append(keep)
+            e_off.append(e_off[-1] + lv.A.shape[0])
+            c_off.append(c_off[-1] + C.shape[0])
+        self.me = me = e_off[-1]
+        self.W = np.vstack(Es + Cs) if me + c_off[-1] else np.zeros((0, n))
+        self.E, self.C = self.W[:me], self.W[me:]
+        self.lo = np.concatenate(es + los)
+        self.up = np.concatenate(es + ups)
+        self.e_off, self.c_off = e_off, c_off
+
+    def level(self, k: int) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``(E_k, e_k, C_k, lo_k, up_k)`` (views)."""
+        e0, e1 = self.e_off[k], self.e_off[k + 1]
+        c0, c1 = self.me + self.c_off[k], self.me + self.c_off[k + 1]
+        return self.E[e0:e1], self.lo[e0:e1], self.W[c0:c1], self.lo[c0:c1], self.up[c0:c1]
+
+    def evaluate(
+        self, x: FloatArray, tol: float
+    ) -> tuple[FloatArray, FloatArray, FloatArray, list[FloatArray | None]]:
+        """Per level at ``x``: ``(||E x - e||, ||violation||, scale, activations)``.
+
+        ``scale`` is what a tolerance on a level's cost is relative to,
+        ``sqrt(rows) * (1 + |W x|_inf)``; the activations are 1.0 for each row of
+        ``CompiledLevel.C`` at (or beyond) a bound within ``tol``, else 0.0 (None for a
+        level without inequality rows).
+        """
+        R = self.W @ x
+        lo, up = self.lo, self.up
+        gap = np.minimum(R - lo, up - R)  # < 0: violated, ~0: at a bound
+        cs = np.concatenate([[0.0], np.cumsum(np.square(np.minimum(gap, 0.0)))])
+        e_idx = np.asarray(self.e_off)
+        c_idx = self.me + np.asarray(self.c_off)
+        eq = np.sqrt(np.maximum(cs[e_idx[1:]] - cs[e_idx[:-1]], 0.0))
+        vi = np.sqrt(np.maximum(cs[c_idx[1:]] - cs[c_idx[:-1]], 0.0))
+        absR = np.abs(R)
+        scale = np.sqrt(np.diff(e_idx) + np.diff(c_idx)) * (1.0 + float(absR.max(initial=0.0)))
+        acts: list[FloatArray | None] = [None] * len(self.levels)
+        if self.C.shape[0]:
+            m = self.me
+            act = (gap[m:] <= tol * (1.0 + absR[m:])).astype(float)
+            for k, lv in enumerate(self.levels):
+                if lv.C.shape[0] == 0:
+                    continue
+                a = act[self.c_off[k] : self.c_off[k + 1]]
+                keep = self.keep[k]
+                if keep is not None:
+                    a, full = np.zeros(lv.C.shape[0]), a
+                    a[keep] = full
+                acts[k] = a
+        return eq, vi, scale, acts
+
+
+class QPStackSolver(StackSolver):
+    """Base of the QP stack solvers: a backend object kept between steps, a tolerance.
+
+    Parameters
+    ----------
+    tolerance : float, optional
+        Relative tolerance of contopt's checks; default the backend's declared ``tolerance``.
+    check_kkt : bool
+        Also check each QP's KKT conditions (:func:`~.qp.kkt_error`, an NNLS per QP,
+        some 30 us): off by default for speed, on in the tests.
+    **settings
+        Passed to the backend (e.g. ``eps_abs`` for ProxQP or OSQP).
+    """
+
+    backend_name: ClassVar[str] = ""
+
+    def __init__(
+        self, tolerance: float | None = None, check_kkt: bool = False, **settings: Any
+    ) -> None:
+        check_settings(settings, f"{self.backend_name} backend")
+        self.backend: Backend = make_backend(self.backend_name, **settings)
+        default = backend_spec(self.backend_name).tolerance
+        self.tol = default if tolerance is None else as_positive(tolerance, "tolerance")
+        self.check_kkt = bool(check_kkt)
+
+    def _solve(
+        self, levels: list[CompiledLevel], L: FloatArray | None
+    ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]]:
+        """The answer (dq, or qdd when ``L`` is given), its info and the activations."""
+        raise NotImplementedError
+
+    def velocity(self, levels: list[CompiledLevel]) -> Solution:
+        x, info, act = self._solve(levels, None)
+        return Solution(solver=self.name, level="velocity", dq=x, activations=act, info=info)
+
+    def torque(self, levels: list[CompiledLevel], L: FloatArray, bias: FloatArray) -> Solution:
+        qdd, info, act = self._solve(levels, L)
+        return Solution(
+            solver=self.name,
+            level="torque",
+            tau=L @ (L.T @ qdd) + bias,
+            qdd=qdd,
+            activations=act,
+            info=info,
+        )
+
+    def _solve_qp(self, slot: Any, qp: LevelQP, level: int | None, what: str) -> QPResult:
+        """Solve one QP and check its answer; raise a contopt error on any failure.
+
+        A failed attempt is retried once from a cold start, with the backend's robust
+        settings (``retry=True``): a warm start from another stack's point can make
+        ProxQP report a feasible QP infeasible; OSQP stops "inaccurate" at its iteration
+        limit on degenerate levels; quadprog calls some feasible sets "inconsistent".
+        """
+        res, reason = self._attempt(slot, qp, what, False)
+        if reason is not None:
+            self.backend.forget(slot)
+            res, reason = self._attempt(slot, qp, what, True)
+        if reason is not None:
+            raise diagnose(f"{self.name}: {what}", level, qp, res, reason)
+        return res
+
+    def _attempt(
+        self, slot: Any, qp: LevelQP, what: str, retry: bool
+    ) -> tuple[QPResult, str | None]:
+        """One backend call: its result and why it fails contopt's checks (None: passes)."""
+        try:
+            res = self.backend.solve(slot, qp, retry)
+        except ContoptError:
+            raise
+        except Exception as exc:
+            raise SolverError(
+                f"{self.name}: {what}: backend {self.backend.name!r} raised "
+                f"{type(exc).__name__}: {exc}",
+                problem=qp.as_dict(),
+                result=exc,
+            ) from exc
+        z = res.z
+        finite = z is not None and bool(np.isfinite(z).all())
+        if not res.ok or not finite:
+            return res, f"backend status {res.status!r}" + (
+                "" if finite or z is None else " with a non-finite point"
+            )
+        err = primal_error(qp, z)  # type: ignore[arg-type]
+        if not err <= self.tol:  # NaN fails too
+            return res, (
+                f"constraint residual {err:.3g} above the tolerance {self.tol:g} "
+                f"although the backend reported {res.status!r}"
+            )
+        if self.check_kkt:
+            err = kkt_error(qp, z, self.tol)  # type: ignore[arg-type]
+            if not err <= self.tol:
+                return res, (
+                    f"stationarity error {err:.3g} above the tolerance {self.tol:g}: not an "
+                    f"optimum although the backend reported {res.status!r}"
+                )
+        return res, None
+
+
+def check_settings(settings: dict[str, Any], what: str) -> dict[str, Any]:
+    """Refuse backend settings whose value is a non-finite number (a NaN tolerance
+    turns a backend's stopping test off: some then return their starting point)."""
+    for key, v in settings.items():
+        if isinstance(v, float | np.floating) and not np.isfinite(v):
+            raise InputError(f"{what} setting {key!r}", "a finite number", repr(v))
+    return settings

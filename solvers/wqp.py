@@ -1,0 +1,143 @@
+r"""Weighted-QP baseline ``wqp-<backend>``: the single QP of pink and mink.
+
+.. math::
+
+    \min_x\ \sum_k c_k\,\|E_k x - e_k\|^2 + \delta\,\|Mx\|^2
+    \quad\text{s.t.}\quad lo_k \le C_k x \le up_k\ \text{for every level } k,
+
+with :math:`M = I` (velocity) or :math:`L^\top` (torque, so the damping is
+:math:`\delta\,\ddot q^\top A\ddot q`). Priorities become weights: by default
+:math:`c_k = r^k` for the level :math:`k` below the top (``level_ratio`` :math:`r =
+10^{-4}`). If any level of the stack carries a user weight (``Task(weight=...)``
+other than 1), the user's weights are the whole story: :math:`c_k = \text{weight}_k^2`
+for every level. The factors are divided by the largest one of a level with task rows
+(the minimiser is unchanged). The damping :math:`\delta` (default :math:`10^{-12}`, as
+in pink) is relative to that largest factor: a damping relative to the smallest factor
+(:math:`10^{-24}` with four levels) leaves the Hessian so nearly singular that ProxQP
+calls the QP unbounded. Every inequality of every level is a hard constraint:
+contradictory ones raise :class:`~contopt.exceptions.InfeasibleProblem` naming the
+first level whose rows, with those above, have no common point.
+
+With the default ratio the levels below the second weigh :math:`10^{-8}`,
+:math:`10^{-12}`, ... : below the tolerance of iterative backends (ProxQP, OSQP, PIQP,
+SCS, Clarabel stop on gradients of about 1e-9), so the directions that only those
+levels determine come out arbitrary, and backends disagree there by O(1). That is the
+weighted baseline's loss of priority, not a defect of a backend.
+
+Units: unlike the ``hqp-*`` cascade (which normalises each level), the weighted QP is
+solved as defined, and its damping is absolute: with task Jacobians and targets of
+order 1e-5, the terms :math:`c_k\|E_kx - e_k\|^2` (1e-10 and below) fall under
+:math:`\delta\|x\|^2` and the answer shrinks towards 0. Express the tasks in units of
+order 1, or set ``damping`` accordingly.
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import numpy as np
+from contopt.solvers.qp import LevelQP, is_feasible
+from contopt.solvers.qpstack import QPStackSolver, StackRows
+
+from contopt._validate import FloatArray, as_positive
+from contopt.compile import CompiledLevel
+from contopt.exceptions import InfeasibleProblem, SolverError
+
+
+class WqpSolver(QPStackSolver):
+    """One weighted QP with every inequality hard (see the module docstring).
+
+    Parameters
+    ----------
+    level_ratio : float
+        Cost ratio :math:`r` between a level and the one above it.
+    damping : float
+        Damping :math:`\\delta`, relative to the smallest level factor.
+    tolerance : float, optional
+        Relative tolerance of the checks (default: the backend's declared ``tolerance``).
+    **settings
+        Backend settings.
+    """
+
+    family = "wqp"
+    #: Backend settings that differ from the cascade's: DAQP's own proximal defaults
+    #: (the cascade's ``eps_prox = 1e-2`` crawls on the tiny weights of the lower levels).
+    BACKEND_DEFAULTS: ClassVar[dict[str, dict[str, Any]]] = {
+        "daqp": {"eps_prox": -1e-6, "eta_prox": -1.0},
+    }
+
+    def __init__(
+        self,
+        level_ratio: float = 1e-4,
+        damping: float = 1e-12,
+        tolerance: float | None = None,
+        **settings: Any,
+    ) -> None:
+        super().__init__(
+            tolerance, **{**self.BACKEND_DEFAULTS.get(self.backend_name, {}), **settings}
+        )
+        self.level_ratio = as_positive(level_ratio, "level_ratio")
+        self.damping = as_positive(damping, "damping", allow_zero=True)
+
+    def factors(self, levels: list[CompiledLevel]) -> list[float]:
+        """Cost factors :math:`c_k` of the levels, divided by the largest among the levels
+        with task rows (the minimiser is unchanged; absolute solver tolerances then
+        apply to a cost of order one: HiGHS does not converge on this QP scaled by 1e-4)."""
+        if any(lv.weight != 1.0 for lv in levels):
+            c = [lv.weight**2 for lv in levels]
+        else:
+            c = [self.level_ratio**k for k in range(len(levels))]
+        top = max((ck for ck, lv in zip(c, levels, strict=True) if lv.A.shape[0]), default=1.0)
+        return [ck / top for ck in c]
+
+    def _solve(
+        self, levels: list[CompiledLevel], L: FloatArray | None
+    ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]]:
+        S = StackRows(levels)
+        n = S.n
+        c = self.factors(levels)
+        sq = np.repeat(np.sqrt(c), np.diff(S.e_off))
+        M = np.eye(n) if L is None else L.T
+        F = np.vstack([sq[:, None] * S.E, np.sqrt(self.damping) * M])
+        f = np.concatenate([sq * S.lo[: S.me], np.zeros(n)])
+        qp = LevelQP(F, f, S.C, S.lo[S.me :], S.up[S.me :], 0)
+        try:
+            res = self._solve_qp(("wqp",), qp, None, "weighted QP")
+        except InfeasibleProblem as exc:
+            try:
+                exc.level = _first_infeasible(S)
+            except Exception:  # the LP failed: the level stays unknown
+                exc.level = None
+            exc.args = (f"{exc.args[0]}; first conflicting level: {exc.level}",)
+            raise
+        x: FloatArray = res.z  # type: ignore[assignment]
+        eq, vi, _, acts = S.evaluate(x, self.tol)
+        if not (np.isfinite(eq).all() and np.isfinite(vi).all()):
+            raise SolverError(
+                f"{self.name}: the residuals of the backend's point are not finite",
+                problem=qp.as_dict(),
+                result=res,
+            )
+        info = {
+            "backend": self.backend.name,
+            "factors": c,
+            "residuals": np.hypot(eq, vi).tolist(),
+            "task_residuals": eq.tolist(),
+            "violations": vi.tolist(),
+            "iterations": res.iterations,
+            "status": res.status,
+            "qp_solves": 1,
+        }
+        return x, info, acts
+
+
+def _first_infeasible(S: StackRows) -> int | None:
+    """Index of the first level whose inequalities, with those above, are infeasible."""
+    none = np.zeros((0, S.n))
+    for k in range(len(S.levels)):
+        c = S.c_off[k + 1]
+        if c and not is_feasible(
+            none, np.zeros(0), S.C[:c], S.lo[S.me : S.me + c], S.up[S.me : S.me + c]
+        ):
+            return k
+    return None
