@@ -13,9 +13,11 @@ import os
 import signal
 import sys
 import threading
+import time
 from collections.abc import Sequence
+from pathlib import Path
 from types import FrameType
-from typing import NoReturn
+from typing import Any, NoReturn
 
 from contopt.exceptions import ContoptError
 
@@ -49,9 +51,45 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from contopt.sim import runner as simulation
+    """``contopt run``: simulate, write the outputs, print a one-line summary on stdout.
 
-    return simulation.main_run(args)
+    A solver without the scenario's level prints a one-line message and returns 0 (the
+    metrics record ``failed``); a missing scenario raises ScenarioError, which
+    :func:`main` turns into a one-line error and a non-zero status.
+    """
+    from contopt.sim import load_scenario, simulate
+
+    sc = load_scenario(args.scenario)
+    level = args.level or sc.level
+    out = args.out or str(Path("runs") / f"{sc.name}-{args.solver}-{level}")
+    (Path(out) / "metrics.json").unlink(missing_ok=True)  # not complete until written again
+    t0 = time.perf_counter()
+    res = simulate(sc, args.solver, level, out, args.duration, progress=True)
+    m = res.metrics
+    wall = time.perf_counter() - t0
+    if m["failed"] and m["steps"] == 0:
+        print(
+            f"contopt run {sc.name} --solver {args.solver}: not run: {m['failed']} "
+            f"(metrics in {out})"
+        )
+        return 0
+    status = "ok"
+    if m["diverged"]:
+        status = f"diverged at t = {m['diverged_time']:.3f} s: {m['diverged_cause']}"
+    elif m["failed"]:
+        status = f"failed: {m['failed']}"
+    print(
+        f"contopt run {sc.name} --solver {args.solver} --level {level}: {status}; "
+        f"final task error {_fmt(m['final_task_error'])}, max limit violation "
+        f"{_fmt(m['max_limit_violation'])} rad, max command jump {_fmt(m['max_command_jump'])}, "
+        f"{m['activation_switches']} switches, realtime x{_fmt(m['realtime_factor'])} "
+        f"(controller {_fmt(m['controller_share'])}), {wall:.1f} s -> {out}"
+    )
+    return 0
+
+
+def _fmt(x: Any) -> str:
+    return "n/a" if x is None else f"{x:.3g}"
 
 
 def _report(args: argparse.Namespace) -> int:
@@ -66,7 +104,12 @@ def build_parser() -> argparse.ArgumentParser:
 
     v = sub.add_parser("verify", help="run the property suite and write its report")
     v.add_argument("--out", default="reports/verify", help="output folder (default reports/verify)")
-    v.add_argument("--profile", default=None, help="hypothesis profile: ci (default) or thorough")
+    v.add_argument(
+        "--profile",
+        default=None,
+        help="hypothesis profile: ci (default; deterministic), quick (10 examples, no "
+        "shrinking: a preview) or thorough (400 random examples); default: $CONTOPT_PROFILE",
+    )
     v.add_argument("--robustness", action="store_true", help="also run the robustness suite")
     v.set_defaults(func=_verify)
 

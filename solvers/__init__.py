@@ -10,6 +10,7 @@ are the one-call form.
 
 from __future__ import annotations
 
+from contopt.interface import StackSolver
 from contopt.solvers import backends
 from contopt.solvers.continuous import ContinuousSolver
 from contopt.solvers.hqp import HqpSolver
@@ -24,8 +25,6 @@ from contopt.solvers.registry import (
 )
 from contopt.solvers.solve import solve_torque, solve_velocity
 from contopt.solvers.wqp import WqpSolver
-
-from contopt.interface import StackSolver
 
 FAMILIES: dict[str, type[QPStackSolver]] = {"hqp": HqpSolver, "wqp": WqpSolver}
 

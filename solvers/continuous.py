@@ -55,10 +55,10 @@ covariant under an orthogonal change of coordinates). Departures:
 from __future__ import annotations
 
 import numpy as np
-from contopt.solvers.projection import ProjectionSolver
 
 from contopt._validate import FloatArray
 from contopt.inverse import DEFAULT, InverseOptions, activated_inverse, eigh, frobenius, snap
+from contopt.solvers.projection import ProjectionSolver
 
 
 def _is_diagonal(P: FloatArray) -> bool:

@@ -56,14 +56,14 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from contopt.solvers.qp import LevelQP, make_qp
-from contopt.solvers.qpstack import QPStackSolver, StackRows
 from scipy.linalg.lapack import dgesdd
 
 from contopt._validate import FloatArray, as_positive
 from contopt.compile import CompiledLevel
 from contopt.exceptions import SolverError
 from contopt.inverse import DEFAULT
+from contopt.solvers.qp import LevelQP, make_qp
+from contopt.solvers.qpstack import QPStackSolver, StackRows
 
 
 class HqpSolver(QPStackSolver):

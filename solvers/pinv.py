@@ -22,11 +22,11 @@ Rank decisions use the same tolerance as the continuous law (``rcond * ||J||_F``
 from __future__ import annotations
 
 import numpy as np
-from contopt.solvers.projection import ProjectionSolver
 
 from contopt._validate import FloatArray
 from contopt.compile import CompiledLevel
 from contopt.inverse import DEFAULT, InverseOptions, batched_pinv, frobenius
+from contopt.solvers.projection import ProjectionSolver
 
 
 def binary_activation(lv: CompiledLevel) -> FloatArray | None:

@@ -20,16 +20,16 @@ from __future__ import annotations
 from typing import Any, ClassVar
 
 import numpy as np
-from contopt.solvers.backends import get as backend_spec
-from contopt.solvers.backends import make_backend
-from contopt.solvers.backends.base import Backend
-from contopt.solvers.qp import LevelQP, QPResult, diagnose, kkt_error, primal_error
 
 from contopt._validate import FloatArray, as_positive
 from contopt.compile import CompiledLevel
 from contopt.exceptions import ContoptError, InputError, SolverError
 from contopt.interface import StackSolver
 from contopt.solution import Solution
+from contopt.solvers.backends import get as backend_spec
+from contopt.solvers.backends import make_backend
+from contopt.solvers.backends.base import Backend
+from contopt.solvers.qp import LevelQP, QPResult, diagnose, kkt_error, primal_error
 
 
 class StackRows:

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 from typing import Any
 
-from contopt.solvers.registry import make_solver
 from numpy.typing import ArrayLike
 
 from contopt.interface import StackSolver
 from contopt.solution import Solution
+from contopt.solvers.registry import make_solver
 from contopt.stack import StackEntry
 
 

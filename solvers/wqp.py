@@ -36,12 +36,12 @@ from __future__ import annotations
 from typing import Any, ClassVar
 
 import numpy as np
-from contopt.solvers.qp import LevelQP, is_feasible
-from contopt.solvers.qpstack import QPStackSolver, StackRows
 
 from contopt._validate import FloatArray, as_positive
 from contopt.compile import CompiledLevel
 from contopt.exceptions import InfeasibleProblem, SolverError
+from contopt.solvers.qp import LevelQP, is_feasible
+from contopt.solvers.qpstack import QPStackSolver, StackRows
 
 
 class WqpSolver(QPStackSolver):

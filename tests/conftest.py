@@ -7,8 +7,9 @@ import os
 
 os.environ.setdefault("MPLBACKEND", "Agg")
 
-from contopt.verification.suite import PROFILES  # noqa: E402
 from hypothesis import HealthCheck, settings  # noqa: E402
+
+from contopt.verification.suite import PROFILES  # noqa: E402
 
 for _name, _kw in PROFILES.items():
     settings.register_profile(

@@ -13,7 +13,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-from contopt.solvers import StackSolver
 
 import contopt
 from contopt import bench
@@ -23,6 +22,7 @@ from contopt.bench.stack import joint_setup, make_stack, run_stack
 from contopt.cli import main as cli_main
 from contopt.exceptions import InputError
 from contopt.solution import Solution
+from contopt.solvers import StackSolver
 
 #: The solvers every installation has, and one QP solver when registered (the test checks
 #: the benchmark code, not the backends: all of them would make it slow).

@@ -6,11 +6,11 @@ from typing import Any
 
 import numpy as np
 import pytest
-from contopt.solvers.backends import AGREEMENT
 
 import contopt
 from contopt import Inequality, Task
 from contopt.exceptions import InfeasibleProblem, InputError, SolverError, SolverNotAvailable
+from contopt.solvers.backends import AGREEMENT
 from contopt.stack import StackEntry
 
 N = 7
@@ -278,9 +278,8 @@ def _registry_without(monkeypatch: pytest.MonkeyPatch, modules: set[str]) -> tup
     """Register the built-in solvers again as if ``modules`` were not installed."""
     import importlib.util
 
-    from contopt.solvers import registry
-
     from contopt import solvers
+    from contopt.solvers import registry
 
     real = importlib.util.find_spec
     monkeypatch.setattr(

@@ -4,10 +4,10 @@ import warnings
 
 import numpy as np
 import pytest
-from contopt.verification.reference import literal_continuous_inverse, pinv_activated
 
 import contopt
 from contopt import inverse as inv
+from contopt.verification.reference import literal_continuous_inverse, pinv_activated
 
 RNG = np.random.default_rng(12345)
 

@@ -6,6 +6,7 @@ properties can fail.
 """
 
 import pytest
+
 from contopt.verification.suite import cases, run_case
 
 CASES = cases()

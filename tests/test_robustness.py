@@ -11,11 +11,11 @@ from typing import Any
 
 import numpy as np
 import pytest
-from contopt.verification import robustness as rb
 
 import contopt
 from contopt import Inequality, Task
 from contopt.runtime.processes import run_isolated
+from contopt.verification import robustness as rb
 
 pytestmark = pytest.mark.robustness
 

@@ -14,8 +14,6 @@ from typing import Any
 
 import numpy as np
 import pytest
-from contopt.solvers import register
-from contopt.solvers.pinv import PinvSolver
 
 import contopt
 from contopt import ScenarioError
@@ -32,6 +30,8 @@ from contopt.sim.runner import (
     simulate,
     simulate_many,
 )
+from contopt.solvers import register
+from contopt.solvers.pinv import PinvSolver
 
 HQP = [s for s in contopt.available_solvers() if s.startswith("hqp-")][:1]
 BASE = ["continuous", "pinv"]

@@ -19,9 +19,9 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
-from contopt.verification.properties import PropertyFailure, _fail
 
 from contopt.inverse import RCOND, batched_pinv, continuous_inverse_right
+from contopt.verification.properties import PropertyFailure, _fail
 
 FloatArray = np.ndarray
 

@@ -19,14 +19,14 @@ from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+
+from contopt.activation import transition
+from contopt.inverse import RCOND, batched_pinv
 from contopt.verification.reference import (
     binary_reference,
     literal_continuous_inverse,
     subset_pinvs,
 )
-
-from contopt.activation import transition
-from contopt.inverse import RCOND, batched_pinv
 
 FloatArray = np.ndarray
 Operator = Callable[[FloatArray, FloatArray], FloatArray]

@@ -10,9 +10,9 @@ import time
 from pathlib import Path
 
 import numpy as np
-from contopt.verification.suite import PROFILES, CaseResult, cases, run_case
 
 import contopt
+from contopt.verification.suite import PROFILES, CaseResult, cases, run_case
 
 #: Each place where the code departs from the printed equation, with the reason and the
 #: (property, printed operator, corrected operator) cases that show it.

@@ -17,10 +17,6 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
-from contopt.verification import hierarchy as hy
-from contopt.verification import properties as pr
-from contopt.verification import reference as ref
-from contopt.verification import strategies as sg
 from hypothesis import HealthCheck, Phase, example, given, settings
 from hypothesis import strategies as st
 
@@ -31,6 +27,10 @@ from contopt.inverse import (
     continuous_inverse_left,
     continuous_inverse_right,
 )
+from contopt.verification import hierarchy as hy
+from contopt.verification import properties as pr
+from contopt.verification import reference as ref
+from contopt.verification import strategies as sg
 
 _CI: dict[str, Any] = dict(
     derandomize=True,

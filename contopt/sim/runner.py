@@ -4,8 +4,8 @@ Public entry points:
 
 * :func:`simulate` (Python): run one scenario with one solver, return a
   :class:`RunResult` (``.metrics`` dict, ``.trace``), optionally write the outputs;
-* :func:`main_run` (``contopt run SCENARIO --solver NAME [--level L] --out DIR
-  [--duration S]``): the same from the command line, writing ``DIR/metrics.json``,
+* ``contopt run SCENARIO --solver NAME [--level L] --out DIR [--duration S]``
+  (:mod:`contopt.cli`): the same from the command line, writing ``DIR/metrics.json``,
   ``DIR/trace.npz`` and ``DIR/trace_meta.json``;
 * :func:`load_scenario`, :func:`list_scenarios`, :func:`quick` (the shortened variant of
   a scenario used by tests and quick reports).
@@ -27,10 +27,8 @@ level, seed and control period.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -52,7 +50,6 @@ __all__ = [
     "Trace",
     "list_scenarios",
     "load_scenario",
-    "main_run",
     "parse_scenario",
     "quick",
     "simulate",
@@ -333,43 +330,3 @@ def write_outputs(result: RunResult, out: str | Path) -> Path:
     tmp.write_text(json.dumps(_json_safe(result.metrics), indent=2) + "\n")
     tmp.replace(d / "metrics.json")
     return d
-
-
-def main_run(args: argparse.Namespace) -> int:
-    """``contopt run``: simulate, write the outputs, print a one-line summary on stdout.
-
-    A solver without the scenario's level prints a one-line message and returns 0 (the
-    metrics record ``failed``); a missing scenario raises ScenarioError, which the
-    command line turns into a one-line error and a non-zero status.
-    """
-    sc = load_scenario(args.scenario)
-    level = getattr(args, "level", None) or sc.level
-    out = args.out or str(Path("runs") / f"{sc.name}-{args.solver}-{level}")
-    (Path(out) / "metrics.json").unlink(missing_ok=True)  # not complete until written again
-    t0 = time.perf_counter()
-    res = simulate(sc, args.solver, level, out, getattr(args, "duration", None), progress=True)
-    m = res.metrics
-    wall = time.perf_counter() - t0
-    if m["failed"] and m["steps"] == 0:
-        print(
-            f"contopt run {sc.name} --solver {args.solver}: not run: {m['failed']} "
-            f"(metrics in {out})"
-        )
-        return 0
-    status = "ok"
-    if m["diverged"]:
-        status = f"diverged at t = {m['diverged_time']:.3f} s: {m['diverged_cause']}"
-    elif m["failed"]:
-        status = f"failed: {m['failed']}"
-    print(
-        f"contopt run {sc.name} --solver {args.solver} --level {level}: {status}; "
-        f"final task error {_fmt(m['final_task_error'])}, max limit violation "
-        f"{_fmt(m['max_limit_violation'])} rad, max command jump {_fmt(m['max_command_jump'])}, "
-        f"{m['activation_switches']} switches, realtime x{_fmt(m['realtime_factor'])} "
-        f"(controller {_fmt(m['controller_share'])}), {wall:.1f} s -> {out}"
-    )
-    return 0
-
-
-def _fmt(x: Any) -> str:
-    return "n/a" if x is None else f"{x:.3g}"

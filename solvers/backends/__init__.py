@@ -19,9 +19,8 @@ import pkgutil
 from functools import lru_cache
 from typing import Any
 
-from contopt.solvers.backends.base import Backend, BackendSpec
-
 from contopt.exceptions import SolverNotAvailable
+from contopt.solvers.backends.base import Backend, BackendSpec
 
 
 @lru_cache(maxsize=1)

@@ -22,6 +22,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 import scipy.sparse as sp
+
 from contopt.solvers.backends.base import Backend
 from contopt.solvers.qp import LevelQP, QPResult, quadratic
 

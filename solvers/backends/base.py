@@ -16,9 +16,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from contopt.solvers.qp import LevelQP, QPResult
-
 from contopt.exceptions import InputError
+from contopt.solvers.qp import LevelQP, QPResult
 
 
 @dataclass(frozen=True)

@@ -20,6 +20,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+
 from contopt.solvers.backends.base import Backend, BackendSpec, check_setting_names
 from contopt.solvers.qp import LevelQP, QPResult, quadratic
 

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
+
 from contopt.solvers.backends.base import Backend, BackendSpec
 from contopt.solvers.qp import LevelQP, QPResult, quadratic
 

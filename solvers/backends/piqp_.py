@@ -13,6 +13,7 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+
 from contopt.solvers.backends.base import Backend, BackendSpec
 from contopt.solvers.qp import LevelQP, QPResult, quadratic
 

@@ -34,12 +34,11 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+import contopt
+from contopt.runtime.processes import Outcome, PoolStats, run_isolated
 from contopt.verification.robustness import agree as ra
 from contopt.verification.robustness import faults as rf
 from contopt.verification.robustness import inputs as ri
-
-import contopt
-from contopt.runtime.processes import Outcome, PoolStats, run_isolated
 
 
 @dataclass(frozen=True)

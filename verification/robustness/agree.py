@@ -28,12 +28,12 @@ import time
 from typing import Any
 
 import numpy as np
-from contopt.solvers import backends as qp_backends
-from contopt.solvers.backends import AGREEMENT
-from contopt.solvers.qp import kkt_error
 
 import contopt
 from contopt import Inequality, Task
+from contopt.solvers import backends as qp_backends
+from contopt.solvers.backends import AGREEMENT
+from contopt.solvers.qp import kkt_error
 
 N = 7
 LEVELS = 3

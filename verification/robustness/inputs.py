@@ -21,10 +21,10 @@ from functools import lru_cache
 from typing import Any
 
 import numpy as np
-from contopt.solvers import backends as qp_backends
 
 import contopt
 from contopt import Inequality, Task
+from contopt.solvers import backends as qp_backends
 
 N = 7  # joints of the stacks
 M = 3  # rows of the operators' matrices
