@@ -1,6 +1,10 @@
-"""Hypothesis profiles: ``ci`` (deterministic, the default) and ``thorough``.
+"""Hypothesis profiles: ``ci`` (deterministic, the default), ``quick`` and ``thorough``.
 
-Select with ``CONTOPT_PROFILE=thorough`` (or ``HYPOTHESIS_PROFILE``).
+Select with ``CONTOPT_PROFILE=thorough`` or ``HYPOTHESIS_PROFILE=thorough`` (when both
+are set, ``CONTOPT_PROFILE`` wins). The property suite decides the name in
+:func:`contopt.verification.suite.active_profile`, and its cases run with those
+settings (``tests/test_properties.py``); the profile is also loaded here as hypothesis'
+default, so a ``@given`` test would run under it too.
 """
 
 import os
@@ -9,7 +13,7 @@ os.environ.setdefault("MPLBACKEND", "Agg")
 
 from hypothesis import HealthCheck, settings  # noqa: E402
 
-from contopt.verification.suite import PROFILES  # noqa: E402
+from contopt.verification.suite import PROFILES, active_profile  # noqa: E402
 
 for _name, _kw in PROFILES.items():
     settings.register_profile(
@@ -17,4 +21,4 @@ for _name, _kw in PROFILES.items():
         suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
         **_kw,
     )
-settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", os.environ.get("CONTOPT_PROFILE", "ci")))
+settings.load_profile(active_profile())

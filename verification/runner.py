@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import os
 import platform
 import sys
 import time
@@ -12,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 import contopt
-from contopt.verification.suite import PROFILES, CaseResult, cases, run_case
+from contopt.verification.suite import PROFILES, CaseResult, active_profile, cases, run_case
 
 #: Each place where the code departs from the printed equation, with the reason and the
 #: (property, printed operator, corrected operator) cases that show it.
@@ -95,9 +94,7 @@ def run_verify(
 ) -> int:
     """Run every case, write ``report.md`` and ``report.json`` in ``out``; return 0 when
     every case behaved as expected (library forms pass, known-bad operators caught)."""
-    name = profile or os.environ.get("CONTOPT_PROFILE", "ci")
-    if name not in PROFILES:
-        raise contopt.InputError("profile", f"one of {sorted(PROFILES)}", repr(name))
+    name = active_profile(profile)
     outdir = Path(out)
     outdir.mkdir(parents=True, exist_ok=True)
     all_cases = cases()

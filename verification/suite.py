@@ -55,11 +55,26 @@ PROFILES: dict[str, dict[str, Any]] = {
 }
 
 
-def hypothesis_settings(profile: str | None = None) -> settings:
-    """Settings of a named profile (``CONTOPT_PROFILE`` env var, default ``ci``)."""
-    name = profile or os.environ.get("CONTOPT_PROFILE", "ci")
+#: The environment variables that name the profile, the first one set wins.
+PROFILE_ENV = ("CONTOPT_PROFILE", "HYPOTHESIS_PROFILE")
+
+
+def active_profile(profile: str | None = None) -> str:
+    """The profile to run: ``profile`` if given, else ``$CONTOPT_PROFILE``, else
+    ``$HYPOTHESIS_PROFILE``, else ``ci`` (an empty variable counts as unset).
+
+    The tests (``tests/conftest.py``), :func:`hypothesis_settings` and ``contopt verify``
+    all decide it here. An unknown name raises :class:`contopt.InputError`.
+    """
+    name = profile or next((os.environ[v] for v in PROFILE_ENV if os.environ.get(v)), "ci")
     if name not in PROFILES:
         raise contopt.InputError("profile", f"one of {sorted(PROFILES)}", repr(name))
+    return name
+
+
+def hypothesis_settings(profile: str | None = None) -> settings:
+    """Settings of a named profile, by default the :func:`active_profile`."""
+    name = active_profile(profile)
     return settings(
         suppress_health_check=[
             HealthCheck.too_slow,
