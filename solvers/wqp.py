@@ -52,7 +52,8 @@ class WqpSolver(QPStackSolver):
     level_ratio : float
         Cost ratio :math:`r` between a level and the one above it.
     damping : float
-        Damping :math:`\\delta`, relative to the smallest level factor.
+        Damping :math:`\\delta`, relative to the largest level factor (the largest
+        among the levels with task rows, see :meth:`factors`).
     tolerance : float, optional
         Relative tolerance of the checks (default: the backend's declared ``tolerance``).
     **settings
