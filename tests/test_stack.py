@@ -7,17 +7,26 @@ import contopt
 from contopt import Inequality, Task
 from contopt.compile import compile_stack
 
-RNG = np.random.default_rng(7)
 N = 7
 Q_MIN, Q_MAX = -np.ones(N), np.ones(N)
+GAIN = 5.0
 
 
-def standard_stack(q, J=None):
-    J = RNG.standard_normal((3, N)) if J is None else J
+@pytest.fixture
+def rng():
+    """This test's own seeded generator: its data do not depend on the tests run before."""
+    return np.random.default_rng(7)
+
+
+def standard_stack(q, J=None, posture_target=None):
+    """Joint limits on top, a 3-row task, then a posture pulling towards
+    ``posture_target`` (default: 0). ``J`` defaults to a fixed random draw."""
+    J = np.random.default_rng(0).standard_normal((3, N)) if J is None else J
+    target = np.zeros(N) if posture_target is None else posture_target
     return [
-        Inequality(np.eye(N), q, Q_MIN, Q_MAX, buffer=0.2, gain=5.0, name="limits"),
+        Inequality(np.eye(N), q, Q_MIN, Q_MAX, buffer=0.2, gain=GAIN, name="limits"),
         Task(J, np.array([0.3, -0.2, 0.1]), name="task"),
-        Task(np.eye(N), -q, name="posture"),
+        Task(np.eye(N), target - q, name="posture"),
     ]
 
 
@@ -57,9 +66,7 @@ def test_unknown_solver():
 
 def test_inequality_rows():
     q = np.array([0.9, 0.0, -0.95, 0.0, 0.0, 0.0, 1.2])
-    lv = compile_stack(
-        [Inequality(np.eye(N), q, Q_MIN, Q_MAX, buffer=0.2, gain=5.0)]
-    )[0]
+    lv = compile_stack([Inequality(np.eye(N), q, Q_MIN, Q_MAX, buffer=0.2, gain=5.0)])[0]
     assert lv.J.shape == (2 * N, N) and lv.C.shape == (N, N)
     h_lo, h_up = lv.h[:N], lv.h[N:]
     assert h_up[6] == 1.0 and 0 < h_up[0] < 1 and 0 < h_lo[2] < 1 and h_lo[0] == 0
@@ -70,12 +77,12 @@ def test_inequality_rows():
     np.testing.assert_allclose(lv.up, 5.0 * (Q_MAX - q))
 
 
-def test_gravity_compensated_outside_hierarchy():
-    q = RNG.uniform(-0.5, 0.5, N)
-    stack = standard_stack(q)
-    A = RNG.standard_normal((N, N))
+def test_gravity_compensated_outside_hierarchy(rng):
+    q = rng.uniform(-0.5, 0.5, N)
+    stack = standard_stack(q, rng.standard_normal((3, N)))
+    A = rng.standard_normal((N, N))
     A = A @ A.T + N * np.eye(N)
-    g = RNG.standard_normal(N)
+    g = rng.standard_normal(N)
     for name in ("continuous", "pinv"):
         t0 = contopt.solve_torque(stack, A, solver=name).tau
         tg = contopt.solve_torque(stack, A, solver=name, bias=g).tau
@@ -83,23 +90,34 @@ def test_gravity_compensated_outside_hierarchy():
 
 
 @pytest.mark.parametrize("name", contopt.available_solvers())
-def test_every_solver_on_the_same_stack(name):
-    q = np.array([0.95, -0.9, 0.0, 0.5, 0.0, -0.2, 0.85])  # 3 joints inside their band
-    J = RNG.standard_normal((3, N))
+def test_every_solver_on_the_same_stack(name, rng):
+    # joint 0 at its upper limit, joint 4 past its lower one, joints 1 and 6 inside their band
+    q = np.array([1.0, -0.9, 0.0, 0.5, -1.05, -0.2, 0.85])
+    J = rng.standard_normal((3, N))
+    at_limit = (q >= Q_MAX) | (q <= Q_MIN)  # activation 1: the limit row is fully active
+    # the posture pulls those joints further out: only the limit level holds them
+    target = np.where(at_limit, 3.0 * np.sign(q), 0.0)
     solver = contopt.make_solver(name)
-    sol = solver.solve_velocity(standard_stack(q, J))
+    sol = solver.solve_velocity(standard_stack(q, J, target))
     assert sol.dq.shape == (N,) and np.isfinite(sol.dq).all() and sol.time_s > 0
-    # the top level keeps every joint from going further past its limit than the damper allows
-    assert np.all(q + 1e-3 * sol.dq <= Q_MAX + 1e-9) and np.all(q + 1e-3 * sol.dq >= Q_MIN - 1e-9)
-    A = np.diag(RNG.uniform(0.5, 2.0, N))
+    # a joint at or past its limit is sent back: q + dq / gain is within the limits (the
+    # velocity damper of the QPs; the activated laws realise the row at activation 1,
+    # dq = gain * (inner edge of the band - q), eq. (9), which is inside with a margin)
+    q_next = q + sol.dq / GAIN
+    assert np.all(q_next[at_limit] <= Q_MAX[at_limit] + 1e-6)
+    assert np.all(q_next[at_limit] >= Q_MIN[at_limit] - 1e-6)
+    if solver.family in ("continuous", "pinv"):
+        inner = np.where(q > 0, Q_MAX - 0.2, Q_MIN + 0.2)
+        np.testing.assert_allclose(sol.dq[at_limit], GAIN * (inner - q)[at_limit], atol=1e-9)
+    A = np.diag(rng.uniform(0.5, 2.0, N))
     if solver.supports_torque:
-        st = solver.solve_torque(standard_stack(q, J), A)
+        st = solver.solve_torque(standard_stack(q, J, target), A)
         assert np.isfinite(st.tau).all()
 
 
-def test_continuous_equals_pinv_outside_the_bands():
-    q = RNG.uniform(-0.5, 0.5, N)
-    J = RNG.standard_normal((3, N))
+def test_continuous_equals_pinv_outside_the_bands(rng):
+    q = rng.uniform(-0.5, 0.5, N)
+    J = rng.standard_normal((3, N))
     a = contopt.solve_velocity(standard_stack(q, J), "continuous")
     b = contopt.solve_velocity(standard_stack(q, J), "pinv")
     np.testing.assert_allclose(a.dq, b.dq, atol=1e-12)
