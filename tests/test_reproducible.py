@@ -1,20 +1,37 @@
-"""Reproducibility: the same run twice gives the same numbers (up to the timing columns)."""
+"""Reproducibility: the same run twice gives the same numbers (up to the wall-clock timings)."""
 
 import math
 
 import pytest
 
+from contopt.sim.metrics import METRIC_KEYS
 from contopt.sim.runner import simulate
 
-TIMING = ("time", "wall", "realtime", "share")
+#: The metrics measured on the wall clock (contopt.sim.metrics.compute_metrics); every
+#: other one, the simulated times included, must repeat exactly.
+WALL_CLOCK = frozenset(
+    {
+        "step_time_median_s",
+        "step_time_p99_s",
+        "solve_time_median_s",
+        "realtime_factor",
+        "controller_share",
+        "wall_time_s",
+    }
+)
 
 
 def _numbers(metrics: dict) -> dict:
     return {
         k: v
         for k, v in metrics.items()
-        if not any(t in k for t in TIMING) and isinstance(v, int | float | str | bool | type(None))
+        if k not in WALL_CLOCK and isinstance(v, int | float | str | bool | type(None))
     }
+
+
+def test_wall_clock_keys_are_metrics():
+    # a wall-clock metric renamed in metrics.py would be compared, and fail at random
+    assert WALL_CLOCK <= set(METRIC_KEYS)
 
 
 @pytest.mark.parametrize("solver", ["continuous", "pinv"])
@@ -23,6 +40,8 @@ def test_same_run_twice_same_metrics(solver):
     b = simulate("exp1", solver=solver, duration=0.4, duration_scale=0.3).metrics
     na, nb = _numbers(a), _numbers(b)
     assert na.keys() == nb.keys() and len(na) > 5
+    # the deterministic times are compared too
+    assert {"simulated_time", "time_scale", "diverged_time", "failed_time"} <= na.keys()
     for k in na:
         va, vb = na[k], nb[k]
         if isinstance(va, float) and math.isnan(va):
