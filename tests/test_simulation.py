@@ -18,7 +18,7 @@ import pytest
 import contopt
 from contopt import ScenarioError
 from contopt.cli import main as cli_main
-from contopt.sim.control import VisualServo
+from contopt.robot import VisualServo
 from contopt.sim.metrics import activation_switches
 from contopt.sim.runner import (
     METRIC_KEYS,

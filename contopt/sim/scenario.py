@@ -56,8 +56,10 @@ Layout (every key except ``stack`` has a default)::
     force = [0.0, 40.0, 0.0]      # [N], world axes, at the body's centre of mass
     torque = [0.0, 0.0, 0.0]      # [N m]
 
-Task kinds and their parameters (gains are :math:`\lambda` [1/s]; at torque level
-:math:`k_p = \lambda^2`, :math:`k_d = 2\lambda`):
+Task kinds are a registry (:mod:`contopt.robot.tasks.kinds`): each kind declares its
+parameters next to its builder, and this reader checks a ``[[stack]]`` table against
+them. The built-in kinds and their parameters (gains are :math:`\lambda` [1/s]; at
+torque level :math:`k_p = \lambda^2`, :math:`k_d = 2\lambda`):
 
 * ``joint_limits``: ``buffer`` (:math:`\beta` of eq. (33), fraction of half the range),
   ``gain``;
@@ -82,6 +84,7 @@ from typing import Any
 import numpy as np
 
 from contopt.exceptions import ScenarioError
+from contopt.robot.tasks.kinds import Param, TaskKind, task_kinds
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -89,8 +92,6 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 LEVELS = ("velocity", "torque")
-TASK_KINDS = ("joint_limits", "visual", "frame_position", "posture", "obstacle")
-MAIN_KINDS = ("visual", "frame_position")
 LIMITS_PRIORITIES = ("as_written", "top", "bottom")
 SERVO_KINDS = ("dynamic", "kinematic")
 
@@ -113,13 +114,6 @@ _TOP_KEYS = {
     "stack",
     "events",
     "notes",
-}
-_TASK_KEYS: dict[str, set[str]] = {
-    "joint_limits": {"kind", "name", "buffer", "gain"},
-    "visual": {"kind", "name", "points", "desired", "gain", "frame", "a_star", "weight"},
-    "frame_position": {"kind", "name", "frame", "target", "gain", "weight"},
-    "posture": {"kind", "name", "q_ref", "gain", "weight"},
-    "obstacle": {"kind", "name", "spheres", "margin", "buffer", "gain", "bodies"},
 }
 _EVENT_KEYS = {
     "move_target": {"kind", "at", "offset", "task"},
@@ -209,13 +203,15 @@ class Scenario:
             )
         if s == 1.0:
             return self
-        levels = tuple(
-            tuple(
-                dataclasses.replace(t, params={**t.params, "gain": t.params["gain"] / s})
-                for t in lv
+        kinds = task_kinds()
+
+        def scaled(t: TaskSpec) -> TaskSpec:
+            rates = {p.name for p in kinds[t.kind].params if p.rate}
+            return dataclasses.replace(
+                t, params={k: v / s if k in rates else v for k, v in t.params.items()}
             )
-            for lv in self.levels
-        )
+
+        levels = tuple(tuple(scaled(t) for t in lv) for lv in self.levels)
         moves = tuple(dataclasses.replace(m, at=m.at * s) for m in self.moves)
         forces = tuple(
             dataclasses.replace(
@@ -250,10 +246,12 @@ class Scenario:
 
     @property
     def main_task(self) -> TaskSpec | None:
-        """The first visual or frame-position entry (the task the events move)."""
+        """The first entry whose kind has a target (visual, frame position): the task
+        that ``move_target`` events move."""
+        kinds = task_kinds()
         for lv in self.levels:
             for t in lv:
-                if t.kind in MAIN_KINDS:
+                if kinds[t.kind].main:
                     return t
         return None
 
@@ -456,61 +454,63 @@ def _read_stack(r: _Reader, to_rad: float, n_q0: int) -> tuple[tuple[TaskSpec, .
 def _read_task(r: _Reader, to_rad: float, n_q0: int) -> TaskSpec:
     if not isinstance(r.data, dict):
         raise ScenarioError(f"{r.where}: {r.prefix}: expected a table, got {_show(r.data)}")
-    kind = r.choice("kind", TASK_KINDS, None)
-    r.only(_TASK_KEYS[kind])
-    name = r.string("name", kind)
-    p: dict[str, Any] = {}
-    if kind == "joint_limits":
-        p["buffer"] = r.number("buffer", 0.1, positive=True, maximum=1.0)
-        p["gain"] = r.number("gain", 10.0, positive=True)
-    elif kind == "visual":
-        pts = r.points("points", 3, at_least=4)
-        p["points"] = pts
-        p["desired"] = r.vector("desired", 3)
-        if p["desired"][2] <= 0:
-            raise ScenarioError(
-                f"{r.where}: {r.field('desired')}: expected a_n* (desired depth) > 0, "
-                f"got {p['desired'][2]:g}"
-            )
-        p["gain"] = r.number("gain", 1.0, positive=True)
-        p["frame"] = r.string("frame", "camera")
-        p["a_star"] = r.number("a_star", None, positive=True, optional=True)
-        p["weight"] = r.number("weight", 1.0, positive=True)
-    elif kind == "frame_position":
-        p["frame"] = r.string("frame", "ee")
-        p["target"] = r.vector("target", 3)
-        p["gain"] = r.number("gain", 1.0, positive=True)
-        p["weight"] = r.number("weight", 1.0, positive=True)
-    elif kind == "posture":
-        q_ref = r.vector("q_ref", n_q0, optional=True)
-        p["q_ref"] = None if q_ref is None else tuple(x * to_rad for x in q_ref)
-        p["gain"] = r.number("gain", 1.0, positive=True)
-        p["weight"] = r.number("weight", 1.0, positive=True)
-    else:  # obstacle
-        raw = r.get("spheres")
-        if not isinstance(raw, list) or not raw:
-            raise ScenarioError(
-                f"{r.where}: {r.field('spheres')}: expected a non-empty list of "
-                f"{{center = [x, y, z], radius = r}} tables, got {_show(raw)}"
-            )
-        spheres = []
-        for k, s in enumerate(raw):
-            sr = _Reader(r.where, s, f"{r.field('spheres')}[{k}]")
-            if not isinstance(s, dict):
-                raise ScenarioError(f"{r.where}: {sr.prefix}: expected a table, got {_show(s)}")
-            sr.only({"center", "radius"})
-            spheres.append((sr.vector("center", 3), sr.number("radius", None, nonneg=True)))
-        p["spheres"] = tuple(spheres)
-        p["margin"] = r.number("margin", 0.02, nonneg=True)
-        p["buffer"] = r.number("buffer", 0.1, positive=True)
-        p["gain"] = r.number("gain", 10.0, positive=True)
-        bodies = r.get("bodies")
-        if bodies is not None and (
-            not isinstance(bodies, list) or not all(isinstance(b, str) for b in bodies)
-        ):
-            raise r.fail("bodies", "a list of body names", bodies)
-        p["bodies"] = None if bodies is None else tuple(bodies)
-    return TaskSpec(kind, name, p)
+    kinds = task_kinds()
+    kind: TaskKind = kinds[r.choice("kind", tuple(kinds), None)]
+    r.only(kind.keys)
+    name = r.string("name", kind.name)
+    p = {param.name: _read_param(r, param, to_rad, n_q0) for param in kind.params}
+    bad = None if kind.check is None else kind.check(p)
+    if bad is not None:
+        field, expected, got = bad
+        shown = f"{got:g}" if isinstance(got, float) else _show(got)
+        raise ScenarioError(f"{r.where}: {r.field(field)}: expected {expected}, got {shown}")
+    return TaskSpec(kind.name, name, p)
+
+
+def _read_param(r: _Reader, param: Param, to_rad: float, n_q0: int) -> Any:
+    """One parameter of a task table, checked against its declaration."""
+    key, optional = param.name, param.default is None
+    default = None if param.required else param.default
+    if param.type == "number":
+        return r.number(
+            key,
+            default,
+            positive=param.positive,
+            nonneg=param.nonneg,
+            maximum=param.maximum,
+            optional=optional,
+        )
+    if param.type in ("vector", "angles"):
+        size = n_q0 if param.type == "angles" or param.size == "n" else param.size
+        v = r.vector(key, size, optional=optional or not param.required)  # type: ignore[arg-type]
+        if v is None:
+            return default
+        return tuple(x * to_rad for x in v) if param.type == "angles" else v
+    if param.type == "points":
+        return r.points(key, 3, at_least=param.at_least)
+    if param.type == "string":
+        return r.string(key, default)
+    if param.type == "strings":
+        v = r.get(key)
+        if v is None:
+            return default
+        if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+            raise r.fail(key, "a list of names", v)
+        return tuple(v)
+    raw = r.get(key)  # spheres
+    if not isinstance(raw, list) or not raw:
+        raise ScenarioError(
+            f"{r.where}: {r.field(key)}: expected a non-empty list of "
+            f"{{center = [x, y, z], radius = r}} tables, got {_show(raw)}"
+        )
+    spheres = []
+    for k, s in enumerate(raw):
+        sr = _Reader(r.where, s, f"{r.field(key)}[{k}]")
+        if not isinstance(s, dict):
+            raise ScenarioError(f"{r.where}: {sr.prefix}: expected a table, got {_show(s)}")
+        sr.only({"center", "radius"})
+        spheres.append((sr.vector("center", 3), sr.number("radius", None, nonneg=True)))
+    return tuple(spheres)
 
 
 def _read_events(r: _Reader) -> tuple[tuple[MoveTarget, ...], tuple[Force, ...]]:

@@ -38,6 +38,7 @@ undefined and the row's Jacobian is set to zero.
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -45,12 +46,13 @@ from numpy.typing import ArrayLike
 from contopt._validate import FloatArray, as_positive, as_vector
 from contopt.exceptions import InputError
 from contopt.robot.model import Capsule, RobotModel
-from contopt.stack import Inequality
+from contopt.robot.tasks.base import InequalityBuilder
+from contopt.robot.tasks.kinds import Param, TaskKind, register_kind
 
 _D_MIN = 1e-12  # [m] below this the normal is undefined
 
 
-class ObstacleAvoidance:
+class ObstacleAvoidance(InequalityBuilder):
     """Keep every (capsule, sphere) distance above ``margin``: an Inequality of rows
     ``margin <= d_ij(q)`` (no upper bound), one per pair, capsule-major.
 
@@ -71,7 +73,8 @@ class ObstacleAvoidance:
     margin : float
         Smallest allowed distance [m] between surfaces (>= 0).
     buffer : float
-        Width [m] of the activation band above ``margin`` (> 0).
+        Width [m] of the activation band above ``margin`` (> 0); kept as ``band``, while
+        the attributes ``lower``, ``upper`` and ``buffer`` hold the rows' bounds and bands.
     gain : float
         :math:`\\lambda` [1/s] of the inequality.
     name : str
@@ -89,7 +92,7 @@ class ObstacleAvoidance:
         *,
         name: str = "obstacles",
     ) -> None:
-        self.model = model
+        super().__init__(model, name)
         caps = list(model.collision_capsules(bodies) if capsules is None else capsules)
         if not caps:
             raise InputError("capsules", "at least one robot capsule", "none")
@@ -106,13 +109,9 @@ class ObstacleAvoidance:
         self._b = np.array([as_vector(c.b, "capsule.b", 3) for c in caps])  # (k, 3) in frame
         self._rc = np.array([float(c.radius) for c in caps])  # (k,)
         self.margin = as_positive(margin, "margin", allow_zero=True)
-        self.buffer = as_positive(buffer, "buffer")
+        self.band = as_positive(buffer, "buffer")  # [m], the ``buffer`` argument
         self.gain = as_positive(gain, "gain")
-        self.name = str(name)
         self.obstacles = obstacles
-        q0 = model.neutral()
-        d, J = self.distances_and_jacobian(q0)
-        Inequality(J, d, self.margin, np.inf, buffer=self.buffer, gain=self.gain)
 
     # ------------------------------------------------------------------ obstacles
     @property
@@ -136,16 +135,20 @@ class ObstacleAvoidance:
         self._centers = np.array(centers)  # (o, 3)
         self._radii = np.array(radii)  # (o,)
         m = len(self.capsules) * len(obs)
-        self._lower = np.full(m, self.margin)
-        self._upper = np.full(m, np.inf)
-        self._buffer = np.full(m, self.buffer)
-        for arr in (self._lower, self._upper, self._buffer):
+        self.lower = np.full(m, self.margin)  # (m,) [m]
+        self.upper = np.full(m, np.inf)
+        self.buffer = np.full(m, self.band)
+        for arr in (self.lower, self.upper, self.buffer):
             arr.setflags(write=False)
 
     @property
     def pairs(self) -> list[tuple[str, int]]:
         """Row labels ``(capsule name, obstacle index)``, in row order."""
         return [(c.name, j) for c in self.capsules for j in range(len(self._radii))]
+
+    def row_names(self) -> list[str]:
+        """``<name>:<capsule>/<obstacle index>`` per row (lower bounds only)."""
+        return [f"{self.name}:{c}/{k}" for c, k in self.pairs]
 
     # ------------------------------------------------------------------ geometry
     def _frames_state(self, q: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -236,30 +239,15 @@ class ObstacleAvoidance:
         return out.ravel()
 
     # ------------------------------------------------------------------ entries
-    def velocity(self, q: ArrayLike) -> Inequality:
-        """``margin <= d(q)`` with ``J = dd/dq`` (m, n)."""
-        qv = _state(self.model, q)
-        d, J, _ = self._evaluate(qv)
-        return Inequality.trusted(
-            J, d, self._lower, self._upper, self._buffer, self.gain, name=self.name
-        )
+    def evaluate(self, q: FloatArray) -> tuple[FloatArray, FloatArray, object]:
+        """``(d (m,), dd/dq (m, n), geometry)``: ``margin <= d(q)``."""
+        return self._evaluate(q)
 
-    def torque(self, q: ArrayLike, dq: ArrayLike) -> Inequality:
-        """As :meth:`velocity`, with ``velocity = J dq`` and ``drift = dJ dq``."""
-        qv = _state(self.model, q)
-        dqv = _state(self.model, dq, "dq")
-        d, J, extra = self._evaluate(qv)
-        return Inequality.trusted(
-            J,
-            d,
-            self._lower,
-            self._upper,
-            self._buffer,
-            self.gain,
-            velocity=J @ dqv,
-            drift=self._drift(qv, dqv, extra),
-            name=self.name,
-        )
+    def rates(
+        self, q: FloatArray, dq: FloatArray, J: FloatArray, aux: object
+    ) -> tuple[FloatArray, FloatArray]:
+        """``(J dq, dJ dq)`` (the witness points' sliding included, module docstring)."""
+        return J @ dq, self._drift(q, dq, aux)  # type: ignore[arg-type]
 
 
 def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
@@ -269,8 +257,29 @@ def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
-def _state(model: RobotModel, q: ArrayLike, name: str = "q") -> FloatArray:
-    a = np.asarray(q, dtype=float)
-    if a.shape != (model.n,):
-        raise InputError(name, f"shape ({model.n},)", f"shape {a.shape}")
-    return a
+def _build(robot: RobotModel, p: dict[str, Any], q0: FloatArray, name: str) -> ObstacleAvoidance:
+    return ObstacleAvoidance(
+        robot,
+        [(np.array(c), rad) for c, rad in p["spheres"]],
+        bodies=p["bodies"],
+        margin=p["margin"],
+        buffer=p["buffer"],
+        gain=p["gain"],
+        name=name,
+    )
+
+
+KIND = register_kind(
+    TaskKind(
+        name="obstacle",
+        params=(
+            Param("spheres", "spheres", doc="tables {center, radius} [m]"),
+            Param("margin", "number", 0.02, nonneg=True, doc="[m]"),
+            Param("buffer", "number", 0.1, positive=True, doc="[m]"),
+            Param("gain", "number", 10.0, positive=True, rate=True),
+            Param("bodies", "strings", None, doc="default: every body with a capsule"),
+        ),
+        build=_build,
+        doc="avoidance of sphere obstacles by the robot's capsules.",
+    )
+)
