@@ -85,6 +85,7 @@ import numpy as np
 
 from contopt.exceptions import ScenarioError
 from contopt.robot.tasks.kinds import Param, TaskKind, task_kinds
+from contopt.sim.reader import TableReader, show
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -353,7 +354,7 @@ def parse_scenario(text: str, source: str | Path | None = None) -> Scenario:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{where}: not valid TOML ({exc})") from exc
-    r = _Reader(where, data, "")
+    r = TableReader(where, data, "")
     r.only(_TOP_KEYS)
     default_name = Path(source).stem if source is not None else "scenario"
     name = r.string("name", default_name)
@@ -416,29 +417,29 @@ def parse_scenario(text: str, source: str | Path | None = None) -> Scenario:
     return sc
 
 
-def _read_stack(r: _Reader, to_rad: float, n_q0: int) -> tuple[tuple[TaskSpec, ...], ...]:
+def _read_stack(r: TableReader, to_rad: float, n_q0: int) -> tuple[tuple[TaskSpec, ...], ...]:
     raw = r.get("stack")
     if raw is None:
         raise ScenarioError(f"{r.where}: stack: expected a list of [[stack]] levels, got nothing")
     if not isinstance(raw, list) or not raw:
         raise ScenarioError(
-            f"{r.where}: stack: expected a non-empty list of [[stack]] tables, got {_show(raw)}"
+            f"{r.where}: stack: expected a non-empty list of [[stack]] tables, got {show(raw)}"
         )
     levels = []
     for i, lv in enumerate(raw):
-        lr = _Reader(r.where, lv, f"stack[{i}]")
+        lr = TableReader(r.where, lv, f"stack[{i}]")
         if not isinstance(lv, dict):
-            raise ScenarioError(f"{r.where}: stack[{i}]: expected a table, got {_show(lv)}")
+            raise ScenarioError(f"{r.where}: stack[{i}]: expected a table, got {show(lv)}")
         if "tasks" in lv:
             lr.only({"tasks"})
             tasks = lv["tasks"]
             if not isinstance(tasks, list) or not tasks:
                 raise ScenarioError(
                     f"{r.where}: stack[{i}].tasks: expected a non-empty list of tables, "
-                    f"got {_show(tasks)}"
+                    f"got {show(tasks)}"
                 )
             entries = [
-                _read_task(_Reader(r.where, t, f"stack[{i}].tasks[{j}]"), to_rad, n_q0)
+                _read_task(TableReader(r.where, t, f"stack[{i}].tasks[{j}]"), to_rad, n_q0)
                 for j, t in enumerate(tasks)
             ]
         else:
@@ -451,9 +452,9 @@ def _read_stack(r: _Reader, to_rad: float, n_q0: int) -> tuple[tuple[TaskSpec, .
     return tuple(levels)
 
 
-def _read_task(r: _Reader, to_rad: float, n_q0: int) -> TaskSpec:
+def _read_task(r: TableReader, to_rad: float, n_q0: int) -> TaskSpec:
     if not isinstance(r.data, dict):
-        raise ScenarioError(f"{r.where}: {r.prefix}: expected a table, got {_show(r.data)}")
+        raise ScenarioError(f"{r.where}: {r.prefix}: expected a table, got {show(r.data)}")
     kinds = task_kinds()
     kind: TaskKind = kinds[r.choice("kind", tuple(kinds), None)]
     r.only(kind.keys)
@@ -462,12 +463,12 @@ def _read_task(r: _Reader, to_rad: float, n_q0: int) -> TaskSpec:
     bad = None if kind.check is None else kind.check(p)
     if bad is not None:
         field, expected, got = bad
-        shown = f"{got:g}" if isinstance(got, float) else _show(got)
+        shown = f"{got:g}" if isinstance(got, float) else show(got)
         raise ScenarioError(f"{r.where}: {r.field(field)}: expected {expected}, got {shown}")
     return TaskSpec(kind.name, name, p)
 
 
-def _read_param(r: _Reader, param: Param, to_rad: float, n_q0: int) -> Any:
+def _read_param(r: TableReader, param: Param, to_rad: float, n_q0: int) -> Any:
     """One parameter of a task table, checked against its declaration."""
     key, optional = param.name, param.default is None
     default = None if param.required else param.default
@@ -501,31 +502,31 @@ def _read_param(r: _Reader, param: Param, to_rad: float, n_q0: int) -> Any:
     if not isinstance(raw, list) or not raw:
         raise ScenarioError(
             f"{r.where}: {r.field(key)}: expected a non-empty list of "
-            f"{{center = [x, y, z], radius = r}} tables, got {_show(raw)}"
+            f"{{center = [x, y, z], radius = r}} tables, got {show(raw)}"
         )
     spheres = []
     for k, s in enumerate(raw):
-        sr = _Reader(r.where, s, f"{r.field(key)}[{k}]")
+        sr = TableReader(r.where, s, f"{r.field(key)}[{k}]")
         if not isinstance(s, dict):
-            raise ScenarioError(f"{r.where}: {sr.prefix}: expected a table, got {_show(s)}")
+            raise ScenarioError(f"{r.where}: {sr.prefix}: expected a table, got {show(s)}")
         sr.only({"center", "radius"})
         spheres.append((sr.vector("center", 3), sr.number("radius", None, nonneg=True)))
     return tuple(spheres)
 
 
-def _read_events(r: _Reader) -> tuple[tuple[MoveTarget, ...], tuple[Force, ...]]:
+def _read_events(r: TableReader) -> tuple[tuple[MoveTarget, ...], tuple[Force, ...]]:
     raw = r.get("events")
     if raw is None:
         return (), ()
     if not isinstance(raw, list):
         raise ScenarioError(
-            f"{r.where}: events: expected a list of [[events]] tables, got {_show(raw)}"
+            f"{r.where}: events: expected a list of [[events]] tables, got {show(raw)}"
         )
     moves, forces = [], []
     for i, ev in enumerate(raw):
-        er = _Reader(r.where, ev, f"events[{i}]")
+        er = TableReader(r.where, ev, f"events[{i}]")
         if not isinstance(ev, dict):
-            raise ScenarioError(f"{r.where}: events[{i}]: expected a table, got {_show(ev)}")
+            raise ScenarioError(f"{r.where}: events[{i}]: expected a table, got {show(ev)}")
         kind = er.choice("kind", tuple(_EVENT_KEYS), None)
         er.only(_EVENT_KEYS[kind])
         if kind == "move_target":
@@ -591,139 +592,3 @@ def _positive(v: Any) -> float | None:
 def _nonneg(v: Any) -> float | None:
     ok = isinstance(v, int | float) and not isinstance(v, bool) and np.isfinite(v) and v >= 0
     return float(v) if ok else None
-
-
-def _show(v: Any) -> str:
-    s = repr(v)
-    return s if len(s) <= 60 else s[:57] + "..."
-
-
-class _Reader:
-    """Typed access to one TOML table, raising ScenarioError with file and field."""
-
-    def __init__(self, where: str, data: Any, prefix: str) -> None:
-        self.where = where
-        self.data = data if data is not None else {}
-        self.prefix = prefix
-
-    def field(self, key: str) -> str:
-        return f"{self.prefix}.{key}" if self.prefix else key
-
-    def fail(self, key: str, expected: str, got: Any) -> ScenarioError:
-        return ScenarioError(
-            f"{self.where}: {self.field(key)}: expected {expected}, got {_show(got)}"
-        )
-
-    def get(self, key: str) -> Any:
-        return self.data.get(key) if isinstance(self.data, dict) else None
-
-    def only(self, keys: set[str]) -> None:
-        if not isinstance(self.data, dict):
-            raise ScenarioError(
-                f"{self.where}: {self.prefix}: expected a table, got {_show(self.data)}"
-            )
-        extra = sorted(set(self.data) - keys)
-        if extra:
-            raise ScenarioError(
-                f"{self.where}: {self.field(extra[0])}: unknown field (expected one of "
-                f"{', '.join(sorted(keys))})"
-            )
-
-    def table(self, key: str) -> _Reader:
-        v = self.get(key)
-        if v is not None and not isinstance(v, dict):
-            raise self.fail(key, "a table", v)
-        return _Reader(self.where, v or {}, self.field(key))
-
-    def string(self, key: str, default: str | None) -> str:
-        v = self.get(key)
-        if v is None:
-            if default is None:
-                raise self.fail(key, "a string", None)
-            return default
-        if not isinstance(v, str):
-            raise self.fail(key, "a string", v)
-        return v
-
-    def choice(self, key: str, options: tuple[str, ...], default: str | None) -> str:
-        v = self.get(key)
-        if v is None and default is not None:
-            return default
-        if not isinstance(v, str) or v not in options:
-            raise self.fail(key, f"one of {', '.join(repr(o) for o in options)}", v)
-        return v
-
-    def number(
-        self,
-        key: str,
-        default: float | None,
-        *,
-        positive: bool = False,
-        nonneg: bool = False,
-        maximum: float | None = None,
-        optional: bool = False,
-    ) -> Any:
-        v = self.get(key)
-        if v is None:
-            if default is None and not optional:
-                raise self.fail(key, "a number", None)
-            return default
-        if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v):
-            raise self.fail(key, "a finite number", v)
-        if positive and v <= 0:
-            raise self.fail(key, "a number > 0", v)
-        if nonneg and v < 0:
-            raise self.fail(key, "a number >= 0", v)
-        if maximum is not None and v > maximum:
-            raise self.fail(key, f"a number <= {maximum:g}", v)
-        return float(v)
-
-    def boolean(self, key: str, default: bool) -> bool:
-        v = self.get(key)
-        if v is None:
-            return default
-        if not isinstance(v, bool):
-            raise self.fail(key, "true or false", v)
-        return v
-
-    def integer(self, key: str, default: int) -> int:
-        v = self.get(key)
-        if v is None:
-            return default
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise self.fail(key, "an integer", v)
-        return int(v)
-
-    def vector(self, key: str, size: int | None, optional: bool = False) -> Any:
-        v = self.get(key)
-        if v is None:
-            if optional:
-                return None
-            raise self.fail(
-                key, "a list of numbers" if size is None else f"a list of {size} numbers", None
-            )
-        ok = isinstance(v, list) and all(
-            isinstance(x, int | float) and not isinstance(x, bool) and np.isfinite(x) for x in v
-        )
-        if not ok or (size is not None and len(v) != size) or not v:
-            what = (
-                "a non-empty list of finite numbers"
-                if size is None
-                else f"a list of {size} finite numbers"
-            )
-            raise self.fail(key, what, v)
-        return tuple(float(x) for x in v)
-
-    def points(self, key: str, dim: int, at_least: int) -> tuple[tuple[float, ...], ...]:
-        v = self.get(key)
-        ok = isinstance(v, list) and all(
-            isinstance(p, list)
-            and len(p) == dim
-            and all(
-                isinstance(x, int | float) and not isinstance(x, bool) and np.isfinite(x) for x in p
-            )
-            for p in v
-        )
-        if not ok or len(v) < at_least:
-            raise self.fail(key, f"a list of at least {at_least} points [x, y, z] [m]", v)
-        return tuple(tuple(float(x) for x in p) for p in v)
