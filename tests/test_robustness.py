@@ -84,6 +84,14 @@ def test_pool_per_case_gives_every_case_a_fresh_process() -> None:
     assert [o.value for o in shared] == [0, 1, 2, 3]  # a reused worker does see its history
 
 
+def test_a_case_function_that_raises_is_a_failed_row() -> None:
+    """A campaign's case function that raises (a defect of the campaign) is not a result."""
+    out, stats = run_isolated(int, ["1", "x"], workers=1, timeout_s=5.0)
+    assert [o.status for o in out] == ["done", "error"] and stats.errors == 1
+    row = rb._failed(out[1])
+    assert row["outcome"] == "error" and row["error"].startswith("error: ValueError: invalid")
+
+
 # ------------------------------------------------------------------ reduced campaigns
 
 

@@ -96,8 +96,9 @@ def _pool_figures(stats: PoolStats, workers: int, per_case: bool = False) -> dic
 
 
 def _failed(o: Outcome) -> dict[str, Any]:
-    """A crash or a timeout as a result dict."""
-    return {"outcome": o.status, "error": f"{o.status} (exit code {o.exitcode})", "message": ""}
+    """A crash, a timeout or a case function that raised, as a result dict."""
+    error = f"{o.status}: {o.error}" if o.error else f"{o.status} (exit code {o.exitcode})"
+    return {"outcome": o.status, "error": error, "message": ""}
 
 
 # ------------------------------------------------------------------ 1. malformed inputs
