@@ -23,3 +23,11 @@ def test_case(case):
     else:
         assert not result.held, f"{case.prop} did not catch the known-bad {case.operator}"
         assert result.counterexample is not None
+
+
+def test_right_form_compared_with_its_literal_form():
+    # eq. (14) beyond projectors: the library's right form against the literal sum, and
+    # the form built on the printed (13) caught by the same property
+    right = {(c.operator, c.expect) for c in CASES if c.prop == "right_matches_literal"}
+    assert ("continuous_inverse_right", "pass") in right
+    assert any(op != "continuous_inverse_right" and exp == "fail" for op, exp in right)

@@ -8,6 +8,8 @@ r"""Literal reference forms, used by the verification suite only (never by a con
 * :func:`literal_continuous_inverse` is the sum (7) over all :math:`2^m` subsets.
 * :func:`literal_left`/:func:`literal_right` are eqs. (12)-(14) with their coupling
   matrices, the eigenbasis taken from ``numpy.linalg.eigh``.
+  :func:`literal_left_as_printed`/:func:`literal_right_as_printed` use eq. (13) as
+  printed (U for U^T).
 * :func:`pinv_activated` is the known-discontinuous operator ``pinv(diag(h) J) diag(h)``.
 """
 
@@ -99,6 +101,11 @@ def literal_left_as_printed(Q: FloatArray, W: FloatArray, rcond: float = RCOND) 
 def literal_right(J: FloatArray, W: FloatArray, rcond: float = RCOND) -> FloatArray:
     """Eq. (14): J^{W(+)} = ((J^T)^{(+)W})^T."""
     return literal_left(J.T, W, rcond).T
+
+
+def literal_right_as_printed(J: FloatArray, W: FloatArray, rcond: float = RCOND) -> FloatArray:
+    """Eq. (14) on eq. (13) as printed: ((J^T)^{(+)W})^T with U for U^T in (13)."""
+    return literal_left_as_printed(J.T, W, rcond).T
 
 
 def pinv_activated(J: FloatArray, h: FloatArray, rcond: float = RCOND) -> FloatArray:

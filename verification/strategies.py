@@ -116,13 +116,19 @@ def symmetric_activations(
     """A symmetric (m, m) matrix U diag(sigma) U^T with sigma in [0, 1].
 
     ``spectrum``: ``projector`` (sigma in {0, 1}: an orthogonal projector),
-    ``interior`` (sigma in (0, 1)), ``mixed``. ``distinct`` spaces the eigenvalues
-    apart (at least 0.02), the case where the eigenbasis is unique.
+    ``interior`` (sigma in (0, 1)), ``mixed``, or ``general``: 0 and 1 with any
+    multiplicity (both, either or none), the fractional eigenvalues distinct, at least
+    0.02 apart and from 0 and 1 (not drawn when ``spectrum`` is ``None``). ``distinct``
+    spaces the eigenvalues apart (at least 0.02), the case where the eigenbasis is
+    unique. A ``general`` W has a unique eigenbasis up to rotations inside its
+    eigenspaces at 0 and 1, which the continuous inverses of eqs. (13)-(14) do not see.
     """
     if spectrum is None:
         spectrum = draw(st.sampled_from(SPECTRUM_KINDS))
     U = draw(orthogonal_matrices(m))
-    if spectrum == "projector":
+    if spectrum == "general":
+        sig = _general_spectrum(draw, m)
+    elif spectrum == "projector":
         sig = np.array(draw(st.lists(st.sampled_from([0.0, 1.0]), min_size=m, max_size=m)))
     elif distinct:
         base = np.linspace(0.05, 0.95, m) if m > 1 else np.array([0.5])
@@ -142,6 +148,20 @@ def symmetric_activations(
         )
     W = (U * sig) @ U.T
     return 0.5 * (W + W.T)
+
+
+def _general_spectrum(draw: st.DrawFn, m: int, gap: float = 0.02) -> FloatArray:
+    """m eigenvalues: each 0, 1 or fractional; the fractional ones in [gap, 1 - gap] and
+    at least ``gap`` apart (their free spacing drawn; a shrunk draw spaces them evenly)."""
+    kinds = draw(st.lists(st.sampled_from(["frac", "zero", "one"]), min_size=m, max_size=m))
+    k = kinds.count("frac")
+    # k + 1 free gaps share what the k - 1 minimal gaps between them and both ends leave
+    free = np.array(draw(st.lists(st.floats(0.0, 1.0), min_size=k + 1, max_size=k + 1))) + 1e-3
+    free *= (1.0 - 2 * gap - gap * max(k - 1, 0)) / free.sum()
+    kind = np.array(kinds)
+    sig = np.where(kind == "one", 1.0, 0.0)
+    sig[kind == "frac"] = gap + np.cumsum(free[:k]) + gap * np.arange(k)
+    return sig
 
 
 @dataclass

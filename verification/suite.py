@@ -17,7 +17,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
-from hypothesis import HealthCheck, Phase, example, given, settings
+from hypothesis import HealthCheck, Phase, assume, example, given, settings
 from hypothesis import strategies as st
 
 import contopt
@@ -294,6 +294,39 @@ def _interior_pairs(draw: st.DrawFn, side: str) -> sg.Instance:
     return sg.Instance(J=J, h=np.zeros(J.shape[0]), W=W)
 
 
+def _column_scale(J: np.ndarray, W: np.ndarray) -> float:
+    """max over subsets S of eigen-directions of W of ||pinv(J U D_S)||_2 (at least 1):
+    the size of the subset inverses that eq. (14) sums (W = U S U^T)."""
+    _, U = np.linalg.eigh(W)
+    return pr.inverse_scale((J @ U).T)
+
+
+@st.composite
+def _general_right_pairs(draw: st.DrawFn) -> sg.Instance:
+    """A Jacobian and a symmetric W on its columns, spectrum in [0, 1]: 0 and 1 of any
+    multiplicity, distinct fractional eigenvalues (where eq. (14) is basis-free)."""
+    J = draw(sg.jacobians(None, 5, 5))
+    W = draw(sg.symmetric_activations(J.shape[1], "general"))
+    assume(_column_scale(J, W) <= pr.MAX_SCALE)
+    return sg.Instance(J=J, h=np.zeros(J.shape[0]), W=W)
+
+
+def _right_literal_body(op: Callable[[np.ndarray, np.ndarray], np.ndarray]) -> Callable:
+    def body(x: sg.Instance) -> dict:
+        assert x.W is not None
+        err = float(np.abs(op(x.J, x.W) - ref.literal_right(x.J, x.W)).max(initial=0.0))
+        # round-off eps * kappa * ||X||, kappa = s ||J||, with a margin of about 1e5
+        s = _column_scale(x.J, x.W)
+        tol = 1e-10 * s * s * max(1.0, float(np.linalg.norm(x.J, 2))) + 1e-12
+        if err > tol:
+            raise pr.PropertyFailure(
+                f"right form differs from literal (14) (err={err:.3g}, tol={tol:.3g})"
+            )
+        return {"err": err}
+
+    return body
+
+
 def _gravity_case() -> st.SearchStrategy:
     @st.composite
     def draw_case(draw: st.DrawFn) -> tuple:
@@ -435,6 +468,23 @@ def cases() -> list[Case]:
             "equals eq. (13) summed over all subsets (distinct eigenvalues)",
         )
     )
+    right_ops: list[tuple[str, Callable[[np.ndarray, np.ndarray], np.ndarray], str]] = [
+        ("continuous_inverse_right", continuous_inverse_right, "pass"),
+        ("(14) on printed (13) (U for U^T)", ref.literal_right_as_printed, "fail"),
+    ]
+    for name, rop, exp in right_ops:
+        out.append(
+            Case(
+                "right_matches_literal",
+                name,
+                exp,
+                _general_right_pairs(),
+                _right_literal_body(rop),
+                "(14)",
+                "equals eq. (14) summed over all subsets, at symmetric W with spectrum in "
+                "[0, 1] (0 and 1 of any multiplicity, distinct fractional eigenvalues)",
+            )
+        )
     for name, op in [("continuous_inverse", _lib), ("literal (7)-(8)", _lit)]:
         out.append(
             Case(
