@@ -222,6 +222,7 @@ def infeasible_case(spec: tuple[str, str, int, str]) -> dict[str, Any]:
     t0 = time.perf_counter()
     try:
         solver = contopt.make_solver(name)
+        x: np.ndarray | None  # the velocity command, or the acceleration (None if absent)
         if level == "velocity":
             sol = solver.solve_velocity(stack)
             x = sol.command
