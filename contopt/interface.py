@@ -18,6 +18,7 @@ from contextlib import contextmanager
 from typing import Any, ClassVar
 
 import numpy as np
+from numpy.typing import ArrayLike
 from scipy.linalg.lapack import dpocon, dpotrf
 
 from contopt._validate import FloatArray, as_matrix, as_vector
@@ -77,7 +78,7 @@ class StackSolver:
         return sol
 
     def solve_torque(
-        self, tasks: list[StackEntry], inertia: FloatArray, *, bias: FloatArray | None = None
+        self, tasks: list[StackEntry], inertia: ArrayLike, *, bias: ArrayLike | None = None
     ) -> Solution:
         """Torque ``tau = A qdd + bias`` realising the stack (``bias`` keyword-only)."""
         t0 = time.perf_counter()
