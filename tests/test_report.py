@@ -347,8 +347,8 @@ def test_page_in_headless_browser(built: report.ReportResult, tmp_path: Path) ->
 
 
 def test_worker_crash_is_a_row_not_a_crash(tmp_path: Path) -> None:
-    """A task that kills its worker process breaks the pool: the runs in flight are run
-    again one by one, and the task that killed its worker is recorded as such."""
+    """A task that kills its worker process costs that task alone: it is recorded as
+    such, and the run beside it (in a worker of its own) is not affected."""
     import os
 
     from contopt.report.runs import Extra, execute
@@ -359,6 +359,77 @@ def test_worker_crash_is_a_row_not_a_crash(tmp_path: Path) -> None:
     )
     assert "died" in extra["crash"]["error"]
     assert not recs[0].metrics.get("failed") and recs[0].metrics["steps"] > 0
+
+
+class _OnFirstStep:
+    """A progress bar that calls ``action`` when the first item is done."""
+
+    def __init__(self, action: Any) -> None:
+        self.action = action
+        self.labels: list[str] = []
+
+    def step(self, label: str, n: int = 1) -> None:
+        self.labels.append(label)
+        if len(self.labels) == 1:
+            self.action()
+
+
+def test_a_run_whose_worker_dies_is_a_failed_row(tmp_path: Path) -> None:
+    """Its worker killed mid-run (as by a crash in native code), the long run is
+    ``failed``; the short one beside it, in the other worker, is a result."""
+    import multiprocessing as mp
+
+    from contopt.report.runs import DIED, execute
+
+    long = report.make_plan(["exp1"], ["continuous"], ["velocity"], False, 1.0).specs
+    short = report.make_plan(["exp1"], ["continuous"], ["velocity"], False, 0.02).specs
+
+    def kill_the_workers() -> None:  # the short run's worker is idle by now
+        for proc in mp.active_children():
+            proc.kill()
+
+    bar = _OnFirstStep(kill_the_workers)
+    recs, _ = execute(long + short, tmp_path / "runs", jobs=2, progress=bar)  # type: ignore[arg-type]
+    assert recs[0].metrics["failed"] == DIED and recs[0].folder is None
+    assert not recs[1].metrics.get("failed") and recs[1].metrics["steps"] > 0
+    assert len(bar.labels) == 2
+    assert not mp.active_children()
+
+
+def test_a_run_beyond_its_time_allowance_is_a_failed_row(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import contopt.report.runs as rr
+
+    monkeypatch.setattr(rr, "time_allowance", lambda spec: 1.0)
+    plan = report.make_plan(["exp1"], ["continuous"], ["velocity"], False, 1.0)
+    recs, _ = rr.execute(plan.specs, tmp_path / "runs")
+    assert recs[0].metrics["failed"] == "timed out after 1 s of wall time"
+    assert recs[0].folder is None
+
+
+def test_an_interrupted_execute_leaves_no_worker(tmp_path: Path) -> None:
+    """Ctrl-C (here: from the progress bar, in the calling thread) while a run and the
+    verification suite's stand-in are running: every worker of both pools is killed."""
+    import multiprocessing as mp
+    import time
+
+    from contopt.report.runs import Extra, execute
+
+    def interrupt() -> None:
+        raise KeyboardInterrupt
+
+    plan = report.make_plan(["exp1"], ["continuous"], ["velocity"], False, 0.02)
+    t0 = time.monotonic()
+    with pytest.raises(KeyboardInterrupt):
+        execute(
+            plan.specs,
+            tmp_path / "runs",
+            extras=[Extra("slow", time.sleep, (120,), 1e9)],
+            progress=_OnFirstStep(interrupt),  # type: ignore[arg-type]
+        )
+    assert time.monotonic() - t0 < 60
+    assert not mp.active_children()
 
 
 def test_a_quick_verification_is_not_reused_by_a_full_report(tmp_path: Path) -> None:
@@ -375,30 +446,47 @@ def test_a_quick_verification_is_not_reused_by_a_full_report(tmp_path: Path) -> 
     assert fresh_verification(dest, "quick") == str(dest)  # a stronger one will do
 
 
-def test_a_hopeless_run_is_stopped_before_its_budget(monkeypatch: pytest.MonkeyPatch) -> None:
+def test_a_hopeless_run_is_stopped_before_its_budget() -> None:
     import time
 
-    import contopt.report.runs as rr
-    import contopt.sim.control as sim_control
+    from contopt.sim.budget import Budget, BudgetExceeded
 
-    class Slow:
-        def solve_velocity(self, *args: Any) -> str:
-            time.sleep(0.01)
-            return "ok"
+    def solve_velocity() -> str:
+        time.sleep(0.01)
+        return "ok"
 
-        solve_torque = solve_velocity
-
-    monkeypatch.setattr(sim_control, "make_solver", lambda name, **kw: Slow())
-    monkeypatch.setattr(rr, "PROJECT_AFTER", 0.05)
     # 10 ms a step, 10,000 steps: about 100 s projected against a budget of 10 s
-    with rr._budgeted_solvers(10.0, steps=10_000):
-        solver = sim_control.make_solver("any")
-        t0 = time.perf_counter()
-        with pytest.raises(rr.BudgetExceeded, match="at its pace"):
-            for _ in range(1000):
-                solver.solve_velocity()
-        assert time.perf_counter() - t0 < 1.0
+    clock = Budget(10.0, project_after=0.05).start(steps=10_000)
+    t0 = time.perf_counter()
+    with pytest.raises(BudgetExceeded, match="at its pace"):
+        for k in range(1000):
+            clock.check(k)
+            solve_velocity()
+    assert time.perf_counter() - t0 < 1.0
     # the same pace within the budget runs on
-    with rr._budgeted_solvers(10.0, steps=20):
-        solver = sim_control.make_solver("any")
-        assert all(solver.solve_velocity() == "ok" for _ in range(20))
+    clock = Budget(10.0, project_after=0.05).start(steps=20)
+    answers = []
+    for k in range(20):
+        clock.check(k)
+        answers.append(solve_velocity())
+    assert all(a == "ok" for a in answers)
+
+
+def test_the_budget_is_a_parameter_of_simulate() -> None:
+    """What the report passes each run: a spent budget, or a hopeless pace, ends the run
+    as ``failed`` with the part simulated."""
+    from contopt.sim.budget import Budget
+    from contopt.sim.runner import simulate
+
+    m = simulate("exp1", "continuous", duration=0.05, budget=Budget(0.0)).metrics
+    assert m["failed"] == (
+        "BudgetExceeded at t = 0.000 s: stopped after the run's budget of 0 s of wall time "
+        "(the metrics cover the part simulated)"
+    )
+    assert m["steps"] == 0
+    hopeless = Budget(10.0, project_after=0.0, project_margin=1e-9)
+    m = simulate("exp1", "continuous", duration=0.05, budget=hopeless).metrics
+    assert m["failed"].startswith("BudgetExceeded at t = 0.001 s: stopped: at its pace the run")
+    assert m["failed"].endswith("beyond its budget of 10 s (the metrics cover the part simulated)")
+    assert m["steps"] == 1
+    assert not simulate("exp1", "continuous", duration=0.05, budget=Budget(60.0)).metrics["failed"]

@@ -10,38 +10,38 @@ simulation and solver sources, :func:`code_fingerprint`). A later report in the 
 ``--out`` folder reuses a folder whose key matches instead of simulating again.
 
 A folder is written under a temporary name and renamed when complete, so that a run
-killed half-way is never reused. Runs execute in worker processes
-(:class:`concurrent.futures.ProcessPoolExecutor`, ``spawn`` context); a worker that
-dies (a solver that crashes the interpreter) is detected, the runs it may have held are
-re-run one by one, and the one that kills its process is recorded as ``failed``.
+killed half-way is never reused (:func:`prune_cache` removes what it leaves). Runs
+execute in spawned worker processes supervised by
+:func:`contopt.runtime.processes.run_isolated` (:func:`execute`): a worker that dies (a
+solver that crashes the interpreter) costs its own run only, recorded as ``failed``, and
+so does a run that outlives its hard time allowance (:func:`time_allowance`, its worker
+killed). The softer limit, the run's wall-time budget (``RunSpec.budget``), is the
+simulation's own: :func:`execute_run` passes it to
+:func:`~contopt.sim.runner.simulate` as a :class:`~contopt.sim.budget.Budget`.
 """
 
 from __future__ import annotations
 
-import contextlib
+import functools
 import hashlib
 import json
 import math
 import os
 import shutil
-import signal
 import sys
+import threading
 import time
 import traceback
-from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import Future, ProcessPoolExecutor, as_completed
-from concurrent.futures.process import BrokenProcessPool
-from contextlib import contextmanager
+from collections.abc import Callable, Iterable
 from dataclasses import asdict, dataclass, field
 from functools import lru_cache
-from multiprocessing import get_context
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 import contopt
-from contopt.exceptions import SolverError
+from contopt.runtime.processes import Outcome, run_isolated
 
 #: Metrics named in the report's contract, first in ``metrics.csv``.
 MAIN_KEYS = (
@@ -85,7 +85,8 @@ class RunSpec:
     text : str
         The scenario file's text.
     budget : float
-        Wall time [s] after which the run is stopped (:func:`execute_run`).
+        Wall time [s] after which the run is stopped, or earlier when its pace projects
+        beyond it (a :class:`~contopt.sim.budget.Budget`, :func:`execute_run`).
     overrides : dict
         Overrides given with the scenario (``"NAME:key=value"``).
     """
@@ -243,140 +244,45 @@ def prune_cache(runs_dir: Path, keep: Iterable[Path]) -> int:
 
 
 # ---------------------------------------------------------------------- worker side
-class RunTimeout(BaseException):
-    """Raised inside a worker when a run exceeds its hard wall-time allowance."""
-
-
-class BudgetExceeded(SolverError):
-    """The run's wall-time budget is spent: the loop records it as failed and keeps the
-    trace up to that step (raised by the solver wrapper of :func:`_budgeted_solvers`)."""
-
-
-def _on_alarm(signum: int, frame: Any) -> None:
-    raise RunTimeout
-
-
 def time_allowance(spec: RunSpec) -> float:
-    """Hard wall-time limit [s] of a run (a run that never returns from one step)."""
+    """Hard wall-time limit [s] of a run (a run that never returns from one step): beyond
+    it the supervisor kills the run's worker (:func:`execute`)."""
     soft = spec.budget if math.isfinite(spec.budget) else 100.0 * spec.duration
     return 120.0 + 3.0 * soft
-
-
-#: A run is stopped early when, after PROJECT_AFTER seconds of wall time, its pace
-#: projects a total beyond PROJECT_MARGIN times its budget: it would be stopped anyway,
-#: and waiting for the budget would only spend the report's time.
-PROJECT_AFTER = 2.0
-PROJECT_MARGIN = 1.5
-
-
-@contextmanager
-def _budgeted_solvers(budget: float, steps: int | None = None) -> Iterator[None]:
-    """Within the block, solvers built for a simulation stop the run after ``budget`` s.
-
-    The controller builds its solver once (``contopt.sim.control.make_solver``); the
-    wrapper makes each ``solve_velocity`` / ``solve_torque`` raise
-    :class:`BudgetExceeded` once ``budget`` seconds have passed since the solver was
-    built, or earlier when the run has ``steps`` control steps in all and its pace
-    projects a total beyond :data:`PROJECT_MARGIN` x ``budget`` (checked from
-    :data:`PROJECT_AFTER` s on). ``run_loop`` records that like any solver error:
-    ``failed`` with the time reached, and the trace (and metrics) up to there.
-    """
-    import contopt.sim.control as sim_control
-
-    if not math.isfinite(budget):
-        yield
-        return
-    original = sim_control.make_solver
-
-    def make(name: Any, **options: Any) -> Any:
-        solver = original(name, **options)
-        t0 = time.perf_counter()
-        deadline = t0 + budget
-        done = [0]
-        for meth in ("solve_velocity", "solve_torque"):
-            bound = getattr(solver, meth)
-
-            def guarded(*args: Any, _bound: Any = bound, **kw: Any) -> Any:
-                now = time.perf_counter()
-                if now > deadline:
-                    raise BudgetExceeded(
-                        f"stopped after the run's budget of {budget:.0f} s of wall time "
-                        "(the metrics cover the part simulated)"
-                    )
-                done[0] += 1
-                spent = now - t0
-                if steps and spent > PROJECT_AFTER and done[0] > 1:
-                    projected = spent * steps / (done[0] - 1)
-                    if projected > PROJECT_MARGIN * budget:
-                        raise BudgetExceeded(
-                            f"stopped: at its pace the run would take {projected:.0f} s of "
-                            f"wall time, beyond its budget of {budget:.0f} s (the metrics "
-                            "cover the part simulated)"
-                        )
-                return _bound(*args, **kw)
-
-            setattr(solver, meth, guarded)
-        return solver
-
-    sim_control.make_solver = make  # type: ignore[assignment]
-    try:
-        yield
-    finally:
-        sim_control.make_solver = original
-
-
-def _total_steps(spec: RunSpec) -> int | None:
-    """Control steps of a run (None when the scenario does not load here)."""
-    from contopt.sim.runner import load_scenario
-
-    try:
-        period = float(load_scenario(spec.source).control_period)
-    except Exception:  # noqa: BLE001 - the run itself reports a bad scenario
-        return None
-    return max(1, int(round(spec.duration / period)))
 
 
 def execute_run(spec: RunSpec, runs_dir: str) -> dict[str, Any]:
     """Simulate ``spec`` and store it under ``runs_dir`` (runs in a worker process).
 
-    Never raises for a run's own failure: an exception from the scenario or the solver,
-    or the time allowance running out, gives ``failed`` metrics, which are not cached
-    (they may depend on the installation or the machine's load); a run that
-    :func:`~contopt.sim.runner.simulate` reports as failed or diverged is cached.
-    Returns ``{"metrics": ..., "folder": ...}``.
+    The run gets ``spec.budget`` as its :class:`~contopt.sim.budget.Budget`. Never raises
+    for a run's own failure: an exception from the scenario or the solver gives
+    ``failed`` metrics, which are not cached (they may depend on the installation or
+    the machine's load); a run that :func:`~contopt.sim.runner.simulate` reports as
+    failed or diverged (a spent budget included) is cached. Returns ``{"metrics": ...,
+    "folder": ...}``.
     """
+    from contopt.sim.budget import Budget
     from contopt.sim.runner import simulate, write_outputs
 
     final = Path(runs_dir) / spec.folder_name()
     tmp = final.with_name(f"{final.name}.tmp-{os.getpid()}")
-    allowance = time_allowance(spec)
-    use_alarm = hasattr(signal, "setitimer")
-    if use_alarm:
-        signal.signal(signal.SIGALRM, _on_alarm)
-        signal.setitimer(signal.ITIMER_REAL, allowance)
     store = True
     try:
-        with _budgeted_solvers(spec.budget, _total_steps(spec)):
-            res = simulate(
-                spec.source,
-                spec.solver,
-                spec.level,
-                duration=spec.duration,
-                duration_scale=spec.duration_scale,
-            )
+        res = simulate(
+            spec.source,
+            spec.solver,
+            spec.level,
+            duration=spec.duration,
+            duration_scale=spec.duration_scale,
+            budget=Budget(spec.budget) if math.isfinite(spec.budget) else None,
+        )
         write_outputs(res, tmp)
         metrics = res.metrics
-    except RunTimeout:
-        metrics = failed_metrics(spec, f"timed out after {allowance:.0f} s of wall time")
-        store = False
     except Exception as exc:  # a run's failure is a row of the report, not a crash
         last = traceback.extract_tb(exc.__traceback__)[-1]
         where = f" ({Path(last.filename).name}:{last.lineno})"
         metrics = failed_metrics(spec, f"{type(exc).__name__}: {exc}{where}")
         store = False  # may depend on the installation (a missing backend): not cached
-    finally:
-        if use_alarm:
-            signal.setitimer(signal.ITIMER_REAL, 0.0)
     if not store:
         shutil.rmtree(tmp, ignore_errors=True)
         return {"metrics": metrics, "folder": None}
@@ -392,13 +298,10 @@ def execute_run(spec: RunSpec, runs_dir: str) -> dict[str, Any]:
 
 
 def _worker_init() -> None:
-    """One BLAS thread; the workers' standard output (solver banners) goes nowhere."""
+    """One BLAS thread in the workers (their stdout goes nowhere: ``quiet="stdout"``)."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     os.environ.setdefault("MKL_NUM_THREADS", "1")
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(devnull, 1)
-    os.close(devnull)
 
 
 # ---------------------------------------------------------------------- progress
@@ -438,7 +341,10 @@ class Progress:
 # ---------------------------------------------------------------------- scheduling
 @dataclass
 class Extra:
-    """A task run in the same pool as the simulations (the verification suite)."""
+    """A task run beside the simulations, in a worker of its own (the verification suite).
+
+    ``fn`` and ``args`` must be picklable (the workers are spawned).
+    """
 
     name: str
     fn: Callable[..., Any]
@@ -446,9 +352,32 @@ class Extra:
     cost: float
 
 
-def _pool(jobs: int) -> ProcessPoolExecutor:
-    return ProcessPoolExecutor(
-        max_workers=max(1, jobs), mp_context=get_context("spawn"), initializer=_worker_init
+#: Why a run or an extra has no result when its worker process died.
+DIED = "the worker process died during the run (a crash in native code?)"
+
+
+def _run_extra(extra: Extra) -> Any:
+    return extra.fn(*extra.args)
+
+
+def _supervise(
+    func: Callable[[Any], Any],
+    items: list[Any],
+    workers: int,
+    timeout_s: Callable[[Any], float] | None,
+    done: Callable[[Outcome], None],
+    stop: threading.Event,
+) -> None:
+    run_isolated(
+        func,
+        items,
+        workers=workers,
+        timeout_s=timeout_s,
+        quiet="stdout",
+        start_method="spawn",  # the report runs threads; runs need fresh interpreters
+        initializer=_worker_init,
+        on_outcome=done,
+        stop=stop,
     )
 
 
@@ -461,10 +390,14 @@ def execute(
 ) -> tuple[list[RunRecord], dict[str, Any]]:
     """Run ``specs`` (reusing cached runs) and ``extras`` in worker processes.
 
-    The runs share ``jobs`` workers; each extra (the verification suite, which does not
-    depend on the runs) has a worker of its own beside them. Returns the records in the
-    order of ``specs`` and the extras' results by name (an extra that raises gives
-    ``{"error": message}``).
+    The runs share ``jobs`` workers (:func:`~contopt.runtime.processes.run_isolated`,
+    spawned, the longest runs first); the extras (the verification suite, which does not
+    depend on the runs) have a worker each beside them, supervised from a second thread.
+    A run whose worker dies is ``failed`` (:data:`DIED`), one that outlives its
+    :func:`time_allowance` is ``failed`` ("timed out after N s of wall time"): its worker
+    is killed; the other runs go on. An interruption (Ctrl-C, SIGTERM) kills every worker
+    of both. Returns the records in the order of ``specs`` and the extras' results by
+    name (an extra that raises or dies gives ``{"error": message}``).
     """
     runs_dir.mkdir(parents=True, exist_ok=True)
     records: dict[int, RunRecord] = {}
@@ -475,110 +408,64 @@ def execute(
             records[i] = rec
         else:
             todo.append(i)
-    extras = list(extras or [])
+    extras = sorted(extras or [], key=lambda e: -e.cost)
     if progress is not None and records:
         progress.step(f"{len(records)} runs reused from {runs_dir.name}/", len(records))
+    todo.sort(key=lambda i: -specs[i].cost())
     extra_results: dict[str, Any] = {}
-    pending: list[tuple[float, str, Any]] = [(specs[i].cost(), "run", i) for i in todo]
-    pending += [(e.cost, "extra", e) for e in extras]
-    pending.sort(key=lambda x: -x[0])
-    isolate: list[tuple[str, Any]] = []
-    if pending:
-        isolate = _run_batch(
-            [(k, x) for _, k, x in pending],
-            specs,
-            runs_dir,
-            jobs,
-            records,
-            extra_results,
-            progress,
-        )
-    for kind, x in isolate:  # after a broken pool: one at a time, each in its own worker
-        _run_batch([(kind, x)], specs, runs_dir, 1, records, extra_results, progress, isolated=True)
-    return [records[i] for i in range(len(specs))], extra_results
+    lock = threading.Lock()  # the progress bar is drawn from both threads
 
-
-def _run_batch(
-    items: list[tuple[str, Any]],
-    specs: list[RunSpec],
-    runs_dir: Path,
-    jobs: int,
-    records: dict[int, RunRecord],
-    extra_results: dict[str, Any],
-    progress: Progress | None,
-    isolated: bool = False,
-) -> list[tuple[str, Any]]:
-    """Run ``items``; return those left unfinished when their pool broke."""
-    futures: dict[Future[Any], tuple[str, Any]] = {}
-    left: list[tuple[str, Any]] = []
-    n_runs = sum(kind == "run" for kind, _ in items)
-    n_extras = len(items) - n_runs
-    with contextlib.ExitStack() as stack:
-        run_pool = stack.enter_context(_pool(min(jobs, n_runs))) if n_runs else None
-        extra_pool = stack.enter_context(_pool(n_extras)) if n_extras else None
-        stack.enter_context(_stop_on_interrupt([p for p in (run_pool, extra_pool) if p]))
-        for kind, x in items:
-            if kind == "run":
-                assert run_pool is not None
-                fut = run_pool.submit(execute_run, specs[x], str(runs_dir))
-            else:
-                assert extra_pool is not None
-                fut = extra_pool.submit(x.fn, *x.args)
-            futures[fut] = (kind, x)
-        for fut in as_completed(futures):
-            kind, x = futures[fut]
-            label = specs[x].label if kind == "run" else x.name
-            try:
-                res = fut.result()
-            except BrokenProcessPool:
-                if not isolated:
-                    left.append((kind, x))
-                    continue
-                res = _crashed(kind, x, specs)
-            except Exception as exc:  # noqa: BLE001 - recorded, never raised
-                res = _errored(kind, x, specs, exc)
-            if kind == "run":
-                folder = Path(res["folder"]) if res.get("folder") else None
-                records[x] = RunRecord(specs[x], res["metrics"], folder)
-            else:
-                extra_results[x.name] = res
-            if progress is not None:
+    def tick(label: str) -> None:
+        if progress is not None:
+            with lock:
                 progress.step(label)
-    return left
 
+    def run_done(o: Outcome) -> None:
+        spec = o.spec
+        if o.status == "done":
+            res = o.value
+        elif o.status == "timeout":
+            why = f"timed out after {time_allowance(spec):.0f} s of wall time"
+            res = {"metrics": failed_metrics(spec, why), "folder": None}
+        else:
+            why = DIED if o.status == "crash" else f"{o.error or o.status}"
+            res = {"metrics": failed_metrics(spec, why), "folder": None}
+        i = todo[o.index]
+        folder = Path(res["folder"]) if res.get("folder") else None
+        records[i] = RunRecord(specs[i], res["metrics"], folder)
+        tick(spec.label)
 
-@contextlib.contextmanager
-def _stop_on_interrupt(pools: list[ProcessPoolExecutor]) -> Iterator[None]:
-    """On the way out of an interrupted batch (Ctrl-C, SIGTERM), stop the workers now
-    instead of waiting for the runs in flight (the executor's exit would wait)."""
+    def extra_done(o: Outcome) -> None:
+        x = o.spec
+        if o.status == "done":
+            extra_results[x.name] = o.value
+        else:
+            extra_results[x.name] = {"error": DIED if o.status == "crash" else o.error}
+        tick(x.name)
+
+    stop = threading.Event()
+    failure: list[BaseException] = []
+
+    def run_extras() -> None:
+        try:
+            _supervise(_run_extra, extras, len(extras), None, extra_done, stop)
+        except BaseException as exc:  # noqa: BLE001  (raised again by the caller's thread)
+            failure.append(exc)
+            stop.set()
+
+    side = threading.Thread(target=run_extras, name="report-extras") if extras else None
     try:
-        yield
-    except BaseException:
-        for pool in pools:
-            # the executor forgets its processes on shutdown: take them first
-            procs = list((getattr(pool, "_processes", None) or {}).values())
-            pool.shutdown(wait=False, cancel_futures=True)
-            for proc in procs:
-                proc.terminate()
-        raise
-
-
-def _crashed(kind: str, x: Any, specs: list[RunSpec]) -> dict[str, Any]:
-    why = "the worker process died during the run (a crash in native code?)"
-    if kind == "run":
-        return {"metrics": failed_metrics(specs[x], why), "folder": None}
-    return {"error": why}
-
-
-def _errored(kind: str, x: Any, specs: list[RunSpec], exc: BaseException) -> dict[str, Any]:
-    why = f"{type(exc).__name__}: {exc}"
-    if kind == "run":
-        return {"metrics": failed_metrics(specs[x], why), "folder": None}
-    return {"error": why}
-
-
-def finite_or_none(x: Any) -> float | None:
-    """``x`` as a float when it is a finite number, else None."""
-    if isinstance(x, bool) or not isinstance(x, int | float):
-        return None
-    return float(x) if math.isfinite(x) else None
+        if side is not None:
+            side.start()
+        if todo:
+            run = functools.partial(execute_run, runs_dir=str(runs_dir))
+            _supervise(run, [specs[i] for i in todo], jobs, time_allowance, run_done, stop)
+        if side is not None:
+            side.join()
+    finally:
+        if side is not None and side.is_alive():  # interrupted: stop the extras too
+            stop.set()
+            side.join()
+    if failure:
+        raise failure[0]
+    return [records[i] for i in range(len(specs))], extra_results

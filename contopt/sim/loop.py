@@ -31,8 +31,10 @@ speed beyond the scenario's ``max_joint_speed``. The run then stops with the tim
 the cause recorded. A :class:`~contopt.exceptions.ContoptError` from the controller
 (``SolverError``, ``InfeasibleProblem``, the target leaving the camera's half space)
 also ends the run, recorded as ``failed`` (so does a ``numpy.linalg.LinAlgError`` from a
-factorisation). MuJoCo's own warning messages are captured
-instead of being written to ``MUJOCO_LOG.TXT``.
+factorisation). So does a spent wall-time budget (``budget``, a
+:class:`~contopt.sim.budget.Budget`, checked at every control step before the solver is
+called: :class:`~contopt.sim.budget.BudgetExceeded`). MuJoCo's own warning messages are
+captured instead of being written to ``MUJOCO_LOG.TXT``.
 """
 
 from __future__ import annotations
@@ -50,6 +52,7 @@ import pinocchio as pin
 from contopt._validate import FloatArray
 from contopt.exceptions import ContoptError, ScenarioError
 from contopt.robot import RobotModel
+from contopt.sim.budget import Budget
 from contopt.sim.control import Controller
 from contopt.sim.scenario import Scenario
 
@@ -105,8 +108,14 @@ def run_loop(
     level: str,
     duration: float,
     progress: Callable[[float, float], None] | None = None,
+    *,
+    budget: Budget | None = None,
 ) -> LoopOutcome:
-    """Simulate ``duration`` seconds; never raises on divergence or solver failure."""
+    """Simulate ``duration`` seconds; never raises on divergence or solver failure.
+
+    ``budget``: the run's wall-time budget, its clock started with the first step (a run
+    that spends it ends as ``failed``, see :mod:`contopt.sim.budget`); None: no limit.
+    """
     m = robot.mj_model
     if not scenario.hard_stops:
         m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
@@ -167,6 +176,7 @@ def run_loop(
     done = 0
     t_wall0 = time.perf_counter()
     ctrl_total = 0.0
+    clock = budget.start(T) if budget is not None else None
     try:
         for k in range(T):
             t = k * dt
@@ -177,6 +187,8 @@ def run_loop(
             c0 = time.perf_counter()
             try:
                 stack = controller.stack(q, dq)
+                if clock is not None:
+                    clock.check(k)
                 if level == "velocity":
                     sol = controller.solver.solve_velocity(stack)  # type: ignore[arg-type]
                 else:

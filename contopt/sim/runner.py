@@ -38,6 +38,7 @@ import numpy as np
 from contopt.bench.common import blas_threads
 from contopt.exceptions import ScenarioError
 from contopt.robot import RobotModel
+from contopt.sim.budget import Budget, BudgetExceeded
 from contopt.sim.control import Controller
 from contopt.sim.loop import LoopOutcome, Trace, run_loop, stderr_progress
 from contopt.sim.metrics import METRIC_KEYS, compute_metrics
@@ -45,6 +46,8 @@ from contopt.sim.scenario import Scenario, list_scenarios, load_scenario, parse_
 
 __all__ = [
     "METRIC_KEYS",
+    "Budget",
+    "BudgetExceeded",
     "RunResult",
     "Scenario",
     "Trace",
@@ -109,6 +112,7 @@ def simulate(
     duration_scale: float = 1.0,
     *,
     progress: bool = False,
+    budget: Budget | None = None,
 ) -> RunResult:
     """Run one scenario with one solver in MuJoCo.
 
@@ -128,6 +132,10 @@ def simulate(
         Time scale of the experiment (:meth:`Scenario.time_scaled`).
     progress : bool
         Print progress on stderr.
+    budget : Budget, optional
+        Wall-time budget of the run (:mod:`contopt.sim.budget`): a run that spends it,
+        or whose pace would, stops with ``failed`` set and the metrics of the part
+        simulated. Default: no limit.
 
     Returns
     -------
@@ -162,7 +170,13 @@ def simulate(
         # multi-threaded OpenBLAS trsm takes milliseconds instead of microseconds
         with blas_threads(1):
             outcome = run_loop(
-                sc, robot, controller, lvl, dur, stderr_progress(label) if progress else None
+                sc,
+                robot,
+                controller,
+                lvl,
+                dur,
+                stderr_progress(label) if progress else None,
+                budget=budget,
             )
     meta = _meta(sc, robot, controller, solver, lvl, dur)
     dt = meta["control_period"]
