@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import csv
-import json
 import os
-import sys
 import time
-import types
 from pathlib import Path
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -33,28 +31,38 @@ TINY = BenchConfig(**{**BenchConfig.tiny().__dict__, "solvers": SOLVERS})
 
 
 @pytest.fixture
-def no_simulation(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Make ``import contopt.sim.runner`` fail, whether or not the module exists."""
-    monkeypatch.setitem(sys.modules, "contopt.sim.runner", None)
+def fake_simulation(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The runs benchmark's seam to the simulation (``contopt.sim.simulate`` and
+    ``list_scenarios``): two scenarios, runs that print, and pinv's that raise."""
+    import contopt.bench.runs as bench_runs
+
+    def simulate(scenario: str, solver: str, **kw: Any) -> Any:
+        print("noise on stdout")
+        if solver == "pinv":
+            raise RuntimeError("boom")
+        metrics = {"step_time_median_s": 123e-6, "realtime_factor": 2.0, "diverged": False}
+        return SimpleNamespace(metrics=metrics)
+
+    monkeypatch.setattr(bench_runs, "simulate", simulate)
+    monkeypatch.setattr(bench_runs, "list_scenarios", lambda: ["reach", "limits"])
 
 
 def test_all_benchmarks_write_their_files(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], no_simulation: None
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], fake_simulation: None
 ) -> None:
     assert bench.main([], out=str(tmp_path), repeat=2, config=TINY) == 0
-    for name in ("inverse", "stack", "scaling"):
+    for name in ("inverse", "stack", "scaling", "runs"):
         for ext in ("csv", "md", "png"):
             assert (tmp_path / f"{name}.{ext}").stat().st_size > 0, (name, ext)
         with (tmp_path / f"{name}.csv").open() as fh:
             assert len(list(csv.DictReader(fh))) > 0
     readme = (tmp_path / "README.md").read_text()
-    for link in ("(inverse.md)", "(stack.csv)", "(scaling.png)"):
+    for link in ("(inverse.md)", "(stack.csv)", "(scaling.png)", "(runs.md)"):
         assert link in readme
     for field in ("seed: 20080519", "numpy", "BLAS threads", "OPENBLAS_CORETYPE", "contopt bench"):
         assert field in readme
-    assert "runs**: skipped: no simulation module" in readme
     out = capsys.readouterr().out
-    assert "skipped: no simulation module" in out
+    assert "noise on stdout" not in out  # the runs' output is swallowed
     assert "PASS" in out and "FAIL" not in out
 
 
@@ -91,14 +99,6 @@ def test_failing_solver_is_recorded_not_raised() -> None:
     assert set(row[1:]) == {"error [1]"}
     assert any(n.startswith("[1] no-such-solver: error: SolverNotAvailable") for n in res.notes)
     assert any(r["solver"] == "continuous" and r["status"] == "ok" for r in res.records)
-
-
-def test_runs_skipped_without_simulation(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str], no_simulation: None
-) -> None:
-    assert bench.main(["runs"], out=str(tmp_path), config=TINY) == 0
-    assert "skipped: no simulation module" in capsys.readouterr().out
-    assert (tmp_path / "README.md").exists()
 
 
 @pytest.mark.parametrize("k", [0, 2, 4])
@@ -176,22 +176,7 @@ def test_stuck_and_dying_solvers_are_recorded(monkeypatch: pytest.MonkeyPatch) -
     assert ok and all(r["status"] == "ok" for r in ok)
 
 
-def test_runs_with_a_simulation_module(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    fake = types.ModuleType("contopt.sim.runner")
-
-    def main_run(args: Any) -> int:
-        print("noise on stdout")
-        if args.solver == "pinv":
-            raise RuntimeError("boom")
-        out = Path(args.out)
-        out.mkdir(parents=True)
-        metrics = {"step_time_median_s": 123e-6, "realtime_factor": 2.0, "diverged": False}
-        (out / "metrics.json").write_text(json.dumps(metrics))
-        return 0
-
-    fake.main_run = main_run  # type: ignore[attr-defined]
-    fake.list_scenarios = lambda: ["reach", "limits"]  # type: ignore[attr-defined]
-    monkeypatch.setitem(sys.modules, "contopt.sim.runner", fake)
+def test_runs_through_the_simulation_seam(tmp_path: Path, fake_simulation: None) -> None:
     cfg = BenchConfig(**{**TINY.__dict__, "solvers": ("continuous", "pinv")})
     assert bench.main(["runs"], out=str(tmp_path), config=cfg) == 0
     with (tmp_path / "runs.csv").open() as fh:
@@ -202,3 +187,18 @@ def test_runs_with_a_simulation_module(tmp_path: Path, monkeypatch: pytest.Monke
     md = (tmp_path / "runs.md").read_text()
     assert "| continuous | 123" in md and "error [1]" in md and "boom" in md
     assert (tmp_path / "runs.png").exists()
+
+
+def test_runs_of_the_real_simulation(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The metrics of real runs come back from the timing process with their timings."""
+    import contopt.bench.runs as bench_runs
+
+    monkeypatch.setattr(bench_runs, "list_scenarios", lambda: ["exp1"])
+    cfg = BenchConfig(**{**TINY.__dict__, "solvers": ("continuous", "no-such-solver")})
+    res = bench_runs.run_runs(cfg, repeat=2)
+    rec = {r["solver"]: r for r in res.records}
+    assert rec["continuous"]["status"] == "ok" and rec["continuous"]["repeats"] == 2
+    assert 0 < rec["continuous"]["step_time_median_us"] < rec["continuous"]["wall_s"] * 1e6
+    assert rec["continuous"]["realtime_factor"] > 0 and not rec["continuous"]["flags"]
+    assert rec["no-such-solver"]["status"] == "error"
+    assert "SolverNotAvailable" in rec["no-such-solver"]["message"]

@@ -4,20 +4,20 @@
 at every step each solver is called in turn (:func:`time_interleaved`), so that a drift
 of the machine's speed affects them all alike. A solver that raises is recorded with
 its message and dropped from that case. A solver that does not return (a backend stuck
-in compiled code cannot be interrupted from Python) is caught by running the cases in a
-forked child process watched by the parent: when no call completes for
-``stall_timeout`` seconds the child is killed, the solver it was in is recorded as an
-error and excluded, and a new child resumes at the interrupted case. The child's
+in compiled code cannot be interrupted from Python) or kills its process is caught by
+timing the cases in a forked worker of :func:`contopt.runtime.processes.run_isolated`,
+one case after the other: around every call the worker beats the index of the solver it
+calls (:func:`~contopt.runtime.processes.beat`, -1 between calls), and when no beat comes
+for ``stall_timeout`` seconds the worker is killed (an ``"idle"`` outcome), the solver of
+its last beat is recorded as an error and excluded, and a new worker resumes at the
+interrupted case; the results of the cases finished before are kept. The worker's
 standard output is sent to /dev/null (backends print banners from C); results come back
-through a pipe. Without ``fork`` (Windows) the cases run in process, unguarded.
+through its pipe. Without ``fork`` (Windows) the cases run in process, unguarded.
 """
 
 from __future__ import annotations
 
 import gc
-import multiprocessing as mp
-import os
-import signal
 import sys
 import time
 from collections.abc import Callable, Hashable, Sequence
@@ -27,6 +27,7 @@ from typing import Any
 import contopt
 from contopt.bench.common import Cell, Progress, error_text
 from contopt.exceptions import SolverError
+from contopt.runtime.processes import Outcome, beat, default_start_method, run_isolated
 
 
 @dataclass
@@ -35,6 +36,9 @@ class Case:
 
     ``group`` says which solver instances the case uses: one instance per solver and
     group, built once (the stack benchmark groups by level, scaling by size).
+    ``outputs``: a dict the calls may fill in the timing process (the runs benchmark puts
+    each run's metrics there); :func:`run_cases` copies it back into this dict for every
+    case timed to its end.
     """
 
     label: str
@@ -42,23 +46,17 @@ class Case:
     level: str
     calls: list[Callable[[Any], object]]
     build: Callable[[str], Any] | None = None  # name -> solver; None: contopt.make_solver
+    outputs: dict[Any, Any] | None = None
 
 
 class _Beat:
-    """Where the child is: a call counter and the index of the solver being called."""
-
-    def __init__(self, ctx: Any | None) -> None:
-        self.count = ctx.Value("q", 0, lock=False) if ctx is not None else None
-        self.current = ctx.Value("i", -1, lock=False) if ctx is not None else None
+    """Where the timing process is: the index of the solver being called, or -1."""
 
     def enter(self, i: int) -> None:
-        if self.current is not None:
-            self.current.value = i
+        beat(i)
 
     def leave(self) -> None:
-        if self.count is not None and self.current is not None:
-            self.count.value += 1
-            self.current.value = -1
+        beat(-1)
 
 
 def build_solvers(
@@ -129,42 +127,33 @@ def time_interleaved(
     return {k: cells[k] for k in solvers}
 
 
-def _work(
-    cases: list[Case],
-    names: list[str],
-    warmup: int,
-    label: str,
-    start: int,
-    beat: _Beat,
-    send: Callable[[tuple[int, dict[str, Cell]]], None],
-) -> None:
-    index = {n: i for i, n in enumerate(names)}
-    prog = Progress(label, sum(len(c.calls) for c in cases[start:]))
-    built: dict[Hashable, dict[str, Any]] = {}
-    for ci in range(start, len(cases)):
-        case = cases[ci]
-        if case.group not in built:
-            built[case.group] = build_solvers(names, beat, index, case.build)
-        send((ci, time_interleaved(built[case.group], case, warmup, prog, beat, index)))
-    prog.close()
+class _Timer:
+    """The case function of the timing process: times case ``ci`` with the solvers
+    ``names``, keeping the instances built for a group for the group's next cases.
 
+    Returns ``(name -> Cell, the case's outputs)``.
+    """
 
-def _child(
-    cases: list[Case],
-    names: list[str],
-    warmup: int,
-    label: str,
-    start: int,
-    beat: _Beat,
-    conn: Any,
-) -> None:
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)  # not the command line's handler
-    devnull = os.open(os.devnull, os.O_WRONLY)
-    os.dup2(devnull, 1)
-    sys.stdout = open(os.devnull, "w")  # lives as long as the child
-    _work(cases, names, warmup, label, start, beat, conn.send)
-    conn.send(None)
-    conn.close()
+    def __init__(
+        self, cases: list[Case], names: list[str], warmup: int, label: str, start: int
+    ) -> None:
+        self.cases, self.names, self.warmup, self.label = cases, names, warmup, label
+        self.index = {n: i for i, n in enumerate(names)}
+        self.steps = sum(len(c.calls) for c in cases[start:])
+        self.prog: Progress | None = None
+        self.built: dict[Hashable, dict[str, Any]] = {}
+
+    def __call__(self, ci: int) -> tuple[dict[str, Cell], dict[Any, Any] | None]:
+        if self.prog is None:
+            self.prog = Progress(self.label, self.steps)
+        case, b = self.cases[ci], _Beat()
+        if case.group not in self.built:
+            self.built[case.group] = build_solvers(self.names, b, self.index, case.build)
+        group = self.built[case.group]
+        cells = time_interleaved(group, case, self.warmup, self.prog, b, self.index)
+        if ci == len(self.cases) - 1:
+            self.prog.close()
+        return cells, None if case.outputs is None else dict(case.outputs)
 
 
 def run_cases(
@@ -172,43 +161,54 @@ def run_cases(
 ) -> list[dict[str, Cell]]:
     """``name -> Cell`` for every case (see the module notes)."""
     results: list[dict[str, Cell]] = [{} for _ in cases]
-    try:
-        ctx: Any = mp.get_context("fork")
-    except ValueError:
-        ctx = None
-    if ctx is None:
-        _work(
-            cases,
-            list(names),
-            warmup,
-            label,
-            0,
-            _Beat(None),
-            lambda msg: results[msg[0]].update(msg[1]),
-        )
+    if default_start_method() != "fork":  # in process, unguarded
+        timer = _Timer(cases, list(names), warmup, label, 0)
+        for ci in range(len(cases)):
+            results[ci].update(timer(ci)[0])
         return results
     dead: dict[str, tuple[int, Cell]] = {}  # name -> (first case not timed, its cell)
+    stopped: list[Outcome] = []
+
+    def collect(o: Outcome) -> bool:
+        """Keep a case timed to its end; stop at the first that is not."""
+        if o.status != "done":
+            stopped.append(o)
+            return True
+        cells, outputs = o.value
+        results[o.spec].update(cells)
+        kept = cases[o.spec].outputs
+        if kept is not None and outputs is not None:
+            kept.update(outputs)
+        return False
+
     start = 0
     while start < len(cases):
         alive = [n for n in names if n not in dead]
-        beat = _Beat(ctx)
-        recv, send = ctx.Pipe(duplex=False)
-        proc = ctx.Process(
-            target=_child, args=(cases, alive, warmup, label, start, beat, send), daemon=True
+        stopped.clear()
+        run_isolated(
+            _Timer(cases, alive, warmup, label, start),
+            range(start, len(cases)),
+            workers=1,
+            timeout_s=None,
+            quiet="stdout",
+            idle_s=stall_timeout,
+            start_method="fork",
+            on_outcome=collect,
         )
-        proc.start()
-        send.close()
-        why = _watch(proc, recv, beat, results, stall_timeout)
-        proc.join()
-        recv.close()
-        if why is None:
+        if not stopped:
             break
-        start = next((i for i, r in enumerate(results) if not r), len(cases))
-        cur = beat.current.value if beat.current is not None else -1
-        if cur < 0:
+        o = stopped[0]
+        start = o.spec
+        if o.status == "idle":
+            why = f"no answer within {stall_timeout:g} s (killed)"
+        elif o.status == "crash":
+            why = f"the process died (exit code {o.exitcode})"
+        else:
+            why = o.error or o.status
+        if o.status not in ("idle", "crash") or o.marker is None or o.marker < 0:
             raise RuntimeError(f"{label}: the timing process failed outside a solver: {why}")
-        name = alive[cur]
-        where = cases[start].label if start < len(cases) else "the end"
+        name = alive[o.marker]
+        where = cases[start].label
         msg = f"error: {why} at {where}; not timed further"
         dead[name] = (start, Cell("error", message=msg))
         print(f"{label}: {name}: {why} at {where}; excluded", file=sys.stderr, flush=True)
@@ -217,33 +217,3 @@ def run_cases(
             if ci >= first:
                 r[name] = cell
     return [{n: r[n] for n in names if n in r} for r in results]
-
-
-def _watch(
-    proc: Any, recv: Any, beat: _Beat, results: list[dict[str, Cell]], stall: float
-) -> str | None:
-    """Collect the child's results; ``None`` when it finished, else why it was stopped."""
-    assert beat.count is not None
-    last, since = -1, time.monotonic()
-    while True:
-        if recv.poll(0.2):
-            try:
-                msg = recv.recv()
-            except EOFError:
-                proc.join(timeout=10)
-                return f"the process died (exit code {proc.exitcode})"
-            if msg is None:
-                return None
-            ci, cells = msg
-            results[ci].update(cells)
-            continue
-        if not proc.is_alive():
-            proc.join()
-            return f"the process died (exit code {proc.exitcode})"
-        count = beat.count.value
-        now = time.monotonic()
-        if count != last:
-            last, since = count, now
-        elif now - since > stall:
-            proc.kill()
-            return f"no answer within {stall:g} s (killed)"

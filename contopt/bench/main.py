@@ -10,8 +10,8 @@ Benchmarks (all measured in one run, with fixed seeds, BLAS limited to one threa
   (timed in a watched child process, :mod:`contopt.bench.guard`, so that a solver that
   never returns is recorded as an error instead of stopping the benchmark);
 * ``scaling``: the same against the number of joints (7 to 56);
-* ``runs`` (:mod:`contopt.bench.runs`): whole simulated runs, when
-  :mod:`contopt.sim.runner` exists.
+* ``runs`` (:mod:`contopt.bench.runs`): whole simulated runs
+  (:func:`contopt.sim.simulate`), timed the same way.
 
 Each writes ``<out>/<name>.csv`` (long format), ``<name>.md`` and ``<name>.png``;
 ``<out>/README.md`` links them with the command, the date, the machine and the seed.
@@ -60,7 +60,7 @@ def main(
     *,
     config: BenchConfig | None = None,
 ) -> int:
-    """Run the benchmarks ``what`` (default: all; ``runs`` needs :mod:`contopt.sim.runner`).
+    """Run the benchmarks ``what`` (default: all).
 
     Parameters
     ----------
@@ -89,45 +89,31 @@ def main(
     command = _command(names, out, repeat, explicit=bool(what))
     header = [f"command: `{command}`", f"date: {date}", f"seed: {cfg.seed}"]
     ran: list[BenchResult] = []
-    skipped: dict[str, str] = {}
     with blas_threads(cfg.blas_threads) as threads:
         header.append(f"BLAS threads while timing: {threads}")
         for name in names:
-            res, why = _run_one(name, cfg, repeat)
-            if res is None:
-                skipped[name] = why
-                print(f"\n## {name}: skipped: {why}")
-                continue
+            res = _run_one(name, cfg, repeat)
             write_result(res, folder, header)
             ran.append(res)
-    write_readme(folder, header, ran, skipped)
+    write_readme(folder, header, ran)
     print(f"\n(report: {folder / 'README.md'})")
     return 0
 
 
-def _run_one(name: str, cfg: BenchConfig, repeat: int | None) -> tuple[BenchResult | None, str]:
+def _run_one(name: str, cfg: BenchConfig, repeat: int | None) -> BenchResult:
+    runner: Callable[[BenchConfig, int | None], BenchResult]
     if name == "runs":
-        from contopt.bench.runs import load_simulation, run_runs
-
-        simulation, why = load_simulation()
-        if simulation is None:
-            return None, why
-        return run_runs(cfg, repeat, simulation), ""
-    if name == "inverse":
-        from contopt.bench.inverse import run_inverse
-
-        return run_inverse(cfg, repeat), ""
-    from contopt.bench.stack import run_scaling, run_stack
-
-    runner: Callable[[BenchConfig, int | None], BenchResult] = (
-        run_stack if name == "stack" else run_scaling
-    )
-    return runner(cfg, repeat), ""
+        from contopt.bench.runs import run_runs as runner
+    elif name == "inverse":
+        from contopt.bench.inverse import run_inverse as runner
+    elif name == "stack":
+        from contopt.bench.stack import run_stack as runner
+    else:
+        from contopt.bench.stack import run_scaling as runner
+    return runner(cfg, repeat)
 
 
-def write_readme(
-    folder: Path, header: list[str], ran: list[BenchResult], skipped: dict[str, str]
-) -> Path:
+def write_readme(folder: Path, header: list[str], ran: list[BenchResult]) -> Path:
     """``<folder>/README.md``: this run's benchmarks, the machine, and earlier results."""
     folder.mkdir(parents=True, exist_ok=True)
     lines = [
@@ -151,8 +137,6 @@ def write_readme(
         )
         lines.append(f"- **{res.name}**: {res.title} ({files})")
         lines += [f"  - {n}" for n in res.notes]
-    for name, why in skipped.items():
-        lines.append(f"- **{name}**: skipped: {why}")
     earlier = [n for n in NAMES if n not in {r.name for r in ran} and (folder / f"{n}.md").exists()]
     if earlier:
         lines += ["", "## From earlier runs in this folder (see each file for its date)", ""]

@@ -1,26 +1,19 @@
 """Benchmark ``runs``: whole simulated runs, per scenario and solver.
 
-It drives :mod:`contopt.sim.runner` through the entry point of ``contopt run``,
-``simulation.main_run(args)`` (scenario, solver, level, out, duration), and reads the
-``metrics.json`` that command writes (``step_time_median_s``: building the stack and
-solving it, per control step; ``realtime_factor``; ``diverged``, ``failed``), so it
-depends on the documented outputs only. Scenarios are ``simulation.list_scenarios()``
-(else the TOML files in ``contopt/scenarios``); each run uses the scenario's level.
-Runs go through :mod:`contopt.bench.guard`: a run that raises or never ends is recorded
-as an error.
+Every run is a call of :func:`contopt.sim.simulate` (scenario, solver, duration; the
+scenario's own level), and the benchmark reads its :attr:`RunResult.metrics
+<contopt.sim.runner.RunResult>` (``step_time_median_s``: building the stack and solving
+it, per control step; ``realtime_factor``; ``diverged``, ``failed``). Scenarios are
+:func:`contopt.sim.list_scenarios`. Runs go through :mod:`contopt.bench.guard` (timed in
+a watched child process, the metrics sent back with the timings): a run that raises or
+never ends is recorded as an error.
 """
 
 from __future__ import annotations
 
-import argparse
 import contextlib
-import importlib
 import io
-import json
-import tempfile
 from functools import partial
-from pathlib import Path
-from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -28,59 +21,17 @@ import numpy as np
 import contopt
 from contopt.bench.common import BenchConfig, BenchResult, Cell, Footnotes, Table, new_figure
 from contopt.bench.guard import Case, run_cases
-
-
-def load_simulation() -> tuple[ModuleType | None, str]:
-    """``(module, "")`` or ``(None, reason)`` when there is no usable simulation module."""
-    try:
-        simulation = importlib.import_module("contopt.sim.runner")
-    except ModuleNotFoundError as exc:
-        if exc.name == "contopt.sim.runner":
-            return None, "no simulation module"
-        return None, f"contopt.sim.runner needs {exc.name} ({exc})"
-    except ImportError as exc:
-        return None, f"contopt.sim.runner failed to import ({exc})"
-    if not callable(getattr(simulation, "main_run", None)):
-        return None, "contopt.sim.runner has no main_run"
-    return simulation, ""
-
-
-def scenario_names(simulation: ModuleType) -> list[str]:
-    lister = getattr(simulation, "list_scenarios", None)
-    if callable(lister):
-        return [str(s) for s in lister()]
-    folder = Path(contopt.__file__).resolve().parent / "scenarios"
-    return sorted(p.stem for p in folder.glob("*.toml"))
-
-
-def _out_dir(tmp: str, scen: str, solver: str, rep: int) -> Path:
-    return Path(tmp) / f"{scen}--{solver}--{rep}"
+from contopt.sim import list_scenarios, simulate
 
 
 def _run_once(
-    solver: str, simulation: ModuleType, scen: str, rep: int, tmp: str, duration: float | None
+    solver: str, scen: str, duration: float | None, outputs: dict[str, list[dict[str, Any]]]
 ) -> None:
-    """One ``contopt run`` (its progress lines on stderr swallowed); raises on failure."""
-    args = argparse.Namespace(
-        scenario=scen,
-        solver=solver,
-        level=None,
-        out=str(_out_dir(tmp, scen, solver, rep)),
-        duration=duration,
-    )
+    """One simulated run (anything it prints swallowed); its metrics go to
+    ``outputs[solver]``. Raises what :func:`~contopt.sim.simulate` raises."""
     with contextlib.redirect_stderr(io.StringIO()), contextlib.redirect_stdout(io.StringIO()):
-        rc = simulation.main_run(args)
-    if rc:
-        raise RuntimeError(f"contopt run exited with status {rc}")
-
-
-def _metrics(tmp: str, scen: str, solver: str, reps: int) -> list[dict[str, Any]]:
-    out = []
-    for r in range(reps):
-        path = _out_dir(tmp, scen, solver, r) / "metrics.json"
-        if path.exists():
-            out.append(json.loads(path.read_text()))
-    return out
+        res = simulate(scen, solver, duration=duration)
+    outputs.setdefault(solver, []).append(res.metrics)
 
 
 def _median(ms: list[dict[str, Any]], key: str) -> float:
@@ -96,72 +47,66 @@ def _fmt_wall(cell: Cell, rt: float) -> str:
     return f"{cell.median_us / 1e6:.2f} (x{rt:.2f})"
 
 
-def run_runs(config: BenchConfig, repeat: int | None, simulation: ModuleType) -> BenchResult:
-    """Median control-step time and wall-clock time of ``contopt run`` per scenario/solver."""
+def run_runs(config: BenchConfig, repeat: int | None = None) -> BenchResult:
+    """Median control-step time and wall-clock time of a simulated run per scenario/solver."""
     reps = repeat or config.runs_repeat
     names = list(config.solvers or contopt.available_solvers())
-    scenarios = scenario_names(simulation)
+    scenarios = [str(s) for s in list_scenarios()]
     foot = Footnotes()
     step = Table(["solver"] + scenarios)
     wall = Table(["solver"] + scenarios)
     records: list[dict[str, Any]] = []
     step_us: dict[str, dict[str, float]] = {n: {} for n in names}
-    with tempfile.TemporaryDirectory(prefix="contopt-bench-runs-") as tmp:
-        cases = [
-            Case(
-                f"{scen}",
-                scen,
-                "run",
-                [
-                    partial(
-                        _run_once,
-                        simulation=simulation,
-                        scen=scen,
-                        rep=r,
-                        tmp=tmp,
-                        duration=config.runs_duration,
-                    )
-                    for r in range(reps)
-                ],
-                build=str,
+    outputs: dict[str, dict[str, list[dict[str, Any]]]] = {scen: {} for scen in scenarios}
+    cases = [
+        Case(
+            f"{scen}",
+            scen,
+            "run",
+            [
+                partial(_run_once, scen=scen, duration=config.runs_duration, outputs=outputs[scen])
+                for _ in range(reps)
+            ],
+            build=str,
+            outputs=outputs[scen],
+        )
+        for scen in scenarios
+    ]
+    timed = run_cases(cases, names, 0, "bench runs", config.runs_stall_timeout)
+    table: dict[str, dict[str, Cell]] = dict(zip(scenarios, timed, strict=True))
+    for name in names:
+        srow, wrow = [name], [name]
+        for scen in scenarios:
+            cell = table[scen][name]
+            ms = outputs[scen].get(name, []) if cell.status == "ok" else []
+            us = _median(ms, "step_time_median_s") * 1e6
+            rt = _median(ms, "realtime_factor")
+            step_us[name][scen] = us
+            flags = sorted(
+                {f"diverged: {m.get('diverged_cause')}" for m in ms if m.get("diverged")}
+                | {f"failed: {m.get('failed')}" for m in ms if m.get("failed")}
             )
-            for scen in scenarios
-        ]
-        timed = run_cases(cases, names, 0, "bench runs", config.runs_stall_timeout)
-        table: dict[str, dict[str, Cell]] = dict(zip(scenarios, timed, strict=True))
-        for name in names:
-            srow, wrow = [name], [name]
-            for scen in scenarios:
-                cell = table[scen][name]
-                ms = _metrics(tmp, scen, name, reps) if cell.status == "ok" else []
-                us = _median(ms, "step_time_median_s") * 1e6
-                rt = _median(ms, "realtime_factor")
-                step_us[name][scen] = us
-                flags = sorted(
-                    {f"diverged: {m.get('diverged_cause')}" for m in ms if m.get("diverged")}
-                    | {f"failed: {m.get('failed')}" for m in ms if m.get("failed")}
-                )
-                mark = ""
-                if flags:
-                    i = foot.items.setdefault((name, "; ".join(flags)), len(foot.items) + 1)
-                    mark = f" [{i}]"
-                srow.append(foot.cell(name, cell, partial(_fmt_step, us=us)) + mark)
-                wrow.append(foot.cell(name, cell, partial(_fmt_wall, rt=rt)))
-                records.append(
-                    {
-                        "scenario": scen,
-                        "solver": name,
-                        "status": cell.status,
-                        "repeats": cell.repeats,
-                        "wall_s": cell.median_us / 1e6,
-                        "step_time_median_us": us,
-                        "realtime_factor": rt,
-                        "flags": "; ".join(flags),
-                        "message": cell.message,
-                    }
-                )
-            step.rows.append(srow)
-            wall.rows.append(wrow)
+            mark = ""
+            if flags:
+                i = foot.items.setdefault((name, "; ".join(flags)), len(foot.items) + 1)
+                mark = f" [{i}]"
+            srow.append(foot.cell(name, cell, partial(_fmt_step, us=us)) + mark)
+            wrow.append(foot.cell(name, cell, partial(_fmt_wall, rt=rt)))
+            records.append(
+                {
+                    "scenario": scen,
+                    "solver": name,
+                    "status": cell.status,
+                    "repeats": cell.repeats,
+                    "wall_s": cell.median_us / 1e6,
+                    "step_time_median_us": us,
+                    "realtime_factor": rt,
+                    "flags": "; ".join(flags),
+                    "message": cell.message,
+                }
+            )
+        step.rows.append(srow)
+        wall.rows.append(wrow)
     fig, axes = new_figure(1, width=8.0, height=4.5)
     ax = axes[0]
     width = 0.8 / max(len(names), 1)
@@ -179,8 +124,8 @@ def run_runs(config: BenchConfig, repeat: int | None, simulation: ModuleType) ->
         setup=[
             f"scenarios: {', '.join(scenarios) or '(none found)'}; each at its own level",
             f"duration {dur} of simulated time per run; median over {reps} run(s)",
-            "in process (a watched child), simulation.main_run(args) as `contopt run`; "
-            "step time = metrics.json step_time_median_s (stack build + solve per step)",
+            "in a watched child process, contopt.sim.simulate(scenario, solver, duration=...); "
+            "step time = its metrics' step_time_median_s (stack build + solve per step)",
         ],
         tables=[
             ("### median control step [us] (metrics step_time_median_s)", step),

@@ -23,8 +23,9 @@ Statuses of an :class:`Outcome`
     fails to exit cleanly also makes its case a crash.
 ``"timeout"``
     The case ran longer than its allowance, ``timeout_s`` seconds (a number, or a
-    function of the spec giving the number; ``None`` or ``inf``: no limit): its worker
-    was killed and replaced.
+    function of the spec giving the number; ``None`` or ``inf``: no limit), counted
+    from the moment it was sent to its worker (a new spawned worker's start-up counts
+    against its first case): its worker was killed and replaced.
 ``"idle"``
     With ``idle_s``: the case went ``idle_s`` seconds without calling :func:`beat`
     (counted from its start, then from its last beat; checked a few times a second): its
@@ -91,8 +92,11 @@ _NO_MARK = -(2**63)  # the marker slot before the case's first beat
 _POLL = 0.2  # longest wait between two looks at the heartbeats [s]
 _STOP_POLL = 0.1  # longest wait between two looks at ``stop`` [s]
 
-# the heartbeat of this process when it is a supervised worker: [count, marker]
-_HEART: Any = None
+# the heartbeat of this process when it is a supervised worker: the number of beats and
+# the last marker, in memory shared with the supervisor (None outside a worker)
+_COUNT: Any = None
+_MARK: Any = None
+_BEATS = 0
 
 
 def beat(marker: int = -1) -> None:
@@ -100,12 +104,14 @@ def beat(marker: int = -1) -> None:
 
     Restarts the idle clock of ``idle_s`` and records ``marker`` as the case's last one
     (:attr:`Outcome.marker`). Does nothing outside a worker of :func:`run_isolated`. Costs
-    two writes to shared memory.
+    two writes to shared memory (about 0.15 us).
     """
-    heart = _HEART
-    if heart is not None:
-        heart[0] += 1
-        heart[1] = marker
+    global _BEATS
+    count = _COUNT
+    if count is not None:
+        _BEATS += 1
+        count.value = _BEATS
+        _MARK.value = marker
 
 
 @dataclass
@@ -162,7 +168,7 @@ class PoolStats:
 def _serve(
     func: CaseFunction,
     conn: Connection,
-    heart: Any,
+    heart: tuple[Any, Any],
     quiet: bool | str,
     one_shot: bool,
     initializer: Callable[[], None] | None,
@@ -178,8 +184,8 @@ def _serve(
             faulthandler.disable()  # pytest's writes a crash's traceback to a saved stderr
             os.dup2(devnull, 2)
         os.close(devnull)
-    global _HEART
-    _HEART = heart
+    global _COUNT, _MARK
+    _COUNT, _MARK = heart
     if initializer is not None:
         initializer()
     while True:
@@ -190,7 +196,7 @@ def _serve(
         if msg is None:
             return
         index, spec = msg
-        heart[1] = _NO_MARK
+        _MARK.value = _NO_MARK
         t0 = time.perf_counter()
         status, value, error = "done", None, None
         try:
@@ -223,13 +229,14 @@ class _Worker:
         registry: list[_Worker],
     ) -> None:
         parent, child = ctx.Pipe()
-        self.heart = ctx.RawArray("q", 2)
-        self.heart[1] = _NO_MARK
+        self.count = ctx.RawValue("q", 0)
+        self.mark = ctx.RawValue("q", _NO_MARK)
         # a forked worker would write the caller's buffered output again at its exit
         sys.stdout.flush()
         sys.stderr.flush()
         self.proc = ctx.Process(
-            target=_serve, args=(func, child, self.heart, quiet, one_shot, initializer)
+            target=_serve,
+            args=(func, child, (self.count, self.mark), quiet, one_shot, initializer),
         )
         self.conn: Connection = parent
         self.job: int | None = None
@@ -246,12 +253,12 @@ class _Worker:
         self.job = index
         self.t0 = self.beat_t = time.perf_counter()
         self.allowance = allowance
-        self.beats = self.heart[0]
+        self.beats = self.count.value
         self.conn.send((index, spec))
 
     def observe(self, now: float) -> None:
         """Note a beat since the last look."""
-        count = self.heart[0]
+        count = self.count.value
         if count != self.beats:
             self.beats, self.beat_t = count, now
 
@@ -260,7 +267,7 @@ class _Worker:
         return min(self.t0 + self.allowance, idle)
 
     def marker(self) -> int | None:
-        m = int(self.heart[1])
+        m = int(self.mark.value)
         return None if m == _NO_MARK else m
 
     def close(self, kill: bool = False) -> int | None:
