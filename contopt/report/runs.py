@@ -298,7 +298,8 @@ def execute_run(spec: RunSpec, runs_dir: str) -> dict[str, Any]:
 
 
 def _worker_init() -> None:
-    """One BLAS thread in the workers (their stdout goes nowhere: ``quiet="stdout"``)."""
+    """One BLAS thread for what a worker starts after it (simulate limits BLAS itself);
+    the workers' stdout (solver banners) goes nowhere (``quiet="stdout"``)."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     os.environ.setdefault("MKL_NUM_THREADS", "1")
