@@ -1,14 +1,17 @@
 """Command line: ``contopt verify | bench | run | report``.
 
 Every failure ends with one line on stderr and a non-zero status: a usage error (2), a
-contopt error such as a missing or malformed scenario file (2), an interruption by
-Ctrl-C (130) or SIGTERM (143). Outputs are written last (``metrics.json`` of a run,
-``index.html`` of a report), so an interrupted command leaves none that look complete.
+contopt error such as a missing or malformed scenario file (2), a command whose optional
+packages are not installed (2: the line names the extra that installs them, e.g.
+``pip install contopt[sim]``), an interruption by Ctrl-C (130) or SIGTERM (143).
+Outputs are written last (``metrics.json`` of a run, ``index.html`` of a report), so an
+interrupted command leaves none that look complete.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import os
 import signal
 import sys
@@ -27,6 +30,66 @@ class OneLineParser(argparse.ArgumentParser):
 
     def error(self, message: str) -> NoReturn:
         self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+#: The extra that installs what each command needs, and the modules it imports first:
+#: a missing optional package raised while importing them (:data:`OPTIONAL`) ends the
+#: command with one line naming the extra instead of a traceback.
+NEEDS: dict[str, tuple[str, tuple[str, ...]]] = {
+    "verify": ("verify", ("contopt.verification.runner",)),
+    "bench": ("bench", ("contopt.bench", "matplotlib")),
+    "run": ("sim", ("contopt.sim",)),
+    "report": ("report", ("contopt.report", "contopt.sim", "contopt.verification.runner")),
+}
+
+#: Top-level modules of contopt's optional dependencies (an extra of ``pyproject.toml``).
+OPTIONAL = frozenset(
+    {
+        "mujoco",
+        "pinocchio",
+        "tomli",
+        "hypothesis",
+        "matplotlib",
+        "qpsolvers",
+        "proxsuite",
+        "osqp",
+        "daqp",
+        "quadprog",
+        "piqp",
+        "clarabel",
+        "highspy",
+        "scs",
+        "cvxpy",
+        "qpalm",
+    }
+)
+
+
+class MissingExtra(Exception):
+    """A command's optional package is not installed."""
+
+    def __init__(self, module: str, extra: str) -> None:
+        super().__init__(f"this command needs {module}: pip install contopt[{extra}]")
+
+
+def import_needs(command: str) -> None:
+    """Import the modules that ``command`` needs (:data:`NEEDS`).
+
+    Raises
+    ------
+    MissingExtra
+        One of them, or a module they import, is an optional package that is not
+        installed (or does not import); other import errors propagate.
+    """
+    extra, modules = NEEDS[command]
+    for name in modules:
+        try:
+            importlib.import_module(name)
+        except ImportError as exc:
+            top = (exc.name or "").partition(".")[0]
+            if top not in OPTIONAL:
+                raise
+            raise MissingExtra(top, extra) from exc
 
 
 class Terminated(BaseException):
@@ -156,8 +219,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     in_main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
     try:
+        import_needs(args.command)
         return int(args.func(args) or 0)
-    except ContoptError as exc:
+    except (ContoptError, MissingExtra) as exc:
         print(f"contopt {args.command}: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
