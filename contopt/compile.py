@@ -76,8 +76,14 @@ def _inequality_rows(
         c_lo = kp * (t.lower - t.value) - kd * edot - drift
         c_up = kp * (t.upper - t.value) - kd * edot - drift
     if fin_lo.all() and fin_up.all():
-        return (np.concatenate((t.J, t.J)), np.concatenate((ref_lo, ref_up)),
-                h_both, t.J, c_lo, c_up)
+        return (
+            np.concatenate((t.J, t.J)),
+            np.concatenate((ref_lo, ref_up)),
+            h_both,
+            t.J,
+            c_lo,
+            c_up,
+        )
     h_lo, h_up = h_both[: t.value.size], h_both[t.value.size :]
     Jr = np.vstack([t.J[fin_lo], t.J[fin_up]])
     ref = np.concatenate([ref_lo[fin_lo], ref_up[fin_up]])
@@ -105,17 +111,35 @@ def _single_task(t: Task, n: int) -> CompiledLevel:
     m = t.J.shape[0]
     h = t.activation
     return CompiledLevel(
-        J=t.J, ref=t.ref, h=h, unilateral=np.zeros(m, dtype=bool), A=t.J, b=t.ref,
-        w=None if h is None or (h == 1.0).all() else h, C=_no_rows(n), lo=_EMPTY, up=_EMPTY,
-        names=[t.name], weight=t.weight,
+        J=t.J,
+        ref=t.ref,
+        h=h,
+        unilateral=np.zeros(m, dtype=bool),
+        A=t.J,
+        b=t.ref,
+        w=None if h is None or (h == 1.0).all() else h,
+        C=_no_rows(n),
+        lo=_EMPTY,
+        up=_EMPTY,
+        names=[t.name],
+        weight=t.weight,
     )
 
 
 def _single_inequality(t: Inequality, n: int, level: Level) -> CompiledLevel:
     Jr, ref, h, C, lo, up = _inequality_rows(t, level)
     return CompiledLevel(
-        J=Jr, ref=ref, h=h, unilateral=np.ones(Jr.shape[0], dtype=bool), A=_no_rows(n),
-        b=_EMPTY, w=None, C=C, lo=lo, up=up, names=[t.name],
+        J=Jr,
+        ref=ref,
+        h=h,
+        unilateral=np.ones(Jr.shape[0], dtype=bool),
+        A=_no_rows(n),
+        b=_EMPTY,
+        w=None,
+        C=C,
+        lo=lo,
+        up=up,
+        names=[t.name],
     )
 
 

@@ -129,7 +129,7 @@ def test_table_and_cell_rendering() -> None:
 
 
 def test_blas_threads_are_restored() -> None:
-    from contopt.bench.common import _openblas_libraries, blas_threads
+    from contopt.runtime.threads import _openblas_libraries, blas_threads
 
     before = [int(get()) for _, _, get in _openblas_libraries()]
     with blas_threads(1) as desc:

@@ -490,3 +490,22 @@ def test_the_budget_is_a_parameter_of_simulate() -> None:
     assert m["failed"].endswith("beyond its budget of 10 s (the metrics cover the part simulated)")
     assert m["steps"] == 1
     assert not simulate("exp1", "continuous", duration=0.05, budget=Budget(60.0)).metrics["failed"]
+
+
+def test_the_run_cache_key_reads_the_simulation_code_only() -> None:
+    """The fingerprint in every run's key covers the code a run executes (solvers,
+    robot, simulation, core), not the report, bench, supervision or command line: editing
+    those must not throw away the cached runs."""
+    from contopt.report.runs import fingerprint_files
+
+    names = {name for name, _ in fingerprint_files()}
+    for needed in (
+        "contopt/sim/loop.py",
+        "contopt/inverse.py",
+        "solvers/continuous.py",
+        "contopt/robot/models/pa10.xml",
+        "solvers/backends/daqp_.py",
+    ):
+        assert needed in names, needed
+    for part in ("contopt/report/", "contopt/bench/", "contopt/runtime/", "contopt/cli.py"):
+        assert not any(n.startswith(part) for n in names), part

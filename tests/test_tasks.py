@@ -7,6 +7,7 @@ drift gets the paper's velocity and torque entries; a new scenario kind is one f
 
 from __future__ import annotations
 
+import sys
 import textwrap
 from pathlib import Path
 
@@ -167,8 +168,9 @@ def new_kind(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
 
     (tmp_path / "one_joint_test.py").write_text(textwrap.dedent(_KIND_FILE))
     monkeypatch.setattr(tasks_pkg, "__path__", [*tasks_pkg.__path__, str(tmp_path)])
-    monkeypatch.setattr(kinds, "_DISCOVERED", False)
     monkeypatch.setattr(kinds, "_KINDS", dict(kinds._KINDS))
+    monkeypatch.delitem(sys.modules, "contopt.robot.tasks.one_joint_test", raising=False)
+    tasks_pkg.discover()  # what importing the package does
     return tmp_path
 
 

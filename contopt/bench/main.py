@@ -26,8 +26,11 @@ import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
-from contopt.bench.common import BenchConfig, BenchResult, blas_threads, machine_info, write_result
+from contopt.bench.common import BenchConfig, BenchResult, write_result
 from contopt.exceptions import InputError
+from contopt.runtime.provenance import BASE_PACKAGES, machine_info
+from contopt.runtime.threads import blas_threads
+from contopt.solvers import backends
 
 NAMES = ("inverse", "stack", "scaling", "runs")
 DEFAULT = NAMES
@@ -142,7 +145,8 @@ def write_readme(folder: Path, header: list[str], ran: list[BenchResult]) -> Pat
         lines += ["", "## From earlier runs in this folder (see each file for its date)", ""]
         lines += [f"- [{n}]({n}.md): {TITLES[n]}" for n in earlier]
     lines += ["", "## Machine", ""]
-    lines += [f"- {k}: {v}" for k, v in machine_info().items()]
+    packages = [*BASE_PACKAGES, *(d for s in backends.specs() for d in s.distributions)]
+    lines += [f"- {k}: {v}" for k, v in machine_info(list(dict.fromkeys(packages))).items()]
     path = folder / "README.md"
     path.write_text("\n".join(lines) + "\n")
     return path

@@ -6,10 +6,7 @@ import dataclasses
 import datetime as _dt
 import os
 import platform
-import subprocess
 import sys
-from importlib import metadata
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -18,30 +15,11 @@ import contopt
 from contopt.report.render import GLStatus
 from contopt.report.runs import RunRecord, code_fingerprint
 from contopt.report.write import status_of
+from contopt.runtime.provenance import BASE_PACKAGES, git_state, versions
+from contopt.solvers import backends
 
 if TYPE_CHECKING:
     from contopt.report.build import Plan
-
-#: Backend packages whose versions go to config.json.
-PACKAGES = (
-    "numpy",
-    "scipy",
-    "mujoco",
-    "pin",
-    "qpsolvers",
-    "proxsuite",
-    "osqp",
-    "daqp",
-    "quadprog",
-    "piqp",
-    "clarabel",
-    "highspy",
-    "scs",
-    "cvxpy",
-    "matplotlib",
-    "hypothesis",
-    "threadpoolctl",
-)
 
 
 def _versions() -> dict[str, str | None]:
@@ -50,11 +28,8 @@ def _versions() -> dict[str, str | None]:
         "code": code_fingerprint(),
         "python": platform.python_version(),
     }
-    for p in PACKAGES:
-        try:
-            v[p] = metadata.version(p)
-        except metadata.PackageNotFoundError:
-            v[p] = None
+    packages = [*BASE_PACKAGES, *(d for s in backends.specs() for d in s.distributions)]
+    v.update(versions(list(dict.fromkeys(packages))))
     try:
         import qpsolvers
 
@@ -98,25 +73,10 @@ def _damping(sc: Any, solver: str) -> float | None:
 
 
 def _git() -> dict[str, Any] | None:
-    root = Path(contopt.__file__).resolve().parent.parent
-    try:
-        head = subprocess.run(
-            ["git", "-C", str(root), "rev-parse", "HEAD"],
-            capture_output=True,
-            text=True,
-            timeout=10,
-        )
-        dirty = subprocess.run(
-            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-            capture_output=True,
-            text=True,
-            timeout=10,
-        )
-    except (OSError, subprocess.TimeoutExpired):
+    state = git_state()
+    if state is None:
         return None
-    if head.returncode != 0:
-        return None
-    return {"commit": head.stdout.strip(), "modified_files": len(dirty.stdout.splitlines())}
+    return {"commit": state["commit"], "modified_files": state["modified_files"]}
 
 
 def make_config(

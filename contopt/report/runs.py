@@ -63,8 +63,9 @@ MAIN_KEYS = (
     "seed",
 )
 
-#: Sources that do not change a simulated run (excluded from the fingerprint).
-_NOT_RUN_CODE = ("report", "bench", "cli")
+#: Sources that do not change a simulated run (excluded from the fingerprint): these
+#: subpackages and modules of ``contopt``, and the verification suite.
+_NOT_RUN_CODE = ("report", "bench", "runtime", "cli.py", "__main__.py")
 
 
 @dataclass(frozen=True)
@@ -165,23 +166,33 @@ def _package_dirs() -> list[Path]:
     return [Path(contopt.__file__).parent, Path(solvers.__file__).parent]
 
 
-@lru_cache(maxsize=1)
-def code_fingerprint() -> str:
-    """contopt's version and a digest of the sources a simulated run depends on.
+def fingerprint_files() -> list[tuple[str, Path]]:
+    """``(name, path)`` of the sources a simulated run depends on, in a fixed order.
 
     Every ``.py``, ``.xml`` and ``.urdf`` file of ``contopt`` and ``contopt.solvers``
-    except the report, bench and command-line modules. The version alone does not
-    change while the code is being worked on; the digest does.
+    except those of :data:`_NOT_RUN_CODE` (the report, the benchmarks, process
+    supervision and the command line).
     """
-    h = hashlib.sha256()
+    out = []
     for root in _package_dirs():
         for p in sorted(root.rglob("*")):
             if p.suffix not in (".py", ".xml", ".urdf", ".stl", ".obj"):
                 continue
-            if "__pycache__" in p.parts or p.name.startswith(_NOT_RUN_CODE):
+            rel = p.relative_to(root).parts
+            if "__pycache__" in rel or (root.name == "contopt" and rel[0] in _NOT_RUN_CODE):
                 continue
-            h.update(str(p.relative_to(root)).encode())
-            h.update(p.read_bytes())
+            out.append((f"{root.name}/{'/'.join(rel)}", p))
+    return out
+
+
+@lru_cache(maxsize=1)
+def code_fingerprint() -> str:
+    """contopt's version and a digest of :func:`fingerprint_files`. The version alone
+    does not change while the code is being worked on; the digest does."""
+    h = hashlib.sha256()
+    for name, p in fingerprint_files():
+        h.update(name.split("/", 1)[1].encode())
+        h.update(p.read_bytes())
     return f"{contopt.__version__}+{h.hexdigest()[:12]}"
 
 

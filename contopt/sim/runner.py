@@ -35,9 +35,10 @@ from typing import Any
 
 import numpy as np
 
-from contopt.bench.common import blas_threads
 from contopt.exceptions import ScenarioError
 from contopt.robot import RobotModel
+from contopt.robot.tasks import task_kinds
+from contopt.runtime.threads import blas_threads
 from contopt.sim.budget import Budget, BudgetExceeded
 from contopt.sim.control import Controller
 from contopt.sim.loop import LoopOutcome, Trace, run_loop, stderr_progress
@@ -185,7 +186,7 @@ def simulate(
         (
             i
             for i, info in enumerate(controller.infos)
-            if any(k in ("visual", "frame_position") for k in info.kinds)
+            if any(task_kinds()[k].main for k in info.kinds)
         ),
         None,
     )

@@ -120,8 +120,6 @@ class Backend:
         self._cache.clear()
 
 
-
-
 def check_setting_names(
     backend: str, settings: dict[str, Any], known: Callable[[str], bool], where: str
 ) -> None:
@@ -130,5 +128,3 @@ def check_setting_names(
     unknown = sorted(k for k in settings if not known(k))
     if unknown:
         raise InputError(f"{backend} settings", f"names of {where}", f"unknown {unknown}")
-
-

@@ -14,6 +14,9 @@ declares a scenario task kind registers it (:mod:`.kinds`): a new kind is one ne
 module here.
 """
 
+import importlib
+import pkgutil
+
 from contopt.robot.tasks.base import Builder, InequalityBuilder, TaskBuilder
 from contopt.robot.tasks.frame_pose import FramePose
 from contopt.robot.tasks.frame_position import FramePosition
@@ -22,6 +25,17 @@ from contopt.robot.tasks.kinds import Param, TaskKind, register_kind, task_kinds
 from contopt.robot.tasks.obstacles import ObstacleAvoidance
 from contopt.robot.tasks.posture import Posture
 from contopt.robot.tasks.visual import VisualServo
+
+
+def discover() -> None:
+    """Import every module of this folder, so that the kinds they declare are registered
+    (the built-in ones are imported above; this finds a module added beside them)."""
+    for info in pkgutil.iter_modules(__path__):
+        if not info.name.startswith("_"):
+            importlib.import_module(f"{__name__}.{info.name}")
+
+
+discover()
 
 __all__ = [
     "Builder",
@@ -35,6 +49,7 @@ __all__ = [
     "TaskBuilder",
     "TaskKind",
     "VisualServo",
+    "discover",
     "register_kind",
     "task_kinds",
 ]

@@ -5,8 +5,9 @@ the kind's :class:`TaskKind` says which parameters the entry takes (a :class:`Pa
 each: its type, default and range, which the scenario reader checks, naming the file
 and the field on error) and how to build the :class:`~contopt.robot.tasks.base.Builder`
 from them. A kind is declared next to its builder, in the builder's own module of
-:mod:`contopt.robot.tasks`, with :func:`register_kind`; :func:`task_kinds` imports
-every module of that package, so that a new kind is one new file there.
+:mod:`contopt.robot.tasks`, with :func:`register_kind`. The package imports every
+module of its folder when it is imported (:func:`contopt.robot.tasks.discover`), so
+that a new kind is one new file there.
 
 Parameter types (``Param.type``): ``"number"`` (a finite float), ``"vector"`` (``size``
 finite floats; ``size = "n"``: one per joint), ``"angles"`` (one per joint, in the
@@ -19,8 +20,6 @@ with ``rate = True`` is a gain in 1/s: a time-scaled scenario
 
 from __future__ import annotations
 
-import importlib
-import pkgutil
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
@@ -102,7 +101,6 @@ class TaskKind:
 
 
 _KINDS: dict[str, TaskKind] = {}
-_DISCOVERED = False
 
 
 def register_kind(kind: TaskKind) -> TaskKind:
@@ -116,15 +114,8 @@ def register_kind(kind: TaskKind) -> TaskKind:
 
 
 def task_kinds() -> dict[str, TaskKind]:
-    """Every registered kind, by name (the modules of :mod:`contopt.robot.tasks` are
-    imported on the first call)."""
-    global _DISCOVERED
-    if not _DISCOVERED:
-        package = importlib.import_module("contopt.robot.tasks")
-        for info in pkgutil.iter_modules(package.__path__):
-            if not info.name.startswith("_"):
-                importlib.import_module(f"{package.__name__}.{info.name}")
-        _DISCOVERED = True
+    """Every registered kind, by name (importing this module imports its package, which
+    has registered every kind of its folder)."""
     return dict(_KINDS)
 
 
