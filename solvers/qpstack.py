@@ -158,7 +158,7 @@ class QPStackSolver(StackSolver):
         Relative tolerance of contopt's checks; default the backend's declared ``tolerance``.
     check_kkt : bool
         Also check each QP's KKT conditions (:func:`~.qp.kkt_error`, an NNLS per QP,
-        some 30 us): off by default for speed, on in the tests.
+        an NNLS per QP): off by default for speed, on in the tests.
     **settings
         Passed to the backend (e.g. ``eps_abs`` for ProxQP or OSQP).
     """

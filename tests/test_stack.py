@@ -143,3 +143,17 @@ def test_a_singular_factor_is_refused_not_ignored() -> None:
         normalise(np.array([[3.0, 4.0]]), L)
     with pytest.raises(np.linalg.LinAlgError):
         from_normalised(np.array([3.0, 4.0]), L)
+
+
+def test_arguments_after_the_inertia_are_keyword_only(rng: np.random.Generator) -> None:
+    """``solve_torque(tasks, A, b)`` used to put ``b`` into ``solver`` (the interface
+    and the solver method ordered their arguments differently): both refuse it now."""
+    tasks = [Task(rng.standard_normal((3, N)), rng.standard_normal(3))]
+    A, b = np.eye(N), rng.standard_normal(N)
+    with pytest.raises(TypeError):
+        contopt.solve_torque(tasks, A, b)  # type: ignore[misc]
+    with pytest.raises(TypeError):
+        contopt.make_solver("pinv").solve_torque(tasks, A, b)  # type: ignore[misc]
+    one = contopt.solve_torque(tasks, A, solver="pinv", bias=b).tau
+    two = contopt.make_solver("pinv").solve_torque(tasks, A, bias=b).tau
+    np.testing.assert_array_equal(one, two)

@@ -104,7 +104,7 @@ def beat(marker: int = -1) -> None:
 
     Restarts the idle clock of ``idle_s`` and records ``marker`` as the case's last one
     (:attr:`Outcome.marker`). Does nothing outside a worker of :func:`run_isolated`. Costs
-    two writes to shared memory (about 0.15 us).
+    two writes to shared memory (keep them outside a timed window).
     """
     global _BEATS
     count = _COUNT

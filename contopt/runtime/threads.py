@@ -2,7 +2,7 @@
 
 At the sizes of a control step (n <= 56) threads never pay, and on cores shared with
 other work a multi-threaded OpenBLAS call can take milliseconds instead of microseconds
-(seen here: 20 ms against 0.6 ms per torque step under load): the simulation and the
+(PITFALLS.md, multi-threaded OpenBLAS under load): the simulation and the
 benchmarks run one-thread BLAS, like a control loop pinned to one core.
 """
 
@@ -54,7 +54,7 @@ def blas_threads(n: int | None) -> Iterator[str]:
 
     At the sizes benchmarked here (n <= 56) threads do not pay, and with the cores
     shared with other work a multi-threaded OpenBLAS call can take milliseconds instead
-    of microseconds (seen here: 20 ms against 0.6 ms per torque step under load): the
+    of microseconds (PITFALLS.md): the
     benchmarks time one-thread BLAS, like a control loop pinned to one core. Uses
     threadpoolctl when installed, else OpenBLAS's own ``*_set_num_threads`` through
     ctypes. Yields a description of what was done, for the report.

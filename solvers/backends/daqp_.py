@@ -11,7 +11,7 @@ that ``setup`` accepts it) makes its LDP transform so ill-conditioned that a fif
 the levels come back "infeasible". The defaults here, ``eps_prox = 1e-2`` and
 ``eta_prox = 1e-13``, agree with the other backends to 1e-6 on random stacks; on
 degenerate levels (flat directions) the proximal iterations are slow, hence
-``iter_limit = 100000`` (a level took 75000 iterations, 66 ms, cold). Its
+``iter_limit = 100000`` (a level took 75000 iterations, cold). Its
 hierarchical mode is not used: the cascade is contopt's, one QP per level.
 """
 

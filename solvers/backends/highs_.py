@@ -4,7 +4,7 @@ HiGHS 1.16 reports a convex QP whose Hessian is singular "Unbounded" (it takes a
 direction for a descent ray): it gets the relative regularisation of
 :mod:`._qpsolvers` (``needs_pd``). Its QP solver sometimes cycles on these small
 degenerate QPs (tighter feasibility tolerances than the default 1e-7 make it worse):
-a 50 ms time limit bounds the cost of a failure (a step takes it 2-10 ms). Its own
+a 50 ms time limit bounds the cost of a failure (several of its usual steps). Its own
 ``qp_regularization_value`` (default 1e-7) biases its answers by up to 2e-3 on
 ill-conditioned levels and turns some QPs "Unbounded"; without it some QPs end "Solve
 error": the first attempt goes without, the retry with the default. HiGHS reports an

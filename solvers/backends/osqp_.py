@@ -13,7 +13,8 @@ least-norm level "solved inaccurate" after 200000 iterations.
 
 With osqp >= 1.0 the step calls the compiled solver held by ``OSQP._solver``
 directly when it has the expected methods: the public ``update``/``solve`` wrap it
-in about 40 us of Python each (a namespace of every info field per solve); otherwise
+in Python that costs more than the solve at these sizes (a namespace of every info
+field per solve; the timings are in the bench reports); otherwise
 the public API is used.
 """
 

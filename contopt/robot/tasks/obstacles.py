@@ -251,7 +251,8 @@ class ObstacleAvoidance(InequalityBuilder):
 
 
 def _cross(a: FloatArray, b: FloatArray) -> FloatArray:
-    """Cross product over the last axis, with broadcasting (np.cross costs ~20 us a call)."""
+    """Cross product over the last axis, with broadcasting (``np.cross`` checks its
+    arguments at a cost above that of the products at these sizes)."""
     a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
     b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
     return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
