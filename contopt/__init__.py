@@ -11,6 +11,7 @@ from contopt.exceptions import (
     EnumerationTooLarge,
     InfeasibleProblem,
     InputError,
+    MissingDependency,
     ScenarioError,
     SimulationDiverged,
     SolverError,
@@ -32,7 +33,9 @@ __version__ = "0.1.0"
 
 
 def available_solvers() -> list[str]:
-    """Names of the solvers that really work in this installation."""
+    """Names of the solvers whose packages are installed here (found without importing
+    them; a package that is present but broken fails when its solver is built, with
+    :class:`SolverNotAvailable`)."""
     return _available_solvers()
 
 
@@ -42,6 +45,7 @@ __all__ = [
     "InfeasibleProblem",
     "Inequality",
     "InputError",
+    "MissingDependency",
     "InverseOptions",
     "ScenarioError",
     "SimulationDiverged",

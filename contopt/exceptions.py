@@ -61,3 +61,13 @@ class ScenarioError(ContoptError):
 
 class SimulationDiverged(ContoptError):
     """The simulation produced non-finite values or left the model's range of sense."""
+
+
+class MissingDependency(ContoptError, ImportError):
+    """An optional package that a feature needs is not installed; the message names the
+    extra of contopt that installs it."""
+
+    def __init__(self, what: str, module: str, extra: str) -> None:
+        self.module = module
+        self.extra = extra
+        super().__init__(f"{what} needs {module}: pip install contopt[{extra}]")

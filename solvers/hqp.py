@@ -1,5 +1,5 @@
 r"""Hierarchical QP baseline ``hqp-<backend>``: the lexicographic cascade of Kanoun,
-Lamiraux and Wieber (2011), one QP per priority level; registers ``wqp-*`` too.
+Lamiraux and Wieber (2011), one QP per priority level.
 
 Level :math:`i` (rows :math:`E_i, e_i, C_i, lo_i, up_i` of :mod:`.qpstack`) solves,
 over :math:`z = (x, s)` with one slack per inequality row,

@@ -157,8 +157,8 @@ class QPStackSolver(StackSolver):
     tolerance : float, optional
         Relative tolerance of contopt's checks; default the backend's declared ``tolerance``.
     check_kkt : bool
-        Also check each QP's KKT conditions (:func:`~.qp.kkt_error`, an NNLS per QP,
-        an NNLS per QP): off by default for speed, on in the tests.
+        Also check each QP's KKT conditions (:func:`~.qp.kkt_error`, an NNLS per QP):
+        off by default for speed, on in the tests.
     **settings
         Passed to the backend (e.g. ``eps_abs`` for ProxQP or OSQP).
     """

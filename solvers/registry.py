@@ -32,7 +32,8 @@ def register_missing(name: str, why: str) -> None:
 
 
 def available_solvers() -> list[str]:
-    """Names of the solvers whose packages are installed here, in listing order."""
+    """Names of the solvers whose packages are installed here, in listing order (found
+    without importing them; a broken package fails in :func:`make_solver`)."""
     return list(_FACTORIES)
 
 

@@ -202,3 +202,21 @@ def test_runs_of_the_real_simulation(monkeypatch: pytest.MonkeyPatch) -> None:
     assert rec["continuous"]["realtime_factor"] > 0 and not rec["continuous"]["flags"]
     assert rec["no-such-solver"]["status"] == "error"
     assert "SolverNotAvailable" in rec["no-such-solver"]["message"]
+
+
+def test_runs_without_the_simulation_is_refused_before_timing(
+    monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    """``contopt bench`` (all benchmarks) in an install without the sim extra: one contopt
+    error naming the extra, before minutes of timing, not a traceback at the end."""
+    import importlib.util
+
+    from contopt import MissingDependency
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda n, *a: None if n == "mujoco" else real(n, *a)
+    )
+    with pytest.raises(MissingDependency, match=r"mujoco: pip install contopt\[sim\]"):
+        bench.main([], out=str(tmp_path), config=BenchConfig.tiny())
+    assert not any(tmp_path.iterdir())  # nothing was timed or written

@@ -18,7 +18,7 @@ HQP = [s for s in contopt.available_solvers() if s.startswith("hqp-")]
 WQP = [s for s in contopt.available_solvers() if s.startswith("wqp-")]
 QP = HQP + WQP
 
-#: Agreement expected with the exact answer, per backend (one table, in qpdata_).
+#: Agreement expected with the exact answer, per backend (built from the backends' declarations).
 TOL = AGREEMENT
 
 

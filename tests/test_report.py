@@ -492,20 +492,38 @@ def test_the_budget_is_a_parameter_of_simulate() -> None:
     assert not simulate("exp1", "continuous", duration=0.05, budget=Budget(60.0)).metrics["failed"]
 
 
-def test_the_run_cache_key_reads_the_simulation_code_only() -> None:
+def test_the_run_cache_key_reads_the_simulation_code_only(tmp_path: Path) -> None:
     """The fingerprint in every run's key covers the code a run executes (solvers,
-    robot, simulation, core), not the report, bench, supervision or command line: editing
-    those must not throw away the cached runs."""
+    robot, simulation, core), not the report, bench, supervision, verification or command
+    line: editing those must not throw away the cached runs. Checked in this checkout and
+    in an installed layout (``contopt/solvers`` inside ``contopt``)."""
     from contopt.report.runs import fingerprint_files
 
-    names = {name for name, _ in fingerprint_files()}
-    for needed in (
-        "contopt/sim/loop.py",
-        "contopt/inverse.py",
-        "solvers/continuous.py",
-        "contopt/robot/models/pa10.xml",
-        "solvers/backends/daqp_.py",
-    ):
-        assert needed in names, needed
-    for part in ("contopt/report/", "contopt/bench/", "contopt/runtime/", "contopt/cli.py"):
-        assert not any(n.startswith(part) for n in names), part
+    def check(names: set[str]) -> None:
+        for needed in (
+            "contopt/sim/loop.py",
+            "contopt/inverse.py",
+            "contopt/solvers/continuous.py",
+            "contopt/solvers/backends/daqp_.py",
+            "contopt/robot/models/pa10.xml",
+        ):
+            assert needed in names, needed
+        for part in ("report/", "bench/", "runtime/", "cli.py", "verification/"):
+            assert not any(n.startswith(f"contopt/{part}") for n in names), part
+
+    here = dict(fingerprint_files())
+    check(set(here))
+    # the same sources laid out as pip installs them
+    installed = tmp_path / "contopt"
+    for name, path in here.items():
+        dest = tmp_path / name
+        dest.parent.mkdir(parents=True, exist_ok=True)
+        dest.write_bytes(path.read_bytes())
+    for extra in ("report/build.py", "verification/suite.py", "solvers/__init__.py"):
+        (installed / extra).parent.mkdir(parents=True, exist_ok=True)
+        (installed / extra).touch()
+    layout = {"contopt": installed, "contopt/solvers": installed / "solvers"}
+    names = [n for n, _ in fingerprint_files(layout)]
+    assert len(names) == len(set(names))  # nothing counted twice
+    check(set(names))
+    assert set(names) == set(here)

@@ -445,3 +445,15 @@ def test_visual_task_matches_contopt_vision() -> None:
 def test_activation_switch_count() -> None:
     a = np.array([[0.0, 0.0], [0.2, 0.0], [0.0, 0.0], [0.5, 1.0], [0.7, 1.0]])
     assert activation_switches(a) == 4
+
+
+def test_a_bad_budget_is_an_input_error() -> None:
+    from contopt.sim import Budget
+
+    for bad in (-1.0, float("nan"), "10"):
+        with pytest.raises(contopt.InputError, match="budget seconds"):
+            Budget(bad)  # type: ignore[arg-type]
+    with pytest.raises(contopt.InputError, match="budget project_margin"):
+        Budget(10.0, project_margin=0.0)
+    with pytest.raises(contopt.InputError, match="budget"):
+        simulate("exp1", "continuous", duration=0.01, budget=10.0)  # type: ignore[arg-type]

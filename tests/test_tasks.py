@@ -149,6 +149,7 @@ class OneJoint(TaskBuilder):
 KIND = register_kind(
     TaskKind(
         name="one_joint_test",
+        builder=OneJoint,
         params=(
             Param("joint", "number", 0.0, nonneg=True),
             Param("target", "number", 0.0),
@@ -220,3 +221,17 @@ def test_every_kind_declares_a_rate_gain_and_builds_from_its_defaults() -> None:
         assert any(p.name == "gain" and p.rate for p in kind.params), kind.name
         assert kind.doc, kind.name
     assert "joint_limits" in kinds.describe()
+
+
+def test_torque_gains_are_the_earlier_formulas_to_the_last_bit(pa10: RobotModel) -> None:
+    """kp = lam * lam for the joint-space and frame tasks, lam**2 for the visual task, as
+    before the base class (x**2 and x*x differ in the last bit for some x)."""
+    rng = np.random.default_rng(11)
+    q0 = np.deg2rad([0, 30, 0, 60, 0, 45, 0])
+    R, p = pa10.frame_placement(q0, "camera")
+    points = p + 0.5 * R[:, 2] + 0.05 * np.array([[1, 1, 0], [-1, 1, 0], [-1, -1, 0], [1, -1, 0]])
+    for lam in rng.uniform(0.1, 50.0, 200):
+        assert Posture(pa10, q0, lam).kp == lam * lam
+        assert FramePosition(pa10, "ee", [0.5, 0.0, 0.6], lam).kp == lam * lam
+        assert VisualServo(pa10, points, [0.0, 0.0, 0.5], lam).kp == lam**2
+        assert Posture(pa10, q0, lam).kd == 2.0 * lam

@@ -22,12 +22,13 @@ ratios measured in one run.
 from __future__ import annotations
 
 import datetime as _dt
+import importlib.util
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from contopt.bench.common import BenchConfig, BenchResult, write_result
-from contopt.exceptions import InputError
+from contopt.exceptions import InputError, MissingDependency
 from contopt.runtime.provenance import BASE_PACKAGES, machine_info
 from contopt.runtime.threads import blas_threads
 from contopt.solvers import backends
@@ -84,6 +85,8 @@ def main(
         0. Unknown names raise :class:`~contopt.exceptions.InputError` before anything runs.
     """
     names = _selected(what)
+    if "runs" in names:
+        _check_runs_dependencies()
     if repeat is not None and (not isinstance(repeat, int) or repeat < 1):
         raise InputError("--repeat", "an integer >= 1", repr(repeat))
     cfg = config or BenchConfig()
@@ -101,6 +104,17 @@ def main(
     write_readme(folder, header, ran)
     print(f"\n(report: {folder / 'README.md'})")
     return 0
+
+
+#: Modules the ``runs`` benchmark needs beside the others' (the simulation).
+RUNS_NEED = ("mujoco", "pinocchio")
+
+
+def _check_runs_dependencies() -> None:
+    """Refuse ``runs`` before anything is timed when the simulation is not installed."""
+    for module in RUNS_NEED:
+        if importlib.util.find_spec(module) is None:
+            raise MissingDependency("the runs benchmark", module, "sim")
 
 
 def _run_one(name: str, cfg: BenchConfig, repeat: int | None) -> BenchResult:

@@ -63,8 +63,8 @@ MAIN_KEYS = (
     "seed",
 )
 
-#: Sources that do not change a simulated run (excluded from the fingerprint): these
-#: subpackages and modules of ``contopt``, and the verification suite.
+#: Subpackages and modules of ``contopt`` that do not change a simulated run (excluded
+#: from the fingerprint, with the verification suite).
 _NOT_RUN_CODE = ("report", "bench", "runtime", "cli.py", "__main__.py")
 
 
@@ -160,29 +160,37 @@ class RunRecord:
         return arrays, json.loads(meta.read_text())
 
 
-def _package_dirs() -> list[Path]:
+def _package_dirs() -> dict[str, Path]:
+    """``{installed name: folder}`` of ``contopt`` and of ``contopt.solvers`` (a folder of
+    its own in a checkout, ``contopt/solvers`` in an installed tree)."""
     import contopt.solvers as solvers
 
-    return [Path(contopt.__file__).parent, Path(solvers.__file__).parent]
+    return {
+        "contopt": Path(contopt.__file__).parent,
+        "contopt/solvers": Path(solvers.__file__).parent,
+    }
 
 
-def fingerprint_files() -> list[tuple[str, Path]]:
-    """``(name, path)`` of the sources a simulated run depends on, in a fixed order.
+def fingerprint_files(roots: dict[str, Path] | None = None) -> list[tuple[str, Path]]:
+    """``(installed name, path)`` of the sources a simulated run depends on, in order.
 
     Every ``.py``, ``.xml`` and ``.urdf`` file of ``contopt`` and ``contopt.solvers``
     except those of :data:`_NOT_RUN_CODE` (the report, the benchmarks, process
-    supervision and the command line).
+    supervision, the command line) and the verification suite, named by their place in
+    an installed tree whatever the layout (``roots``: :func:`_package_dirs`).
     """
-    out = []
-    for root in _package_dirs():
+    roots = _package_dirs() if roots is None else roots
+    skip = {*_NOT_RUN_CODE, "verification", "solvers"}  # solvers: from its own root
+    out: dict[str, Path] = {}
+    for prefix, root in roots.items():
         for p in sorted(root.rglob("*")):
             if p.suffix not in (".py", ".xml", ".urdf", ".stl", ".obj"):
                 continue
             rel = p.relative_to(root).parts
-            if "__pycache__" in rel or (root.name == "contopt" and rel[0] in _NOT_RUN_CODE):
+            if "__pycache__" in rel or (prefix == "contopt" and rel[0] in skip):
                 continue
-            out.append((f"{root.name}/{'/'.join(rel)}", p))
-    return out
+            out[f"{prefix}/{'/'.join(rel)}"] = p
+    return sorted(out.items())
 
 
 @lru_cache(maxsize=1)
@@ -191,7 +199,7 @@ def code_fingerprint() -> str:
     does not change while the code is being worked on; the digest does."""
     h = hashlib.sha256()
     for name, p in fingerprint_files():
-        h.update(name.split("/", 1)[1].encode())
+        h.update(name.encode())
         h.update(p.read_bytes())
     return f"{contopt.__version__}+{h.hexdigest()[:12]}"
 

@@ -18,6 +18,7 @@ tests.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from dataclasses import dataclass
 from importlib.resources import as_file, files
@@ -189,7 +190,19 @@ class RobotModel:
         return fid
 
     def check_q(self, q: ArrayLike, name: str = "q") -> FloatArray:
-        """Return ``q`` as a finite float array of shape (n,) (raises InputError)."""
+        """Return ``q`` as a finite float array of shape (n,) (raises InputError).
+
+        A float64 array of the right shape whose sum is finite is returned as it is (one
+        reduction: the builders call this at every step); anything else goes through
+        the full check, which names what is wrong.
+        """
+        if (
+            type(q) is np.ndarray
+            and q.dtype == np.float64
+            and q.shape == (self.n,)
+            and math.isfinite(float(np.add.reduce(q)))
+        ):
+            return q
         return as_vector(q, name, self.n)
 
     def neutral(self) -> FloatArray:

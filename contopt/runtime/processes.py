@@ -445,7 +445,7 @@ def run_isolated(
                 if finish(o):
                     stopping = True
                     break
-                if pending or not per_case:
+                if pending or not per_case:  # a fresh worker replaces the dead one
                     pool[k] = start()
                     feed(pool[k])
         # stopped: the cases running and those not started are cancelled

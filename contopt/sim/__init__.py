@@ -7,6 +7,7 @@ TOML scenario files (the built-in ones are in ``contopt/sim/scenarios/``),
 reduces a trace to numbers and :mod:`contopt.sim.runner` ties them together.
 """
 
+from contopt.sim.budget import Budget, BudgetExceeded
 from contopt.sim.runner import (
     METRIC_KEYS,
     RunResult,
@@ -23,6 +24,8 @@ from contopt.sim.runner import (
 
 __all__ = [
     "METRIC_KEYS",
+    "Budget",
+    "BudgetExceeded",
     "RunResult",
     "Scenario",
     "Trace",

@@ -17,7 +17,7 @@ import math
 import time
 from dataclasses import dataclass
 
-from contopt.exceptions import SolverError
+from contopt.exceptions import InputError, SolverError
 
 #: From this many seconds of wall time on, a run's pace is projected to its end.
 PROJECT_AFTER = 2.0
@@ -50,8 +50,15 @@ class Budget:
     project_margin: float = PROJECT_MARGIN
 
     def __post_init__(self) -> None:
-        if math.isnan(self.seconds) or self.seconds < 0:
-            raise ValueError(f"budget: expected a number of seconds >= 0, got {self.seconds!r}")
+        for name, v, strict in (
+            ("seconds", self.seconds, False),
+            ("project_after", self.project_after, False),
+            ("project_margin", self.project_margin, True),
+        ):
+            ok = isinstance(v, int | float) and not isinstance(v, bool) and not math.isnan(v)
+            if not (ok and (v > 0 if strict else v >= 0)):
+                expected = "a number > 0" if strict else "a number >= 0"
+                raise InputError(f"budget {name}", expected, repr(v))
 
     def start(self, steps: int) -> BudgetClock:
         """A clock started now, for a run of ``steps`` control steps."""

@@ -11,8 +11,9 @@ Public entry points:
   a scenario used by tests and quick reports).
 
 The pieces: :mod:`contopt.sim.scenario` (TOML files), :mod:`contopt.sim.control`
-(task builders, the visual task, the stack), :mod:`contopt.sim.loop` (the MuJoCo loop,
-servo, events, divergence) and :mod:`contopt.sim.metrics`.
+(the task builders of the stack, through the kind registry of
+:mod:`contopt.robot.tasks.kinds`, and the solver), :mod:`contopt.sim.loop` (the MuJoCo
+loop, servo, events, divergence, budget) and :mod:`contopt.sim.metrics`.
 
 ``trace.npz`` arrays (T control steps, n joints): ``t`` (T,), ``q`` (T, n), ``dq``
 (T, n) measured, ``command`` (T, n) (``dq`` command at velocity level, ``tau`` at
@@ -35,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from contopt.exceptions import ScenarioError
+from contopt.exceptions import InputError, ScenarioError
 from contopt.robot import RobotModel
 from contopt.robot.tasks import task_kinds
 from contopt.runtime.threads import blas_threads
@@ -152,6 +153,8 @@ def simulate(
     SolverNotAvailable
         An unknown solver name.
     """
+    if budget is not None and not isinstance(budget, Budget):
+        raise InputError("budget", "a contopt.sim.Budget (or None)", type(budget).__name__)
     sc = load_scenario(scenario).time_scaled(duration_scale)
     lvl = sc.level if level is None else level
     if lvl not in ("velocity", "torque"):

@@ -2,7 +2,7 @@ r"""Scenario files: a TOML description of one simulated experiment, read and che
 
 A scenario names the robot, its initial configuration, the control level, the duration
 and control period, the stack (an ordered list of priority levels, highest first) and
-timed events. Built-in scenarios (``contopt/scenarios/*.toml``) load by name, any other
+timed events. Built-in scenarios (``contopt/sim/scenarios/*.toml``) load by name, any other
 path loads a user's file; :func:`load_scenario` also accepts overrides of top-level
 options written ``"NAME:key=value,key=value"`` (values in TOML syntax), for example
 ``"exp2:limits_priority='bottom'"``.
@@ -469,34 +469,27 @@ def _read_task(r: TableReader, to_rad: float, n_q0: int) -> TaskSpec:
 
 
 def _read_param(r: TableReader, param: Param, to_rad: float, n_q0: int) -> Any:
-    """One parameter of a task table, checked against its declaration."""
-    key, optional = param.name, param.default is None
-    default = None if param.required else param.default
+    """One parameter of a task table, checked against its declaration: a field that is
+    absent takes the declared default (a required one is an error naming the field)."""
+    key = param.name
+    if r.get(key) is None and not param.required:
+        return param.default
     if param.type == "number":
         return r.number(
-            key,
-            default,
-            positive=param.positive,
-            nonneg=param.nonneg,
-            maximum=param.maximum,
-            optional=optional,
+            key, None, positive=param.positive, nonneg=param.nonneg, maximum=param.maximum
         )
     if param.type in ("vector", "angles"):
         size = n_q0 if param.type == "angles" or param.size == "n" else param.size
-        v = r.vector(key, size, optional=optional or not param.required)  # type: ignore[arg-type]
-        if v is None:
-            return default
+        v = r.vector(key, size)  # type: ignore[arg-type]
         return tuple(x * to_rad for x in v) if param.type == "angles" else v
     if param.type == "points":
         return r.points(key, 3, at_least=param.at_least)
     if param.type == "string":
-        return r.string(key, default)
+        return r.string(key, None)
     if param.type == "strings":
         v = r.get(key)
-        if v is None:
-            return default
         if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
-            raise r.fail(key, "a list of names", v)
+            raise r.fail(key, param.expected or "a list of names", v)
         return tuple(v)
     raw = r.get(key)  # spheres
     if not isinstance(raw, list) or not raw:

@@ -47,7 +47,7 @@ class CvxpyBackend(Backend):
         super().__init__()
         self._cp = cvxpy
         self.solver = solver
-        # see qpsolvers_: Clarabel's default gap tolerance leaves degenerate bounds 3e-4 inside
+        # see clarabel_: Clarabel's default gap tolerance leaves degenerate bounds 3e-4 inside
         defaults = {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12} if solver == "CLARABEL" else {}
         self.settings = {**defaults, **settings}
 

@@ -2,7 +2,7 @@
 infeasible level, a start outside the joint limits.
 
 Each ``*_case`` function takes a small picklable spec and returns a dict of
-primitives, so that the process pool (:mod:`.pool`) can run it; the
+primitives, so that the process pool (:mod:`contopt.runtime.processes`) can run it; the
 ``*_specs`` functions list the specs of a campaign.
 
 * NaN injection (:func:`nan_case`): a NaN in a Jacobian, a reference, an

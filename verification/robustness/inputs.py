@@ -8,7 +8,7 @@ answer, which shows the classification can see an answer.
 
 :func:`classify` runs one call and says what it did: raised a contopt error (the
 aim), raised a foreign exception, or returned an answer (silent). Crashes are seen by
-the process pool that runs the cases (:mod:`.pool`).
+the process pool that runs the cases (:mod:`contopt.runtime.processes`).
 """
 
 from __future__ import annotations
@@ -430,7 +430,7 @@ def _torque(
     inertia: Callable[[Rng], Any] | None = None,
     bias: Callable[[Rng], Any] | None = None,
 ) -> Build:
-    """``solve_torque(tasks(rng), inertia(rng), solver, bias=bias(rng))``."""
+    """``solve_torque(tasks(rng), inertia(rng), solver=solver, bias=bias(rng))``."""
 
     def build(r: Rng) -> Thunk:
         t = tasks(r)

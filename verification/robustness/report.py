@@ -1,4 +1,7 @@
-"""Markdown tables and PNG figures of the robustness campaigns (:mod:`.robustness`)."""
+"""Markdown tables and PNG figures of the robustness campaigns.
+
+The campaigns are those of :mod:`contopt.verification.robustness`.
+"""
 
 from __future__ import annotations
 

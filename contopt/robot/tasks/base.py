@@ -136,7 +136,7 @@ class TaskBuilder(Builder):
     ) -> None:
         super().__init__(model, name)
         self.gain = as_positive(gain, "gain")
-        self.kp = self.gain**2 if kp is None else as_positive(kp, "kp", allow_zero=True)
+        self.kp = self.gain * self.gain if kp is None else as_positive(kp, "kp", allow_zero=True)
         self.kd = 2.0 * self.gain if kd is None else as_positive(kd, "kd", allow_zero=True)
         self.weight = as_positive(weight, "weight")
 
@@ -169,19 +169,19 @@ class TaskBuilder(Builder):
 
 
 class InequalityBuilder(Builder):
-    """A unilateral task ``lower <= e(q) <= upper``: define :meth:`evaluate` (and
-    :meth:`rates` when the Jacobian varies), set ``lower``, ``upper``, ``buffer`` (arrays
-    of the rows' shape) and ``gain``.
+    """A unilateral task ``lower <= e(q) <= upper``: define :meth:`evaluate`, :meth:`bounds`
+    (and :meth:`rates` when the Jacobian varies), and set ``gain``.
 
     :meth:`row_names` names the activated rows (the lower-side rows of the finite lower
     bounds, then the upper-side rows of the finite upper bounds, as
     :func:`contopt.compile.compile_stack` orders them).
     """
 
-    lower: FloatArray
-    upper: FloatArray
-    buffer: FloatArray
     gain: float
+
+    @abstractmethod
+    def bounds(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``(lower, upper, buffer)``, each of the rows' shape (m,), read-only."""
 
     @abstractmethod
     def evaluate(self, q: FloatArray) -> tuple[FloatArray, FloatArray, object]:
@@ -195,27 +195,28 @@ class InequalityBuilder(Builder):
 
     def row_names(self) -> list[str]:
         """Names of the activated rows (see the class docstring)."""
-        lo = [f"{self.name}[{i}]_min" for i, b in enumerate(self.lower) if b != -np.inf]
-        up = [f"{self.name}[{i}]_max" for i, b in enumerate(self.upper) if b != np.inf]
+        lower, upper, _ = self.bounds()
+        lo = [f"{self.name}[{i}]_min" for i, b in enumerate(lower) if b != -np.inf]
+        up = [f"{self.name}[{i}]_max" for i, b in enumerate(upper) if b != np.inf]
         return lo + up
 
     def velocity_trusted(self, q: FloatArray) -> Inequality:
         """``lower <= e <= upper`` with ``J = de/dq``."""
         e, J, _ = self.evaluate(q)
-        return Inequality.trusted(
-            J, e, self.lower, self.upper, self.buffer, self.gain, name=self.name
-        )
+        lower, upper, buffer = self.bounds()
+        return Inequality.trusted(J, e, lower, upper, buffer, self.gain, name=self.name)
 
     def torque_trusted(self, q: FloatArray, dq: FloatArray) -> Inequality:
         """As :meth:`velocity_trusted`, with ``velocity = e_dot`` and ``drift = dJ dq``."""
         e, J, aux = self.evaluate(q)
         edot, drift = self.rates(q, dq, J, aux)
+        lower, upper, buffer = self.bounds()
         return Inequality.trusted(
             J,
             e,
-            self.lower,
-            self.upper,
-            self.buffer,
+            lower,
+            upper,
+            buffer,
             self.gain,
             velocity=edot,
             drift=drift,

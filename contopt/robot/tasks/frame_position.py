@@ -93,6 +93,7 @@ def _build(robot: RobotModel, p: dict[str, Any], q0: FloatArray, name: str) -> F
 KIND = register_kind(
     TaskKind(
         name="frame_position",
+        builder=FramePosition,
         params=(
             Param("frame", "string", "ee"),
             Param("target", "vector", size=3, doc="[m]"),
@@ -100,7 +101,6 @@ KIND = register_kind(
             Param("weight", "number", 1.0, positive=True),
         ),
         build=_build,
-        main=True,
         doc="position of a frame's origin in the world.",
     )
 )

@@ -57,6 +57,10 @@ class JointLimits(InequalityBuilder):
         self.J = frozen(np.eye(model.n)[rows])  # (m, n)
         self._zero_drift = frozen(np.zeros(rows.size))
 
+    def bounds(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``(q_min, q_max, buffer)`` of the limited joints [rad]."""
+        return self.lower, self.upper, self.buffer
+
     def evaluate(self, q: FloatArray) -> tuple[FloatArray, FloatArray, object]:
         """``(q[rows], I[rows], None)``."""
         return q[self.rows], self.J, None
@@ -80,6 +84,7 @@ def _build(robot: RobotModel, p: dict[str, Any], q0: FloatArray, name: str) -> J
 KIND = register_kind(
     TaskKind(
         name="joint_limits",
+        builder=JointLimits,
         params=(
             Param(
                 "buffer",

@@ -48,6 +48,7 @@ class Param:
     at_least: int = 1
     rate: bool = False
     doc: str = ""
+    expected: str = ""  # what an error message says was expected (default: from ``type``)
 
     def __post_init__(self) -> None:
         if self.type not in PARAM_TYPES:
@@ -73,6 +74,8 @@ class TaskKind:
     ----------
     name : str
         The ``kind`` written in scenario files.
+    builder : type
+        The :class:`~contopt.robot.tasks.base.Builder` subclass that ``build`` returns.
     params : tuple of Param
     build : callable
         ``build(robot, params, q0, name) -> Builder``; may raise ``ValueError`` (an
@@ -80,19 +83,22 @@ class TaskKind:
     check : callable, optional
         ``check(params)`` returning ``(parameter, expected, got)`` when the values do not
         go together, else None.
-    main : bool
-        Its builder has a target that ``move_target`` events move (the first such entry
-        of a stack is the scenario's main task).
     doc : str
         One line for the documentation of scenario files.
     """
 
     name: str
+    builder: type[Builder]
     params: tuple[Param, ...]
     build: BuildFunction
     check: CheckFunction | None = None
-    main: bool = False
     doc: str = ""
+
+    @property
+    def main(self) -> bool:
+        """Its builder has a target that ``move_target`` events move (``has_target``; the
+        first such entry of a stack is the scenario's main task)."""
+        return self.builder.has_target
 
     @property
     def keys(self) -> set[str]:
@@ -105,6 +111,8 @@ _KINDS: dict[str, TaskKind] = {}
 
 def register_kind(kind: TaskKind) -> TaskKind:
     """Add ``kind`` to the registry (a name declared twice is an error)."""
+    if not (isinstance(kind.builder, type) and issubclass(kind.builder, Builder)):
+        raise TypeError(f"task kind {kind.name!r}: builder must be a Builder subclass")
     if kind.name in _KINDS and _KINDS[kind.name] is not kind:
         raise TypeError(f"task kind {kind.name!r} is declared twice")
     if not any(p.name == "gain" and p.rate for p in kind.params):

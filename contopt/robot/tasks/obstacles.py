@@ -73,8 +73,7 @@ class ObstacleAvoidance(InequalityBuilder):
     margin : float
         Smallest allowed distance [m] between surfaces (>= 0).
     buffer : float
-        Width [m] of the activation band above ``margin`` (> 0); kept as ``band``, while
-        the attributes ``lower``, ``upper`` and ``buffer`` hold the rows' bounds and bands.
+        Width [m] of the activation band above ``margin`` (> 0).
     gain : float
         :math:`\\lambda` [1/s] of the inequality.
     name : str
@@ -109,7 +108,7 @@ class ObstacleAvoidance(InequalityBuilder):
         self._b = np.array([as_vector(c.b, "capsule.b", 3) for c in caps])  # (k, 3) in frame
         self._rc = np.array([float(c.radius) for c in caps])  # (k,)
         self.margin = as_positive(margin, "margin", allow_zero=True)
-        self.band = as_positive(buffer, "buffer")  # [m], the ``buffer`` argument
+        self.buffer = as_positive(buffer, "buffer")
         self.gain = as_positive(gain, "gain")
         self.obstacles = obstacles
 
@@ -135,10 +134,10 @@ class ObstacleAvoidance(InequalityBuilder):
         self._centers = np.array(centers)  # (o, 3)
         self._radii = np.array(radii)  # (o,)
         m = len(self.capsules) * len(obs)
-        self.lower = np.full(m, self.margin)  # (m,) [m]
-        self.upper = np.full(m, np.inf)
-        self.buffer = np.full(m, self.band)
-        for arr in (self.lower, self.upper, self.buffer):
+        self._lower = np.full(m, self.margin)  # (m,) [m]
+        self._upper = np.full(m, np.inf)
+        self._buffer = np.full(m, self.buffer)
+        for arr in (self._lower, self._upper, self._buffer):
             arr.setflags(write=False)
 
     @property
@@ -239,6 +238,10 @@ class ObstacleAvoidance(InequalityBuilder):
         return out.ravel()
 
     # ------------------------------------------------------------------ entries
+    def bounds(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """``(margin, inf, buffer)`` per row (m,) [m]."""
+        return self._lower, self._upper, self._buffer
+
     def evaluate(self, q: FloatArray) -> tuple[FloatArray, FloatArray, object]:
         """``(d (m,), dd/dq (m, n), geometry)``: ``margin <= d(q)``."""
         return self._evaluate(q)
@@ -273,12 +276,19 @@ def _build(robot: RobotModel, p: dict[str, Any], q0: FloatArray, name: str) -> O
 KIND = register_kind(
     TaskKind(
         name="obstacle",
+        builder=ObstacleAvoidance,
         params=(
             Param("spheres", "spheres", doc="tables {center, radius} [m]"),
             Param("margin", "number", 0.02, nonneg=True, doc="[m]"),
             Param("buffer", "number", 0.1, positive=True, doc="[m]"),
             Param("gain", "number", 10.0, positive=True, rate=True),
-            Param("bodies", "strings", None, doc="default: every body with a capsule"),
+            Param(
+                "bodies",
+                "strings",
+                None,
+                doc="default: every body with a capsule",
+                expected="a list of body names",
+            ),
         ),
         build=_build,
         doc="avoidance of sphere obstacles by the robot's capsules.",

@@ -76,6 +76,7 @@ def _build(robot: RobotModel, p: dict[str, Any], q0: FloatArray, name: str) -> P
 KIND = register_kind(
     TaskKind(
         name="posture",
+        builder=Posture,
         params=(
             Param("q_ref", "angles", None, doc="default q0, in angle_unit"),
             Param("gain", "number", 1.0, positive=True, rate=True),

@@ -87,6 +87,8 @@ class VisualServo(TaskBuilder):
         weight: float = 1.0,
         name: str = "visual",
     ) -> None:
+        lam = as_positive(gain, "gain")
+        kp = lam**2 if kp is None else kp  # its own earlier form, kept to the last bit
         super().__init__(model, gain, kp=kp, kd=kd, weight=weight, name=name)
         self.frame = frame
         self._fid = model.frame_id(frame)
@@ -248,6 +250,7 @@ def _check(p: dict[str, Any]) -> tuple[str, str, Any] | None:
 KIND = register_kind(
     TaskKind(
         name="visual",
+        builder=VisualServo,
         params=(
             Param("points", "points", at_least=4, doc="N >= 4 world points [m]"),
             Param("desired", "vector", size=3, doc="x_g*, y_g*, a_n* (the desired depth [m])"),
@@ -258,7 +261,6 @@ KIND = register_kind(
         ),
         build=_build,
         check=_check,
-        main=True,
         doc="image-moment visual servoing on a camera site (section V-A).",
     )
 )
