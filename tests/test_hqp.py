@@ -9,7 +9,13 @@ import pytest
 
 import contopt
 from contopt import Inequality, Task
-from contopt.exceptions import InfeasibleProblem, InputError, SolverError, SolverNotAvailable
+from contopt.exceptions import (
+    ContoptError,
+    InfeasibleProblem,
+    InputError,
+    SolverError,
+    SolverNotAvailable,
+)
 from contopt.solvers.backends import AGREEMENT
 from contopt.stack import StackEntry
 
@@ -357,3 +363,11 @@ def test_answers_do_not_depend_on_the_units_of_the_tasks(name: str, scale: float
     assert np.abs(sol.dq - ref).max() <= 100 * tol(name) * np.abs(ref).max()
     # the reported residuals are in the tasks' units
     assert sol.info["residuals"][0] == pytest.approx(0.0, abs=1e-6 * scale)
+
+
+@pytest.mark.parametrize("name", HQP)
+def test_an_unknown_backend_setting_is_refused(name: str) -> None:
+    """A misspelt setting is an error, when the solver is built or at its first solve,
+    never silently ignored (qpsolvers passes QPALM's unknown settings on without a word)."""
+    with pytest.raises(ContoptError, match="no_such_setting"):
+        contopt.make_solver(name, no_such_setting=1.0).solve_velocity(mixed_stack(0))
