@@ -527,3 +527,34 @@ def test_the_run_cache_key_reads_the_simulation_code_only(tmp_path: Path) -> Non
     assert len(names) == len(set(names))  # nothing counted twice
     check(set(names))
     assert set(names) == set(here)
+
+
+def test_a_report_inside_the_checkout_does_not_count_its_own_files_as_modified(
+    tmp_path: Path,
+) -> None:
+    """Provenance: the committed example is rebuilt in place; its own rewritten files must
+    not make the tree look modified (config.json's ``git.modified_files``)."""
+    import shutil
+    import subprocess
+
+    from contopt.runtime.provenance import git_state
+
+    if shutil.which("git") is None:
+        pytest.skip("git is not installed")
+
+    def git(*args: str) -> None:
+        subprocess.run(["git", "-C", str(tmp_path), *args], check=True, capture_output=True)
+
+    git("init", "-q")
+    (tmp_path / "code.py").write_text("x = 1\n")
+    (tmp_path / "reports" / "example").mkdir(parents=True)
+    (tmp_path / "reports" / "example" / "metrics.csv").write_text("a\n")
+    git("add", ".")
+    git("-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "x")
+    out = tmp_path / "reports" / "example"
+    assert git_state(root=tmp_path)["modified_files"] == 0  # type: ignore[index]
+    (out / "metrics.csv").write_text("b\n")
+    assert git_state(root=tmp_path)["modified_files"] == 1  # type: ignore[index]
+    assert git_state(exclude=out, root=tmp_path)["modified_files"] == 0  # type: ignore[index]
+    (tmp_path / "code.py").write_text("x = 2\n")
+    assert git_state(exclude=out, root=tmp_path)["modified_files"] == 1  # type: ignore[index]

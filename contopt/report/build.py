@@ -261,7 +261,7 @@ def build_report(
             pictures = pic_future.result()
     write_csv(records, outdir / "metrics.csv", outdir)
     seconds = time.perf_counter() - t0
-    config = make_config(plan, records, command, jobs, quick, gl, verify_info, seconds)
+    config = make_config(plan, records, command, jobs, quick, gl, verify_info, seconds, outdir)
     write_atomic(outdir / "config.json", json.dumps(config, indent=2, default=str) + "\n")
     blocks = page(plan, groups, figures, pictures, gl, verify_info, outdir, command, config)
     title = "contopt report: " + ", ".join(plan.scenario_names)

@@ -7,6 +7,7 @@ import datetime as _dt
 import os
 import platform
 import sys
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -72,8 +73,8 @@ def _damping(sc: Any, solver: str) -> float | None:
     return damping_for(solver) if damping_for is not None else sc.damping
 
 
-def _git() -> dict[str, Any] | None:
-    state = git_state()
+def _git(out: Path | None) -> dict[str, Any] | None:
+    state = git_state(exclude=out)
     if state is None:
         return None
     return {"commit": state["commit"], "modified_files": state["modified_files"]}
@@ -88,8 +89,10 @@ def make_config(
     gl: GLStatus | None,
     verify_info: dict[str, Any],
     seconds: float,
+    out: Path | None = None,
 ) -> dict[str, Any]:
-    """Everything needed to reproduce the report (written to ``config.json``)."""
+    """Everything needed to reproduce the report (written to ``config.json``); ``out``:
+    the report's folder (its own files do not make the tree count as modified)."""
     return {
         "command": command,
         "argv": sys.argv,
@@ -103,7 +106,7 @@ def make_config(
             "OPENBLAS_CORETYPE": os.environ.get("OPENBLAS_CORETYPE"),
         },
         "versions": _versions(),
-        "git": _git(),
+        "git": _git(out),
         "scenarios": {
             p.name: {
                 "source": p.source,

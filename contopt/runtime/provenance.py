@@ -45,18 +45,29 @@ def versions(packages: Sequence[str]) -> dict[str, str | None]:
     return out
 
 
-def git_state() -> dict[str, Any] | None:
+def git_state(exclude: Path | None = None, root: Path = _ROOT) -> dict[str, Any] | None:
     """``{"commit", "short", "modified_files"}`` of the checkout the code runs from, or
-    None when it does not run from a git checkout."""
+    None when it does not run from a git checkout.
+
+    ``exclude``: a folder whose modified files do not count (the output folder of the
+    command asking, when it lies inside the checkout: a report rewriting its committed
+    example is not a modified tree). ``root``: the checkout (default: this code's).
+    """
+    spec = []
+    if exclude is not None:
+        try:
+            spec = ["--", ".", f":(exclude){Path(exclude).resolve().relative_to(root)}"]
+        except ValueError:  # outside the checkout
+            spec = []
     try:
         head = subprocess.run(
-            ["git", "-C", str(_ROOT), "rev-parse", "HEAD"],
+            ["git", "-C", str(root), "rev-parse", "HEAD"],
             capture_output=True,
             text=True,
             timeout=10,
         )
         dirty = subprocess.run(
-            ["git", "-C", str(_ROOT), "status", "--porcelain", "--untracked-files=no"],
+            ["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no", *spec],
             capture_output=True,
             text=True,
             timeout=10,
