@@ -235,3 +235,38 @@ def test_torque_gains_are_the_earlier_formulas_to_the_last_bit(pa10: RobotModel)
         assert FramePosition(pa10, "ee", [0.5, 0.0, 0.6], lam).kp == lam * lam
         assert VisualServo(pa10, points, [0.0, 0.0, 0.5], lam).kp == lam**2
         assert Posture(pa10, q0, lam).kd == 2.0 * lam
+
+
+def test_the_joint_target_kind_added_in_one_file(pa10: RobotModel, tmp_path: Path) -> None:
+    """``joint_target`` is declared in ``contopt/robot/tasks/joint_target.py`` alone (the
+    package finds it); its entries and a scenario using it."""
+    from contopt.robot.tasks.joint_target import JointTarget
+
+    assert kinds.task_kinds()["joint_target"].builder is JointTarget
+    jt = JointTarget(pa10, ["W1", "E1"], [0.3, 1.0], gain=2.0)
+    q, dq = np.linspace(-0.5, 0.5, 7), np.arange(7.0)
+    np.testing.assert_array_equal(jt.velocity(q).ref, 2.0 * (np.array([0.3, 1.0]) - q[[5, 3]]))
+    np.testing.assert_array_equal(jt.torque(q, dq).ref, 4.0 * jt.error(q) - 4.0 * dq[[5, 3]])
+    with pytest.raises(InputError, match="joints"):
+        JointTarget(pa10, ["W9"], [0.0])
+    scenario = tmp_path / "wrist.toml"
+    scenario.write_text(
+        textwrap.dedent(
+            """
+            duration = 0.1
+            q0 = [0, 0.5, 0, 1.0, 0, 0.8, 0]
+            [[stack]]
+            kind = "joint_limits"
+            [[stack]]
+            kind = "joint_target"
+            joints = ["W1"]
+            target = [0.2]
+            gain = 5.0
+            [[stack]]
+            kind = "posture"
+            """
+        )
+    )
+    res = simulate(load_scenario(scenario), "continuous")
+    assert not res.metrics["failed"]
+    assert res.trace.q[-1, 5] < res.trace.q[0, 5]  # W1 goes from 0.8 toward 0.2 rad
