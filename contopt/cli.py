@@ -161,6 +161,16 @@ def _report(args: argparse.Namespace) -> int:
     return report.main_report(args)
 
 
+def _positive_seconds(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not (v > 0 and v != float("inf")):
+        raise argparse.ArgumentTypeError(f"expected a number of seconds > 0, got {text!r}")
+    return v
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = OneLineParser(prog="contopt", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -205,6 +215,13 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=None,
         help="time scale of the scenarios (default: each scenario's own quick scale; 1 = full)",
+    )
+    rep.add_argument(
+        "--timeout",
+        type=_positive_seconds,
+        default=None,
+        help="safety net: a run taking more than this many seconds of wall time is stopped "
+        "and is an error (the report exits 1); default: none, every run goes to its end",
     )
     rep.add_argument("--quick", action="store_true", help="short scenarios, main solvers")
     rep.add_argument("--out", default="reports/latest")

@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 
 import contopt.report.build as report
+from contopt.cli import main as cli_main
 from contopt.report.runs import MAIN_KEYS
 from contopt.report.write import COLUMNS
 from contopt.sim.runner import list_scenarios
@@ -396,16 +397,65 @@ def test_a_run_whose_worker_dies_is_a_failed_row(tmp_path: Path) -> None:
     assert not mp.active_children()
 
 
-def test_a_run_beyond_its_time_allowance_is_a_failed_row(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_a_run_beyond_its_time_allowance_is_a_failed_row(tmp_path: Path) -> None:
+    """``--timeout`` is a safety net: a run beyond it is an error, not a result."""
     import contopt.report.runs as rr
 
-    monkeypatch.setattr(rr, "time_allowance", lambda spec: 1.0)
-    plan = report.make_plan(["exp1"], ["continuous"], ["velocity"], False, 1.0)
+    plan = report.make_plan(["exp1"], ["continuous"], ["velocity"], False, 1.0, timeout=1.0)
     recs, _ = rr.execute(plan.specs, tmp_path / "runs")
     assert recs[0].metrics["failed"] == "timed out after 1 s of wall time"
+    assert recs[0].metrics["run_error"] == recs[0].metrics["failed"]
     assert recs[0].folder is None
+
+
+def test_no_wall_time_limit_by_default() -> None:
+    """The runs a report completes do not depend on the machine's speed: no budget and
+    no time-out unless asked for (the key of a run does not hold one either)."""
+    import math
+
+    import contopt.report.runs as rr
+
+    plan = report.make_plan(None, ["continuous"], None, False)
+    assert plan.specs and all(math.isinf(s.timeout) for s in plan.specs)
+    assert all(rr.time_allowance(s) is None for s in plan.specs)
+    timed = report.make_plan(["exp1"], ["continuous"], ["velocity"], False, timeout=5.0)
+    assert (
+        timed.specs[0].key()
+        == report.make_plan(["exp1"], ["continuous"], ["velocity"], False).specs[0].key()
+    )
+
+
+def test_a_report_with_a_run_error_says_so_and_exits_1(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """A solver that is not available is a run error: the page says so at its top, the
+    command exits 1 with one line; a law that diverges or fails during its run is a
+    result (exit 0, tested by the other report tests)."""
+    out = tmp_path / "rep"
+    rc = cli_main(
+        [
+            "report",
+            "--no-verify",
+            "--scenarios",
+            "exp1",
+            "--solvers",
+            "pinv",
+            "hqp-nosuch",
+            "--level",
+            "velocity",
+            "--duration-scale",
+            "0.02",
+            "--out",
+            str(out),
+        ]
+    )
+    assert rc == 1
+    last = capsys.readouterr().err.strip().splitlines()[-1]  # after the progress lines
+    assert last.startswith("contopt report: error: 1 of 2 runs could not be made")
+    assert "hqp-nosuch" in last
+    html = (out / "index.html").read_text()
+    assert "1 of 2 runs could not be made" in html
+    assert html.index("could not be made") < html.index("Summary over all scenarios")
 
 
 def test_an_interrupted_execute_leaves_no_worker(tmp_path: Path) -> None:

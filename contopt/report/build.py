@@ -20,8 +20,10 @@ its own level and at the other one where it makes sense (:func:`default_levels`)
 every available solver. Every run uses its scenario's ``[quick] duration_scale``
 (:data:`DEFAULT_SCALE`): :meth:`Scenario.time_scaled` keeps the path in configuration
 space and the claims of the scenario while the simulated time shrinks (the full-length
-default takes about half an hour on two cores, this one a sixth of it). A run more than
-about 1.5 times slower than real time is stopped (:func:`run_budget`). ``--quick``: the same time
+default takes about half an hour on two cores, this one a sixth of it). Every run is
+simulated to its end, whatever the machine's speed or load; ``--timeout S`` is a safety
+net (a run slower than S seconds of wall time is an error, and the report exits
+non-zero). ``--quick``: the same time
 scale, each scenario at its own level only, the main solvers (:data:`QUICK_SOLVERS`).
 ``build_report(duration_scale=1)`` runs the experiments at their full length.
 
@@ -38,6 +40,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import shlex
 import shutil
 import sys
@@ -83,13 +86,6 @@ DEFAULT_VARIANTS = {"exp2": ["limits_priority='bottom'"]}
 #: Time scale of the default report: a number, or "quick" for each scenario's own
 #: ``[quick] duration_scale``.
 DEFAULT_SCALE: float | str = "quick"
-#: A run slower than this many times real time is stopped (plus :data:`BUDGET_BASE` s).
-#: The laws of the paper run at 1-3 x real time here (Python, 1 kHz control): the budget
-#: stops the backends that need several milliseconds per step (highs, cvxpy, and some
-#: levels of proxqp at their iteration limit), which would otherwise take most of the
-#: default report's time.
-BUDGET_FACTOR = 1.5
-BUDGET_BASE = 3.0
 #: The main solvers of ``--quick`` (those installed are used).
 QUICK_SOLVERS = ("continuous", "pinv", "hqp-daqp", "hqp-proxqp", "wqp-daqp")
 LEVELS = ("velocity", "torque")
@@ -107,8 +103,15 @@ class ReportResult:
 
     @property
     def failed(self) -> list[RunRecord]:
-        """Runs that failed or diverged."""
+        """Runs that failed or diverged (results of their law, or run errors)."""
         return [r for r in self.records if status_of(r.metrics)]
+
+    @property
+    def errors(self) -> list[RunRecord]:
+        """Runs that could not be made (``run_error``: a missing solver, a crash, a
+        time-out, an exception outside the law): not results; the report says so at its
+        top and ``contopt report`` exits 1."""
+        return [r for r in self.records if r.metrics.get("run_error")]
 
 
 # ---------------------------------------------------------------------- entry points
@@ -116,7 +119,9 @@ def main_report(args: argparse.Namespace) -> int:
     """``contopt report``: build the report from the parsed command line.
 
     Reads ``scenarios``, ``solvers``, ``level``, ``jobs``, ``quick``, ``out``,
-    ``no_verify`` and, when the parser has it, ``duration_scale``.
+    ``no_verify`` and, when the parser has them, ``duration_scale`` and ``timeout``.
+    Returns 0, or 1 when a run could not be made (:attr:`ReportResult.errors`; the
+    report is written and says which at its top).
     """
     cmd = "contopt " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if sys.argv[1:] else None
     res = build_report(
@@ -128,6 +133,7 @@ def main_report(args: argparse.Namespace) -> int:
         quick=args.quick,
         verify=not args.no_verify,
         duration_scale=getattr(args, "duration_scale", None),
+        timeout=getattr(args, "timeout", None),
         command=cmd if cmd and " report" in cmd else None,
     )
     n_reused = sum(r.cached for r in res.records)
@@ -135,6 +141,15 @@ def main_report(args: argparse.Namespace) -> int:
         f"report written to {res.out / 'index.html'} ({len(res.records)} runs, {n_reused} "
         f"reused, {len(res.failed)} failed or diverged; {res.seconds:.0f} s)"
     )
+    if res.errors:
+        first = res.errors[0]
+        print(
+            f"contopt report: error: {len(res.errors)} of {len(res.records)} runs could not "
+            f"be made (first: {first.spec.label}: {first.metrics['run_error']}); "
+            f"see the top of {res.out / 'index.html'}",
+            file=sys.stderr,
+        )
+        return 1
     return 0
 
 
@@ -148,7 +163,7 @@ def build_report(
     verify: bool = True,
     *,
     duration_scale: float | str | None = None,
-    budget: float | None = None,
+    timeout: float | None = None,
     command: str | None = None,
     dpi: int | None = None,
     render: bool = True,
@@ -178,9 +193,10 @@ def build_report(
         Time scale of every scenario (:meth:`Scenario.time_scaled`); ``"quick"``: each
         scenario's own ``[quick] duration_scale``. Default :data:`DEFAULT_SCALE`, or
         ``"quick"`` with ``quick``.
-    budget : float, optional
-        Wall time [s] after which a run is stopped and recorded as failed, with its
-        metrics over the part simulated (default :func:`run_budget`; ``math.inf``: none).
+    timeout : float, optional
+        Safety net: wall time [s] after which a run is stopped and is an error (the
+        report says so at its top; ``contopt report`` exits 1). Default: none, every run
+        goes to its end.
     command : str, optional
         The command line recorded in the report (default: rebuilt from the arguments).
     dpi : int, optional
@@ -200,7 +216,7 @@ def build_report(
     for lv in levels or ():
         if lv not in LEVELS:
             raise InputError("--level", "velocity or torque", repr(lv))
-    plan = make_plan(scenarios, solvers, levels, quick, duration_scale, budget)
+    plan = make_plan(scenarios, solvers, levels, quick, duration_scale, timeout)
     outdir = Path(out)
     outdir.mkdir(parents=True, exist_ok=True)
     for name in ("index.html", "report.md"):  # not complete until written again
@@ -354,17 +370,6 @@ def default_levels(sc: Any, quick: bool) -> list[str]:
     return [own] + [lv for lv in LEVELS if lv != own]
 
 
-def run_budget(duration: float) -> float:
-    """Default wall-time budget [s] of a run simulating ``duration`` seconds.
-
-    :data:`BUDGET_BASE` + :data:`BUDGET_FACTOR` x ``duration``: a run more than about
-    1.5 times slower than real time (a law needing 1.5 ms or more for a 1 ms control
-    step, with the simulation) is stopped and its row says so, instead of holding the
-    report up for minutes; its step times are kept for the timing figure.
-    """
-    return BUDGET_BASE + BUDGET_FACTOR * duration
-
-
 def _scale(sc: Any, duration_scale: float | str | None, quick: bool) -> float:
     if duration_scale is None:
         duration_scale = "quick" if quick else DEFAULT_SCALE
@@ -381,7 +386,7 @@ def make_plan(
     levels: Sequence[str] | None,
     quick: bool,
     duration_scale: float | str | None = None,
-    budget: float | None = None,
+    timeout: float | None = None,
 ) -> Plan:
     """Load the scenarios (a bad one raises ScenarioError) and list the runs."""
     from contopt.sim.runner import list_scenarios, load_scenario
@@ -428,7 +433,7 @@ def make_plan(
             duration=p.duration,
             duration_scale=p.duration_scale,
             text=p.scenario.text,
-            budget=run_budget(p.duration) if budget is None else float(budget),
+            timeout=math.inf if timeout is None else float(timeout),
             overrides=dict(p.scenario.overrides),
         )
         for p in plans

@@ -64,8 +64,20 @@ def page(
     v = config["versions"]
     records = [r for recs in groups.values() for r in recs]
     n_bad = sum(bool(status_of(r.metrics)) for r in records)
+    errors = [r for r in records if r.metrics.get("run_error")]
     b: list[Block] = [
         Heading(1, "contopt report: continuous control law against its baselines"),
+    ]
+    if errors:
+        b += [
+            Para(
+                f"**{len(errors)} of {len(records)} runs could not be made** (an error or a "
+                "time-out, not a result of their law; `contopt report` exited 1). Their rows "
+                "say `error`; the comparisons below leave them out:"
+            ),
+            Bullets([f"`{r.spec.label}`: {r.metrics['run_error']}" for r in errors]),
+        ]
+    b += [
         Para(
             'Simulated experiments of Mansard & Khatib, "Continuous control law from '
             'unilateral constraints" (ICRA 2008), section VI, run in MuJoCo with every '

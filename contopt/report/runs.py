@@ -13,11 +13,11 @@ A folder is written under a temporary name and renamed when complete, so that a 
 killed half-way is never reused (:func:`prune_cache` removes what it leaves). Runs
 execute in spawned worker processes supervised by
 :func:`contopt.runtime.processes.run_isolated` (:func:`execute`): a worker that dies (a
-solver that crashes the interpreter) costs its own run only, recorded as ``failed``, and
-so does a run that outlives its hard time allowance (:func:`time_allowance`, its worker
-killed). The softer limit, the run's wall-time budget (``RunSpec.budget``), is the
-simulation's own: :func:`execute_run` passes it to
-:func:`~contopt.sim.runner.simulate` as a :class:`~contopt.sim.budget.Budget`.
+solver that crashes the interpreter) costs its own run only, recorded as a run error
+(``run_error``, :func:`failed_metrics`), and so does a run that outlives its time-out
+(``RunSpec.timeout``, ``--timeout``, none by default; its worker is killed). No limit on
+wall time decides which runs complete: a run's outcome does not depend on the machine's
+speed or load.
 """
 
 from __future__ import annotations
@@ -85,9 +85,11 @@ class RunSpec:
         Time scale applied to the scenario (:meth:`Scenario.time_scaled`).
     text : str
         The scenario file's text.
-    budget : float
-        Wall time [s] after which the run is stopped, or earlier when its pace projects
-        beyond it (a :class:`~contopt.sim.budget.Budget`, :func:`execute_run`).
+    timeout : float
+        Safety net: wall time [s] after which the run's worker is killed and the run is
+        an error (``inf``: none, the default). It is not part of the run's identity: a
+        run that completes is the same whatever its time-out, and one stopped by it is
+        not kept.
     overrides : dict
         Overrides given with the scenario (``"NAME:key=value"``).
     """
@@ -99,7 +101,7 @@ class RunSpec:
     duration: float
     duration_scale: float
     text: str
-    budget: float = math.inf
+    timeout: float = math.inf
     overrides: dict[str, Any] = field(default_factory=dict, hash=False, compare=False)
 
     @property
@@ -116,7 +118,6 @@ class RunSpec:
             "level": self.level,
             "duration": round(self.duration, 9),
             "duration_scale": round(self.duration_scale, 9),
-            "budget": None if math.isinf(self.budget) else round(self.budget, 3),
             "code": code_fingerprint(),
         }
         blob = json.dumps(ident, sort_keys=True, default=str).encode()
@@ -130,8 +131,7 @@ class RunSpec:
     def cost(self) -> float:
         """A guess at the run's compute time, to start the long runs first."""
         slow = 20.0 if self.solver.endswith(("cvxpy", "highs", "scs", "clarabel")) else 1.0
-        guess = self.duration * slow * (1.5 if self.level == "torque" else 1.0)
-        return min(guess, self.budget)
+        return self.duration * slow * (1.5 if self.level == "torque" else 1.0)
 
 
 @dataclass
@@ -205,7 +205,10 @@ def code_fingerprint() -> str:
 
 
 def failed_metrics(spec: RunSpec, reason: str) -> dict[str, Any]:
-    """Metrics of a run that produced nothing: the identity and ``failed`` = reason."""
+    """Metrics of a run that produced nothing: the identity, ``failed`` and ``run_error``
+    = reason. A run error (the run could not be made: a missing solver, a scenario that
+    does not load, a crash, a time-out) is not a result of the law, unlike a law that
+    fails or diverges during its run; a report with one says so and exits non-zero."""
     m: dict[str, Any] = {k: None for k in MAIN_KEYS}
     m.update(
         scenario=spec.scenario,
@@ -214,6 +217,7 @@ def failed_metrics(spec: RunSpec, reason: str) -> dict[str, Any]:
         duration=spec.duration,
         diverged=False,
         failed=reason,
+        run_error=reason,
         steps=0,
         activation_switches=None,
     )
@@ -263,24 +267,22 @@ def prune_cache(runs_dir: Path, keep: Iterable[Path]) -> int:
 
 
 # ---------------------------------------------------------------------- worker side
-def time_allowance(spec: RunSpec) -> float:
-    """Hard wall-time limit [s] of a run (a run that never returns from one step): beyond
-    it the supervisor kills the run's worker (:func:`execute`)."""
-    soft = spec.budget if math.isfinite(spec.budget) else 100.0 * spec.duration
-    return 120.0 + 3.0 * soft
+def time_allowance(spec: RunSpec) -> float | None:
+    """The run's time-out [s] (None: none): beyond it the supervisor kills the run's
+    worker and the run is an error (:func:`execute`)."""
+    return spec.timeout if math.isfinite(spec.timeout) else None
 
 
 def execute_run(spec: RunSpec, runs_dir: str) -> dict[str, Any]:
     """Simulate ``spec`` and store it under ``runs_dir`` (runs in a worker process).
 
-    The run gets ``spec.budget`` as its :class:`~contopt.sim.budget.Budget`. Never raises
-    for a run's own failure: an exception from the scenario or the solver gives
-    ``failed`` metrics, which are not cached (they may depend on the installation or
-    the machine's load); a run that :func:`~contopt.sim.runner.simulate` reports as
-    failed or diverged (a spent budget included) is cached. Returns ``{"metrics": ...,
+    Never raises for a run's own failure: an exception outside the law (a scenario or
+    an installation problem, a defect) gives the metrics of :func:`failed_metrics`, with
+    ``run_error`` set, which are not cached; a run that
+    :func:`~contopt.sim.runner.simulate` completes is cached, also when its law failed
+    during it (``failed``) or diverged: those are results. Returns ``{"metrics": ...,
     "folder": ...}``.
     """
-    from contopt.sim.budget import Budget
     from contopt.sim.runner import simulate, write_outputs
 
     final = Path(runs_dir) / spec.folder_name()
@@ -293,7 +295,6 @@ def execute_run(spec: RunSpec, runs_dir: str) -> dict[str, Any]:
             spec.level,
             duration=spec.duration,
             duration_scale=spec.duration_scale,
-            budget=Budget(spec.budget) if math.isfinite(spec.budget) else None,
         )
         write_outputs(res, tmp)
         metrics = res.metrics

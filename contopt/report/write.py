@@ -70,7 +70,10 @@ def fmt(x: Any, integer: bool = False) -> str:
 
 
 def status_of(m: dict[str, Any]) -> str:
-    """``""`` for a complete run, else ``diverged at t = ...`` or ``failed: reason``."""
+    """``""`` for a complete run, else ``error: reason`` (the run could not be made),
+    ``failed: reason`` (its law failed during it) or ``diverged at t = ...``."""
+    if m.get("run_error"):
+        return f"error: {m['run_error']}"
     if m.get("failed"):
         return f"failed: {m['failed']}"
     if m.get("diverged"):
