@@ -78,6 +78,14 @@ class HqpSolver(QPStackSolver):
     margin : float
         Relative margin added to the inequality bounds kept from the levels above (see
         the module docstring).
+    damping : float
+        :math:`\\lambda \\ge 0`: each level minimises
+        :math:`\\|E_ix - e_i\\|^2 + \\|s\\|^2 + \\lambda^2\\|M(x - x_{i-1})\\|^2`
+        (:math:`M = I`, or :math:`L^\\top` at torque level): the damped least-squares
+        increment of the ``pinv`` and ``continuous`` laws with the same ``damping``
+        (:class:`~contopt.inverse.InverseOptions`), whose answer it equals on task
+        stacks; the rows kept for the levels below are the exact ones, as their
+        projectors are.
     **settings
         Backend settings.
     """
@@ -89,9 +97,11 @@ class HqpSolver(QPStackSolver):
         tolerance: float | None = None,
         rcond: float = DEFAULT.rcond,
         margin: float = 1e-10,
+        damping: float = 0.0,
         **settings: Any,
     ) -> None:
         super().__init__(tolerance, **settings)
+        self.damping = as_positive(damping, "damping", allow_zero=True)
         self.rcond = as_positive(rcond, "rcond", allow_zero=True)
         self.margin = as_positive(margin, "margin", allow_zero=True)
 
@@ -123,16 +133,23 @@ class HqpSolver(QPStackSolver):
                     self._widen(Cx, la[c0:c1], ua[c0:c1])
                     continue
             qp = _level_qp(E, e, C, lo, up, V, x, S.C[:c0], la[:c0], ua[:c0])
+            D = None
+            if self.damping > 0.0:  # rows lam M (x - x_prev), in the level's scaled units
+                D = (self.damping * S.factors[i]) * (np.eye(n) if L is None else L.T)
+                qp = _damped(qp, D, x)
             res = self._solve_qp(("level", i), qp, i, f"level {i}")
             x_new = res.z[:n]  # type: ignore[index]
             X = np.empty((n, 2))
             X[:, 0], X[:, 1] = x, x_new
             rho, scale = _level_cost(E, e, C, lo, up, X)
-            if not rho[1] <= rho[0] + self.tol * scale:  # NaN fails too
+            cost_new = (
+                rho[1] if D is None else float(np.hypot(rho[1], np.linalg.norm(D @ (x_new - x))))
+            )
+            if not cost_new <= rho[0] + self.tol * scale:  # NaN fails too
                 u = 1.0 / S.factors[i]
                 raise SolverError(
-                    f"{self.name}: level {i}: the backend's point costs {rho[1] * u:.6g}, more "
-                    f"than the feasible point of the level above ({rho[0] * u:.6g})",
+                    f"{self.name}: level {i}: the backend's point costs {cost_new * u:.6g}, "
+                    f"more than the feasible point of the level above ({rho[0] * u:.6g})",
                     problem=qp.as_dict(),
                     result=res,
                 )
@@ -273,6 +290,15 @@ def _level_qp(
     kl = np.concatenate([beq, lo[il], np.full(nu, -np.inf), la])
     ku = np.concatenate([beq, np.full(nl, np.inf), up[iu], ua])
     return LevelQP(F, f, K, kl, ku, r)
+
+
+def _damped(qp: LevelQP, D: FloatArray, x: FloatArray) -> LevelQP:
+    """``qp`` with the damping rows ``D (x' - x)`` added to its least squares (``D`` acts
+    on the first ``n`` variables, the joints; the slacks are not damped)."""
+    n, nz = D.shape[1], qp.F.shape[1]
+    Dz = np.zeros((n, nz))
+    Dz[:, :n] = D
+    return qp._replace(F=np.vstack([qp.F, Dz]), f=np.concatenate([qp.f, D @ x]))
 
 
 def _lock(M: FloatArray, N: FloatArray, V: FloatArray, tol: float) -> tuple[FloatArray, FloatArray]:

@@ -371,3 +371,30 @@ def test_an_unknown_backend_setting_is_refused(name: str) -> None:
     never silently ignored (qpsolvers passes QPALM's unknown settings on without a word)."""
     with pytest.raises(ContoptError, match="no_such_setting"):
         contopt.make_solver(name, no_such_setting=1.0).solve_velocity(mixed_stack(0))
+
+
+@pytest.mark.parametrize("name", HQP)
+@pytest.mark.parametrize("level", ["velocity", "torque"])
+def test_damped_cascade_equals_the_damped_pseudo_inverse(name: str, level: str) -> None:
+    """The same ``damping`` for every law: on task stacks the cascade with damping
+    lam equals the damped pseudo-inverse hierarchy (damped increments, exact projectors),
+    at both levels (torque: the damping in the mass-normalised coordinates)."""
+    from contopt import InverseOptions
+
+    rng = np.random.default_rng(5)
+    B = rng.standard_normal((N, N))
+    A = B @ B.T + N * np.eye(N)
+    for seed in range(4):
+        tasks = equality_stack(seed)
+        for lam in (0.05, 0.5):
+            ref = contopt.make_solver("pinv", options=InverseOptions(damping=lam))
+            hqp = contopt.make_solver(name, damping=lam)
+            if level == "velocity":
+                a, b = ref.solve_velocity(tasks).dq, hqp.solve_velocity(tasks).dq
+            else:
+                a, b = ref.solve_torque(tasks, A).qdd, hqp.solve_torque(tasks, A).qdd
+            assert a is not None and b is not None
+            assert np.abs(a - b).max() <= tol(name) * (1 + np.abs(a).max()), (seed, lam)
+            undamped = contopt.make_solver(name).solve_velocity(tasks).dq
+            if level == "velocity":  # the damping does something
+                assert np.abs(undamped - b).max() > 1e-6
