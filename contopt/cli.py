@@ -202,7 +202,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     rep = sub.add_parser("report", help="comparison report across scenarios and solvers")
     rep.add_argument("--scenarios", nargs="*", default=None)
-    rep.add_argument("--solvers", nargs="*", default=None)
+    rep.add_argument(
+        "--solvers",
+        nargs="*",
+        default=None,
+        help="solver names, or 'all' for every available one (default: the paper's two laws "
+        "and the QP baselines on the common backends)",
+    )
     rep.add_argument("--level", nargs="*", choices=["velocity", "torque"], default=None)
     rep.add_argument(
         "--jobs",

@@ -608,3 +608,42 @@ def test_a_report_inside_the_checkout_does_not_count_its_own_files_as_modified(
     assert git_state(exclude=out, root=tmp_path)["modified_files"] == 0  # type: ignore[index]
     (tmp_path / "code.py").write_text("x = 2\n")
     assert git_state(exclude=out, root=tmp_path)["modified_files"] == 1  # type: ignore[index]
+
+
+def test_every_law_of_a_scenario_runs_with_the_same_settings(tmp_path: Path) -> None:
+    """Fair comparison: one damping and one rank tolerance per scenario, given to every
+    law (no per-solver table), and a damped scenario is also run undamped."""
+    import contopt
+    from contopt import ScenarioError
+    from contopt.sim import load_scenario
+    from contopt.sim.control import solver_options
+
+    for name in list_scenarios():
+        sc = load_scenario(name)
+        for solver in contopt_solvers():
+            built: Any = contopt.make_solver(solver, **solver_options(solver, sc))
+            lam = sc.damping
+            if solver in ("continuous", "pinv"):
+                assert built.options.damping == lam and built.options.rcond == sc.rcond
+            elif solver.startswith("hqp-"):
+                assert built.damping == lam and built.rcond == sc.rcond
+            elif solver.startswith("wqp-") and lam > 0:
+                assert built.damping == lam**2
+    bad = tmp_path / "per_solver.toml"
+    bad.write_text(
+        "duration = 1.0\nq0 = [0, 0, 0, 0, 0, 0, 0]\n[solver]\ndamping = 0.02\n"
+        '[solver.pinv]\ndamping = 0.0\n[[stack]]\nkind = "posture"\n'
+    )
+    with pytest.raises(ScenarioError, match=r"solver\.pinv: unknown field"):
+        load_scenario(bad)
+    plan = report.make_plan(None, ["continuous"], None, False)
+    names = {sp.name for sp in plan.scenarios}
+    for sp in plan.scenarios:
+        if sp.scenario.damping > 0:
+            assert f"{sp.name},damping=0.0" in names or f"{sp.name}:damping=0.0" in names
+
+
+def contopt_solvers() -> list[str]:
+    import contopt
+
+    return [s for s in report.DEFAULT_SOLVERS if s in contopt.available_solvers()]

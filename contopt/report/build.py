@@ -15,9 +15,11 @@
   ``--no-verify``; a fresh one (made by the same code) is reused.
 
 Without arguments: every built-in scenario (and the variants of
-:data:`DEFAULT_VARIANTS`: exp2 with the limits under the task, the paper's Fig. 5) at
-its own level and at the other one where it makes sense (:func:`default_levels`), with
-every available solver. Every run uses its scenario's ``[quick] duration_scale``
+:data:`DEFAULT_VARIANTS`: exp2 with the limits under the task, the paper's Fig. 5; and,
+for a scenario with damping, the same undamped, every law both ways) at its own level
+and at the other one where it makes sense (:func:`default_levels`), with the solvers of
+:data:`DEFAULT_SOLVERS` that are installed (``--solvers all``: every available one).
+Every run uses its scenario's ``[quick] duration_scale``
 (:data:`DEFAULT_SCALE`): :meth:`Scenario.time_scaled` keeps the path in configuration
 space and the claims of the scenario while the simulated time shrinks (the full-length
 default takes about half an hour on two cores, this one a sixth of it). Every run is
@@ -88,6 +90,22 @@ DEFAULT_VARIANTS = {"exp2": ["limits_priority='bottom'"]}
 DEFAULT_SCALE: float | str = "quick"
 #: The main solvers of ``--quick`` (those installed are used).
 QUICK_SOLVERS = ("continuous", "pinv", "hqp-daqp", "hqp-proxqp", "wqp-daqp")
+#: The solvers of the default report: the two laws of the paper, the hierarchical QP on
+#: the four backends people use for it (DAQP, the fastest exact active set here; ProxQP,
+#: Pinocchio's; quadprog, the classic dense one; OSQP, the common first-order one) and the
+#: weighted QP on two. Every installed backend is in the benchmarks (``contopt bench``) and
+#: in the report with ``--solvers all``; the others take 2-10 times longer per step here
+#: and would make most of the default report's time.
+DEFAULT_SOLVERS = (
+    "continuous",
+    "pinv",
+    "hqp-daqp",
+    "hqp-proxqp",
+    "hqp-quadprog",
+    "hqp-osqp",
+    "wqp-daqp",
+    "wqp-proxqp",
+)
 LEVELS = ("velocity", "torque")
 
 
@@ -178,8 +196,9 @@ def build_report(
     scenarios : sequence of str, optional
         Built-in names or TOML paths (default: every built-in scenario).
     solvers : sequence of str, optional
-        Default: every available solver (``--quick``: :data:`QUICK_SOLVERS`). A name
-        that is not available gives rows with ``failed`` set.
+        Default: :data:`DEFAULT_SOLVERS` (``--quick``: :data:`QUICK_SOLVERS`), those
+        installed; ``["all"]``: every available solver. A name that is not available
+        gives rows that are run errors.
     levels : sequence of str, optional
         Control levels for every scenario (default: its own and, without ``quick``, the
         other one).
@@ -397,17 +416,18 @@ def make_plan(
         names = []
         for n in list_scenarios():
             names.append(n)
-            if not quick:
-                names += [f"{n}:{v}" for v in DEFAULT_VARIANTS.get(n, [])]
+            names += [f"{n}:{v}" for v in DEFAULT_VARIANTS.get(n, [])]
     available = contopt.available_solvers()
-    if solvers:
+    if solvers and list(solvers) == ["all"]:
+        chosen = list(available)
+    elif solvers:
         chosen = list(dict.fromkeys(solvers))
     elif quick:
         chosen = [s for s in QUICK_SOLVERS if s in available]
         if not any(s.startswith("wqp-") for s in chosen):
             chosen += [s for s in available if s.startswith("wqp-")][:1]
     else:
-        chosen = list(available)
+        chosen = [s for s in DEFAULT_SOLVERS if s in available]
     missing: dict[str, str] = {}
     for s in chosen:
         if s not in available:
@@ -420,10 +440,15 @@ def make_plan(
                 missing[s] = f"not available: {type(exc).__name__}: {exc}"
     plans = []
     for src in names:
-        sc = load_scenario(src)
-        scale = _scale(sc, duration_scale, quick)
-        lvls = list(dict.fromkeys(levels)) if levels else default_levels(sc, quick)
-        plans.append(ScenarioPlan(src, sc, lvls, float(scale), float(sc.duration * scale)))
+        variants = [(src, load_scenario(src))]
+        if not scenarios and not quick and variants[0][1].damping > 0:
+            # every law both ways: with the scenario's damping and undamped
+            undamped = f"{src},damping=0.0" if ":" in src else f"{src}:damping=0.0"
+            variants.append((undamped, load_scenario(undamped)))
+        for source, sc in variants:
+            scale = _scale(sc, duration_scale, quick)
+            lvls = list(dict.fromkeys(levels)) if levels else default_levels(sc, quick)
+            plans.append(ScenarioPlan(source, sc, lvls, float(scale), float(sc.duration * scale)))
     specs = [
         RunSpec(
             scenario=p.name,

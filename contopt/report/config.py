@@ -17,6 +17,7 @@ from contopt.report.render import GLStatus
 from contopt.report.runs import RunRecord, code_fingerprint
 from contopt.report.write import status_of
 from contopt.runtime.provenance import BASE_PACKAGES, git_state, versions
+from contopt.sim.control import solver_options
 from contopt.solvers import backends
 
 if TYPE_CHECKING:
@@ -68,9 +69,11 @@ def solver_settings(name: str) -> Any:
         return f"not available: {exc}"
 
 
-def _damping(sc: Any, solver: str) -> float | None:
-    damping_for = getattr(sc, "damping_for", None)
-    return damping_for(solver) if damping_for is not None else sc.damping
+def _options_json(options: dict[str, Any]) -> dict[str, Any]:
+    """Solver options as JSON values (an InverseOptions as its fields)."""
+    return {
+        k: dataclasses.asdict(v) if dataclasses.is_dataclass(v) else v for k, v in options.items()
+    }
 
 
 def _git(out: Path | None) -> dict[str, Any] | None:
@@ -118,12 +121,7 @@ def make_config(
                 "duration_s": p.duration,
                 "overrides": p.scenario.overrides,
                 "solver_options": {
-                    "rcond": p.scenario.rcond,
-                    "damping": {
-                        s: _damping(p.scenario, s)
-                        for s in plan.solvers
-                        if s in ("continuous", "pinv")
-                    },
+                    s: _options_json(solver_options(s, p.scenario)) for s in plan.solvers
                 },
                 "text": p.scenario.text,
             }

@@ -9,6 +9,7 @@ from typing import TYPE_CHECKING, Any
 import contopt
 from contopt.report.render import GLStatus
 from contopt.report.runs import RunRecord
+from contopt.report.solvers import solvers_table
 from contopt.report.verify import verification_blocks
 from contopt.report.write import (
     Block,
@@ -109,6 +110,15 @@ def page(
             ]
             + ["[Compute time](#compute-time)", "[Verification](#verification)"]
         ),
+        Heading(2, "Solvers", "solvers"),
+        Para(
+            "Every law of a scenario runs with the same numerical settings: its damping "
+            "lam (the damped inverse of `continuous` and `pinv`, the damped increment of "
+            "each level of `hqp-*`, lam^2 |x|^2 in `wqp-*`), its rank tolerance and its "
+            "gains. A scenario that needs damping is also run undamped (`:damping=0`), "
+            "every law both ways."
+        ),
+        solvers_table(plan.solvers, plan.scenarios),
         Heading(2, "Summary over all scenarios", "summary"),
         Para(
             "Each scenario and level ranks the solvers on five columns, lower is better in "

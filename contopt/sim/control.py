@@ -73,7 +73,7 @@ class Controller:
             (b for bs in self.levels for b in bs if b.has_target), None
         )
         self.solver_name = solver
-        self.solver: StackSolver = make_solver(solver, **_solver_options(solver, scenario))
+        self.solver: StackSolver = make_solver(solver, **solver_options(solver, scenario))
         self.constraint_level = next(
             (
                 i
@@ -207,8 +207,22 @@ class Controller:
         return np.concatenate(out) if out else np.zeros(0)
 
 
-def _solver_options(solver: str, sc: Scenario) -> dict[str, Any]:
-    """Options for :func:`make_solver`: InverseOptions for continuous / pinv only."""
+def solver_options(solver: str, sc: Scenario) -> dict[str, Any]:
+    """Options for :func:`make_solver`: the scenario's numerical settings, the same for
+    every law.
+
+    The damping :math:`\\lambda` (``solver.damping``) is the damped least-squares inverse
+    of ``continuous`` and ``pinv`` (:class:`~contopt.inverse.InverseOptions`), the damped
+    increment of each level of ``hqp-*`` (equal to ``pinv``'s on task stacks) and the
+    term :math:`\\lambda^2\\|x\\|^2` of ``wqp-*`` (whose own default, 1e-12, stays when
+    :math:`\\lambda = 0`); the rank tolerance ``solver.rcond`` is that of ``continuous``,
+    ``pinv`` and the rows kept by ``hqp-*``. A solver of another family gets no option.
+    """
+    family = solver.split("-", 1)[0]
     if solver in ("continuous", "pinv"):
-        return {"options": InverseOptions(rcond=sc.rcond, damping=sc.damping_for(solver) or 0.0)}
+        return {"options": InverseOptions(rcond=sc.rcond, damping=sc.damping)}
+    if family == "hqp":
+        return {"rcond": sc.rcond, "damping": sc.damping}
+    if family == "wqp" and sc.damping > 0.0:
+        return {"damping": sc.damping**2}
     return {}

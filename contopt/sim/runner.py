@@ -201,7 +201,7 @@ def simulate(
         "seed": sc.seed,
         "time_scale": sc.time_scale,
         "limits_priority": sc.limits_priority,
-        "damping": sc.damping_for(solver),
+        "damping": sc.damping,
         "servo": sc.servo_kind if lvl == "velocity" else None,
         "main_level": main_level,
     }

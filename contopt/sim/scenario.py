@@ -30,10 +30,9 @@ Layout (every key except ``stack`` has a default)::
     kind = "dynamic"              # "dynamic" (torque servo in MuJoCo) | "kinematic"
     gain = 200.0                  # kv [1/s]
 
-    [solver]
-    damping = 0.0                 # InverseOptions(damping) of continuous / pinv
-    rcond = 1e-10
-    pinv = { damping = 0.0 }      # optional per-solver overrides (continuous / pinv)
+    [solver]                      # the same for every law (sim.control.solver_options)
+    damping = 0.0                 # lam of the damped least-squares inverse / increment
+    rcond = 1e-10                 # rank tolerance, relative to ||J||_F
 
     [quick]
     duration_scale = 0.5          # time scale of the quick variant (see Scenario.time_scaled)
@@ -175,7 +174,6 @@ class Scenario:
     servo_gain: float
     damping: float
     rcond: float
-    solver_damping: dict[str, float]
     quick_scale: float
     levels: tuple[tuple[TaskSpec, ...], ...]
     moves: tuple[MoveTarget, ...] = ()
@@ -238,12 +236,6 @@ class Scenario:
         if not options:
             return self
         return _apply_overrides(self, options, self.source or self.name)
-
-    def damping_for(self, solver: str) -> float | None:
-        """Damping of the continuous inverse / pseudo-inverse for ``solver`` (None: n/a)."""
-        if solver not in ("continuous", "pinv"):
-            return None
-        return self.solver_damping.get(solver, self.damping)
 
     @property
     def main_task(self) -> TaskSpec | None:
@@ -366,14 +358,9 @@ def parse_scenario(text: str, source: str | Path | None = None) -> Scenario:
     servo = r.table("servo")
     servo.only({"kind", "gain"})
     solver = r.table("solver")
-    solver.only({"damping", "rcond", "continuous", "pinv"})
-    per_solver = {}
-    for sname in ("continuous", "pinv"):
-        sub = solver.table(sname)
-        sub.only({"damping"})
-        v = sub.number("damping", None, nonneg=True, optional=True)
-        if v is not None:
-            per_solver[sname] = v
+    # one set of numerical settings for every law: no per-solver table (a comparison
+    # of laws that run with different damping is not one)
+    solver.only({"damping", "rcond"})
     quick = r.table("quick")
     quick.only({"duration_scale"})
     levels = _read_stack(r, to_rad, len(q0))
@@ -395,7 +382,6 @@ def parse_scenario(text: str, source: str | Path | None = None) -> Scenario:
         servo_gain=servo.number("gain", 200.0, positive=True),
         damping=solver.number("damping", 0.0, nonneg=True),
         rcond=solver.number("rcond", 1e-10, nonneg=True),
-        solver_damping=per_solver,
         quick_scale=quick.number("duration_scale", 0.5, positive=True),
         levels=levels,
         moves=moves,
@@ -568,8 +554,6 @@ def _apply_overrides(sc: Scenario, options: dict[str, Any], where: str) -> Scena
         if v is None:
             raise ScenarioError(f"{where}: override {key}: unexpected value {value!r}")
         changes[attr] = v
-        if key == "damping":
-            changes["solver_damping"] = {}
     return dataclasses.replace(sc, **changes, overrides={**sc.overrides, **options})
 
 
