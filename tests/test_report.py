@@ -207,15 +207,31 @@ def test_html_and_markdown_tables_match_csv(built: report.ReportResult) -> None:
                     assert _close(cells[j], float(ref[col.key]) * col.scale, col.integer)
 
 
-def test_best_values_bold(built: report.ReportResult) -> None:
+def test_no_ranking_and_the_claims_table(built: report.ReportResult) -> None:
+    """The mean rank is gone (it put a chattering law above smooth ones): the page has
+    the claims table, a row per claim of the scenarios it ran, a verdict per solver,
+    and each scenario's numbers without a rank column or a "best" in bold."""
+    from contopt.report.claims import CLAIMS, base_name
+
     md = (built.out / "report.md").read_text()
-    part = md.split("### exp1, velocity level", 1)[1].split("\n\n", 2)[1]
-    lines = [ln for ln in part.splitlines() if ln.startswith("|")][2:]
-    n_cols = len(lines[0].strip("|").split("|"))
-    for j in range(2, 2 + len(COLUMNS)):
-        col = [ln.strip().strip("|").split("|")[j].strip() for ln in lines]
-        assert any(c.startswith("**") for c in col), f"no best value marked in column {j}"
-    assert n_cols == 3 + len(COLUMNS)
+    assert "## Claims of the paper" in md and "mean position" not in md
+    part = md.split("## Claims of the paper", 1)[1].split("\n## ", 1)[0]
+    lines = [ln for ln in part.splitlines() if ln.startswith("|")]
+    head = [h.strip() for h in lines[0].strip("|").split("|")]
+    assert head[:4] == ["claim (figure)", "scenario", "metric and threshold", "paper"]
+    assert head[4:] == list(dict.fromkeys(r.spec.solver for r in built.records))
+    ran = {(base_name(r.spec.scenario), r.spec.level) for r in built.records}
+    expected = [c for c in CLAIMS if (c.scenario, c.level) in ran]
+    assert len(lines) - 2 == len(expected) > 0
+    for ln in lines[2:]:
+        cells = [c.strip().strip("*") for c in ln.strip().strip("|").split("|")]
+        for c in cells[4:]:
+            assert c == "-" or re.search(r"\b(yes|no|n/a)\b", c), cells
+    scen = md.split("### exp1, velocity level", 1)[1].split("\n\n", 2)[1]
+    rows = [ln for ln in scen.splitlines() if ln.startswith("|")]
+    assert "rank" not in rows[0] and not any("**" in ln for ln in rows[2:])
+    assert "step time" not in rows[0]  # timing is apart, in the Compute time section
+    assert "## Compute time (measured on this machine)" in md
 
 
 def test_second_report_reuses_runs_and_goes_on_without_gl(
@@ -455,7 +471,7 @@ def test_a_report_with_a_run_error_says_so_and_exits_1(
     assert "hqp-nosuch" in last
     html = (out / "index.html").read_text()
     assert "1 of 2 runs could not be made" in html
-    assert html.index("could not be made") < html.index("Summary over all scenarios")
+    assert html.index("could not be made") < html.index("Claims of the paper")
 
 
 def test_an_interrupted_execute_leaves_no_worker(tmp_path: Path) -> None:
@@ -647,3 +663,37 @@ def contopt_solvers() -> list[str]:
     import contopt
 
     return [s for s in report.DEFAULT_SOLVERS if s in contopt.available_solvers()]
+
+
+def test_claim_verdicts_and_their_thresholds() -> None:
+    """A claim holds when its measure passes its threshold (divided by the time scale for
+    command jumps); a run error tests nothing; variants without damping are the same
+    experiment."""
+    from contopt.report.claims import CLAIMS, base_name, verdict
+    from contopt.report.runs import RunRecord, RunSpec
+
+    claims = {c.key: c for c in CLAIMS}
+    spec = RunSpec("exp1", "exp1", "pinv", "velocity", 5.0, 0.5, "")
+
+    def rec(**m: Any) -> RunRecord:
+        return RunRecord(spec, {"time_scale": 0.5, "diverged": False, "failed": None, **m}, None)
+
+    assert verdict(claims["exp1-chatter"], rec(activation_switches=218)).holds is True
+    assert verdict(claims["exp1-chatter"], rec(activation_switches=2)).holds is False
+    jumps = claims["exp1-jumps"]
+    assert jumps.limit(0.5) == 2 * jumps.limit(1.0)
+    assert verdict(jumps, rec(max_command_jump_outside_events=0.4)).holds is False  # < 0.5
+    assert verdict(jumps, rec(max_command_jump_outside_events=0.6)).holds is True
+    err = rec(run_error="not available", activation_switches=None)
+    assert verdict(claims["exp1-chatter"], err).holds is None
+    assert base_name("exp2:limits_priority=bottom,damping=0.0") == "exp2:limits_priority=bottom"
+    assert base_name("exp2:damping=0.0") == "exp2" and base_name("exp1") == "exp1"
+    assert {c.figure.split(",")[0].split("-")[0] for c in CLAIMS} >= {
+        "Fig. 2",
+        "Figs. 2",
+        "Fig. 3",
+        "Fig. 4",
+        "Fig. 5",
+        "Fig. 6",
+        "Fig. 7",
+    }

@@ -80,6 +80,7 @@ from contopt.report.write import (
     write_atomic,
     write_csv,
 )
+from contopt.runtime.provenance import load_average
 
 #: Variants run by default beside the built-in scenarios (when they exist): exp2 with
 #: the joint limits under the visual task is the paper's Fig. 5 ("the joint limits are
@@ -230,6 +231,7 @@ def build_report(
     ReportResult
     """
     t0 = time.perf_counter()
+    load0 = load_average()  # the machine's load when the runs start (the timing section)
     if jobs < 1:
         raise InputError("--jobs", "an integer >= 1", str(jobs))
     for lv in levels or ():
@@ -296,7 +298,9 @@ def build_report(
             pictures = pic_future.result()
     write_csv(records, outdir / "metrics.csv", outdir)
     seconds = time.perf_counter() - t0
-    config = make_config(plan, records, command, jobs, quick, gl, verify_info, seconds, outdir)
+    config = make_config(
+        plan, records, command, jobs, quick, gl, verify_info, seconds, outdir, load=load0
+    )
     write_atomic(outdir / "config.json", json.dumps(config, indent=2, default=str) + "\n")
     blocks = page(plan, groups, figures, pictures, gl, verify_info, outdir, command, config)
     title = "contopt report: " + ", ".join(plan.scenario_names)

@@ -16,7 +16,7 @@ import contopt
 from contopt.report.render import GLStatus
 from contopt.report.runs import RunRecord, code_fingerprint
 from contopt.report.write import status_of
-from contopt.runtime.provenance import BASE_PACKAGES, git_state, versions
+from contopt.runtime.provenance import BASE_PACKAGES, git_state, load_average, versions
 from contopt.sim.control import solver_options
 from contopt.solvers import backends
 
@@ -93,6 +93,7 @@ def make_config(
     verify_info: dict[str, Any],
     seconds: float,
     out: Path | None = None,
+    load: str | None = None,
 ) -> dict[str, Any]:
     """Everything needed to reproduce the report (written to ``config.json``); ``out``:
     the report's folder (its own files do not make the tree count as modified)."""
@@ -103,6 +104,7 @@ def make_config(
         "seconds_before_writing": round(seconds, 1),
         "quick": quick,
         "jobs": jobs,
+        "load_average": load_average() if load is None else load,
         "machine": {
             "platform": platform.platform(),
             "cpus": os.cpu_count(),

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import contopt
+from contopt.report.claims import claims_table, evaluate
 from contopt.report.render import GLStatus
 from contopt.report.runs import RunRecord
 from contopt.report.solvers import solvers_table
@@ -18,9 +19,9 @@ from contopt.report.write import (
     Image,
     Para,
     anchor,
-    overall_table,
     status_of,
     summary_table,
+    timing_table,
 )
 
 if TYPE_CHECKING:
@@ -119,18 +120,18 @@ def page(
             "every law both ways."
         ),
         solvers_table(plan.solvers, plan.scenarios),
-        Heading(2, "Summary over all scenarios", "summary"),
+        Heading(2, "Claims of the paper", "claims"),
         Para(
-            "Each scenario and level ranks the solvers on five columns, lower is better in "
-            "each: smoothness (the largest change of the command between two control "
-            "steps, and the number of times a constraint row switches between inactive "
-            "and active), safety (the largest joint-limit violation), the main task's "
-            "final error, and the median compute time of a control step. The position is "
-            "the mean rank over the five columns; runs that failed or diverged are not "
-            "ranked. Here: the mean position over every scenario and level, a run that "
-            "failed or diverged counting as last. Best in **bold**."
+            "Each row is a claim of section VI, the number that tests it on a run, its "
+            "threshold, what the paper says for the continuous law and the pseudo-inverse, "
+            "and for every solver the value and whether the claim holds for its run "
+            "(**bold**: as the paper says). A run that diverged or whose law failed tests "
+            "only the claims about its smoothness (n/a otherwise). Thresholds on command "
+            "jumps are divided by the run's time scale: the gains of a time-scaled run are "
+            "divided by it, so its velocity commands and their jumps grow in proportion. "
+            "The full numbers are under each scenario."
         ),
-        overall_table(groups, plan.solvers),
+        claims_table(evaluate(groups, plan.solvers), plan.solvers),
     ]
     written = {str(Path(p).name) for p in pictures.get("written", [])}
     for sp in plan.scenarios:
@@ -203,14 +204,38 @@ def page(
                 if kind in f:
                     b.append(Image(f"figures/{f[kind]}", f"{sp.name} {lv}: {kind}"))
                     b.append(Para(captions[kind]))
-    b.append(Heading(2, "Compute time", "compute-time"))
+    b.append(Heading(2, "Compute time (measured on this machine)", "compute-time"))
+    jobs, cpus = int(config["jobs"]), os.cpu_count() or 1
+    load = config.get("load_average")
+    b.append(
+        Para(
+            "The only numbers of this report that depend on the machine: the per-step "
+            "compute time of the controller (building the stack and solving it), one BLAS "
+            f"thread, each level apart. {jobs} run(s) went at a time on {cpus} core(s)"
+            + (f", load average {load} when the report started" if load else "")
+            + (
+                ", beside the verification suite"
+                if verify_info.get("status", "").startswith("ran") or "results" in verify_info
+                else ""
+            )
+            + (
+                ": **runs shared the cores, so these times may be inflated; for clean "
+                "timings run with `--jobs 1` on an idle machine, or see the benchmarks.**"
+                if jobs > 1 or (load and float(str(load).split(",")[0]) > 1.0)
+                else "."
+            )
+        )
+    )
+    for lv in ("velocity", "torque"):
+        if any(r.spec.level == lv for r in records):
+            b.append(Heading(3, f"{lv} level"))
+            b.append(timing_table(records, plan.solvers, lv))
     if "timing" in figures:
         b.append(Image(f"figures/{figures['timing']['timing']}", "compute time per step"))
     b.append(
         Para(
-            "Per-step compute time of the controller (building the stack and solving it), "
-            f"pooled over the scenarios, measured with one BLAS thread and {config['jobs']} "
-            "run(s) at a time on this machine: compare ratios within this report. "
+            "Distribution of the per-step compute time, per level and solver: compare "
+            "ratios within this report. "
             + (
                 f"Benchmarks of the solvers alone: [{_bench_link(outdir)}]({_bench_link(outdir)})."
                 if _bench_link(outdir)

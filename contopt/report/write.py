@@ -40,13 +40,20 @@ class Column:
     integer: bool = False
 
 
-#: The columns that rank the solvers (lower is better in each).
+#: The columns of each scenario's table of numbers (what the claims are tested on; the
+#: compute times are apart, in :data:`TIMING_COLUMNS`: they are the machine's, not the law's).
 COLUMNS = (
     Column("max_command_jump", "max command jump", "smoothness"),
     Column("activation_switches", "activation switches", "smoothness", integer=True),
     Column("max_limit_violation", "max limit violation [rad]", "safety"),
+    Column("min_limit_distance", "closest to a limit [range]", "use of the domain"),
     Column("final_task_error", "final task error", "task"),
+)
+#: Compute times, measured on this machine (the Compute time section).
+TIMING_COLUMNS = (
     Column("step_time_median_s", "median step time [ms]", "compute", scale=1e3),
+    Column("step_time_p99_s", "99th percentile step time [ms]", "compute", scale=1e3),
+    Column("realtime_factor", "real-time factor", "compute"),
 )
 
 
@@ -88,30 +95,6 @@ def _value(m: dict[str, Any], key: str) -> float | None:
     if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
         return None
     return float(v)
-
-
-def rank(records: Sequence[RunRecord]) -> list[tuple[RunRecord, float | None]]:
-    """Records sorted by mean rank over :data:`COLUMNS` (complete runs first).
-
-    Within each column the complete runs are ranked (ties share the mean rank); a run
-    that failed or diverged has no rank and goes last, in the given order.
-    """
-    good = [r for r in records if not status_of(r.metrics)]
-    bad = [r for r in records if status_of(r.metrics)]
-    ranks: dict[int, list[float]] = {id(r): [] for r in good}
-    for col in COLUMNS:
-        vals = [(_value(r.metrics, col.key), r) for r in good]
-        present = sorted((v for v, _ in vals if v is not None))
-        for v, r in vals:
-            if v is None:
-                ranks[id(r)].append(float(len(good)))
-                continue
-            lo = present.index(v)
-            hi = len(present) - 1 - present[::-1].index(v)
-            ranks[id(r)].append(1.0 + (lo + hi) / 2.0)
-    scored = [(r, sum(ranks[id(r)]) / len(COLUMNS)) for r in good]
-    scored.sort(key=lambda x: x[1])
-    return [(r, s) for r, s in scored] + [(r, None) for r in bad]
 
 
 # ---------------------------------------------------------------------- blocks
@@ -186,18 +169,9 @@ def anchor(text: str) -> str:
 def summary_table(
     records: Sequence[RunRecord], unit: str, scenario: str = "", level: str = ""
 ) -> Table:
-    """One scenario at one level: solvers ranked, the best value of each column in bold."""
-    ranked = rank(records)
-    best: dict[str, str] = {}
-    for col in COLUMNS:
-        shown = [
-            (v * col.scale, fmt(v * col.scale, col.integer))
-            for r, s in ranked
-            if s is not None and (v := _value(r.metrics, col.key)) is not None
-        ]
-        if shown:
-            best[col.key] = min(shown)[1]
-    headers = ["rank", "solver"]
+    """One scenario at one level: every solver's numbers (no ranking: the claims table
+    says what they mean), in the order of the solvers, with the run's status."""
+    headers = ["solver"]
     for col in COLUMNS:
         h = col.header
         if col.key == "max_command_jump" and unit:
@@ -208,80 +182,39 @@ def summary_table(
         headers.append("min obstacle distance [m] (margin)")
     headers.append("status")
     rows = []
-    for i, (r, score) in enumerate(ranked):
+    for r in records:
         m = r.metrics
-        row = [
-            Cell(str(i + 1) if score is not None else "-"),
-            Cell(r.spec.solver, key="solver", value=r.spec.solver),
-        ]
+        row = [Cell(r.spec.solver, key="solver", value=r.spec.solver)]
         for col in COLUMNS:
             v = _value(m, col.key)
             text = fmt(None if v is None else v * col.scale, col.integer)
-            row.append(
-                Cell(
-                    text,
-                    bold=score is not None and best.get(col.key) == text,
-                    key=col.key,
-                    value=m.get(col.key),
-                )
-            )
+            row.append(Cell(text, key=col.key, value=m.get(col.key)))
         if obstacles:
             d, margin = _value(m, "min_obstacle_distance"), _value(m, "obstacle_margin")
             text = fmt(d) + (f" ({fmt(margin)})" if margin is not None and d is not None else "")
             row.append(
                 Cell(text, key="min_obstacle_distance", value=m.get("min_obstacle_distance"))
             )
-        st = status_of(m)
-        row.append(Cell(_short(st, 90)))
+        row.append(Cell(_short(status_of(m), 90)))
         rows.append(row)
     attrs = {"class": "summary", "data-scenario": scenario, "data-level": level}
     return Table(headers, rows, attrs=attrs)
 
 
-def overall_table(groups: dict[tuple[str, str], list[RunRecord]], solvers: Sequence[str]) -> Table:
-    """Across every scenario and level: mean rank, complete runs, worst violation, time."""
-    per: dict[str, dict[str, Any]] = {
-        s: {"ranks": [], "ok": 0, "n": 0, "viol": [], "sw": 0, "t": []} for s in solvers
-    }
-    for recs in groups.values():
-        for pos, (r, score) in enumerate(rank(recs)):
-            d = per.setdefault(
-                r.spec.solver, {"ranks": [], "ok": 0, "n": 0, "viol": [], "sw": 0, "t": []}
-            )
-            d["n"] += 1
-            if score is None:
-                d["ranks"].append(len(recs))  # a failed or diverged run counts as last
-                continue
-            d["ok"] += 1
-            d["ranks"].append(pos + 1)
-            m = r.metrics
-            if (v := _value(m, "max_limit_violation")) is not None:
-                d["viol"].append(v)
-            d["sw"] += int(m.get("activation_switches") or 0)
-            if (v := _value(m, "step_time_median_s")) is not None:
-                d["t"].append(v)
-    cols = [
-        ("mean position", lambda d: sum(d["ranks"]) / len(d["ranks"]) if d["ranks"] else None),
-        ("worst limit violation [rad]", lambda d: max(d["viol"]) if d["viol"] else None),
-        ("activation switches (total)", lambda d: d["sw"] if d["ok"] else None),
-        ("median step time [ms]", lambda d: _median(d["t"]) * 1e3 if d["t"] else None),
-    ]
-    vals = {s: [f(d) for _, f in cols] for s, d in per.items()}
-    best = []
-    for j in range(len(cols)):
-        shown = [(v[j], fmt(v[j], j == 2)) for v in vals.values() if v[j] is not None]
-        best.append(min(shown)[1] if shown else None)
-    order = sorted(per, key=lambda s: (vals[s][0] is None, vals[s][0] or 0.0))
+def timing_table(records: Sequence[RunRecord], solvers: Sequence[str], level: str) -> Table:
+    """Compute time of the runs at one control level, per solver: the median over its
+    runs of each run's median (and 99th percentile) step time, and the real-time factor.
+    Measured on this machine: compare within one report, not across machines."""
     rows = []
-    for s in order:
-        d = per[s]
-        row = [Cell(s), Cell(f"{d['ok']}/{d['n']}")]
-        for j, v in enumerate(vals[s]):
-            text = fmt(v, j == 2)
-            row.append(Cell(text, bold=v is not None and text == best[j]))
+    for s in solvers:
+        mine = [r for r in records if r.spec.solver == s and r.spec.level == level]
+        row = [Cell(s), Cell(str(sum(bool(_value(r.metrics, "steps")) for r in mine)))]
+        for col in TIMING_COLUMNS:
+            vals = [v for r in mine if (v := _value(r.metrics, col.key)) is not None]
+            row.append(Cell(fmt(_median(vals) * col.scale) if vals else "-"))
         rows.append(row)
-    headers = ["solver", "complete runs"] + [c for c, _ in cols]
-    return Table(headers, rows, attrs={"class": "overall"})
+    headers = ["solver", "runs"] + [c.header for c in TIMING_COLUMNS]
+    return Table(headers, rows, attrs={"class": "timing", "data-level": level})
 
 
 def _median(x: list[float]) -> float:

@@ -1,0 +1,452 @@
+"""The paper's claims, one row each: the metric that tests it, its threshold, a verdict
+per solver.
+
+Section VI of Mansard & Khatib (ICRA 2008) makes claims about the laws, not a ranking:
+that the pseudo-inverse chatters at the entrance of the buffer and stays there (Fig. 2),
+that the continuous law is smooth, uses the whole joint domain and reaches the task
+(Fig. 3), that a pushed joint moves freely until another reaches its limit and then
+locks (Fig. 4), that joint limits at the bottom of the stack are violated (Fig. 5), that
+the pseudo-inverse is jerky at an infeasible target (Fig. 6), and that the continuous
+law stops at the limit as close as possible and recovers when the target comes back
+(Fig. 7). :data:`CLAIMS` turns each into a number computed from a run (its metrics and,
+where needed, its trace) and a threshold; :func:`evaluate` gives, for each claim and
+each run of its scenario, the value and whether the claim holds for that run, beside
+what the paper says for the continuous law and the pseudo-inverse.
+
+Thresholds on command jumps scale with the time scale of the run: a time-scaled
+scenario (:meth:`~contopt.sim.scenario.Scenario.time_scaled`) divides its gains by the
+scale ``s``, so a velocity command and its jumps grow as ``1/s`` (an acceleration as
+``1/s^2``); the threshold is written for ``s = 1`` and divided by ``s``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from contopt.report.runs import RunRecord
+from contopt.report.write import status_of
+
+Trace = tuple[dict[str, np.ndarray], dict[str, Any]]
+#: ``measure(metrics, trace) -> value`` (None: not measurable on this run).
+Measure = Callable[[dict[str, Any], Trace | None], float | None]
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One claim of the paper, as a test on a run.
+
+    Attributes
+    ----------
+    key : str
+        Stable identifier.
+    scenario : str
+        The scenario (name with its overrides, before any ``damping`` variant) and
+        ``level``: the runs it is tested on.
+    text, figure : str
+        The claim in the paper's words, and the figure it is read from.
+    metric : str
+        What :attr:`measure` computes, with its unit.
+    threshold : float
+        The claim holds when ``value >= threshold`` (``above``) or ``<=`` otherwise;
+        with ``per_time_scale`` the threshold is divided by the run's time scale.
+    paper : dict
+        What the paper says for a law: ``{"continuous": True, "pinv": False}``.
+    """
+
+    key: str
+    scenario: str
+    level: str
+    text: str
+    figure: str
+    metric: str
+    measure: Measure
+    threshold: float
+    above: bool
+    paper: dict[str, bool]
+    per_time_scale: bool = False
+
+    def limit(self, time_scale: float) -> float:
+        return self.threshold / time_scale if self.per_time_scale else self.threshold
+
+    def condition(self, time_scale: float = 1.0) -> str:
+        op = ">=" if self.above else "<="
+        t = self.limit(time_scale)
+        return f"{op} {t:.3g}" + (" (/ time scale)" if self.per_time_scale else "")
+
+
+# ---------------------------------------------------------------------- measures
+def _metric(key: str) -> Measure:
+    def measure(m: dict[str, Any], tr: Trace | None) -> float | None:
+        v = m.get(key)
+        return float(v) if isinstance(v, int | float) and not isinstance(v, bool) else None
+
+    return measure
+
+
+def _band_depth(m: dict[str, Any], tr: Trace | None) -> float | None:
+    """Closest approach to a limit in units of the band: 1 at its entrance, 0 at the
+    limit (min distance to a limit over the range, divided by the band's beta / 2)."""
+    if tr is None or m.get("min_limit_distance") is None:
+        return None
+    buffer = tr[1].get("buffer")
+    if not buffer:
+        return None
+    return float(m["min_limit_distance"]) / (0.5 * float(buffer["beta"]))
+
+
+def _push_window(tr: Trace) -> tuple[int, int, int] | None:
+    meta = tr[1]
+    forces = meta["events"]["force"]
+    if not forces:
+        return None
+    dt = meta["control_period"]
+    k0 = int(round(forces[0]["start"] / dt))
+    k1 = min(int(round(forces[0]["stop"] / dt)), tr[0]["t"].size)
+    return (k0, k1, (k0 + k1) // 2) if k1 > k0 + 4 else None
+
+
+def _pushed_joint(meta: dict[str, Any]) -> int:
+    """The joint the push moves: E1 on the PA-10 (the paper's 'Joint 4')."""
+    names = meta["joint_names"]
+    return names.index("E1") if "E1" in names else min(3, len(names) - 1)
+
+
+def _yield_deg(m: dict[str, Any], tr: Trace | None) -> float | None:
+    """How far the pushed joint moves in the first half of the push [deg]."""
+    if tr is None or (w := _push_window(tr)) is None:
+        return None
+    k0, _, half = w
+    q = tr[0]["q"]
+    if half >= q.shape[0]:
+        return None
+    j = _pushed_joint(tr[1])
+    return float(np.degrees(abs(q[half, j] - q[k0, j])))
+
+
+def _lock_ratio(m: dict[str, Any], tr: Trace | None) -> float | None:
+    """Speed of the pushed joint over the last fifth of the push, over its peak in the
+    first half: small when it has locked while the push goes on."""
+    if tr is None or (w := _push_window(tr)) is None:
+        return None
+    k0, k1, half = w
+    dq = tr[0]["dq"]
+    if k1 > dq.shape[0]:
+        return None
+    j = _pushed_joint(tr[1])
+    peak = float(np.abs(dq[k0:half, j]).max())
+    end = float(np.abs(dq[k1 - (k1 - k0) // 5 : k1, j]).mean())
+    return end / peak if peak > 0 else None
+
+
+def _band_during_push(m: dict[str, Any], tr: Trace | None) -> float | None:
+    """Largest activation of a constraint row during the push (a joint in its band)."""
+    if tr is None or (w := _push_window(tr)) is None:
+        return None
+    k0, k1, _ = w
+    a = tr[0]["activations"][k0:k1]
+    return float(np.nanmax(a)) if a.size and np.isfinite(a).any() else None
+
+
+def _before_return(tr: Trace) -> int | None:
+    moves = tr[1]["events"]["move_target"]
+    if len(moves) < 2:
+        return None
+    k = int(round(moves[1]["at"] / tr[1]["control_period"])) - 1
+    return k if 0 < k < tr[0]["t"].size else None
+
+
+def _plateau(m: dict[str, Any], tr: Trace | None) -> float | None:
+    """Relative change of the main task's error over the last 20 % before the target
+    returns: small when the law has stopped as close as it can."""
+    if tr is None or (k := _before_return(tr)) is None or m.get("main_level") is None:
+        return None
+    e = tr[0]["task_error"][:, int(m["main_level"])]
+    k0 = int(0.8 * k)
+    return float(abs(e[k0] - e[k]) / e[k]) if e[k] > 0 else None
+
+
+def _returned(m: dict[str, Any], tr: Trace | None) -> float | None:
+    """Final main-task error over the error just before the target returned."""
+    if tr is None or (k := _before_return(tr)) is None or m.get("main_level") is None:
+        return None
+    e = tr[0]["task_error"][:, int(m["main_level"])]
+    return float(e[-1] / e[k]) if e[k] > 0 and e.size > k + 1 else None
+
+
+_BOTH = {"continuous": True, "pinv": True}
+
+#: The claims of section VI (see the module docstring).
+CLAIMS: tuple[Claim, ...] = (
+    Claim(
+        "exp1-chatter",
+        "exp1",
+        "velocity",
+        "The pseudo-inverse is jerky: the entering-leaving oscillation at the buffer",
+        "Fig. 2",
+        "activation switches of the limit rows",
+        _metric("activation_switches"),
+        20.0,
+        True,
+        {"continuous": False, "pinv": True},
+    ),
+    Claim(
+        "exp1-jumps",
+        "exp1",
+        "velocity",
+        "The pseudo-inverse's command jumps; the continuous law is smooth",
+        "Figs. 2-3",
+        "largest command jump outside scheduled events [rad/s]",
+        _metric("max_command_jump_outside_events"),
+        0.25,
+        True,
+        {"continuous": False, "pinv": True},
+        per_time_scale=True,
+    ),
+    Claim(
+        "exp1-stuck",
+        "exp1",
+        "velocity",
+        "The pseudo-inverse is stuck at the entrance of the buffer; the continuous law "
+        "uses the whole joint domain",
+        "Figs. 2-3",
+        "closest approach to a limit, in band widths (1: the band's entrance)",
+        _band_depth,
+        0.9,
+        True,
+        {"continuous": False, "pinv": True},
+    ),
+    Claim(
+        "exp1-task",
+        "exp1",
+        "velocity",
+        "The task is performed",
+        "Fig. 3",
+        "final error of the visual task",
+        _metric("final_task_error"),
+        1e-3,
+        False,
+        _BOTH,
+    ),
+    Claim(
+        "exp1-limits",
+        "exp1",
+        "velocity",
+        "The joint limits are avoided",
+        "Fig. 3",
+        "largest limit violation [rad]",
+        _metric("max_limit_violation"),
+        1e-4,
+        False,
+        _BOTH,
+    ),
+    Claim(
+        "force-free",
+        "force",
+        "torque",
+        "Under the push, Joint 4 (E1) moves freely",
+        "Fig. 4",
+        "E1's motion in the first half of the push [deg]",
+        _yield_deg,
+        10.0,
+        True,
+        {"continuous": True},
+    ),
+    Claim(
+        "force-band",
+        "force",
+        "torque",
+        "A joint reaches its limit during the push",
+        "Fig. 4",
+        "largest activation of a limit row during the push",
+        _band_during_push,
+        0.1,
+        True,
+        {"continuous": True},
+    ),
+    Claim(
+        "force-locked",
+        "force",
+        "torque",
+        "Then Joint 4 is locked: the robot is no longer compliant while pushed",
+        "Fig. 4",
+        "E1's speed at the end of the push over its peak in the first half",
+        _lock_ratio,
+        0.3,
+        False,
+        {"continuous": True},
+    ),
+    Claim(
+        "force-recovers",
+        "force",
+        "torque",
+        "When the force is relaxed, the task is recovered",
+        "Fig. 4",
+        "final error of the visual task",
+        _metric("final_task_error"),
+        1e-3,
+        False,
+        {"continuous": True},
+    ),
+    Claim(
+        "exp2-bottom-violated",
+        "exp2:limits_priority=bottom",
+        "velocity",
+        "With the limits under the task, the joint limits are violated",
+        "Fig. 5",
+        "largest limit violation [rad]",
+        _metric("max_limit_violation"),
+        0.1,
+        True,
+        _BOTH,
+    ),
+    Claim(
+        "exp2-jerky",
+        "exp2",
+        "velocity",
+        "At the infeasible target the pseudo-inverse is jerky (a divergence counts)",
+        "Fig. 6",
+        "largest command jump outside scheduled events [rad/s]",
+        _metric("max_command_jump_outside_events"),
+        0.25,
+        True,
+        {"continuous": False, "pinv": True},
+        per_time_scale=True,
+    ),
+    Claim(
+        "exp2-stops",
+        "exp2",
+        "velocity",
+        "The continuous law stops at the limit of the joint domain, as close as possible",
+        "Fig. 7",
+        "relative change of the task error over the last 20 % before the return",
+        _plateau,
+        0.05,
+        False,
+        {"continuous": True},
+    ),
+    Claim(
+        "exp2-returns",
+        "exp2",
+        "velocity",
+        "When the target comes back inside the domain, the robot reaches it",
+        "Fig. 7",
+        "final task error over the error before the return",
+        _returned,
+        0.02,
+        False,
+        {"continuous": True},
+    ),
+)
+
+
+# ---------------------------------------------------------------------- evaluation
+@dataclass(frozen=True)
+class Verdict:
+    """A claim tested on one run: its value, and whether the claim holds (None: the run
+    does not allow it, ``note`` says why)."""
+
+    value: float | None
+    holds: bool | None
+    note: str = ""
+
+
+def base_name(scenario: str) -> str:
+    """A report scenario's name without its ``damping`` override (``exp2:damping=0.0``
+    and ``exp2`` are the same experiment)."""
+    if ":" not in scenario:
+        return scenario
+    name, _, rest = scenario.partition(":")
+    kept = [p for p in rest.split(",") if not p.startswith("damping=")]
+    return f"{name}:{','.join(kept)}" if kept else name
+
+
+def verdict(claim: Claim, rec: RunRecord) -> Verdict:
+    """``claim`` tested on the run ``rec``."""
+    m = rec.metrics
+    if m.get("run_error"):
+        return Verdict(None, None, "not run")
+    diverged = bool(m.get("diverged"))
+    if diverged and claim.key in ("exp2-jerky",):
+        return Verdict(None, True, "diverged")
+    trace = rec.load_trace() if _needs_trace(claim) else None
+    value = claim.measure(m, trace)
+    st = status_of(m)
+    if value is None or not math.isfinite(value):
+        return Verdict(None, None, st.split(":")[0] if st else "n/a")
+    if st and claim.key not in ("exp2-jerky", "exp1-jumps", "exp1-chatter"):
+        return Verdict(value, None, st.split(":")[0])  # a stopped run tests nothing else
+    limit = claim.limit(float(m.get("time_scale") or 1.0))
+    holds = value >= limit if claim.above else value <= limit
+    return Verdict(value, holds, st.split(":")[0] if st else "")
+
+
+def _needs_trace(claim: Claim) -> bool:
+    return claim.measure.__name__ not in ("measure",)
+
+
+@dataclass(frozen=True)
+class ClaimRow:
+    """One claim on one scenario variant: a verdict per solver."""
+
+    claim: Claim
+    scenario: str
+    time_scale: float
+    verdicts: dict[str, Verdict]
+
+
+def evaluate(
+    groups: dict[tuple[str, str], list[RunRecord]], solvers: Sequence[str]
+) -> list[ClaimRow]:
+    """Every claim on every scenario variant of the report that it applies to."""
+    rows = []
+    for claim in CLAIMS:
+        for (scenario, level), recs in groups.items():
+            if level != claim.level or base_name(scenario) != claim.scenario:
+                continue
+            by = {r.spec.solver: r for r in recs}
+            scale = next((float(r.metrics.get("time_scale") or 1.0) for r in recs), 1.0)
+            rows.append(
+                ClaimRow(
+                    claim,
+                    scenario,
+                    scale,
+                    {s: verdict(claim, by[s]) for s in solvers if s in by},
+                )
+            )
+    return rows
+
+
+def claims_table(rows: Sequence[ClaimRow], solvers: Sequence[str]) -> Any:
+    """The claims as a table of the report: a row per claim and scenario variant, the
+    value and verdict of every solver (``yes``: the claim holds for that run)."""
+    from contopt.report.write import Cell, Table, fmt
+
+    out = []
+    for row in rows:
+        c = row.claim
+        paper = ", ".join(f"{law}: {'yes' if v else 'no'}" for law, v in c.paper.items())
+        cells = [
+            Cell(f"{c.text} ({c.figure})"),
+            Cell(f"`{row.scenario}`"),
+            Cell(f"{c.metric} {c.condition(row.time_scale)}"),
+            Cell(paper),
+        ]
+        for s in solvers:
+            v = row.verdicts.get(s)
+            if v is None:
+                cells.append(Cell("-"))
+                continue
+            shown = fmt(v.value) if v.value is not None else ""
+            word = {True: "yes", False: "no", None: "n/a"}[v.holds]
+            note = f" ({v.note})" if v.note else ""
+            text = f"{shown}: {word}{note}" if shown else f"{word}{note}"
+            agrees = c.paper.get(s)
+            cells.append(Cell(text, bold=agrees is not None and v.holds == agrees))
+        out.append(cells)
+    headers = ["claim (figure)", "scenario", "metric and threshold", "paper", *solvers]
+    return Table(headers, out, attrs={"class": "claims"})
