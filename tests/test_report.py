@@ -697,3 +697,57 @@ def test_claim_verdicts_and_their_thresholds() -> None:
         "Fig. 6",
         "Fig. 7",
     }
+
+
+def test_figures_are_vector_and_raster_and_no_text_overlaps(
+    built: report.ReportResult, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Every figure of the page exists as PNG (150 dpi or more) and PDF; redrawn here in
+    this process, no two texts of any figure overlap (their rendered boxes), and every
+    text is at least 9 pt."""
+    from contopt.report import figures as figs
+    from contopt.report import paper
+
+    html = (built.out / "index.html").read_text()
+    srcs = re.findall(r'<img[^>]+src="(figures/[^"]+\.png)"', html)
+    plots = [s for s in srcs if not s.endswith("-arm.png")]  # the arm: a rendered picture
+    assert plots
+    for s in plots:
+        png = built.out / s
+        assert png.is_file() and png.with_suffix(".pdf").is_file(), s
+        with png.open("rb") as fh:  # PNG pHYs chunk: pixels per metre
+            data = fh.read(4096)
+        i = data.find(b"pHYs")
+        assert i > 0, s
+        ppm = int.from_bytes(data[i + 4 : i + 8], "big")
+        assert ppm * 0.0254 >= figs.MIN_DPI - 1, (s, ppm)
+    # redraw every figure in this process and look at its texts
+    monkeypatch.setattr(figs, "CHECK_LAYOUT", True)
+    figs.LAYOUT.clear()
+    groups = report._groups(built.records)
+    colours = figs.solver_colours(list(dict.fromkeys(r.spec.solver for r in built.records)))
+    for (sc, lv), recs in groups.items():
+        items = [(r.spec.solver, str(r.folder) if r.folder else None, "") for r in recs]
+        figs.group_figures(f"{sc}, {lv}", f"{sc}-{lv}", items, colours, str(tmp_path), 150)
+    paper.draw_paper_figures(groups, tmp_path, 150)
+    assert figs.LAYOUT, "no figure was drawn"
+    bad = {name: pairs for name, pairs in figs.LAYOUT.items() if pairs}
+    assert not bad, bad
+    import matplotlib
+
+    assert matplotlib.rcParams["font.size"] >= 9 and matplotlib.rcParams["xtick.labelsize"] >= 9
+
+
+def test_the_overlap_check_sees_overlapping_text() -> None:
+    """The check of the figures can fail: two labels drawn on each other are found."""
+    from contopt.report import figures as figs
+
+    fig, ax = figs.plt.subplots(figsize=(3, 2))
+    ax.text(0.5, 0.5, "first label", transform=ax.transAxes)
+    ax.text(0.52, 0.5, "second label", transform=ax.transAxes)
+    ax.set_xlabel("apart")
+    fig.canvas.draw()
+    pairs = figs.text_overlaps(fig)
+    figs.plt.close(fig)
+    assert ("first label", "second label") in pairs
+    assert not any("apart" in p for p in pairs)

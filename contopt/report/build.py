@@ -15,7 +15,8 @@
   ``--no-verify``; a fresh one (made by the same code) is reused.
 
 Without arguments: every built-in scenario (and the variants of
-:data:`DEFAULT_VARIANTS`: exp2 with the limits under the task, the paper's Fig. 5; and,
+:data:`DEFAULT_VARIANTS`: exp1 without its joint limits, the paper's Fig. 1; exp2 with the limits
+under the task, Fig. 5; and,
 for a scenario with damping, the same undamped, every law both ways) at its own level
 and at the other one where it makes sense (:func:`default_levels`), with the solvers of
 :data:`DEFAULT_SOLVERS` that are installed (``--solvers all``: every available one).
@@ -61,6 +62,7 @@ from contopt.exceptions import InputError, SolverNotAvailable
 from contopt.report import figures as figs
 from contopt.report.config import make_config
 from contopt.report.page import page, stem
+from contopt.report.paper import draw_paper_figures
 from contopt.report.render import GLStatus, key_instants, probe_gl, render_strips
 from contopt.report.runs import (
     Extra,
@@ -85,7 +87,7 @@ from contopt.runtime.provenance import load_average
 #: Variants run by default beside the built-in scenarios (when they exist): exp2 with
 #: the joint limits under the visual task is the paper's Fig. 5 ("the joint limits are
 #: then violated"), against Figs. 6-7 with the limits on top.
-DEFAULT_VARIANTS = {"exp2": ["limits_priority='bottom'"]}
+DEFAULT_VARIANTS = {"exp1": ["limits_priority='none'"], "exp2": ["limits_priority='bottom'"]}
 #: Time scale of the default report: a number, or "quick" for each scenario's own
 #: ``[quick] duration_scale``.
 DEFAULT_SCALE: float | str = "quick"
@@ -245,7 +247,7 @@ def build_report(
     figdir = outdir / "figures"
     shutil.rmtree(figdir, ignore_errors=True)
     figdir.mkdir()
-    dpi = dpi or (72 if quick else 80)
+    dpi = dpi or figs.MIN_DPI
     command = command or _command(outdir, scenarios, solvers, levels, jobs, quick, verify)
     runnable = [s for s in plan.specs if s.solver not in plan.missing]
     extras: list[Extra] = []
@@ -294,6 +296,7 @@ def build_report(
         else:
             _log("figures")
         figures = draw_figures(groups, plan.solvers, figdir, dpi, jobs)
+        figures["paper"] = draw_paper_figures(groups, figdir, dpi)
         if pic_future is not None:
             pictures = pic_future.result()
     write_csv(records, outdir / "metrics.csv", outdir)
@@ -388,6 +391,8 @@ def default_levels(sc: Any, quick: bool) -> list[str]:
     is simply rejected, so such a scenario runs at its own level only.
     """
     own = str(sc.level)
+    if sc.limits_priority == "none":  # Fig. 1, the task without its limits: one level
+        return [own]
     if quick or sc.forces:
         return [own]
     return [own] + [lv for lv in LEVELS if lv != own]

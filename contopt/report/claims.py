@@ -183,6 +183,18 @@ _BOTH = {"continuous": True, "pinv": True}
 #: The claims of section VI (see the module docstring).
 CLAIMS: tuple[Claim, ...] = (
     Claim(
+        "exp1-without-limits",
+        "exp1:limits_priority=none",
+        "velocity",
+        "Without the joint-limit level the task is feasible but overcomes the constraint",
+        "Fig. 1",
+        "largest limit violation [rad]",
+        _metric("max_limit_violation"),
+        0.05,
+        True,
+        _BOTH,
+    ),
+    Claim(
         "exp1-chatter",
         "exp1",
         "velocity",

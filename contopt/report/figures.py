@@ -30,11 +30,33 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.text  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.figure import Figure  # noqa: E402
 
 #: Buckets of the min/max envelope (at most twice as many points are drawn per line).
 MAX_BUCKETS = 1500
+#: Size [pt] of every text of the figures (9 pt: readable at the printed size).
+FONT = 9
+#: Smallest resolution [dpi] of the PNG files (each figure also goes to a PDF beside it).
+MIN_DPI = 150
+plt.rcParams.update(
+    {
+        "font.size": FONT,
+        "axes.titlesize": FONT,
+        "axes.labelsize": FONT,
+        "xtick.labelsize": FONT,
+        "ytick.labelsize": FONT,
+        "legend.fontsize": FONT,
+        "figure.titlesize": FONT + 1,
+        "pdf.fonttype": 42,  # TrueType in the PDF: editable, searchable text
+    }
+)
+#: With ``CHECK_LAYOUT``, :func:`_save` draws each figure once more at its own
+#: resolution and records its overlapping texts in :data:`LAYOUT`, by file name (the
+#: tests do; a report does not pay the extra draw).
+CHECK_LAYOUT = False
+LAYOUT: dict[str, list[tuple[str, str]]] = {}
 
 
 @dataclass
@@ -130,7 +152,7 @@ def _empty(ax: Any, p: Panel) -> None:
         ha="center",
         va="center",
         transform=ax.transAxes,
-        fontsize=7,
+        fontsize=FONT,
         wrap=True,
     )
     ax.set_axis_off()
@@ -138,7 +160,9 @@ def _empty(ax: Any, p: Panel) -> None:
 
 def _title(ax: Any, p: Panel) -> None:
     colour = "black" if not p.status else "tab:red"
-    ax.set_title(p.solver + (f"  [{p.status[:40]}]" if p.status else ""), fontsize=8, color=colour)
+    ax.set_title(
+        p.solver + (f"  [{p.status[:40]}]" if p.status else ""), fontsize=FONT, color=colour
+    )
 
 
 def _joint_colours(n: int) -> list[Any]:
@@ -146,12 +170,70 @@ def _joint_colours(n: int) -> list[Any]:
     return [cmap(i % 10) for i in range(n)]
 
 
+def _drawn_texts(fig: Figure) -> list[Any]:
+    """The texts a draw of ``fig`` shows: titles, labels, annotations, legends, and the
+    tick labels inside each axis's view (matplotlib keeps others, not drawn)."""
+    texts: list[Any] = list(fig.texts)
+    if fig._suptitle is not None:  # type: ignore[attr-defined]
+        texts.append(fig._suptitle)  # type: ignore[attr-defined]
+    for leg in fig.legends:
+        texts += leg.get_texts()
+    for ax in fig.axes:
+        if not ax.get_visible() or not ax.axison and not ax.texts:
+            continue
+        texts += [ax.title, ax._left_title, ax._right_title]  # type: ignore[attr-defined]
+        texts += list(ax.texts)
+        if ax.get_legend() is not None:
+            texts += ax.get_legend().get_texts()
+        if not ax.axison:
+            continue
+        for axis in (ax.xaxis, ax.yaxis):
+            texts.append(axis.label)
+            lo, hi = sorted(axis.get_view_interval())
+            span = hi - lo
+            for tick in axis.get_major_ticks() + axis.get_minor_ticks():
+                loc = tick.get_loc()
+                if lo - 1e-9 * span <= loc <= hi + 1e-9 * span:
+                    texts += [tick.label1, tick.label2]
+            texts.append(axis.get_offset_text())
+    return list({id(x): x for x in texts}.values())
+
+
+def text_overlaps(fig: Figure) -> list[tuple[str, str]]:
+    """Pairs of drawn, non-empty texts of ``fig`` whose boxes overlap (after a draw)."""
+    renderer = fig.canvas.get_renderer()  # type: ignore[attr-defined]
+    boxes = []
+    for text in _drawn_texts(fig):
+        if not text.get_visible() or not text.get_text().strip():
+            continue
+        bb = text.get_window_extent(renderer)
+        if bb.width > 0 and bb.height > 0:
+            # the boxes hold the line's ascent and descent: touching lines are not overlapping text
+            boxes.append((text.get_text(), bb.shrunk(0.95, 0.8)))
+    out = []
+    for i, (a, ba) in enumerate(boxes):
+        for b, bb in boxes[i + 1 :]:
+            if ba.overlaps(bb):
+                out.append((a, b))
+    return out
+
+
 def _save(fig: Figure, path: Path, dpi: int) -> Path:
+    """``path`` (a PNG of at least :data:`MIN_DPI`) and a PDF beside it, written through
+    temporary names (and, with :data:`CHECK_LAYOUT`, the overlapping texts to
+    :data:`LAYOUT`)."""
     path.parent.mkdir(parents=True, exist_ok=True)
+    if CHECK_LAYOUT:
+        fig.canvas.draw()
+        LAYOUT[path.name] = text_overlaps(fig)
     tmp = path.with_name(path.stem + ".tmp.png")
-    fig.savefig(tmp, dpi=dpi)
+    fig.savefig(tmp, dpi=max(dpi, MIN_DPI))
+    pdf = path.with_suffix(".pdf")
+    tmp_pdf = path.with_name(path.stem + ".tmp.pdf")
+    fig.savefig(tmp_pdf)
     plt.close(fig)
     tmp.replace(path)
+    tmp_pdf.replace(pdf)
     return path
 
 
@@ -205,7 +287,7 @@ def _joint_legend(fig: Figure, names: Sequence[str], extra: list[Any] | None = N
         loc="upper center",
         bbox_to_anchor=(0.5, 1 - 0.26 / fig.get_figheight()),
         ncol=min(len(labels), 10),
-        fontsize=7,
+        fontsize=FONT,
         frameon=False,
     )
 
@@ -241,9 +323,9 @@ def joints_figure(panels: list[Panel], title: str, path: Path, dpi: int = 80) ->
         lo_y = min(-0.05, float(np.nanmin(qn)) - 0.03)
         hi_y = max(1.05, float(np.nanmax(qn)) + 0.03)
         ax.set_ylim(lo_y, hi_y)
-        ax.tick_params(labelsize=7)
+        ax.tick_params(labelsize=FONT)
     for ax in axes:
-        ax.set_xlabel("t [s]", fontsize=7)
+        ax.set_xlabel("t [s]", fontsize=FONT)
     band = plt.Rectangle((0, 0), 1, 1, color="tab:orange", alpha=0.25)
     limit = plt.Line2D([], [], color="black", lw=1.2)
     _joint_legend(fig, names, [(limit, "limit"), (band, "buffer")])
@@ -266,9 +348,9 @@ def command_figure(panels: list[Panel], title: str, path: Path, dpi: int = 80) -
         u = p.arrays["command"]
         _events(ax, p.meta)
         _plot(ax, p.arrays["t"], u, colors=_joint_colours(u.shape[1]), lw=0.7)
-        ax.tick_params(labelsize=7)
+        ax.tick_params(labelsize=FONT)
     for ax in axes:
-        ax.set_xlabel("t [s]", fontsize=7)
+        ax.set_xlabel("t [s]", fontsize=FONT)
     _joint_legend(fig, names)
     _top(fig, f"{title}: command [{unit}]")
     return _save(fig, path, dpi)
@@ -315,7 +397,7 @@ def task_error_figure(
     fig, axes = plt.subplots(1, n, figsize=(width, 3.2), squeeze=False)
     floor = 1e-9
     for k, ax in enumerate(axes[0]):
-        ax.set_title(levels[k] if levels else "no trace", fontsize=8)
+        ax.set_title(levels[k] if levels else "no trace", fontsize=FONT)
         for p in with_trace:
             assert p.arrays is not None
             e = p.arrays["task_error"]
@@ -333,13 +415,13 @@ def task_error_figure(
         if with_trace:
             _events(ax, with_trace[0].meta)
         ax.set_yscale("log")
-        ax.set_xlabel("t [s]", fontsize=7)
-        ax.tick_params(labelsize=7)
+        ax.set_xlabel("t [s]", fontsize=FONT)
+        ax.tick_params(labelsize=FONT)
     handles = [
         plt.Line2D([], [], color=colours[p.solver], ls=solver_dash(p.solver)) for p in with_trace
     ]
     fig.legend(
-        handles, [p.solver for p in with_trace], loc="center right", fontsize=7, frameon=False
+        handles, [p.solver for p in with_trace], loc="center right", fontsize=FONT, frameon=False
     )
     fig.suptitle(f"{title}: error of each level (norm; clipped at {floor:g})", fontsize=9)
     _layout(fig, 1, n, top=0.45, right=1.7, wgap=0.6)
@@ -374,7 +456,7 @@ def activation_figure(panels: list[Panel], title: str, path: Path, dpi: int = 80
                 ha="center",
                 va="center",
                 transform=ax.transAxes,
-                fontsize=7,
+                fontsize=FONT,
             )
         rows = p.meta.get("row_names", [])
         _events(ax, p.meta)
@@ -382,9 +464,9 @@ def activation_figure(panels: list[Panel], title: str, path: Path, dpi: int = 80
             if name in used and j < a.shape[1]:
                 _plot(ax, p.arrays["t"], a[:, j], color=cmap(used[name] % 10), lw=0.8)
         ax.set_ylim(-0.05, 1.08)
-        ax.tick_params(labelsize=7)
+        ax.tick_params(labelsize=FONT)
     for ax in axes:
-        ax.set_xlabel("t [s]", fontsize=7)
+        ax.set_xlabel("t [s]", fontsize=FONT)
     handles = [plt.Line2D([], [], color=cmap(i % 10)) for i in used.values()]
     if handles:
         fig.legend(
@@ -393,7 +475,7 @@ def activation_figure(panels: list[Panel], title: str, path: Path, dpi: int = 80
             loc="upper center",
             bbox_to_anchor=(0.5, 1 - 0.26 / fig.get_figheight()),
             ncol=min(len(used), 8),
-            fontsize=7,
+            fontsize=FONT,
             frameon=False,
         )
     else:
@@ -403,7 +485,7 @@ def activation_figure(panels: list[Panel], title: str, path: Path, dpi: int = 80
             "no row of the constraint level became active",
             ha="center",
             va="top",
-            fontsize=8,
+            fontsize=FONT,
         )
     _top(fig, f"{title}: activations of the constraint rows")
     return _save(fig, path, dpi)
@@ -457,9 +539,9 @@ def obstacle_figure(panels: list[Panel], title: str, path: Path, dpi: int = 80) 
             ax.set_ylim(min(0.0, float(dist.min()) - 0.01), min(float(dist.max()) + 0.02, top))
         _events(ax, p.meta)
         _plot(ax, p.arrays["t"], dist, colors=_joint_colours(dist.shape[1]), lw=0.8)
-        ax.tick_params(labelsize=7)
+        ax.tick_params(labelsize=FONT)
     for ax in axes:
-        ax.set_xlabel("t [s]", fontsize=7)
+        ax.set_xlabel("t [s]", fontsize=FONT)
     band_patch = plt.Rectangle((0, 0), 1, 1, color="tab:orange", alpha=0.3)
     limit = plt.Line2D([], [], color="black", lw=1.2)
     _joint_legend(fig, names, [(limit, "margin"), (band_patch, "activation band")])
@@ -496,11 +578,11 @@ def timing_figure(
             for patch, s in zip(bp["boxes"], names, strict=True):
                 patch.set_facecolor(colours.get(s, "0.7"))
                 patch.set_alpha(0.45 if s.startswith("wqp") else 0.85)
-            ax.set_yticks(range(1, len(names) + 1), names, fontsize=7)
+            ax.set_yticks(range(1, len(names) + 1), names, fontsize=FONT)
             ax.invert_yaxis()
         ax.set_xscale("log")
-        ax.set_xlabel("compute time per control step [ms] (log)", fontsize=7)
-        ax.set_title(f"{lv} level", fontsize=8)
+        ax.set_xlabel("compute time per control step [ms] (log)", fontsize=FONT)
+        ax.set_title(f"{lv} level", fontsize=FONT)
         ax.tick_params(axis="x", labelsize=7)
         ax.grid(True, axis="x", which="both", alpha=0.3)
     fig.suptitle(

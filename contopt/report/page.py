@@ -133,6 +133,7 @@ def page(
         ),
         claims_table(evaluate(groups, plan.solvers), plan.solvers),
     ]
+    b += _paper_section(figures.get("paper", {}))
     written = {str(Path(p).name) for p in pictures.get("written", [])}
     for sp in plan.scenarios:
         b.append(Heading(2, f"Scenario {sp.name}", anchor("scenario " + sp.name)))
@@ -255,3 +256,37 @@ def page(
     ]
     b.append(Bullets(notes))
     return b
+
+
+def _paper_section(made: dict[str, str]) -> list[Block]:
+    """The paper's figures, one for one (:mod:`contopt.report.paper`)."""
+    from contopt.report.claims import CLAIMS
+    from contopt.report.paper import PAPER_FIGURES
+
+    texts = {c.key: c.text for c in CLAIMS}
+    out: list[Block] = [
+        Heading(2, "The paper's figures", "paper-figures"),
+        Para(
+            "Each figure shows the quantity of the paper's panels for the continuous law "
+            "(solid, circles), the pseudo-inverse (dashed, squares) and a hierarchical QP "
+            "(dotted, triangles), overlaid, zoomed where the claim lives; events are marked "
+            "with the times and forces applied in the run (time-scaled: see each scenario). "
+            "PDF beside each PNG."
+        ),
+    ]
+    for spec in PAPER_FIGURES:
+        name = made.get(spec.key)
+        if name is None:
+            out.append(
+                Para(f"{spec.paper}: not drawn (its scenario `{spec.scenario}` did not run).")
+            )
+            continue
+        out.append(Image(f"figures/{name}", f"{spec.paper}: {spec.title}"))
+        rows = "; ".join(f"\u201c{texts[k]}\u201d" for k in spec.claims if k in texts)
+        out.append(
+            Para(
+                f"**{spec.paper}** of the paper: {spec.title} (`{spec.scenario}`, {spec.level} "
+                f"level; [PDF](figures/{Path(name).with_suffix('.pdf').name})). Claim rows: {rows}."
+            )
+        )
+    return out

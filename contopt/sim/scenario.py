@@ -22,7 +22,7 @@ Layout (every key except ``stack`` has a default)::
     angle_unit = "deg"            # unit of q0 and posture q_ref: "deg" | "rad"
     q0 = [0, 30, 0, 60, 0, 45, 0]
     seed = 0                      # recorded; the built-in scenarios draw nothing at random
-    limits_priority = "as_written" # "top" | "bottom" | "as_written"
+    limits_priority = "as_written" # "top" | "bottom" | "as_written" | "none" (no limits)
     max_joint_speed = 50.0        # [rad/s] divergence bound
     hard_stops = false            # keep MuJoCo's joint-range constraints (mechanical stops)
 
@@ -92,7 +92,7 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 LEVELS = ("velocity", "torque")
-LIMITS_PRIORITIES = ("as_written", "top", "bottom")
+LIMITS_PRIORITIES = ("as_written", "top", "bottom", "none")
 SERVO_KINDS = ("dynamic", "kinematic")
 
 _TOP_KEYS = {
@@ -255,12 +255,16 @@ class Scenario:
         under every other level except a final ``posture``-only level, which stays last:
         a full-rank posture leaves no freedom to anything below it (P = 0), so "bottom"
         means the lowest level at which the limits still act. ``"as_written"`` keeps the
-        file's order.
+        file's order. ``"none"`` leaves the joint limits out (the paper's Fig. 1: the
+        task without them); the other entries of their level stay, at its place.
         """
         levels = list(self.levels)
         idx = [i for i, lv in enumerate(levels) if any(t.kind == "joint_limits" for t in lv)]
         if self.limits_priority == "as_written" or not idx:
             return tuple(levels)
+        if self.limits_priority == "none":
+            kept = [tuple(t for t in lv if t.kind != "joint_limits") for lv in levels]
+            return tuple(lv for lv in kept if lv)
         lim = levels.pop(idx[0])
         if self.limits_priority == "top":
             levels.insert(0, lim)
