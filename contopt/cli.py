@@ -40,6 +40,7 @@ NEEDS: dict[str, tuple[str, tuple[str, ...]]] = {
     "bench": ("bench", ("contopt.bench", "matplotlib")),
     "run": ("sim", ("contopt.sim",)),
     "report": ("report", ("contopt.report", "contopt.sim", "contopt.verification.runner")),
+    "figure": ("report", ("contopt.report.traces", "matplotlib", "contopt.sim")),
 }
 
 #: Top-level modules of contopt's optional dependencies (an extra of ``pyproject.toml``).
@@ -171,6 +172,19 @@ def _positive_seconds(text: str) -> float:
     return v
 
 
+def _figure(args: argparse.Namespace) -> int:
+    """``contopt figure NAME --from DIR``: one figure of a report again, from its traces."""
+    from contopt.report.traces import figure_names, rebuild_figure
+
+    report = Path(args.source)
+    if args.name == "list":
+        print("\n".join(figure_names(report)))
+        return 0
+    path = rebuild_figure(args.name, report, None if args.out is None else Path(args.out))
+    print(f"{path} (and {path.with_suffix('.pdf').name})")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = OneLineParser(prog="contopt", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -233,6 +247,14 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", default="reports/latest")
     rep.add_argument("--no-verify", action="store_true", help="skip the verification summary")
     rep.set_defaults(func=_report)
+
+    fig = sub.add_parser(
+        "figure", help="rebuild one figure of a report from its kept traces (no new run)"
+    )
+    fig.add_argument("name", help="figure name (its file stem), or 'list'")
+    fig.add_argument("--from", dest="source", default="reports/latest", help="report folder")
+    fig.add_argument("--out", default=None, help="output folder (default: the report's figures/)")
+    fig.set_defaults(func=_figure)
     return p
 
 

@@ -751,3 +751,47 @@ def test_the_overlap_check_sees_overlapping_text() -> None:
     figs.plt.close(fig)
     assert ("first label", "second label") in pairs
     assert not any("apart" in p for p in pairs)
+
+
+def test_a_figure_is_rebuilt_from_the_kept_traces(
+    built: report.ReportResult, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``contopt figure NAME --from DIR``: the report keeps every run's trace, decimated
+    (``traces/``), and one figure is drawn again from them, without the run cache."""
+    from contopt.report.traces import BUCKETS, figure_names
+
+    copy = tmp_path / "rep"
+    shutil.copytree(built.out, copy, ignore=shutil.ignore_patterns("runs"))
+    names = figure_names(copy)
+    assert "paper-fig2-3" in names and "exp1-velocity-joints" in names
+    for name in ("paper-fig2-3", "exp1-velocity-joints", "exp1-velocity-task-error"):
+        out = tmp_path / "again"
+        assert cli_main(["figure", name, "--from", str(copy), "--out", str(out)]) == 0
+        assert (out / f"{name}.png").is_file() and (out / f"{name}.pdf").is_file()
+    with np.load(next((copy / "traces").glob("*/trace.npz"))) as z:
+        assert z["t"].size <= 2 * BUCKETS and z["q"].dtype == np.float32
+    capsys.readouterr()
+    assert cli_main(["figure", "no-such-figure", "--from", str(copy)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no-such-figure" in err[0] and "paper-fig2-3" in err[0]
+
+
+def test_decimation_keeps_the_band_of_a_chattering_signal() -> None:
+    from contopt.report.traces import decimate
+
+    t = np.arange(10_000) * 1e-3
+    y = np.where(np.arange(10_000) % 2, 1.0, -1.0)  # chatters at every step
+    d = decimate({"t": t, "q": np.column_stack([y, t])}, buckets=100)
+    assert d["t"].size == 200 and d["q"].shape == (200, 2)
+    assert d["q"][:, 0].min() == -1.0 and d["q"][:, 0].max() == 1.0  # the band is kept
+    assert np.isclose(d["q"][-1, 1], t[-1], atol=1e-6)
+
+
+def test_the_committed_example_keeps_its_traces_within_their_stated_size() -> None:
+    example = Path(__file__).resolve().parent.parent / "reports" / "example"
+    traces = example / "traces"
+    if not traces.is_dir():
+        pytest.skip("no committed example")
+    size = sum(f.stat().st_size for f in traces.rglob("*") if f.is_file())
+    assert size < 6e6, size  # README: "under 6 MB"
+    assert (example / "figures").is_dir() and any(traces.iterdir())

@@ -73,6 +73,7 @@ from contopt.report.runs import (
     failed_metrics,
     prune_cache,
 )
+from contopt.report.traces import keep_traces
 from contopt.report.verify import fresh_verification, run_verification
 from contopt.report.write import (
     fmt,
@@ -300,6 +301,7 @@ def build_report(
         if pic_future is not None:
             pictures = pic_future.result()
     write_csv(records, outdir / "metrics.csv", outdir)
+    keep_traces(records, outdir)
     seconds = time.perf_counter() - t0
     config = make_config(
         plan, records, command, jobs, quick, gl, verify_info, seconds, outdir, load=load0

@@ -291,20 +291,28 @@ def paper_figure(spec: PaperFigure, recs: Sequence[RunRecord], path: Path, dpi: 
     return figs._save(fig, path, dpi)
 
 
+def runs_of(
+    spec: PaperFigure, groups: dict[tuple[str, str], list[RunRecord]]
+) -> list[RunRecord] | None:
+    """The runs of the report that ``spec`` is drawn from (its scenario as the file has
+    it, with its own damping), or None."""
+    return next(
+        (
+            rs
+            for (sc, lv), rs in groups.items()
+            if lv == spec.level and base_name(sc) == spec.scenario and sc == base_name(sc)
+        ),
+        None,
+    )
+
+
 def draw_paper_figures(
     groups: dict[tuple[str, str], list[RunRecord]], figdir: Path, dpi: int
 ) -> dict[str, str]:
     """Every figure of :data:`PAPER_FIGURES` whose runs the report has: ``{key: file}``."""
     made: dict[str, str] = {}
     for spec in PAPER_FIGURES:
-        recs = next(
-            (
-                rs
-                for (sc, lv), rs in groups.items()
-                if lv == spec.level and base_name(sc) == spec.scenario and sc == base_name(sc)
-            ),
-            None,
-        )
+        recs = runs_of(spec, groups)
         if recs is None:
             continue
         path = paper_figure(spec, recs, figdir / f"paper-{spec.key}.png", dpi)
