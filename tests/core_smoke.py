@@ -67,6 +67,7 @@ COMMANDS: dict[str, tuple[list[str], str]] = {
     "report": (["report", "--quick"], "report"),
     "bench": (["bench", "inverse"], "bench"),
     "verify": (["verify"], "verify"),
+    "figure": (["figure", "list"], "report"),
 }
 
 

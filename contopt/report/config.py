@@ -16,7 +16,13 @@ import contopt
 from contopt.report.render import GLStatus
 from contopt.report.runs import RunRecord, code_fingerprint
 from contopt.report.write import status_of
-from contopt.runtime.provenance import BASE_PACKAGES, git_state, load_average, versions
+from contopt.runtime.provenance import (
+    BASE_PACKAGES,
+    git_state,
+    load_average,
+    machine_info,
+    versions,
+)
 from contopt.sim.control import solver_options
 from contopt.solvers import backends
 
@@ -106,8 +112,7 @@ def make_config(
         "jobs": jobs,
         "load_average": load_average() if load is None else load,
         "machine": {
-            "platform": platform.platform(),
-            "cpus": os.cpu_count(),
+            **machine_info([]),
             "OPENBLAS_CORETYPE": os.environ.get("OPENBLAS_CORETYPE"),
         },
         "versions": _versions(),

@@ -100,8 +100,12 @@ def page(
             f"({sum(r.cached for r in records)} reused from `runs/`, {n_bad} failed or "
             f"diverged), contopt {v['contopt']} (code `{v['code']}`), numpy {v['numpy']}, "
             f"mujoco {v['mujoco']}, pinocchio {v['pin']}, qpsolvers {v['qpsolvers']}. "
+            f"Revision {_revision(config)}; {config['machine']['cpu model']} "
+            f"({config['machine']['cpus']} cores), BLAS {config['machine']['BLAS']}. "
             "Data: [metrics.csv](metrics.csv) (every metric of every run), "
-            "[config.json](config.json) (versions, seeds, scenario files, solver settings)."
+            "[config.json](config.json) (versions, seeds, scenario files, solver settings), "
+            "`traces/` (every run's trace, decimated: `contopt figure NAME --from` this "
+            "folder draws a figure again)."
         ),
         Bullets(
             [
@@ -149,6 +153,7 @@ def page(
                     else ""
                 )
                 + f"; seed {sp.scenario.seed}."
+                + _as_run(sp)
             )
         )
         pic = f"{stem(sp.name, sp.scenario.level)}-arm.png"
@@ -290,3 +295,34 @@ def _paper_section(made: dict[str, str]) -> list[Block]:
             )
         )
     return out
+
+
+def _revision(config: dict[str, Any]) -> str:
+    """``abc1234`` or ``abc1234 + N modified files`` (``unknown`` outside git)."""
+    git = config.get("git")
+    if not git:
+        return "unknown (not a git checkout)"
+    short = str(git["commit"])[:7]
+    n = int(git.get("modified_files") or 0)
+    return f"`{short}`" + (f" with {n} modified file(s)" if n else " (clean)")
+
+
+def _as_run(sp: Any) -> str:
+    """The events and gains as the runs applied them, when the scenario is time-scaled
+    (its description speaks of the full-length experiment)."""
+    s = float(sp.duration_scale)
+    if s == 1.0:
+        return ""
+    sc = sp.scenario.time_scaled(s)
+    parts = [f"the target moves at t = {m.at:.2f} s" for m in sc.moves]
+    parts += [
+        f"a push of {float(sum(x * x for x in f.force)) ** 0.5:.0f} N on {f.body} from "
+        f"{f.start:.2f} to {f.stop:.2f} s"
+        for f in sc.forces
+    ]
+    text = (
+        f" As run here (time scale {s:g}): task gains x{1 / s:.3g}, so velocity commands "
+        f"and their jumps are {1 / s:.3g} times those of the full-length run (torques "
+        f"{1 / s**2:.3g} times)"
+    )
+    return text + ("; " + "; ".join(parts) + "." if parts else ".")

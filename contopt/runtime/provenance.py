@@ -88,6 +88,18 @@ def git_revision() -> str:
     return state["short"] + ("+dirty" if state["modified_files"] else "")
 
 
+def cpu_model() -> str:
+    """The CPU's model name (``/proc/cpuinfo`` on Linux), or ``unknown``."""
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.lower().startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
 def load_average() -> str:
     """The 1, 5 and 15 minute load averages, or ``unknown``."""
     try:
@@ -106,6 +118,7 @@ def machine_info(packages: Sequence[str]) -> dict[str, str]:
     return {
         "platform": platform.platform(),
         "processor": platform.processor() or platform.machine(),
+        "cpu model": cpu_model(),
         "cpus": str(os.cpu_count()),
         "python": platform.python_version(),
         "numpy": np.__version__,
