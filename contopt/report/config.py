@@ -77,9 +77,11 @@ def solver_settings(name: str) -> Any:
 
 def _options_json(options: dict[str, Any]) -> dict[str, Any]:
     """Solver options as JSON values (an InverseOptions as its fields)."""
-    return {
-        k: dataclasses.asdict(v) if dataclasses.is_dataclass(v) else v for k, v in options.items()
-    }
+    out: dict[str, Any] = {}
+    for k, v in options.items():
+        is_instance = dataclasses.is_dataclass(v) and not isinstance(v, type)
+        out[k] = dataclasses.asdict(v) if is_instance else v  # type: ignore[arg-type]
+    return out
 
 
 def _git(out: Path | None) -> dict[str, Any] | None:

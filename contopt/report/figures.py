@@ -183,8 +183,9 @@ def _drawn_texts(fig: Figure) -> list[Any]:
             continue
         texts += [ax.title, ax._left_title, ax._right_title]  # type: ignore[attr-defined]
         texts += list(ax.texts)
-        if ax.get_legend() is not None:
-            texts += ax.get_legend().get_texts()
+        legend = ax.get_legend()
+        if legend is not None:
+            texts += legend.get_texts()
         if not ax.axison:
             continue
         for axis in (ax.xaxis, ax.yaxis):

@@ -385,7 +385,7 @@ def _supervise(
     func: Callable[[Any], Any],
     items: list[Any],
     workers: int,
-    timeout_s: Callable[[Any], float] | None,
+    timeout_s: Callable[[Any], float | None] | None,
     done: Callable[[Outcome], None],
     stop: threading.Event,
 ) -> None:

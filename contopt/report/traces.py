@@ -66,7 +66,8 @@ def keep_traces(records: list[RunRecord], outdir: Path) -> int:
             continue
         d = dest / r.folder.name
         d.mkdir(parents=True, exist_ok=True)
-        np.savez_compressed(d / "trace.npz", **decimate(tr[0]))
+        small: dict[str, Any] = decimate(tr[0])
+        np.savez_compressed(d / "trace.npz", **small)
         (d / "trace_meta.json").write_text(json.dumps(tr[1]) + "\n")
         total += sum(f.stat().st_size for f in d.iterdir())
     return total
@@ -180,10 +181,11 @@ def rebuild_figure(name: str, report: Path, out: Path | None = None, dpi: int = 
             for r in recs
         ]
         title, target = f"{sc}, {lv} level", dest / f"{name}.png"
+        made: Path | None
         if kind == "task-error":
             made = figs.task_error_figure(panels, title, target, colours, dpi)
         else:
-            made = kinds[kind](panels, title, target, dpi)  # type: ignore[index]
+            made = kinds[kind](panels, title, target, dpi)  # type: ignore[operator]
         if made is not None:
             return made
     raise InputError("figure", f"one of {figure_names(report)}", repr(name))

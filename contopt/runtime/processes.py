@@ -301,7 +301,7 @@ def run_isolated(
     func: CaseFunction,
     specs: Sequence[Any],
     workers: int = 2,
-    timeout_s: float | Callable[[Any], float] | None = 30.0,
+    timeout_s: float | Callable[[Any], float | None] | None = 30.0,
     quiet: bool | Literal["stdout"] = True,
     per_case: bool = False,
     *,
