@@ -216,11 +216,21 @@ def test_unknown_kind_lists_the_registered_ones(tmp_path: Path) -> None:
         assert repr(name) in str(info.value)
 
 
-def test_every_kind_declares_a_rate_gain_and_builds_from_its_defaults() -> None:
+def test_every_kind_declares_a_rate_gain_and_a_builder() -> None:
+    """The registry refuses a kind without a rate ``gain`` (time scaling divides it) or
+    whose builder is not a Builder; every registered kind passed those checks."""
     for kind in kinds.task_kinds().values():
         assert any(p.name == "gain" and p.rate for p in kind.params), kind.name
         assert kind.doc, kind.name
     assert "joint_limits" in kinds.describe()
+    build = kinds.task_kinds()["posture"].build
+    no_gain = kinds.TaskKind("no_gain_test", Posture, (kinds.Param("gain", "number", 1.0),), build)
+    with pytest.raises(TypeError, match="rate parameter 'gain'"):
+        kinds.register_kind(no_gain)
+    gain = (kinds.Param("gain", "number", 1.0, rate=True),)
+    with pytest.raises(TypeError, match="Builder subclass"):
+        kinds.register_kind(kinds.TaskKind("not_a_builder_test", dict, gain, build))  # type: ignore[arg-type]
+    assert "no_gain_test" not in kinds.task_kinds()
 
 
 def test_torque_gains_are_the_earlier_formulas_to_the_last_bit(pa10: RobotModel) -> None:

@@ -56,6 +56,11 @@ class Claim:
         with ``per_time_scale`` the threshold is divided by the run's time scale.
     paper : dict
         What the paper says for a law: ``{"continuous": True, "pinv": False}``.
+    on_stopped : bool
+        The claim is about the command's smoothness: it is tested on a run that
+        diverged or whose law failed too (the others need a run that went to its end).
+    divergence_holds : bool
+        A divergence makes the claim hold ("jerky": a run that diverged is).
     """
 
     key: str
@@ -69,6 +74,13 @@ class Claim:
     above: bool
     paper: dict[str, bool]
     per_time_scale: bool = False
+    on_stopped: bool = False
+    divergence_holds: bool = False
+
+    @property
+    def needs_trace(self) -> bool:
+        """Whether :attr:`measure` reads the run's trace (not its metrics alone)."""
+        return getattr(self.measure, "needs_trace", True)
 
     def limit(self, time_scale: float) -> float:
         return self.threshold / time_scale if self.per_time_scale else self.threshold
@@ -85,6 +97,7 @@ def _metric(key: str) -> Measure:
         v = m.get(key)
         return float(v) if isinstance(v, int | float) and not isinstance(v, bool) else None
 
+    measure.needs_trace = False  # type: ignore[attr-defined]
     return measure
 
 
@@ -205,6 +218,7 @@ CLAIMS: tuple[Claim, ...] = (
         20.0,
         True,
         {"continuous": False, "pinv": True},
+        on_stopped=True,
     ),
     Claim(
         "exp1-jumps",
@@ -218,6 +232,7 @@ CLAIMS: tuple[Claim, ...] = (
         True,
         {"continuous": False, "pinv": True},
         per_time_scale=True,
+        on_stopped=True,
     ),
     Claim(
         "exp1-stuck",
@@ -328,6 +343,8 @@ CLAIMS: tuple[Claim, ...] = (
         True,
         {"continuous": False, "pinv": True},
         per_time_scale=True,
+        on_stopped=True,
+        divergence_holds=True,
     ),
     Claim(
         "exp2-stops",
@@ -382,23 +399,18 @@ def verdict(claim: Claim, rec: RunRecord) -> Verdict:
     m = rec.metrics
     if m.get("run_error"):
         return Verdict(None, None, "not run")
-    diverged = bool(m.get("diverged"))
-    if diverged and claim.key in ("exp2-jerky",):
+    if claim.divergence_holds and m.get("diverged"):
         return Verdict(None, True, "diverged")
-    trace = rec.load_trace() if _needs_trace(claim) else None
+    trace = rec.load_trace() if claim.needs_trace else None
     value = claim.measure(m, trace)
     st = status_of(m)
     if value is None or not math.isfinite(value):
         return Verdict(None, None, st.split(":")[0] if st else "n/a")
-    if st and claim.key not in ("exp2-jerky", "exp1-jumps", "exp1-chatter"):
+    if st and not claim.on_stopped:
         return Verdict(value, None, st.split(":")[0])  # a stopped run tests nothing else
     limit = claim.limit(float(m.get("time_scale") or 1.0))
     holds = value >= limit if claim.above else value <= limit
     return Verdict(value, holds, st.split(":")[0] if st else "")
-
-
-def _needs_trace(claim: Claim) -> bool:
-    return claim.measure.__name__ not in ("measure",)
 
 
 @dataclass(frozen=True)

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import importlib.util
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 from contopt.exceptions import InputError
@@ -63,10 +63,11 @@ class BackendSpec:
     probe_setting: str = "eps_abs"
     families: tuple[str, ...] = ("hqp", "wqp")
     rank: int = 100
-    distributions: tuple[str, ...] = field(init=False)
 
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "distributions", tuple(d for _, d in self.requires))
+    @property
+    def distributions(self) -> tuple[str, ...]:
+        """The pip distributions of :attr:`requires`."""
+        return tuple(d for _, d in self.requires)
 
     def missing(self) -> list[str]:
         """The distributions whose module is not installed (found without importing it)."""
