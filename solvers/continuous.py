@@ -29,6 +29,14 @@ Departures from the printed equations, each checked by a property test:
 3. The paper activates rows at the top level only; here any level may carry row
    activations (an inequality lower in the stack), handled by the doubly activated
    inverse, which at binary values is :math:`P(H J P)^+ H`.
+8. The paper has no damping. With ``damping = lam > 0`` the command uses the damped
+   subset inverses :math:`s/(s^2+\lambda^2)` but the projector :math:`P^i` is built
+   from the undamped (rank-truncated) ones, as in ``pinv`` and as the HQP's damped
+   increment does (its upper levels stay equality constraints): a damped
+   :math:`I - J^\# J` is not a projector, and the levels below leak into this one
+   (measured on the force scenario: the visual error stalled at 1.2e-4 under the
+   posture task, against 1e-9 for pinv and the HQPs with the same damping). At binary
+   activations the damped continuous law is then the damped ``pinv`` exactly.
 
 Operational space. With :math:`A = LL^\top` and :math:`u = L^\top\ddot q`, the
 task :math:`J\ddot q = r` reads :math:`(JL^{-\top})u = r`, and minimising the
@@ -54,6 +62,8 @@ covariant under an orthogonal change of coordinates). Departures:
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from contopt._validate import FloatArray
@@ -75,6 +85,23 @@ def _orthonormal_columns(J: FloatArray) -> bool:
     return bool(np.abs(G).max() < 1e-12)
 
 
+def _inverse_and_projector(
+    B: FloatArray,
+    h: FloatArray | None,
+    cols: FloatArray | None,
+    opts: InverseOptions,
+    exact: InverseOptions,
+    scale: float,
+) -> tuple[FloatArray, FloatArray]:
+    """The (damped) activated inverse of ``B`` and the undamped projector mixture
+    (departure 8): one call when ``opts`` has no damping, else two."""
+    X, Z = activated_inverse(B, h, cols, opts, scale=scale, want_proj=opts is exact)
+    if opts is not exact:
+        _, Z = activated_inverse(B, h, cols, exact, scale=scale)
+    assert Z is not None
+    return X, Z
+
+
 def continuous_hierarchy(
     Js: list[FloatArray],
     refs: list[FloatArray],
@@ -89,6 +116,8 @@ def continuous_hierarchy(
     :math:`P = U\Sigma U^\top` (eq. (14)).
     """
     n = Js[0].shape[1]
+    exact = opts if opts.damping == 0.0 else dataclasses.replace(opts, damping=0.0)
+    shrink = 1.0 / (1.0 + opts.damping * opts.damping)
     dq = np.zeros(n)
     diag: FloatArray | None = np.ones(n)  # P as a diagonal while it is one
     P: FloatArray | None = None
@@ -98,13 +127,14 @@ def continuous_hierarchy(
         scale = frobenius(J)
         if diag is not None:
             if h is None and _orthonormal_columns(J):
-                # J^T J = I: the column-activated inverse is W J^T, and P becomes 0
-                dq += diag * (J.T @ resid)
+                # J^T J = I: the column-activated inverse is W J^T / (1 + lam^2)
+                # (every singular value of each J D_S is 1), and P becomes 0
+                dq += diag * (J.T @ resid) * shrink
                 diag = np.zeros(n)
             else:
                 full_cols = float(diag.min()) == 1.0
-                X, Z = activated_inverse(J, h, None if full_cols else diag, opts, scale=scale)
-                assert Z is not None
+                cols = None if full_cols else diag
+                X, Z = _inverse_and_projector(J, h, cols, opts, exact, scale)
                 dq += X @ resid
                 Pn = -Z
                 Pn.flat[:: n + 1] += diag
@@ -116,7 +146,7 @@ def continuous_hierarchy(
         else:
             assert P is not None
             if h is None and _orthonormal_columns(J):
-                dq += P @ (J.T @ resid)
+                dq += P @ (J.T @ resid) * shrink
                 P = np.zeros((n, n))
             else:
                 sigma, U = eigh(P)
@@ -128,8 +158,7 @@ def continuous_hierarchy(
                     P = np.zeros((n, n))
                 else:
                     sigma, U = sigma[z:], U[:, z:]
-                    X, Z = activated_inverse(J @ U, h, sigma, opts, scale=scale)
-                    assert Z is not None
+                    X, Z = _inverse_and_projector(J @ U, h, sigma, opts, exact, scale)
                     dq += U @ (X @ resid)
                     S = -Z
                     S.flat[:: n - z + 1] += sigma

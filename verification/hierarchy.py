@@ -6,6 +6,10 @@ r"""References and properties for whole stacks, kinematic and torque level.
   :math:`\dot q_i = \dot q_{i-1} + (J_iP^A_{i-1})^+(r_i - J_i\dot q_{i-1})`.
 * :func:`reference_osc`: the classical operational-space hierarchy, eq. (21) in its
   corrected form, with explicit :math:`A^{-1}`, :math:`\Lambda_{i|i-1}`, :math:`N_i`.
+* :func:`damped_projector_velocity`: the damped recursion that builds its projectors
+  from the damped inverse, :math:`P_i = P_{i-1} - (J_iP_{i-1})^\#(J_iP_{i-1})`: not
+  a projector, the levels below leak into the ones above (the negative control of the
+  damped laws' strict priority).
 * the printed forms, to show which property each printed typesetting error breaks:
   :func:`printed_recursion_velocity` (eq. (16): :math:`P^i = P^{i-1} -
   J_i^{P^{i-1}\oplus}J_i`), :func:`printed_osc` (eq. (21) as printed, without
@@ -68,8 +72,8 @@ class Stack:
         return "Stack(" + " | ".join(lv) + ")"
 
 
-def _pinv(M: FloatArray, scale: float) -> FloatArray:
-    return batched_pinv(M, RCOND * scale, 0.0)
+def _pinv(M: FloatArray, scale: float, damping: float = 0.0) -> FloatArray:
+    return batched_pinv(M, RCOND * scale, damping)
 
 
 def _active(J: FloatArray, r: FloatArray, h: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -77,8 +81,15 @@ def _active(J: FloatArray, r: FloatArray, h: FloatArray) -> tuple[FloatArray, Fl
     return J[sel], r[sel]
 
 
-def reference_velocity(stack: Stack) -> tuple[FloatArray, list[FloatArray]]:
-    """Independent hierarchy at binary activations (stacked-Jacobian projectors)."""
+def reference_velocity(stack: Stack, damping: float = 0.0) -> tuple[FloatArray, list[FloatArray]]:
+    r"""Independent hierarchy at binary activations (stacked-Jacobian projectors).
+
+    With ``damping = lam``, each level's increment is the damped least-squares one,
+    :math:`(J_iP^A_{i-1})^\#_\lambda(r_i - J_i\dot q_{i-1})`, in the exact null space
+    of the levels above: the answer of a cascade that minimises
+    :math:`\|J_i\dot q - r_i\|^2 + \lambda^2\|\dot q - \dot q_{i-1}\|^2` with the
+    levels above kept as they were.
+    """
     n = stack.n
     dq = np.zeros(n)
     rows = np.zeros((0, n))
@@ -86,7 +97,7 @@ def reference_velocity(stack: Stack) -> tuple[FloatArray, list[FloatArray]]:
     for J, r, h in zip(stack.Js, stack.refs, stack.hs, strict=True):
         Ji, ri = _active(J, r, h)
         PA = np.eye(n) - (_pinv(rows, float(np.linalg.norm(rows))) @ rows if rows.size else 0.0)
-        dq = dq + _pinv(Ji @ PA, float(np.linalg.norm(J))) @ (ri - Ji @ dq)
+        dq = dq + _pinv(Ji @ PA, float(np.linalg.norm(J)), damping) @ (ri - Ji @ dq)
         rows = np.vstack([rows, Ji])
         projs.append(
             np.eye(n) - _pinv(rows, float(np.linalg.norm(rows))) @ rows if rows.size else np.eye(n)
@@ -164,6 +175,25 @@ def corrected_osc_sign(J: FloatArray, A: FloatArray, g: FloatArray, edd: FloatAr
     return J.T @ Lam @ (edd + b)
 
 
+def damped_projector_velocity(stack: Stack, damping: float) -> tuple[FloatArray, list[FloatArray]]:
+    r"""The damped recursion with projectors from the damped inverse (binary
+    activations): :math:`M = J_iP_{i-1}`, :math:`\dot q_i = \dot q_{i-1} +
+    M^\#(r_i - J_i\dot q_{i-1})`, :math:`P_i = P_{i-1} - M^\#M`."""
+    n = stack.n
+    dq = np.zeros(n)
+    P = np.eye(n)
+    projs = []
+    for J, r, h in zip(stack.Js, stack.refs, stack.hs, strict=True):
+        Ji, ri = _active(J, r, h)
+        M = Ji @ P
+        X = _pinv(M, float(np.linalg.norm(J)), damping)
+        dq = dq + X @ (ri - Ji @ dq)
+        P = P - X @ M
+        P = 0.5 * (P + P.T)
+        projs.append(P.copy())
+    return dq, projs
+
+
 def printed_recursion_velocity(stack: Stack) -> tuple[FloatArray, list[FloatArray]]:
     """Eq. (16) with its printed projector recursion ``P^i = P^{i-1} - J_i^{P(+)} J_i``."""
     n = stack.n
@@ -197,12 +227,13 @@ def _scale(stack: Stack) -> float:
 
 
 def check_binary_agreement(
-    solve: VelocitySolve, stack: Stack, tol: float = 1e-8
+    solve: VelocitySolve, stack: Stack, tol: float = 1e-8, damping: float = 0.0
 ) -> dict[str, float]:
     """At binary activations the solver equals the independent reference hierarchy,
-    command and every projector."""
+    command and every projector (``damping``: the damped reference, whose projectors are
+    the exact ones)."""
     dq, projs = solve(stack)
-    dq_ref, projs_ref = reference_velocity(stack)
+    dq_ref, projs_ref = reference_velocity(stack, damping)
     err = float(np.abs(dq - dq_ref).max())
     perr = (
         max(float(np.abs(P - Q).max()) for P, Q in zip(projs, projs_ref, strict=False))
@@ -244,10 +275,11 @@ def check_projectors(solve: VelocitySolve, stack: Stack, tol: float = 1e-9) -> d
 
 
 def check_strict_priority(
-    solve: VelocitySolve, stack: Stack, rng_seed: int = 0
+    solve: VelocitySolve, stack: Stack, rng_seed: int = 0, check_met: bool = True
 ) -> dict[str, float]:
     """At binary activations, what a level achieves does not depend on what the levels
-    below ask; when the stacked active rows are independent, every level is met exactly."""
+    below ask; when the stacked active rows are independent, every level is met exactly
+    (not checked with ``check_met=False``: a damped law meets no level exactly)."""
     rng = np.random.default_rng(rng_seed)
     dq, _ = solve(stack)
     worst_change = 0.0
@@ -264,6 +296,8 @@ def check_strict_priority(
         [_active(J, r, h)[0] for J, r, h in zip(stack.Js, stack.refs, stack.hs, strict=True)]
     )
     met = 0.0
+    if not check_met:
+        return {"max_change_upper": worst_change, "feasible_residual": met}
     if rows.shape[0] <= stack.n and np.linalg.matrix_rank(rows, tol=1e-6) == rows.shape[0]:
         for J, r, h in zip(stack.Js, stack.refs, stack.hs, strict=True):
             Ji, ri = _active(J, r, h)

@@ -68,6 +68,19 @@ DEPARTURES: list[tuple[str, str, tuple[str, str, str] | str]] = [
         ("stack_continuity", "continuous", "continuous(damping=0.05)"),
     ),
     (
+        "damping (not in the paper)",
+        "with damping lam > 0 the command uses the damped subset inverses but the "
+        "projectors the undamped ones: a damped I - J#J is not a projector and the levels "
+        "below leak into the ones above (force scenario: visual error stalled at 1.2e-4 "
+        "under the posture, 1e-9 with exact projectors); at binary values the damped law "
+        "is then the damped pinv and the HQP's damped cascade",
+        (
+            "strict_priority_damped",
+            "projectors from the damped inverse",
+            "continuous(damping=0.05)",
+        ),
+    ),
+    (
         "(13) definition",
         "with a repeated eigenvalue of W inside (0, 1) the sum depends on the "
         "eigenbasis chosen in that eigenspace; diagonal W uses the canonical basis",

@@ -10,6 +10,7 @@ returns the examples tried and the shrunk counterexample, if any. The tests and
 
 from __future__ import annotations
 
+import functools
 import os
 import time
 from collections.abc import Callable
@@ -594,6 +595,39 @@ def cases() -> list[Case]:
             )
         )
     damped_opts: dict[str, Any] = {"options": InverseOptions(damping=DAMPING)}
+    leaky: hy.VelocitySolve = functools.partial(hy.damped_projector_velocity, damping=DAMPING)
+    damped_cases: list[tuple[str, hy.VelocitySolve, str]] = [
+        (f"continuous(damping={DAMPING})", _velocity("continuous", **damped_opts), "pass"),
+        (f"pinv(damping={DAMPING})", _velocity("pinv", **damped_opts), "pass"),
+        ("projectors from the damped inverse", leaky, "fail"),
+    ]
+    for name, solve, exp in damped_cases:
+        out.append(
+            Case(
+                "hierarchy_binary_damped",
+                name,
+                exp,
+                stacks("binary"),
+                lambda s, f=solve: hy.check_binary_agreement(f, s, damping=DAMPING),
+                "(6), (16)",
+                "damped, at binary activations: the damped increment in the exact null "
+                "space of the levels above (the HQP's damped cascade), dq and projectors",
+                max_examples=20,
+            )
+        )
+        out.append(
+            Case(
+                "strict_priority_damped",
+                name,
+                exp,
+                stacks("binary"),
+                lambda s, f=solve: hy.check_strict_priority(f, s, check_met=False),
+                "(6), (16)",
+                "damped, at binary activations: a level's result does not depend on the "
+                "levels below (no leak through a damped projector)",
+                max_examples=15,
+            )
+        )
     path_cases: list[tuple[str, dict[str, Any], str, list]] = [
         (f"continuous(damping={DAMPING})", damped_opts, "pass", []),
         ("continuous", {}, "fail", [RANK_LOSS_PATH]),
