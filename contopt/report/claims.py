@@ -117,9 +117,10 @@ def _push_window(tr: Trace) -> tuple[int, int, int] | None:
     forces = meta["events"]["force"]
     if not forces:
         return None
-    dt = meta["control_period"]
-    k0 = int(round(forces[0]["start"] / dt))
-    k1 = min(int(round(forces[0]["stop"] / dt)), tr[0]["t"].size)
+    # from the times, not the control period: a report's kept traces are decimated
+    t = tr[0]["t"]
+    k0 = int(np.searchsorted(t, forces[0]["start"] - 1e-9))
+    k1 = int(np.searchsorted(t, forces[0]["stop"] - 1e-9))
     return (k0, k1, (k0 + k1) // 2) if k1 > k0 + 4 else None
 
 
@@ -141,9 +142,33 @@ def _yield_deg(m: dict[str, Any], tr: Trace | None) -> float | None:
     return float(np.degrees(abs(q[half, j] - q[k0, j])))
 
 
+def band_entry_in_push(
+    arrays: dict[str, np.ndarray], meta: dict[str, Any]
+) -> tuple[str, float] | None:
+    """The first constraint row to enter its band during the push, and when (the row's
+    name, t [s]); None without a push or when no row enters."""
+    w = _push_window((arrays, meta))
+    a = arrays.get("activations")
+    if w is None or a is None or a.size == 0:
+        return None
+    k0, k1, _ = w
+    inside = np.nan_to_num(a[k0:k1], nan=0.0) > 0.0
+    hits = np.flatnonzero(inside.any(axis=1))
+    if hits.size == 0:
+        return None
+    k = int(hits[0])
+    row = int(np.flatnonzero(inside[k])[0])
+    names = meta.get("row_names") or []
+    name = names[row] if row < len(names) else f"row {row}"
+    return name, float(arrays["t"][k0 + k])
+
+
 def _lock_ratio(m: dict[str, Any], tr: Trace | None) -> float | None:
     """Speed of the pushed joint over the last fifth of the push, over its peak in the
-    first half: small when it has locked while the push goes on."""
+    first half, counted only while a limit row is in its band there: a pushed joint
+    held by the posture task's spring alone slows down too (measured: 0.07-0.19 with no
+    row in its band on pushes along other directions), so a ratio without a joint in
+    its band is no lock and the measure is then infinite."""
     if tr is None or (w := _push_window(tr)) is None:
         return None
     k0, k1, half = w
@@ -151,8 +176,12 @@ def _lock_ratio(m: dict[str, Any], tr: Trace | None) -> float | None:
     if k1 > dq.shape[0]:
         return None
     j = _pushed_joint(tr[1])
+    tail = slice(k1 - (k1 - k0) // 5, k1)
+    a = tr[0]["activations"][tail]
+    if not (a.size and float(np.nanmax(np.nan_to_num(a, nan=0.0))) > 0.0):
+        return math.inf
     peak = float(np.abs(dq[k0:half, j]).max())
-    end = float(np.abs(dq[k1 - (k1 - k0) // 5 : k1, j]).mean())
+    end = float(np.abs(dq[tail, j]).mean())
     return end / peak if peak > 0 else None
 
 
@@ -169,7 +198,7 @@ def _before_return(tr: Trace) -> int | None:
     moves = tr[1]["events"]["move_target"]
     if len(moves) < 2:
         return None
-    k = int(round(moves[1]["at"] / tr[1]["control_period"])) - 1
+    k = int(np.searchsorted(tr[0]["t"], moves[1]["at"] - 1e-9)) - 1
     return k if 0 < k < tr[0]["t"].size else None
 
 
@@ -301,7 +330,8 @@ CLAIMS: tuple[Claim, ...] = (
         "torque",
         "Then Joint 4 is locked: the robot is no longer compliant while pushed",
         "Fig. 4",
-        "E1's speed at the end of the push over its peak in the first half",
+        "E1's speed at the end of the push over its peak in the first half, with a "
+        "joint in its band then (none: inf)",
         _lock_ratio,
         0.3,
         False,
@@ -404,7 +434,7 @@ def verdict(claim: Claim, rec: RunRecord) -> Verdict:
     trace = rec.load_trace() if claim.needs_trace else None
     value = claim.measure(m, trace)
     st = status_of(m)
-    if value is None or not math.isfinite(value):
+    if value is None or math.isnan(value):  # inf is a value (a measure's "never")
         return Verdict(None, None, st.split(":")[0] if st else "n/a")
     if st and not claim.on_stopped:
         return Verdict(value, None, st.split(":")[0])  # a stopped run tests nothing else

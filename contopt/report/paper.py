@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from contopt.report import figures as figs
-from contopt.report.claims import base_name
+from contopt.report.claims import band_entry_in_push, base_name
 from contopt.report.runs import RunRecord
 
 plt = figs.plt
@@ -204,6 +204,30 @@ def _joint_axes(ax: Any, runs: list[Run], j: int) -> None:
     )
 
 
+def _lock_marks(axs: list[Any], runs: list[Run]) -> None:
+    """Where the first limit row enters its band during the push, for each law (the
+    event that locks the pushed joint): a dotted line in the law's colour on every
+    panel, labelled with the row and the time."""
+    for i, (law, _, arrays, meta) in enumerate(runs):
+        hit = band_entry_in_push(arrays, meta)
+        if hit is None:
+            continue
+        row, t = hit
+        color = _style(law, arrays["t"].size).get("color", "0.2")
+        for ax in axs:
+            ax.axvline(t, color=color, lw=0.9, ls=":")
+        axs[-1].annotate(
+            f"{law}: {row} enters its band, t = {t:.2f} s",
+            xy=(t, 0.5),
+            xytext=(-4, -12 * i),
+            textcoords="offset points",
+            fontsize=figs.FONT,
+            color=color,
+            ha="right",
+            va="center",
+        )
+
+
 def _command_axes(ax: Any, runs: list[Run], j: int | None) -> None:
     """The command of joint ``j`` (or its largest joint, inf-norm) [rad/s or N m]."""
     for law, label, arrays, _ in runs:
@@ -265,6 +289,7 @@ def paper_figure(spec: PaperFigure, recs: Sequence[RunRecord], path: Path, dpi: 
         ax2.set_ylabel("largest h (limits)")
         ax2.set_ylim(-0.05, 1.1)
         axs = [ax, ax2]
+        _lock_marks(axs, runs)
     else:  # error+command
         fig, axes = plt.subplots(2, 1, figsize=(6.6, 5.0), squeeze=False, sharex=True)
         level = int(next((i for i, k in enumerate(meta0["level_kinds"]) if "visual" in k), 1))
