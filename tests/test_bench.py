@@ -220,3 +220,35 @@ def test_runs_without_the_simulation_is_refused_before_timing(
     with pytest.raises(MissingDependency, match=r"mujoco: pip install contopt\[sim\]"):
         bench.main([], out=str(tmp_path), config=BenchConfig.tiny())
     assert not any(tmp_path.iterdir())  # nothing was timed or written
+
+
+@pytest.mark.parametrize("k", [0, 2])
+def test_anchors_compute_the_hqp_cascade(k: int) -> None:
+    # the external anchors solve the same lexicographic cascade as hqp-daqp: the bench's
+    # ratios compare the same work, not different answers
+    from contopt.bench.anchors import make_anchor
+    from contopt.bench.stack import MidTask
+
+    rng = np.random.default_rng([0, 2])
+    mid = MidTask.random(3, 7, rng)
+    joints = joint_setup(7, k, np.random.default_rng([0, 2, k]))
+    hqp = contopt.make_solver("hqp-daqp")
+    for name in ("anchor:daqp", "anchor:qpsolvers-daqp"):
+        anchor = make_anchor(name)
+        for t in range(0, 60, 7):
+            stack = make_stack(joints, [mid], t, "velocity")
+            np.testing.assert_allclose(
+                anchor.solve_velocity(stack).dq, hqp.solve_velocity(stack).dq, atol=1e-8
+            )
+
+
+def test_stack_bench_times_the_anchors() -> None:
+    res = run_stack(BenchConfig.tiny())
+    solvers = {r["solver"] for r in res.records}
+    assert {"anchor:daqp", "anchor:qpsolvers-daqp"} <= solvers
+    velocity = [r for r in res.records if r["solver"] == "anchor:daqp" and r["level"] == "velocity"]
+    assert velocity and all(r["status"] == "ok" for r in velocity)
+    torque = [r for r in res.records if r["solver"] == "anchor:daqp" and r["level"] == "torque"]
+    assert torque and all(r["status"] == "n/a" for r in torque)
+    assert any("continuous / anchor:daqp" in n for n in res.notes)
+    assert any("answers hqp-daqp's dq to" in n for n in res.notes)

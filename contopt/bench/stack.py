@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 import contopt
+from contopt.bench import anchors
 from contopt.bench.common import (
     BenchConfig,
     BenchResult,
@@ -39,7 +40,47 @@ DT = 1e-3  # [s] control period
 AMPLITUDE = 0.01  # [rad]
 #: Backend colours (matplotlib's cycle without its grey, kept for pinv).
 PALETTE = ("C0", "C1", "C2", "C3", "C4", "C5", "C6", "C8", "C9", "navy", "darkred")
-RATIO_PAIRS = (("continuous", "hqp-daqp"), ("continuous", "pinv"))
+#: (numerator, denominator) of the ratios in the notes; ``anchor:*`` are the external
+#: anchors of :mod:`contopt.bench.anchors`.
+RATIO_PAIRS = (
+    ("continuous", "anchor:daqp"),
+    ("hqp-daqp", "anchor:daqp"),
+    ("anchor:qpsolvers-daqp", "anchor:daqp"),
+    ("continuous", "hqp-daqp"),
+    ("continuous", "pinv"),
+)
+
+
+def available_anchors() -> list[str]:
+    """The anchors whose packages are installed."""
+    out = []
+    for name in anchors.NAMES:
+        try:
+            anchors.make_anchor(name)
+        except ImportError:
+            continue
+        out.append(name)
+    return out
+
+
+def anchor_agreement(stacks: Sequence[list[StackEntry]], names: Sequence[str]) -> list[str]:
+    """Largest difference of ``dq`` between ``hqp-daqp`` and each anchor over ``stacks``
+    (untimed): the anchors compute the same cascade, so the ratios compare the same work."""
+    if "hqp-daqp" not in names:
+        return []
+    hqp = contopt.make_solver("hqp-daqp")
+    ref = [hqp.solve_velocity(st).dq for st in stacks]
+    notes = []
+    for name in names:
+        if not name.startswith("anchor:"):
+            continue
+        a = anchors.make_anchor(name)
+        d = max(
+            float(np.abs(a.solve_velocity(st).dq - r).max())
+            for st, r in zip(stacks, ref, strict=True)
+        )
+        notes.append(f"{name} answers hqp-daqp's dq to {d:.1e} (max abs over {len(stacks)} steps)")
+    return notes
 
 
 @dataclass(frozen=True)
@@ -186,16 +227,18 @@ def _plot(
     legend: bool = True,
 ) -> None:
     # one colour per QP backend: hqp-<backend> solid, wqp-<backend> dashed
-    backends = list(dict.fromkeys(n.split("-", 1)[-1] for n in names if "-" in n))
+    backends = list(dict.fromkeys(n.split("-", 1)[-1] for n in names if "-" in n and ":" not in n))
     for name in names:
         y = [cells[c][name].median_us if cells[c][name].status == "ok" else np.nan for c in cols]
         if np.isnan(y).all():
             continue
         style = {"continuous": ("k", 2.5), "pinv": ("0.5", 2.5)}.get(name)
-        if style is None and "-" in name:
+        if name.startswith("anchor:"):  # the external anchors: magenta, dotted
+            style = ("m", 2.0 if name == "anchor:daqp" else 1.2)
+        elif style is None and "-" in name:
             style = (PALETTE[backends.index(name.split("-", 1)[1]) % len(PALETTE)], 1.2)
         color, lw = style or ("C9", 1.2)
-        ls = "--" if name.startswith("wqp") else "-"
+        ls = "--" if name.startswith("wqp") else ":" if name.startswith("anchor:") else "-"
         ax.plot(cols, y, ls, marker="o", ms=3, color=color, lw=lw, label=name)
     ax.set_yscale("log")
     if loglog:
@@ -226,17 +269,20 @@ def run_stack(config: BenchConfig, repeat: int | None = None) -> BenchResult:
     """Velocity and torque step of every solver on the 7-joint stack, k = joints in band."""
     steps = repeat or config.stack_steps
     n = 7
-    names = list(config.solvers or contopt.available_solvers())
+    names = list(config.solvers or contopt.available_solvers()) + available_anchors()
     rng = np.random.default_rng([config.seed, 2])
     mid = MidTask.random(3, n, rng)
     A, b = inertia(n, rng)
     levels = ("velocity", "torque")
     cases: list[Case] = []
+    agreement: list[str] = []
     for k in config.stack_ks:
         joints = joint_setup(n, k, np.random.default_rng([config.seed, 2, k]))
         for lv in levels:
             stacks = [make_stack(joints, [mid], t, lv) for t in range(config.warmup + steps)]
-            cases.append(Case(f"k={k} {lv}", lv, lv, _calls(stacks, lv, A, b)))
+            cases.append(Case(f"k={k} {lv}", lv, lv, _calls(stacks, lv, A, b), anchors.build))
+            if lv == "velocity":
+                agreement += [f"k={k}: {x}" for x in anchor_agreement(stacks[:20], names)]
     label = f"bench stack ({len(names)} solvers)"
     timed = iter(run_cases(cases, names, config.warmup, label, config.stall_timeout))
     cells: dict[str, dict[int, dict[str, Cell]]] = {lv: {} for lv in levels}
@@ -249,7 +295,11 @@ def run_stack(config: BenchConfig, repeat: int | None = None) -> BenchResult:
         (f"### {lv} level: median time per step [us]", _table(ks, cells[lv], names, "k=", foot))
         for lv in levels
     ]
-    notes = [f"{len(names)} solvers from contopt.available_solvers(): {', '.join(names)}"]
+    notes = [
+        f"{len(names)} solvers (contopt.available_solvers() and the external anchors of "
+        f"contopt.bench.anchors): {', '.join(names)}",
+        *agreement,
+    ]
     for lv in levels:
         notes += _ratio_notes(lv, ks, cells[lv], names)
     # the same steps with only the solvers of the ratios, timed in turn: a controller
@@ -323,16 +373,18 @@ def run_stack(config: BenchConfig, repeat: int | None = None) -> BenchResult:
 def run_scaling(config: BenchConfig, repeat: int | None = None) -> BenchResult:
     """Velocity step of every solver on synthetic chains of n joints."""
     steps = repeat or config.scaling_steps
-    names = list(config.solvers or contopt.available_solvers())
+    names = list(config.solvers or contopt.available_solvers()) + available_anchors()
     ns = list(config.scaling_ns)
     cases: list[Case] = []
+    agreement: list[str] = []
     for n in ns:
         rng = np.random.default_rng([config.seed, 3, n])
         mids = [MidTask.random(3, n, rng), MidTask.random(6, n, rng)]
         joints = joint_setup(n, min(config.scaling_in_band, n), rng)
         stacks = [make_stack(joints, mids, t, "velocity") for t in range(config.warmup + steps)]
         A, b = np.eye(n), np.zeros(n)
-        cases.append(Case(f"n={n}", n, "velocity", _calls(stacks, "velocity", A, b)))
+        cases.append(Case(f"n={n}", n, "velocity", _calls(stacks, "velocity", A, b), anchors.build))
+        agreement += [f"n={n}: {x}" for x in anchor_agreement(stacks[:20], names)]
     label = f"bench scaling ({len(names)} solvers)"
     timed = run_cases(cases, names, config.warmup, label, config.stall_timeout)
     cells: dict[int, dict[str, Cell]] = dict(zip(ns, timed, strict=True))
@@ -356,7 +408,7 @@ def run_scaling(config: BenchConfig, repeat: int | None = None) -> BenchResult:
     ]
     foot = Footnotes()
     table = _table(ns, cells, names, "n=", foot)
-    notes = _ratio_notes("velocity", ns, cells, names) + foot.notes()
+    notes = agreement + _ratio_notes("velocity", ns, cells, names) + foot.notes()
     return BenchResult(
         name="scaling",
         title="Scaling: velocity step against the number of joints",
