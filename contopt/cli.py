@@ -62,6 +62,7 @@ OPTIONAL = frozenset(
         "scs",
         "cvxpy",
         "qpalm",
+        "numba",
     }
 )
 

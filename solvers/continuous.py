@@ -67,7 +67,9 @@ import dataclasses
 import numpy as np
 
 from contopt._validate import FloatArray
+from contopt.exceptions import InputError, MissingDependency
 from contopt.inverse import DEFAULT, InverseOptions, activated_inverse, eigh, frobenius, snap
+from contopt.solvers import compiled
 from contopt.solvers.projection import ProjectionSolver
 
 
@@ -169,13 +171,51 @@ def continuous_hierarchy(
     return dq, projectors
 
 
+#: Values of ``path``: the compiled kernels when Numba is installed, else NumPy
+#: (``auto``); the NumPy reference; the compiled kernels (Numba required).
+PATHS = ("auto", "numpy", "compiled")
+
+
 class ContinuousSolver(ProjectionSolver):
-    """The paper's continuous law (``continuous``)."""
+    """The paper's continuous law (``continuous``).
+
+    Parameters
+    ----------
+    options : InverseOptions
+        Rank tolerance, damping, enumeration cap.
+    keep_projectors : bool
+        Return every level's projector in the :class:`~contopt.solution.Solution`.
+    path : {"auto", "numpy", "compiled"}
+        ``numpy``: :func:`continuous_hierarchy`, the reference; ``compiled``: the Numba
+        kernels of :mod:`contopt.solvers.compiled` (they agree with the reference on the
+        property suite; a step that would enumerate more than ``max_subsets`` subsets
+        runs on the reference); ``auto`` (default): compiled when Numba is installed.
+    """
 
     name = "continuous"
     family = "continuous"
 
+    def __init__(
+        self, options: InverseOptions = DEFAULT, keep_projectors: bool = True, path: str = "auto"
+    ) -> None:
+        super().__init__(options, keep_projectors)
+        if not isinstance(path, str) or path not in PATHS:
+            raise InputError("path", f"one of {', '.join(PATHS)}", repr(path))
+        if path == "compiled" and not compiled.available():
+            raise MissingDependency("the compiled path of the continuous law", "numba", "jit")
+        self.path = path
+        self.compiled = path == "compiled" or (path == "auto" and compiled.available())
+
     def hierarchy(
         self, Js: list[FloatArray], refs: list[FloatArray], hs: list[FloatArray | None]
     ) -> tuple[FloatArray, list[FloatArray]]:
+        if self.compiled:
+            try:
+                out = compiled.continuous_hierarchy_compiled(
+                    Js, refs, hs, self.options, self.keep_projectors
+                )
+            except np.linalg.LinAlgError:
+                out = None
+            if out is not None:
+                return out
         return continuous_hierarchy(Js, refs, hs, self.options, self.keep_projectors)

@@ -56,6 +56,7 @@ OPTIONAL: dict[str, str] = {
     "scs": "scs",
     "cvxpy": "cvxpy",
     "qpalm": "qpalm",
+    "numba": "numba",
 }
 
 #: Distributions a core install may import.

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -357,3 +358,21 @@ def check_task_acceleration(
     if err > 1e-7 * (1 + float(np.abs(edd).max())) * np.linalg.cond(A):
         _fail("the task acceleration is not realised", err=err)
     return {"err": err}
+
+
+def check_paths_agree(fast: Any, ref: Any, stack: Stack, rel: float = 1e-12) -> dict[str, float]:
+    """Two solvers of the same law (the compiled path and the NumPy reference) give the
+    same dq, every projector and, with the stack's inertia, the same tau, to ``rel``
+    relative to the size of the answer."""
+    tasks = stack.tasks()
+    a, b = fast.solve_velocity(tasks), ref.solve_velocity(tasks)
+    scale = 1.0 + float(np.abs(b.dq).max())
+    worst = {"dq": float(np.abs(a.dq - b.dq).max()) / scale, "projectors": 0.0, "tau": 0.0}
+    for P, Q in zip(a.projectors, b.projectors, strict=True):
+        worst["projectors"] = max(worst["projectors"], float(np.abs(P - Q).max()))
+    A = stack.A if stack.A is not None else np.eye(stack.n)
+    ta, tb = fast.solve_torque(tasks, A).tau, ref.solve_torque(tasks, A).tau
+    worst["tau"] = float(np.abs(ta - tb).max()) / (1.0 + float(np.abs(tb).max()))
+    if max(worst.values()) > rel * _scale(stack) ** 2:
+        _fail("the compiled path differs from the NumPy reference", **worst)
+    return worst

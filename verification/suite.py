@@ -10,6 +10,7 @@ returns the examples tried and the shrunk counterexample, if any. The tests and
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import os
 import time
@@ -241,8 +242,16 @@ def _split_path(s: hy.Stack) -> tuple[hy.Stack, np.ndarray, np.ndarray]:
     return base, base.hs[0], end
 
 
+#: The path of the continuous law the stack cases are built with (see :func:`cases`).
+_PATH = "auto"
+
+
+def _options(name: str, options: dict[str, Any]) -> dict[str, Any]:
+    return {"path": _PATH, **options} if name == "continuous" else options
+
+
 def _velocity(name: str, **options: Any) -> hy.VelocitySolve:
-    solver = contopt.make_solver(name, **options)
+    solver = contopt.make_solver(name, **_options(name, options))
 
     def solve(stack: hy.Stack) -> tuple[np.ndarray, list[np.ndarray]]:
         sol = solver.solve_velocity(stack.tasks())
@@ -253,7 +262,7 @@ def _velocity(name: str, **options: Any) -> hy.VelocitySolve:
 
 
 def _torque(name: str, **options: Any) -> Callable[[hy.Stack, np.ndarray], np.ndarray]:
-    solver = contopt.make_solver(name, **options)
+    solver = contopt.make_solver(name, **_options(name, options))
 
     def solve(stack: hy.Stack, A: np.ndarray) -> np.ndarray:
         sol = solver.solve_torque(stack.tasks(), A)
@@ -374,8 +383,56 @@ RANK_LOSS_PATH = hy.Stack(
 )
 
 
+def _is_continuous_law(operator: str) -> bool:
+    return operator == "continuous" or operator.startswith("continuous(")
+
+
 def cases() -> list[Case]:
-    """Every (property, operator) pair of the suite."""
+    """Every (property, operator) pair of the suite.
+
+    The stack cases of the continuous law run on its default path (compiled when Numba
+    is installed) and again on the NumPy reference (operator ``continuous [numpy]``),
+    beside the case that the two agree (``compiled_agrees``).
+    """
+    global _PATH
+    out = _cases()
+    from contopt.solvers import compiled
+
+    if compiled.available():
+        _PATH = "numpy"
+        try:
+            again = [c for c in _cases() if _is_continuous_law(c.operator)]
+        finally:
+            _PATH = "auto"
+        out += [dataclasses.replace(c, operator=f"{c.operator} [numpy]") for c in again]
+        out += _agreement_cases()
+    return out
+
+
+def _agreement_cases() -> list[Case]:
+    """The compiled path equals the NumPy reference: dq, tau and every projector."""
+    out = []
+    for damping in (0.0, DAMPING):
+        opts = {"options": InverseOptions(damping=damping)}
+        fast = contopt.make_solver("continuous", path="compiled", **opts)
+        ref = contopt.make_solver("continuous", path="numpy", **opts)
+        out.append(
+            Case(
+                "compiled_agrees",
+                f"continuous(damping={damping:g})",
+                "pass",
+                stacks("mixed", lower_activations=True),
+                lambda s, f=fast, r=ref: hy.check_paths_agree(f, r, s),
+                "(16), (31)",
+                "the compiled path equals the NumPy reference to 1e-12 relative: dq, tau "
+                "and every projector",
+                max_examples=40,
+            )
+        )
+    return out
+
+
+def _cases() -> list[Case]:
     out: list[Case] = []
     binary = sg.instances(act_kind="binary")
     mixed = sg.instances()

@@ -1,0 +1,290 @@
+"""Numba kernels of the compiled continuous hierarchy (see :mod:`.compiled`).
+
+Imported on first use of the compiled path only (importing this module imports Numba).
+Every function is ``nopython`` and cached on disk.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _chol_inv(G):  # type: ignore[no-untyped-def]
+    """Inverse of a symmetric positive definite G by Cholesky; (inverse, ok)."""
+    k = G.shape[0]
+    L = np.zeros((k, k))
+    for j in range(k):
+        s = G[j, j]
+        for p in range(j):
+            s -= L[j, p] * L[j, p]
+        if not s > 0.0:
+            return L, False
+        L[j, j] = np.sqrt(s)
+        for i in range(j + 1, k):
+            t = G[i, j]
+            for p in range(j):
+                t -= L[i, p] * L[j, p]
+            L[i, j] = t / L[j, j]
+    Li = np.zeros((k, k))
+    for i in range(k):
+        Li[i, i] = 1.0 / L[i, i]
+        for j in range(i):
+            t = 0.0
+            for p in range(j, i):
+                t -= L[i, p] * Li[p, j]
+            Li[i, j] = t / L[i, i]
+    Gi = np.zeros((k, k))
+    for i in range(k):
+        for j in range(i + 1):
+            t = 0.0
+            for p in range(i, k):
+                t += Li[p, i] * Li[p, j]
+            Gi[i, j] = t
+            Gi[j, i] = t
+    return Gi, True
+
+
+@njit(cache=True)
+def _pinv(M, tol, lam, gram_cond):  # type: ignore[no-untyped-def]
+    """``(damped inverse, exact inverse)`` of a small matrix M (r, c), both (c, r)."""
+    r, c = M.shape
+    wide = r <= c
+    G = M @ M.T if wide else M.T @ M
+    Gi, ok = _chol_inv(G)
+    if ok:
+        tr = 0.0
+        for i in range(G.shape[0]):
+            tr += G[i, i]
+        g = np.sqrt(np.sum(Gi * Gi))
+        if g * max(gram_cond * tr, tol * tol) < 1.0:
+            X0 = M.T @ Gi if wide else Gi @ M.T
+            if lam == 0.0:
+                return X0, X0
+            Gd = G.copy()
+            for i in range(G.shape[0]):
+                Gd[i, i] += lam * lam
+            Gdi, ok2 = _chol_inv(Gd)
+            if ok2:
+                Xd = M.T @ Gdi if wide else Gdi @ M.T
+                return Xd, X0
+    U, s, Vt = np.linalg.svd(M, full_matrices=False)
+    inv0 = np.zeros(s.size)
+    invd = np.zeros(s.size)
+    for i in range(s.size):
+        if s[i] > tol:
+            inv0[i] = 1.0 / s[i]
+            invd[i] = s[i] / (s[i] * s[i] + lam * lam)
+    V = Vt.T.copy()
+    X0 = (V * inv0) @ U.T
+    if lam == 0.0:
+        return X0, X0
+    Xd = (V * invd) @ U.T
+    return Xd, X0
+
+
+@njit(cache=True)
+def _mix(B, hr, hc, tol, lam, coupling_tol, max_subsets, gram_cond):  # type: ignore[no-untyped-def]
+    """``X = sum w_R w_S (D_R B D_S)^#`` (c, r) and ``Z = sum w_R w_S (D_R B D_S)^+ (D_R B
+    D_S)`` (c, c), with the status (0, or 1: too many subsets)."""
+    r, c = B.shape
+    X = np.zeros((c, r))
+    Z = np.zeros((c, c))
+    pr = np.array([i for i in range(r) if 0.0 < hr[i] < 1.0], dtype=np.int64)
+    fr = np.array([i for i in range(r) if hr[i] >= 1.0], dtype=np.int64)
+    pc = np.array([j for j in range(c) if 0.0 < hc[j] < 1.0], dtype=np.int64)
+    fc = np.array([j for j in range(c) if hc[j] >= 1.0], dtype=np.int64)
+    kr, kc = pr.size, pc.size
+    if kc == 0 and kr > 0 and fr.size + kr <= c:
+        # mutually orthogonal active rows, full columns: the closed form
+        act = np.concatenate((fr, pr))
+        Bm = np.zeros((act.size, c))
+        for a in range(act.size):
+            for j in fc:
+                Bm[a, j] = B[act[a], j]
+        K = Bm @ Bm.T
+        dmin = np.inf
+        for a in range(act.size):
+            dmin = min(dmin, K[a, a])
+        off = 0.0
+        for a in range(act.size):
+            for b in range(act.size):
+                if a != b:
+                    off = max(off, K[a, b] * K[a, b])
+        if off <= (coupling_tol * dmin) ** 2:
+            for a in range(act.size):
+                i = act[a]
+                d2 = K[a, a]
+                if d2 > tol * tol:
+                    gd = hr[i] / (d2 + lam * lam)
+                    g0 = hr[i] / d2
+                    for j in range(c):
+                        X[j, i] = gd * Bm[a, j]
+                    for j in range(c):
+                        for p in range(c):
+                            Z[j, p] += g0 * Bm[a, j] * Bm[a, p]
+            return X, Z, 0
+    if kr + kc > 62 or (1 << (kr + kc)) > max_subsets:
+        return X, Z, 1
+    for sa in range(1 << kr):
+        wa = 1.0
+        nrows = fr.size
+        for i in range(kr):
+            if (sa >> i) & 1:
+                wa *= hr[pr[i]]
+                nrows += 1
+            else:
+                wa *= 1.0 - hr[pr[i]]
+        if wa == 0.0 or nrows == 0:
+            continue
+        rows = np.empty(nrows, dtype=np.int64)
+        rows[: fr.size] = fr
+        q = fr.size
+        for i in range(kr):
+            if (sa >> i) & 1:
+                rows[q] = pr[i]
+                q += 1
+        for sb in range(1 << kc):
+            w = wa
+            ncols = fc.size
+            for j in range(kc):
+                if (sb >> j) & 1:
+                    w *= hc[pc[j]]
+                    ncols += 1
+                else:
+                    w *= 1.0 - hc[pc[j]]
+            if w == 0.0 or ncols == 0:
+                continue
+            cols = np.empty(ncols, dtype=np.int64)
+            cols[: fc.size] = fc
+            q = fc.size
+            for j in range(kc):
+                if (sb >> j) & 1:
+                    cols[q] = pc[j]
+                    q += 1
+            M = np.empty((nrows, ncols))
+            for a in range(nrows):
+                for b in range(ncols):
+                    M[a, b] = B[rows[a], cols[b]]
+            Xd, X0 = _pinv(M, tol, lam, gram_cond)
+            for b in range(ncols):
+                for a in range(nrows):
+                    X[cols[b], rows[a]] += w * Xd[b, a]
+            Q = X0 @ M
+            for a in range(ncols):
+                for b in range(ncols):
+                    Z[cols[a], cols[b]] += w * Q[a, b]
+    return X, Z, 0
+
+
+@njit(cache=True)
+def _orthonormal_columns(J):  # type: ignore[no-untyped-def]
+    m, n = J.shape
+    if m < n:
+        return False
+    G = J.T @ J
+    for i in range(n):
+        G[i, i] -= 1.0
+    return np.abs(G).max() < 1e-12
+
+
+@njit(cache=True)
+def _is_diagonal(P):  # type: ignore[no-untyped-def]
+    n = P.shape[0]
+    for i in range(n):
+        for j in range(n):
+            if i != j and P[i, j] != 0.0:
+                return False
+    return True
+
+
+@njit(cache=True)
+def hierarchy(  # type: ignore[no-untyped-def]
+    J_all,
+    r_all,
+    h_all,
+    sizes,
+    has_h,
+    rcond,
+    lam,
+    max_subsets,
+    keep,
+    coupling_tol,
+    snap_tol,
+    gram_cond,
+    n,
+):
+    """The continuous hierarchy (see :mod:`.compiled`): ``(dq, projectors, status)``."""
+    L = sizes.size
+    dq = np.zeros(n)
+    projs = np.zeros((L if keep else 1, n, n))
+    d = np.ones(n)
+    diag_mode = True
+    P = np.zeros((n, n))
+    shrink = 1.0 / (1.0 + lam * lam)
+    off = 0
+    for lv in range(L):
+        m = sizes[lv]
+        J = np.ascontiguousarray(J_all[off : off + m])
+        ref = r_all[off : off + m]
+        h = h_all[off : off + m]
+        off += m
+        resid = ref - J @ dq
+        tol = rcond * np.sqrt(np.sum(J * J))
+        ortho = (not has_h[lv]) and _orthonormal_columns(J)
+        if diag_mode:
+            if ortho:
+                dq += d * (J.T @ resid) * shrink
+                d = np.zeros(n)
+            else:
+                X, Z, st = _mix(J, h, d, tol, lam, coupling_tol, max_subsets, gram_cond)
+                if st != 0:
+                    return dq, projs, st
+                dq += X @ resid
+                Pn = -Z
+                for i in range(n):
+                    Pn[i, i] += d[i]
+                Pn = 0.5 * (Pn + Pn.T)
+                if _is_diagonal(Pn):
+                    d = np.diag(Pn).copy()
+                else:
+                    diag_mode = False
+                    P = Pn
+        else:
+            if ortho:
+                dq += (P @ (J.T @ resid)) * shrink
+                P = np.zeros((n, n))
+            else:
+                sigma, U = np.linalg.eigh(P)
+                z = 0
+                for i in range(n):
+                    s = sigma[i]
+                    if s < snap_tol:
+                        s = 0.0
+                    if s > 1.0 - snap_tol:
+                        s = 1.0
+                    sigma[i] = s
+                    if s <= 0.0:
+                        z += 1
+                if z == n:
+                    P = np.zeros((n, n))
+                else:
+                    sig = sigma[z:].copy()
+                    Uz = np.ascontiguousarray(U[:, z:])
+                    B = J @ Uz
+                    X, Z, st = _mix(B, h, sig, tol, lam, coupling_tol, max_subsets, gram_cond)
+                    if st != 0:
+                        return dq, projs, st
+                    dq += Uz @ (X @ resid)
+                    S = -Z
+                    for i in range(sig.size):
+                        S[i, i] += sig[i]
+                    Pn = Uz @ S @ Uz.T
+                    P = 0.5 * (Pn + Pn.T)
+        if keep:
+            if diag_mode:
+                projs[lv] = np.diag(d)
+            else:
+                projs[lv] = P
+    return dq, projs, 0

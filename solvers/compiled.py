@@ -1,0 +1,102 @@
+r"""The compiled path of the continuous hierarchy (Numba, ``nopython``, cached on disk).
+
+The same recursion as :func:`contopt.solvers.continuous.continuous_hierarchy`, which
+stays the reference: at each level, with row weights :math:`h` and column weights
+:math:`d` (the diagonal of :math:`P^{i-1}`, or its eigenvalues :math:`\sigma` in its
+eigenbasis :math:`U` once it is not diagonal),
+
+.. math::
+
+    X = \sum_{R,S} w_R w_S\,(D_R B D_S)^\#, \qquad
+    Z = \sum_{R,S} w_R w_S\,(D_R B D_S)^+(D_R B D_S),
+
+with :math:`B = J` (or :math:`JU`), :math:`^\#` the damped inverse when ``damping > 0``
+and :math:`^+` the undamped one (departure 8 of :mod:`~contopt.solvers.continuous`);
+:math:`\dot q \mathrel{+}= X(r - J\dot q)` (or :math:`UX(\cdot)`) and
+:math:`P = \mathrm{diag}(d) - Z` (or :math:`U(\Sigma - Z)U^\top`). Each subset inverse
+is taken from the Gram matrix of the subset (a Cholesky factorisation, written out for
+these small sizes) when that matrix is well conditioned (:data:`GRAM_COND`, stricter
+than the NumPy path's, so that both agree to round-off), and from the SVD otherwise,
+with the same rank tolerance ``rcond * ||J||_F``. Mutually orthogonal rows with full
+columns (joint limits on top) use the closed form :math:`\sum_i h_i c_i^\top/|c_i|^2`,
+and a level whose Jacobian has orthonormal columns (a posture task) the shortcut
+:math:`P J^\top/(1+\lambda^2)`, as the NumPy path does.
+
+Where the enumeration would exceed ``max_subsets`` the kernel stops and the NumPy path
+computes the step (it splits coupled rows into independent components); a LAPACK
+failure falls back the same way. The first call compiles the kernels (cached in
+``__pycache__``, or ``NUMBA_CACHE_DIR``): ``contopt bench`` reports that one-time cost.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from typing import Any
+
+import numpy as np
+
+from contopt._validate import FloatArray
+from contopt.inverse import COUPLING_TOL, SNAP_TOL, InverseOptions
+
+#: A subset's Gram matrix G is used when ``||G^-1||_F * max(GRAM_COND * tr(G), tol^2)
+#: < 1``: its condition number is then below 1e4 and the Gram route's round-off below
+#: about 1e-12 relative; otherwise that subset goes through the SVD.
+GRAM_COND = 1e-4
+
+#: Status codes of the kernel.
+OK, TOO_MANY_SUBSETS, LAPACK_FAILED = 0, 1, 2
+
+
+def available() -> bool:
+    """Whether Numba is installed (the compiled path can be used)."""
+    return importlib.util.find_spec("numba") is not None
+
+
+_KERNEL: Any = None
+
+
+def kernel() -> Any:
+    """The compiled hierarchy kernel (compiled, or loaded from the cache, on first use)."""
+    global _KERNEL
+    if _KERNEL is None:
+        from contopt.solvers import _kernels
+
+        _KERNEL = _kernels.hierarchy
+    return _KERNEL
+
+
+def continuous_hierarchy_compiled(
+    Js: list[FloatArray],
+    refs: list[FloatArray],
+    hs: list[FloatArray | None],
+    opts: InverseOptions,
+    keep_projectors: bool = True,
+) -> tuple[FloatArray, list[FloatArray]] | None:
+    """The continuous hierarchy on the compiled path: ``(dq, projectors)``, or None when
+    the step needs the NumPy path (too many subsets, a LAPACK failure)."""
+    n = Js[0].shape[1]
+    sizes = np.array([J.shape[0] for J in Js], dtype=np.int64)
+    J_all = np.concatenate(Js, axis=0) if len(Js) > 1 else Js[0]
+    r_all = np.concatenate(refs) if len(refs) > 1 else refs[0]
+    has_h = np.array([h is not None for h in hs], dtype=np.bool_)
+    h_all = np.concatenate(
+        [np.ones(J.shape[0]) if h is None else h for J, h in zip(Js, hs, strict=True)]
+    )
+    dq, projs, status = kernel()(
+        np.ascontiguousarray(J_all, dtype=np.float64),
+        np.ascontiguousarray(r_all, dtype=np.float64),
+        np.ascontiguousarray(h_all, dtype=np.float64),
+        sizes,
+        has_h,
+        float(opts.rcond),
+        float(opts.damping),
+        int(opts.max_subsets),
+        bool(keep_projectors),
+        COUPLING_TOL,
+        SNAP_TOL,
+        GRAM_COND,
+        n,
+    )
+    if status != OK:
+        return None
+    return dq, ([projs[i] for i in range(len(Js))] if keep_projectors else [])
