@@ -82,21 +82,28 @@ def continuous_hierarchy_compiled(
     h_all = np.concatenate(
         [np.ones(J.shape[0]) if h is None else h for J, h in zip(Js, hs, strict=True)]
     )
-    dq, projs, status = kernel()(
-        np.ascontiguousarray(J_all, dtype=np.float64),
-        np.ascontiguousarray(r_all, dtype=np.float64),
-        np.ascontiguousarray(h_all, dtype=np.float64),
-        sizes,
-        has_h,
-        float(opts.rcond),
-        float(opts.damping),
-        int(opts.max_subsets),
-        bool(keep_projectors),
-        COUPLING_TOL,
-        SNAP_TOL,
-        GRAM_COND,
-        n,
-    )
+    try:
+        dq, projs, status = kernel()(
+            np.ascontiguousarray(J_all, dtype=np.float64),
+            np.ascontiguousarray(r_all, dtype=np.float64),
+            np.ascontiguousarray(h_all, dtype=np.float64),
+            sizes,
+            has_h,
+            float(opts.rcond),
+            float(opts.damping),
+            int(opts.max_subsets),
+            bool(keep_projectors),
+            COUPLING_TOL,
+            SNAP_TOL,
+            GRAM_COND,
+            n,
+        )
+    except SystemError as exc:
+        # a signal handler that raised while the kernel ran (SIGTERM, Ctrl-C): CPython
+        # reports "returned a result with an exception set" caused by that exception
+        if exc.__cause__ is not None:
+            raise exc.__cause__ from None
+        raise
     if status != OK:
         return None
     return dq, ([projs[i] for i in range(len(Js))] if keep_projectors else [])

@@ -173,10 +173,17 @@ def make_anchor(name: str) -> Any:
     raise SolverError(f"unknown anchor {name!r}; expected one of {', '.join(NAMES)}")
 
 
+#: The continuous law on its NumPy reference path, timed beside the default one.
+REFERENCE = "continuous[numpy]"
+
+
 def build(name: str) -> Any:
-    """``name -> solver`` for the benchmark's guard: anchors by name, else contopt's."""
-    if name.startswith("anchor:"):
-        return make_anchor(name)
+    """``name -> solver`` for the benchmark's guard: anchors by name, the NumPy path of
+    the continuous law as :data:`REFERENCE`, else contopt's solvers."""
     import contopt
 
+    if name.startswith("anchor:"):
+        return make_anchor(name)
+    if name == REFERENCE:
+        return contopt.make_solver("continuous", path="numpy")
     return contopt.make_solver(name)

@@ -44,16 +44,21 @@ PALETTE = ("C0", "C1", "C2", "C3", "C4", "C5", "C6", "C8", "C9", "navy", "darkre
 #: anchors of :mod:`contopt.bench.anchors`.
 RATIO_PAIRS = (
     ("continuous", "anchor:daqp"),
+    ("continuous[numpy]", "anchor:daqp"),
     ("hqp-daqp", "anchor:daqp"),
     ("anchor:qpsolvers-daqp", "anchor:daqp"),
     ("continuous", "hqp-daqp"),
     ("continuous", "pinv"),
+    ("continuous", "continuous[numpy]"),
 )
 
 
 def available_anchors() -> list[str]:
-    """The anchors whose packages are installed."""
-    out = []
+    """The anchors whose packages are installed, and the continuous law's NumPy path
+    when its default is the compiled one."""
+    from contopt.solvers import compiled
+
+    out = [anchors.REFERENCE] if compiled.available() else []
     for name in anchors.NAMES:
         try:
             anchors.make_anchor(name)
@@ -232,7 +237,11 @@ def _plot(
         y = [cells[c][name].median_us if cells[c][name].status == "ok" else np.nan for c in cols]
         if np.isnan(y).all():
             continue
-        style = {"continuous": ("k", 2.5), "pinv": ("0.5", 2.5)}.get(name)
+        style = {
+            "continuous": ("k", 2.5),
+            "pinv": ("0.5", 2.5),
+            "continuous[numpy]": ("0.25", 1.5),
+        }.get(name)
         if name.startswith("anchor:"):  # the external anchors: magenta, dotted
             style = ("m", 2.0 if name == "anchor:daqp" else 1.2)
         elif style is None and "-" in name:
@@ -295,10 +304,13 @@ def run_stack(config: BenchConfig, repeat: int | None = None) -> BenchResult:
         (f"### {lv} level: median time per step [us]", _table(ks, cells[lv], names, "k=", foot))
         for lv in levels
     ]
+    from contopt.bench.jit import compile_note
+
     notes = [
         f"{len(names)} solvers (contopt.available_solvers() and the external anchors of "
         f"contopt.bench.anchors): {', '.join(names)}",
         *agreement,
+        compile_note(),
     ]
     for lv in levels:
         notes += _ratio_notes(lv, ks, cells[lv], names)

@@ -119,10 +119,16 @@ def _patch_result(solver: Any) -> Callable[[], None]:
 
         backend.solve = lying
         return lambda: delattr(backend, "solve")
+    from contopt.solvers import compiled as compiled_
     from contopt.solvers import continuous as continuous_
     from contopt.solvers import pinv as pinv_
 
     saved = (continuous_.activated_inverse, pinv_.batched_pinv)
+    saved_compiled = compiled_.continuous_hierarchy_compiled
+
+    def nan_compiled(*a: Any, **k: Any) -> Any:
+        out = saved_compiled(*a, **k)
+        return None if out is None else (np.full_like(out[0], np.nan), out[1])
 
     def nan_inverse(*a: Any, **k: Any) -> Any:
         X, Z = saved[0](*a, **k)
@@ -132,9 +138,11 @@ def _patch_result(solver: Any) -> Callable[[], None]:
         return np.full_like(saved[1](*a, **k), np.nan)
 
     continuous_.activated_inverse, pinv_.batched_pinv = nan_inverse, nan_pinv
+    compiled_.continuous_hierarchy_compiled = nan_compiled
 
     def undo() -> None:
         continuous_.activated_inverse, pinv_.batched_pinv = saved
+        compiled_.continuous_hierarchy_compiled = saved_compiled
 
     return undo
 
