@@ -24,6 +24,7 @@ from contopt.inverse import (
     continuous_inverse_right,
     null_space_projector,
 )
+from contopt.prepared import PreparedStack
 from contopt.solution import Solution
 from contopt.solvers import available_solvers as _available_solvers
 from contopt.solvers import make_solver, solve_torque, solve_velocity
@@ -47,6 +48,7 @@ __all__ = [
     "InputError",
     "MissingDependency",
     "InverseOptions",
+    "PreparedStack",
     "ScenarioError",
     "SimulationDiverged",
     "Solution",

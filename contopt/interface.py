@@ -24,6 +24,7 @@ from scipy.linalg.lapack import dpocon, dpotrf
 from contopt._validate import FloatArray, as_matrix, as_vector
 from contopt.compile import CompiledLevel, compile_stack
 from contopt.exceptions import InputError, SolverError
+from contopt.prepared import PreparedStack
 from contopt.solution import Solution
 from contopt.stack import StackEntry
 
@@ -68,9 +69,13 @@ class StackSolver:
         raise SolverError(f"solver {self.name!r} has no torque-level variant")
 
     # public entry points ---------------------------------------------------------
-    def solve_velocity(self, tasks: list[StackEntry]) -> Solution:
+    def solve_velocity(self, tasks: list[StackEntry] | PreparedStack) -> Solution:
         t0 = time.perf_counter()
-        levels = compile_stack(tasks, "velocity")
+        levels = (
+            tasks.levels("velocity")
+            if isinstance(tasks, PreparedStack)
+            else compile_stack(tasks, "velocity")
+        )
         with _linalg_failures(self.name, levels):
             sol = self.velocity(levels)
         sol.time_s = time.perf_counter() - t0
@@ -78,11 +83,19 @@ class StackSolver:
         return sol
 
     def solve_torque(
-        self, tasks: list[StackEntry], inertia: ArrayLike, *, bias: ArrayLike | None = None
+        self,
+        tasks: list[StackEntry] | PreparedStack,
+        inertia: ArrayLike,
+        *,
+        bias: ArrayLike | None = None,
     ) -> Solution:
         """Torque ``tau = A qdd + bias`` realising the stack (``bias`` keyword-only)."""
         t0 = time.perf_counter()
-        levels = compile_stack(tasks, "torque")
+        levels = (
+            tasks.levels("torque")
+            if isinstance(tasks, PreparedStack)
+            else compile_stack(tasks, "torque")
+        )
         n = levels[0].J.shape[1]
         A = as_matrix(inertia, "inertia", n, n)
         b = np.zeros(n) if bias is None else as_vector(bias, "bias", n)

@@ -200,23 +200,26 @@ def _is_diagonal(P):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
-def hierarchy(  # type: ignore[no-untyped-def]
-    J_all,
-    r_all,
-    h_all,
-    sizes,
-    has_h,
-    rcond,
-    lam,
-    max_subsets,
-    keep,
-    coupling_tol,
-    snap_tol,
-    gram_cond,
-    n,
-):
-    """The continuous hierarchy (see :mod:`.compiled`): ``(dq, projectors, status)``."""
-    L = sizes.size
+def hierarchy(J_all, r_all, h_all, layout, fparams):  # type: ignore[no-untyped-def]
+    """The continuous hierarchy (see :mod:`.compiled`): ``(dq, projectors, status)``.
+
+    ``layout``: the L levels' row counts, L flags (the level has activations), then
+    ``max_subsets``, ``keep_projectors``, ``n``; ``fparams``: ``rcond``, ``damping``,
+    the coupling, snap and Gram tolerances.
+    """
+    L = (layout.size - 3) // 2
+    sizes = layout[:L]
+    has_h = layout[L : 2 * L]
+    max_subsets = layout[2 * L]
+    keep = layout[2 * L + 1] != 0
+    n = layout[2 * L + 2]
+    rcond, lam, coupling_tol, snap_tol, gram_cond = (
+        fparams[0],
+        fparams[1],
+        fparams[2],
+        fparams[3],
+        fparams[4],
+    )
     dq = np.zeros(n)
     projs = np.zeros((L if keep else 1, n, n))
     d = np.ones(n)
@@ -232,7 +235,7 @@ def hierarchy(  # type: ignore[no-untyped-def]
         off += m
         resid = ref - J @ dq
         tol = rcond * np.sqrt(np.sum(J * J))
-        ortho = (not has_h[lv]) and _orthonormal_columns(J)
+        ortho = has_h[lv] == 0 and _orthonormal_columns(J)
         if diag_mode:
             if ortho:
                 dq += d * (J.T @ resid) * shrink

@@ -74,30 +74,27 @@ def continuous_hierarchy_compiled(
 ) -> tuple[FloatArray, list[FloatArray]] | None:
     """The continuous hierarchy on the compiled path: ``(dq, projectors)``, or None when
     the step needs the NumPy path (too many subsets, a LAPACK failure)."""
+    L = len(Js)
     n = Js[0].shape[1]
-    sizes = np.array([J.shape[0] for J in Js], dtype=np.int64)
-    J_all = np.concatenate(Js, axis=0) if len(Js) > 1 else Js[0]
-    r_all = np.concatenate(refs) if len(refs) > 1 else refs[0]
-    has_h = np.array([h is not None for h in hs], dtype=np.bool_)
+    # layout: the levels' row counts, whether each has activations, then max_subsets,
+    # keep_projectors, n; the float options in one array (fewer arguments to dispatch)
+    layout = np.array(
+        [
+            *(J.shape[0] for J in Js),
+            *(h is not None for h in hs),
+            opts.max_subsets,
+            keep_projectors,
+            n,
+        ],
+        dtype=np.int64,
+    )
+    J_all = np.concatenate(Js, axis=0, dtype=np.float64)
+    r_all = np.concatenate(refs, dtype=np.float64)
     h_all = np.concatenate(
-        [np.ones(J.shape[0]) if h is None else h for J, h in zip(Js, hs, strict=True)]
+        [_ones(J.shape[0]) if h is None else h for J, h in zip(Js, hs, strict=True)]
     )
     try:
-        dq, projs, status = kernel()(
-            np.ascontiguousarray(J_all, dtype=np.float64),
-            np.ascontiguousarray(r_all, dtype=np.float64),
-            np.ascontiguousarray(h_all, dtype=np.float64),
-            sizes,
-            has_h,
-            float(opts.rcond),
-            float(opts.damping),
-            int(opts.max_subsets),
-            bool(keep_projectors),
-            COUPLING_TOL,
-            SNAP_TOL,
-            GRAM_COND,
-            n,
-        )
+        dq, projs, status = kernel()(J_all, r_all, h_all, layout, _floats(opts))
     except SystemError as exc:
         # a signal handler that raised while the kernel ran (SIGTERM, Ctrl-C): CPython
         # reports "returned a result with an exception set" caused by that exception
@@ -106,4 +103,24 @@ def continuous_hierarchy_compiled(
         raise
     if status != OK:
         return None
-    return dq, ([projs[i] for i in range(len(Js))] if keep_projectors else [])
+    return dq, (list(projs[:L]) if keep_projectors else [])
+
+
+_ONES: dict[int, FloatArray] = {}
+_FLOATS: dict[InverseOptions, FloatArray] = {}
+
+
+def _ones(m: int) -> FloatArray:
+    if m not in _ONES:
+        _ONES[m] = np.ones(m)
+        _ONES[m].flags.writeable = False
+    return _ONES[m]
+
+
+def _floats(opts: InverseOptions) -> FloatArray:
+    """``[rcond, damping, COUPLING_TOL, SNAP_TOL, GRAM_COND]`` (cached per options)."""
+    if opts not in _FLOATS:
+        a = np.array([opts.rcond, opts.damping, COUPLING_TOL, SNAP_TOL, GRAM_COND])
+        a.flags.writeable = False
+        _FLOATS[opts] = a
+    return _FLOATS[opts]

@@ -1,0 +1,181 @@
+r"""A stack checked once, whose numbers are updated every control step (:class:`PreparedStack`).
+
+:class:`~contopt.stack.Task` and :class:`~contopt.stack.Inequality` check everything
+they are given, and :func:`~contopt.compile.compile_stack` checks the stack again: the
+safe default, and what a control loop at 1 kHz pays at every step. A prepared stack
+(in the manner of OSQP's ``update`` or TSID's problem data) checks the structure once
+-- the levels, the kinds of their entries, the shapes, the bounds and bands -- and then
+takes new numbers with only the checks that stay cheap: the shape of each array and
+that it is finite (one sum per array), activations in [0, 1]. Every solver accepts it
+wherever it accepts a stack::
+
+    prepared = PreparedStack([limits, task, posture])
+    for each step:
+        prepared.update(0, value=q)
+        prepared.update(1, J=J, ref=r)
+        dq = solver.solve_velocity(prepared).dq
+
+What may change: a task's ``J``, ``ref`` and ``activation`` (if it had one); an
+inequality's ``J``, ``value``, ``velocity`` and ``drift`` (if given when prepared).
+Bounds, bands, gains, weights and names are the structure: prepare again to change them.
+The compiled levels are rebuilt from the entries at each solve; an inequality with
+finite bounds on both sides goes through a lean path (eqs. (2), (33): the same numbers
+as :func:`~contopt.compile.compile_stack`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from contopt._validate import FloatArray
+from contopt.activation import _unit_transition
+from contopt.compile import CompiledLevel, _no_rows, compile_level, compile_stack
+from contopt.exceptions import InputError
+from contopt.stack import Inequality, Level, StackEntry, Task
+
+#: The numbers an :meth:`PreparedStack.update` may change, per kind of entry.
+UPDATABLE = {Task: ("J", "ref", "activation"), Inequality: ("J", "value", "velocity", "drift")}
+
+
+class _FastInequality:
+    """The compiled rows of an inequality with finite bounds, from its numbers: the
+    lower rows then the upper rows (as :func:`contopt.compile._inequality_rows`)."""
+
+    __slots__ = ("t", "lo_t", "up_t", "buf2", "_J", "_JJ", "_uni")
+
+    def __init__(self, t: Inequality) -> None:
+        self.t = t
+        self.lo_t = t.lower + t.buffer
+        self.up_t = t.upper - t.buffer
+        self.buf2 = np.concatenate((t.buffer, t.buffer))
+        self._J: FloatArray | None = None
+        self._JJ = np.zeros((0, 0))
+        self._uni = np.ones(2 * t.value.size, dtype=bool)
+
+    def level(self, level: Level) -> CompiledLevel:
+        # the expressions of contopt.compile._inequality_rows, in the same order (the
+        # same numbers to the last bit)
+        t = self.t
+        e = t.value
+        x = np.concatenate((t.lower - e, e - t.upper))
+        x /= self.buf2
+        x += 1.0
+        h = _unit_transition(x)
+        lam = t.gain
+        if level == "velocity":
+            ref = np.concatenate((lam * (self.lo_t - e), lam * (self.up_t - e)))
+            lo = lam * (t.lower - e)
+            up = lam * (t.upper - e)
+        else:
+            kp, kd = lam * lam, 2.0 * lam
+            ref = np.concatenate((kp * (self.lo_t - e), kp * (self.up_t - e)))
+            lo = kp * (t.lower - e)
+            up = kp * (t.upper - e)
+            for v in (None if t.velocity is None else kd * t.velocity, t.drift):
+                if v is not None:
+                    ref -= np.concatenate((v, v))
+                    lo -= v
+                    up -= v
+        if t.J is not self._J:
+            self._J, self._JJ = t.J, np.concatenate((t.J, t.J))
+        return CompiledLevel(
+            J=self._JJ,
+            ref=ref,
+            h=h,
+            unilateral=self._uni,
+            A=_no_rows(t.n),
+            b=np.zeros(0),
+            w=None,
+            C=t.J,
+            lo=lo,
+            up=up,
+            names=[t.name],
+        )
+
+
+class PreparedStack:
+    """A stack whose structure is checked once (see the module docstring).
+
+    Parameters
+    ----------
+    tasks : list of Task, Inequality or lists of them
+        The stack, highest priority first, as for ``solve_velocity``; it is checked
+        here, completely, once. The entries are kept (not copied): :meth:`update`
+        changes their numbers.
+    """
+
+    def __init__(self, tasks: Sequence[StackEntry | Sequence[StackEntry]]) -> None:
+        compile_stack(list(tasks), "velocity")  # every check, once
+        self.groups: list[list[Any]] = [
+            list(g) if isinstance(g, list | tuple) else [g] for g in tasks
+        ]
+        self.n = int(self.groups[0][0].n)
+        self._fast: list[_FastInequality | None] = []
+        for g in self.groups:
+            t = g[0]
+            finite = isinstance(t, Inequality) and bool(
+                np.isfinite(t.lower).all() and np.isfinite(t.upper).all()
+            )
+            self._fast.append(_FastInequality(t) if len(g) == 1 and finite else None)
+
+    def __len__(self) -> int:
+        return len(self.groups)
+
+    def entry(self, index: int | tuple[int, int]) -> Task | Inequality:
+        """The entry at ``index`` (``(level, k)`` for the k-th entry of a shared level)."""
+        i, k = index if isinstance(index, tuple) else (index, 0)
+        if not (isinstance(i, int) and 0 <= i < len(self.groups)):
+            raise InputError("index", f"a level in 0..{len(self.groups) - 1}", repr(index))
+        if not (isinstance(k, int) and 0 <= k < len(self.groups[i])):
+            raise InputError("index", f"an entry in 0..{len(self.groups[i]) - 1}", repr(index))
+        return self.groups[i][k]  # type: ignore[no-any-return]
+
+    def update(self, index: int | tuple[int, int], **numbers: ArrayLike) -> None:
+        """New numbers for the entry at ``index`` (names as in :data:`UPDATABLE`).
+
+        Raises
+        ------
+        InputError
+            A name that cannot be updated, an array of another shape, a NaN or inf, an
+            activation outside [0, 1].
+        """
+        t = self.entry(index)
+        allowed = UPDATABLE[type(t)]
+        for name, value in numbers.items():
+            if name not in allowed:
+                raise InputError(
+                    f"update({index!r}).{name}",
+                    f"one of {', '.join(allowed)} (prepare again to change the rest)",
+                    name,
+                )
+            old = getattr(t, name)
+            where = f"update({index!r}).{name}"
+            if old is None:
+                if name == "activation":
+                    raise InputError(where, "an activation only where one was given", name)
+                shape: tuple[int, ...] = (t.value.size,)  # type: ignore[union-attr]
+            else:
+                shape = old.shape
+            arr = np.asarray(value, dtype=float)
+            if arr.shape != shape:
+                raise InputError(where, f"shape {shape}", f"shape {arr.shape}")
+            if not math.isfinite(float(np.add.reduce(arr, axis=None))):
+                raise InputError(where, "finite numbers", "NaN or inf")
+            if name == "activation" and (arr.min() < 0.0 or arr.max() > 1.0):
+                raise InputError(where, "activations in [0, 1]", f"{arr.min():g}..{arr.max():g}")
+            setattr(t, name, arr)
+
+    def levels(self, level: Level) -> list[CompiledLevel]:
+        """The stack compiled for ``level`` from its current numbers."""
+        out = []
+        for g, fast in zip(self.groups, self._fast, strict=True):
+            if fast is not None:
+                out.append(fast.level(level))
+            else:
+                out.append(compile_level(g, self.n, level))
+        return out
