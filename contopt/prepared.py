@@ -109,7 +109,7 @@ class PreparedStack:
         changes their numbers.
     """
 
-    def __init__(self, tasks: Sequence[StackEntry | Sequence[StackEntry]]) -> None:
+    def __init__(self, tasks: Sequence[StackEntry]) -> None:
         compile_stack(list(tasks), "velocity")  # every check, once
         self.groups: list[list[Any]] = [
             list(g) if isinstance(g, list | tuple) else [g] for g in tasks

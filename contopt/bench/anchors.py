@@ -175,6 +175,44 @@ def make_anchor(name: str) -> Any:
 
 #: The continuous law on its NumPy reference path, timed beside the default one.
 REFERENCE = "continuous[numpy]"
+#: The continuous law on a :class:`~contopt.PreparedStack` updated at each step.
+PREPARED = "continuous[prepared]"
+
+
+class PreparedLaw:
+    """``continuous`` as a control loop runs it with a prepared stack: each timed step
+    copies the step's numbers into the prepared stack (:meth:`PreparedStack.update`,
+    with its checks) and solves it. The stack is prepared on the first call."""
+
+    name = PREPARED
+    supports_torque = True
+
+    def __init__(self) -> None:
+        import contopt
+
+        self.solver = contopt.make_solver("continuous")
+        self.prepared: Any = None
+
+    def _update(self, stack: Sequence[StackEntry]) -> Any:
+        import contopt
+
+        if self.prepared is None:
+            self.prepared = contopt.PreparedStack(list(stack))
+        for i, t in enumerate(stack):
+            if isinstance(t, Inequality):
+                if t.velocity is None:
+                    self.prepared.update(i, J=t.J, value=t.value)
+                else:
+                    self.prepared.update(i, J=t.J, value=t.value, velocity=t.velocity)
+            else:
+                self.prepared.update(i, J=t.J, ref=t.ref)  # type: ignore[union-attr]
+        return self.prepared
+
+    def solve_velocity(self, stack: Sequence[StackEntry]) -> Any:
+        return self.solver.solve_velocity(self._update(stack))
+
+    def solve_torque(self, stack: Sequence[StackEntry], A: Any, bias: Any = None) -> Any:
+        return self.solver.solve_torque(self._update(stack), A, bias=bias)
 
 
 def build(name: str) -> Any:
@@ -186,4 +224,6 @@ def build(name: str) -> Any:
         return make_anchor(name)
     if name == REFERENCE:
         return contopt.make_solver("continuous", path="numpy")
+    if name == PREPARED:
+        return PreparedLaw()
     return contopt.make_solver(name)

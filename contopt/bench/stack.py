@@ -44,6 +44,7 @@ PALETTE = ("C0", "C1", "C2", "C3", "C4", "C5", "C6", "C8", "C9", "navy", "darkre
 #: anchors of :mod:`contopt.bench.anchors`.
 RATIO_PAIRS = (
     ("continuous", "anchor:daqp"),
+    ("continuous[prepared]", "anchor:daqp"),
     ("continuous[numpy]", "anchor:daqp"),
     ("hqp-daqp", "anchor:daqp"),
     ("anchor:qpsolvers-daqp", "anchor:daqp"),
@@ -58,7 +59,7 @@ def available_anchors() -> list[str]:
     when its default is the compiled one."""
     from contopt.solvers import compiled
 
-    out = [anchors.REFERENCE] if compiled.available() else []
+    out = [anchors.PREPARED] + ([anchors.REFERENCE] if compiled.available() else [])
     for name in anchors.NAMES:
         try:
             anchors.make_anchor(name)
@@ -241,13 +242,15 @@ def _plot(
             "continuous": ("k", 2.5),
             "pinv": ("0.5", 2.5),
             "continuous[numpy]": ("0.25", 1.5),
+            "continuous[prepared]": ("k", 1.2),
         }.get(name)
         if name.startswith("anchor:"):  # the external anchors: magenta, dotted
             style = ("m", 2.0 if name == "anchor:daqp" else 1.2)
         elif style is None and "-" in name:
             style = (PALETTE[backends.index(name.split("-", 1)[1]) % len(PALETTE)], 1.2)
         color, lw = style or ("C9", 1.2)
-        ls = "--" if name.startswith("wqp") else ":" if name.startswith("anchor:") else "-"
+        styles = {"wqp": "--", "anchor:": ":", "continuous[": "-."}
+        ls = next((v for k, v in styles.items() if name.startswith(k)), "-")
         ax.plot(cols, y, ls, marker="o", ms=3, color=color, lw=lw, label=name)
     ax.set_yscale("log")
     if loglog:
