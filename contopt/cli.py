@@ -63,6 +63,8 @@ OPTIONAL = frozenset(
         "cvxpy",
         "qpalm",
         "numba",
+        "pink",
+        "mink",
     }
 )
 

@@ -57,6 +57,8 @@ OPTIONAL: dict[str, str] = {
     "cvxpy": "cvxpy",
     "qpalm": "qpalm",
     "numba": "numba",
+    "pin-pink": "pink",
+    "mink": "mink",
 }
 
 #: Distributions a core install may import.

@@ -252,3 +252,17 @@ def test_stack_bench_times_the_anchors() -> None:
     assert torque and all(r["status"] == "n/a" for r in torque)
     assert any("continuous / anchor:daqp" in n for n in res.notes)
     assert any("answers hqp-daqp's dq to" in n for n in res.notes)
+
+
+def test_peers_bench_matches_pink_and_mink() -> None:
+    pytest.importorskip("pink")
+    pytest.importorskip("mink")
+    from contopt.bench.peers import run_peers
+
+    res = run_peers(BenchConfig.tiny())
+    calls = {r["call"] for r in res.records}
+    assert {"pink.solve_ik", "mink.solve_ik", "wqp-daqp, solve only"} <= calls
+    agreement = next(n for n in res.notes if n.startswith("agreement with pink"))
+    # the three answer the same problem: the numbers in the note are below 1e-9
+    values = [float(x.rstrip(",")) for x in agreement.split() if "e-" in x]
+    assert len(values) == 2 and max(values) < 1e-9, agreement

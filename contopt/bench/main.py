@@ -11,7 +11,12 @@ Benchmarks (all measured in one run, with fixed seeds, BLAS limited to one threa
   never returns is recorded as an error instead of stopping the benchmark);
 * ``scaling``: the same against the number of joints (7 to 56);
 * ``runs`` (:mod:`contopt.bench.runs`): whole simulated runs
-  (:func:`contopt.sim.simulate`), timed the same way.
+  (:func:`contopt.sim.simulate`), timed the same way;
+* ``peers`` (:mod:`contopt.bench.peers`): pink's and mink's ``solve_ik`` beside
+  contopt's ``wqp-daqp`` on a matched IK problem (the same answer).
+
+``stack`` and ``scaling`` also time external anchors (:mod:`contopt.bench.anchors`): the
+bare lexicographic cascade on ``daqp.solve`` and through ``qpsolvers.solve_qp``.
 
 Each writes ``<out>/<name>.csv`` (long format), ``<name>.md`` and ``<name>.png``;
 ``<out>/README.md`` links them with the command, the date, the machine and the seed.
@@ -33,13 +38,14 @@ from contopt.runtime.provenance import BASE_PACKAGES, machine_info
 from contopt.runtime.threads import blas_threads
 from contopt.solvers import backends
 
-NAMES = ("inverse", "stack", "scaling", "runs")
+NAMES = ("inverse", "stack", "scaling", "runs", "peers")
 DEFAULT = NAMES
 TITLES = {
     "inverse": "continuous inverse: library vs literal 2^m vs pinv",
     "stack": "one control step of every solver, 7 joints",
     "scaling": "velocity step against the number of joints",
     "runs": "whole simulated runs",
+    "peers": "pink and mink against wqp-daqp on a matched IK problem",
 }
 
 
@@ -87,6 +93,10 @@ def main(
     names = _selected(what)
     if "runs" in names:
         _check_runs_dependencies()
+    if "peers" in names:
+        from contopt.bench.peers import _check
+
+        _check()
     if repeat is not None and (not isinstance(repeat, int) or repeat < 1):
         raise InputError("--repeat", "an integer >= 1", repr(repeat))
     cfg = config or BenchConfig()
@@ -121,6 +131,8 @@ def _run_one(name: str, cfg: BenchConfig, repeat: int | None) -> BenchResult:
     runner: Callable[[BenchConfig, int | None], BenchResult]
     if name == "runs":
         from contopt.bench.runs import run_runs as runner
+    elif name == "peers":
+        from contopt.bench.peers import run_peers as runner
     elif name == "inverse":
         from contopt.bench.inverse import run_inverse as runner
     elif name == "stack":

@@ -128,7 +128,7 @@ class Controller:
                     v = np.maximum(e.lower - e.value, 0.0) + np.maximum(e.value - e.upper, 0.0)
                     sq += float(v @ v)
                 elif isinstance(b, TaskBuilder):
-                    err = b.error(q)
+                    err = b.current_error(q)
                     sq += float(err @ err)
             out[i] = np.sqrt(sq)
         return out

@@ -159,13 +159,24 @@ class TaskBuilder(Builder):
     def velocity_trusted(self, q: FloatArray) -> Task:
         """``Task(J, gain e)``."""
         e, J = self.error_and_jacobian(q)
+        self._entry_error = (q, e)
         return Task.trusted(J, self.gain * e, None, self.weight, self.name)
 
     def torque_trusted(self, q: FloatArray, dq: FloatArray) -> Task:
         """``Task(J, kp e - kd J dq - dJ dq)``."""
         e, J = self.error_and_jacobian(q)
+        self._entry_error = (q, e)
         ref = self.kp * e - self.kd * (J @ dq) - self.drift(q, dq)
         return Task.trusted(J, ref, None, self.weight, self.name)
+
+    def current_error(self, q: FloatArray) -> FloatArray:
+        """:math:`e(q)`: the one computed for the last entry built from this very ``q``
+        array (the simulation builds the stack, then reads the errors of the same
+        state), else computed."""
+        last = getattr(self, "_entry_error", None)
+        if last is not None and last[0] is q:
+            return last[1]  # type: ignore[no-any-return]
+        return self.error(q)
 
 
 class InequalityBuilder(Builder):
