@@ -65,6 +65,24 @@ def kernel() -> Any:
     return _KERNEL
 
 
+_WARM = False
+
+
+def warm_up() -> None:
+    """Compile the kernels (or load them from the cache) now, on a tiny problem, so
+    that the first control step is not the one that pays for it."""
+    global _WARM
+    if not _WARM:
+        J = np.array([[1.0, 0.5, 0.0], [0.0, 1.0, 0.3]])
+        continuous_hierarchy_compiled(
+            [J, np.eye(3)],
+            [np.ones(2), np.zeros(3)],
+            [np.array([0.5, 1.0]), None],
+            InverseOptions(),
+        )
+        _WARM = True
+
+
 def continuous_hierarchy_compiled(
     Js: list[FloatArray],
     refs: list[FloatArray],

@@ -190,6 +190,8 @@ class ContinuousSolver(ProjectionSolver):
         kernels of :mod:`contopt.solvers.compiled` (they agree with the reference on the
         property suite; a step that would enumerate more than ``max_subsets`` subsets
         runs on the reference); ``auto`` (default): compiled when Numba is installed.
+        The first solver built in a process compiles the kernels (about 15 s) or loads
+        them from Numba's cache (0.3 s).
     """
 
     name = "continuous"
@@ -205,6 +207,8 @@ class ContinuousSolver(ProjectionSolver):
             raise MissingDependency("the compiled path of the continuous law", "numba", "jit")
         self.path = path
         self.compiled = path == "compiled" or (path == "auto" and compiled.available())
+        if self.compiled:
+            compiled.warm_up()  # compiles (or loads) the kernels now, not in the loop
 
     def hierarchy(
         self, Js: list[FloatArray], refs: list[FloatArray], hs: list[FloatArray | None]

@@ -22,3 +22,11 @@ for _name, _kw in PROFILES.items():
         **_kw,
     )
 settings.load_profile(active_profile())
+
+# the compiled path's kernels: compiled into Numba's cache once, here, so that the
+# tests that watch a child process with a short stall timeout load them (0.3 s)
+# instead of compiling them (15 s) inside that timeout
+from contopt.solvers import compiled as _compiled  # noqa: E402
+
+if _compiled.available():
+    _compiled.warm_up()

@@ -96,8 +96,10 @@ def test_failing_solver_is_recorded_not_raised() -> None:
     res = run_stack(cfg)
     table = res.tables[0][1]
     row = next(r for r in table.rows if r[0] == "no-such-solver")
-    assert set(row[1:]) == {"error [1]"}
-    assert any(n.startswith("[1] no-such-solver: error: SolverNotAvailable") for n in res.notes)
+    (cell,) = set(row[1:])
+    assert cell.startswith("error [")
+    mark = cell.removeprefix("error ")
+    assert any(n.startswith(f"{mark} no-such-solver: error: SolverNotAvailable") for n in res.notes)
     assert any(r["solver"] == "continuous" and r["status"] == "ok" for r in res.records)
 
 
@@ -170,7 +172,7 @@ def test_stuck_and_dying_solvers_are_recorded(monkeypatch: pytest.MonkeyPatch) -
     for _, table in res.tables[:2]:  # the tables of every solver (then the ratio pairs alone)
         rows = {r[0]: r[1:] for r in table.rows}
         assert all(c.startswith("error [") for c in rows["hang"] + rows["die"])
-    assert any(n.startswith("[1] hang: error: no answer within 1 s") for n in res.notes)
+    assert any("] hang: error: no answer within 1 s" in n for n in res.notes)
     assert any("die: error: the process died (exit code 3)" in n for n in res.notes)
     ok = [r for r in res.records if r["solver"] in ("continuous", "pinv")]
     assert ok and all(r["status"] == "ok" for r in ok)

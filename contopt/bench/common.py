@@ -50,6 +50,8 @@ class BenchConfig:
     blas_threads: int | None = 1
     stall_timeout: float = 30.0
     runs_stall_timeout: float = 120.0
+    #: Measure the compiled path's one-time cost in fresh interpreters (about 15 s).
+    compile_cost: bool = True
 
     @classmethod
     def tiny(cls) -> BenchConfig:
@@ -67,6 +69,7 @@ class BenchConfig:
             runs_duration=0.05,
             stall_timeout=5.0,
             runs_stall_timeout=5.0,
+            compile_cost=False,
         )
 
 

@@ -313,7 +313,7 @@ def run_stack(config: BenchConfig, repeat: int | None = None) -> BenchResult:
         f"{len(names)} solvers (contopt.available_solvers() and the external anchors of "
         f"contopt.bench.anchors): {', '.join(names)}",
         *agreement,
-        compile_note(),
+        *([compile_note()] if config.compile_cost else []),
     ]
     for lv in levels:
         notes += _ratio_notes(lv, ks, cells[lv], names)
