@@ -154,6 +154,8 @@ class PreparedStack:
                     name,
                 )
             old = getattr(t, name)
+            if value is old:  # the same array object as before (a constant Jacobian)
+                continue
             where = f"update({index!r}).{name}"
             if old is None:
                 if name == "activation":

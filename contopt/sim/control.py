@@ -22,6 +22,7 @@ from contopt._validate import FloatArray
 from contopt.exceptions import ScenarioError
 from contopt.interface import StackSolver
 from contopt.inverse import InverseOptions
+from contopt.prepared import PreparedStack
 from contopt.robot import (
     Builder,
     InequalityBuilder,
@@ -74,6 +75,7 @@ class Controller:
         )
         self.solver_name = solver
         self.solver: StackSolver = make_solver(solver, **solver_options(solver, scenario))
+        self._prepared: PreparedStack | None = None
         self.constraint_level = next(
             (
                 i
@@ -106,6 +108,28 @@ class Controller:
             self.main.translate_target(offset)
 
     # ---------------------------------------------------------------- per step
+    def prepared(self, stack: list[list[StackEntry]]) -> PreparedStack:
+        """The solver's input for ``stack`` (from :meth:`stack`): a
+        :class:`~contopt.PreparedStack` checked completely at the first step, whose
+        numbers are updated from the builders' entries at the next ones (the builders'
+        bounds, bands and gains are fixed, so the structure does not change)."""
+        if self._prepared is None:
+            self._prepared = PreparedStack(stack)  # type: ignore[arg-type]
+            return self._prepared
+        p = self._prepared
+        for i, entries in enumerate(stack):
+            for k, e in enumerate(entries):
+                if isinstance(e, Inequality):
+                    numbers = {"J": e.J, "value": e.value}
+                    if e.velocity is not None:
+                        numbers["velocity"] = e.velocity
+                    if e.drift is not None:
+                        numbers["drift"] = e.drift
+                    p.update((i, k), **numbers)
+                else:
+                    p.update((i, k), J=e.J, ref=e.ref)
+        return p
+
     def stack(self, q: FloatArray, dq: FloatArray) -> list[list[StackEntry]]:
         """The stack at ``(q, dq)`` (MuJoCo's state, checked by the loop), one list of
         entries per level."""

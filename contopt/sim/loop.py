@@ -189,12 +189,13 @@ def run_loop(
                 stack = controller.stack(q, dq)
                 if clock is not None:
                     clock.check(k)
+                prepared = controller.prepared(stack)
                 if level == "velocity":
-                    sol = controller.solver.solve_velocity(stack)  # type: ignore[arg-type]
+                    sol = controller.solver.solve_velocity(prepared)
                 else:
                     M = robot.mass_matrix(q)
                     b = robot.bias(q, dq)
-                    sol = controller.solver.solve_torque(stack, M, bias=b)  # type: ignore[arg-type]
+                    sol = controller.solver.solve_torque(prepared, M, bias=b)
                 cmd = sol.command
             except (ContoptError, np.linalg.LinAlgError) as exc:  # the law failed this step
                 out.failed = f"{type(exc).__name__} at t = {t:.3f} s: {_one_line(exc)}"
