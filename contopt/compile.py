@@ -44,6 +44,9 @@ class CompiledLevel:
     up: FloatArray
     names: list[str] = field(default_factory=list)
     weight: float = 1.0
+    #: Per row of ``A``: the weight of the row's task relative to ``weight`` (the largest
+    #: of the level's), for tasks of different weights sharing the level; None: all 1.
+    task_weights: FloatArray | None = None
 
     @property
     def has_inequalities(self) -> bool:
@@ -155,7 +158,7 @@ def compile_level(entries: list[StackEntry], n: int, level: Level) -> CompiledLe
     Cs, los, ups = [], [], []
     any_h = False
     names = []
-    weight = 1.0
+    tw: list[tuple[int, float]] = []  # (rows, weight) of each task, in row order
     for t in entries:
         names.append(t.name)
         if isinstance(t, Task):
@@ -168,7 +171,7 @@ def compile_level(entries: list[StackEntry], n: int, level: Level) -> CompiledLe
             As.append(t.J)
             bs.append(t.ref)
             ws.append(np.ones(m) if t.activation is None else t.activation)
-            weight = t.weight
+            tw.append((m, t.weight))
         else:
             Jr, ref, h, C, lo, up = _inequality_rows(t, level)
             Js.append(Jr)
@@ -183,6 +186,12 @@ def compile_level(entries: list[StackEntry], n: int, level: Level) -> CompiledLe
     A = np.vstack(As) if As else np.zeros((0, n))
     C = np.vstack(Cs) if Cs else np.zeros((0, n))
     w_all = np.concatenate(ws) if ws else np.zeros(0)
+    # each task keeps its own weight (wqp's cost weight_t^2 |J_t x - ref_t|^2): the level
+    # carries the largest, the rows their task's relative to it
+    weight = max((w for _, w in tw), default=1.0)
+    task_weights = None
+    if any(w != weight for _, w in tw):
+        task_weights = np.concatenate([np.full(m, w / weight) for m, w in tw])
     return CompiledLevel(
         J=J,
         ref=np.concatenate(refs) if refs else np.zeros(0),
@@ -196,6 +205,7 @@ def compile_level(entries: list[StackEntry], n: int, level: Level) -> CompiledLe
         up=np.concatenate(ups) if ups else np.zeros(0),
         names=names,
         weight=weight,
+        task_weights=task_weights,
     )
 
 

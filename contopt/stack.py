@@ -33,7 +33,7 @@ Level = Literal["velocity", "torque"]
 
 
 class Task:
-    """Bilateral task ``J dq = ref`` (or ``J qdd = ref`` at torque level).
+    r"""Bilateral task ``J dq = ref`` (or ``J qdd = ref`` at torque level).
 
     Parameters
     ----------
@@ -41,11 +41,13 @@ class Task:
         Task Jacobian.
     ref : array_like, shape (m,)
         Desired task velocity (velocity level) or task acceleration term
-        :math:`\\ddot e^* - \\dot J \\dot q` (torque level).
+        :math:`\ddot e^* - \dot J \dot q` (torque level).
     activation : array_like, shape (m,), optional
         Row activations in [0, 1]; ``None`` is a bilateral task (all rows at 1).
     weight : float
-        Weight of the task in the weighted-QP baseline (``wqp-*``); ignored elsewhere.
+        Weight of the task in the weighted-QP baseline (``wqp-*``): it costs
+        :math:`\text{weight}^2\|J x - ref\|^2`, also beside other tasks of its level;
+        ignored elsewhere.
     name : str
         Label used in reports.
     """

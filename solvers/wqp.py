@@ -10,7 +10,9 @@ with :math:`M = I` (velocity) or :math:`L^\top` (torque, so the damping is
 :math:`c_k = r^k` for the level :math:`k` below the top (``level_ratio`` :math:`r =
 10^{-4}`). If any level of the stack carries a user weight (``Task(weight=...)``
 other than 1), the user's weights are the whole story: :math:`c_k = \text{weight}_k^2`
-for every level. The factors are divided by the largest one of a level with task rows
+for every level (tasks sharing a level keep their own weights: task t costs
+:math:`\text{weight}_t^2\|J_t x - r_t\|^2` within its level's factor). The factors are
+divided by the largest one of a level with task rows
 (the minimiser is unchanged). The damping :math:`\delta` (default :math:`10^{-12}`, as
 in pink) is relative to that largest factor: a damping relative to the smallest factor
 (:math:`10^{-24}` with four levels) leaves the Hessian so nearly singular that ProxQP
@@ -98,6 +100,14 @@ class WqpSolver(QPStackSolver):
         n = S.n
         c = self.factors(levels)
         sq = np.repeat(np.sqrt(c), np.diff(S.e_off))
+        if any(lv.task_weights is not None for lv in levels):
+            # tasks of different weights in one level: each row its task's weight
+            sq = sq * np.concatenate(
+                [
+                    np.ones(lv.A.shape[0]) if lv.task_weights is None else lv.task_weights
+                    for lv in levels
+                ]
+            )
         M = np.eye(n) if L is None else L.T
         F = np.vstack([sq[:, None] * S.E, np.sqrt(self.damping) * M])
         f = np.concatenate([sq * S.lo[: S.me], np.zeros(n)])

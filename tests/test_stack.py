@@ -157,3 +157,22 @@ def test_arguments_after_the_inertia_are_keyword_only(rng: np.random.Generator) 
     one = contopt.solve_torque(tasks, A, solver="pinv", bias=b).tau
     two = contopt.make_solver("pinv").solve_torque(tasks, A, bias=b).tau
     np.testing.assert_array_equal(one, two)
+
+
+@pytest.mark.parametrize("backend", ["daqp", "proxqp", "quadprog"])
+def test_task_weights_inside_a_level_are_each_tasks_own(backend: str) -> None:
+    # two tasks sharing a level with weights 1 and 0.1: wqp minimises
+    # |J1 x - r1|^2 + 0.01 |J2 x - r2|^2 (+ its 1e-12 damping), whatever their order
+    name = f"wqp-{backend}"
+    if name not in contopt.available_solvers():
+        pytest.skip(f"{name} not installed")
+    rng = np.random.default_rng(5)
+    J1, J2 = rng.standard_normal((3, 7)), rng.standard_normal((5, 7))
+    r1, r2 = rng.standard_normal(3), rng.standard_normal(5)
+    H = J1.T @ J1 + 0.01 * J2.T @ J2 + 1e-12 * np.eye(7)
+    want = np.linalg.solve(H, J1.T @ r1 + 0.01 * J2.T @ r2)
+    s = contopt.make_solver(name)
+    a = s.solve_velocity([[Task(J1, r1, weight=1.0), Task(J2, r2, weight=0.1)]]).dq
+    b = s.solve_velocity([[Task(J2, r2, weight=0.1), Task(J1, r1, weight=1.0)]]).dq
+    np.testing.assert_allclose(a, want, atol=1e-6)
+    np.testing.assert_allclose(b, want, atol=1e-6)
