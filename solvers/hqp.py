@@ -11,7 +11,11 @@ over :math:`z = (x, s)` with one slack per inequality row,
     V x = V x_{i-1},\qquad lo'_j \le C_j x \le up'_j\ (j < i),
 
 so an inequality is a true inequality at any level (its slack is non-zero only where
-the level above leaves no room). At the optimum :math:`E_i x` and the violation
+the level above leaves no room). An infeasible inequality level is therefore not an
+error: the answer is its least violation, and ``Solution.info["relaxed_levels"]``
+lists the levels it violates (``info["violations"]`` gives by how much).
+
+At the optimum :math:`E_i x` and the violation
 :math:`w_i^* = \max(0, lo_i - C_i x, C_i x - up_i)` are unique, and the level is kept by
 the lower ones through
 
@@ -184,6 +188,9 @@ class HqpSolver(QPStackSolver):
             "residuals": (rho * unit).tolist(),
             "task_residuals": (eq * unit).tolist(),
             "violations": (vi * unit).tolist(),
+            # the levels whose inequalities the answer violates (least violation: the
+            # levels above left no room), so that no caller mistakes it for a feasible one
+            "relaxed_levels": [int(k) for k in np.flatnonzero(vi > self.tol * scales)],
             "optimum": (optimum * unit).tolist(),
             "iterations": iters,
             "status": status,

@@ -398,3 +398,24 @@ def test_damped_cascade_equals_the_damped_pseudo_inverse(name: str, level: str) 
             undamped = contopt.make_solver(name).solve_velocity(tasks).dq
             if level == "velocity":  # the damping does something
                 assert np.abs(undamped - b).max() > 1e-6
+
+
+def test_an_infeasible_inequality_level_is_reported_relaxed_by_every_backend() -> None:
+    # dq >= 2 on the top level, dq <= -2 on the next: every hqp-* backend returns the
+    # least violation (dq = 2, the second level violated by 4) and says which level it
+    # relaxed; none returns a violating answer as if it were feasible
+    from contopt import Inequality, Task
+
+    row = np.array([[1.0, 0.0]])
+    stack = [
+        Inequality(row, [0.0], [0.2], [1.0], buffer=0.1, gain=10.0),
+        Inequality(row, [0.0], [-1.0], [-0.2], buffer=0.1, gain=10.0),
+        Task(np.eye(2), np.zeros(2)),
+    ]
+    names = [n for n in contopt.available_solvers() if n.startswith("hqp-")]
+    assert names
+    for name in names:
+        sol = contopt.make_solver(name).solve_velocity(stack)
+        assert sol.info["relaxed_levels"] == [1], name
+        np.testing.assert_allclose(sol.dq, [2.0, 0.0], atol=1e-5, err_msg=name)
+        assert abs(sol.info["violations"][1] - 4.0) < 1e-5, name
