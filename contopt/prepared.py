@@ -34,7 +34,14 @@ from numpy.typing import ArrayLike
 
 from contopt._validate import FloatArray
 from contopt.activation import _unit_transition
-from contopt.compile import CompiledLevel, _no_rows, compile_level, compile_stack
+from contopt.compile import (
+    _EMPTY,
+    CompiledLevel,
+    _no_rows,
+    _single_task,
+    compile_level,
+    compile_stack,
+)
 from contopt.exceptions import InputError
 from contopt.stack import Inequality, Level, StackEntry, Task
 
@@ -59,26 +66,31 @@ class _FastInequality:
 
     def level(self, level: Level) -> CompiledLevel:
         # the expressions of contopt.compile._inequality_rows, in the same order (the
-        # same numbers to the last bit)
+        # same numbers to the last bit), written into fresh arrays with out=
         t = self.t
         e = t.value
-        x = np.concatenate((t.lower - e, e - t.upper))
+        m = e.size
+        x = np.empty(2 * m)
+        np.subtract(t.lower, e, out=x[:m])
+        np.subtract(e, t.upper, out=x[m:])
         x /= self.buf2
         x += 1.0
         h = _unit_transition(x)
         lam = t.gain
-        if level == "velocity":
-            ref = np.concatenate((lam * (self.lo_t - e), lam * (self.up_t - e)))
-            lo = lam * (t.lower - e)
-            up = lam * (t.upper - e)
-        else:
-            kp, kd = lam * lam, 2.0 * lam
-            ref = np.concatenate((kp * (self.lo_t - e), kp * (self.up_t - e)))
-            lo = kp * (t.lower - e)
-            up = kp * (t.upper - e)
-            for v in (None if t.velocity is None else kd * t.velocity, t.drift):
+        ref = np.empty(2 * m)
+        lo = t.lower - e
+        up = t.upper - e
+        np.subtract(self.lo_t, e, out=ref[:m])
+        np.subtract(self.up_t, e, out=ref[m:])
+        k = lam if level == "velocity" else lam * lam
+        ref *= k
+        lo *= k
+        up *= k
+        if level != "velocity":
+            for v in (None if t.velocity is None else (2.0 * lam) * t.velocity, t.drift):
                 if v is not None:
-                    ref -= np.concatenate((v, v))
+                    ref[:m] -= v
+                    ref[m:] -= v
                     lo -= v
                     up -= v
         if t.J is not self._J:
@@ -89,13 +101,32 @@ class _FastInequality:
             h=h,
             unilateral=self._uni,
             A=_no_rows(t.n),
-            b=np.zeros(0),
+            b=_EMPTY,
             w=None,
             C=t.J,
             lo=lo,
             up=up,
             names=[t.name],
         )
+
+
+class _FastTask:
+    """The compiled level of a task alone on its level, kept and refreshed."""
+
+    __slots__ = ("t", "lv")
+
+    def __init__(self, t: Task) -> None:
+        self.t = t
+        self.lv = _single_task(t, t.n)
+
+    def level(self, level: Level) -> CompiledLevel:
+        t, lv = self.t, self.lv
+        lv.J = lv.A = t.J
+        lv.ref = lv.b = t.ref
+        if t.activation is not None:
+            lv.h = t.activation
+            lv.w = None if (t.activation == 1.0).all() else t.activation
+        return lv
 
 
 class PreparedStack:
@@ -115,13 +146,15 @@ class PreparedStack:
             list(g) if isinstance(g, list | tuple) else [g] for g in tasks
         ]
         self.n = int(self.groups[0][0].n)
-        self._fast: list[_FastInequality | None] = []
+        self._fast: list[_FastInequality | _FastTask | None] = []
         for g in self.groups:
             t = g[0]
-            finite = isinstance(t, Inequality) and bool(
-                np.isfinite(t.lower).all() and np.isfinite(t.upper).all()
-            )
-            self._fast.append(_FastInequality(t) if len(g) == 1 and finite else None)
+            fast: _FastInequality | _FastTask | None = None
+            if len(g) == 1 and isinstance(t, Task):
+                fast = _FastTask(t)
+            elif len(g) == 1 and np.isfinite(t.lower).all() and np.isfinite(t.upper).all():
+                fast = _FastInequality(t)
+            self._fast.append(fast)
 
     def __len__(self) -> int:
         return len(self.groups)

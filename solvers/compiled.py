@@ -125,7 +125,7 @@ def continuous_hierarchy_compiled(
 
 
 _ONES: dict[int, FloatArray] = {}
-_FLOATS: dict[InverseOptions, FloatArray] = {}
+_FLOATS: dict[int, tuple[InverseOptions, FloatArray]] = {}
 
 
 def _ones(m: int) -> FloatArray:
@@ -136,9 +136,11 @@ def _ones(m: int) -> FloatArray:
 
 
 def _floats(opts: InverseOptions) -> FloatArray:
-    """``[rcond, damping, COUPLING_TOL, SNAP_TOL, GRAM_COND]`` (cached per options)."""
-    if opts not in _FLOATS:
+    """``[rcond, damping, COUPLING_TOL, SNAP_TOL, GRAM_COND]``, cached per options
+    object (by identity: hashing the dataclass costs more than building the array)."""
+    hit = _FLOATS.get(id(opts))
+    if hit is None or hit[0] is not opts:
         a = np.array([opts.rcond, opts.damping, COUPLING_TOL, SNAP_TOL, GRAM_COND])
         a.flags.writeable = False
-        _FLOATS[opts] = a
-    return _FLOATS[opts]
+        hit = _FLOATS[id(opts)] = (opts, a)
+    return hit[1]
