@@ -196,7 +196,10 @@ def _ratio_notes(
         if a not in names or b not in names:
             notes.append(f"{label}: {a} / {b}: {b if b not in names else a} not available")
             continue
-        parts = [f"{c}: {fmt_ratio(cells[c][a], cells[c][b])}" for c in cols]
+        ratios = [fmt_ratio(cells[c][a], cells[c][b]) for c in cols]
+        if all(r == "-" for r in ratios):  # not timed at this level (the anchors: torque)
+            continue
+        parts = [f"{c}: {r}" for c, r in zip(cols, ratios, strict=True)]
         notes.append(f"{label}: {a} / {b} (median ratio) -- " + ", ".join(parts))
     return notes
 
