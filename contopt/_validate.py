@@ -102,9 +102,10 @@ def as_activation(x: ArrayLike, name: str, size: int) -> FloatArray:
 
 
 def as_positive(x: Any, name: str, allow_zero: bool = False) -> float:
-    """Return a finite positive scalar (a string is refused, even ``"1.5"``)."""
-    if isinstance(x, str | bytes):
-        raise InputError(name, "a real number", type(x).__name__)
+    """Return a finite positive scalar (a string is refused, even ``"1.5"``, and so is a
+    bool: ``True`` is not a number here)."""
+    if isinstance(x, str | bytes | bool | np.bool_):
+        raise InputError(name, "a real number", f"{type(x).__name__} {x!r}")
     try:
         v = float(x)
     except (TypeError, ValueError) as exc:
@@ -112,6 +113,14 @@ def as_positive(x: Any, name: str, allow_zero: bool = False) -> float:
     if not np.isfinite(v) or v < 0.0 or (v == 0.0 and not allow_zero):
         raise InputError(name, "a finite number " + (">= 0" if allow_zero else "> 0"), repr(v))
     return v
+
+
+def as_flag(x: Any, name: str) -> bool:
+    """Return a bool given as one (``True``/``False``, numpy's bools): a string such as
+    ``"no"`` or a number is refused rather than taken by its truthiness."""
+    if isinstance(x, bool | np.bool_):
+        return bool(x)
+    raise InputError(name, "True or False", f"{type(x).__name__} {x!r}")
 
 
 def as_symmetric_activation(

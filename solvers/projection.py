@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 from scipy.linalg.lapack import dtrtrs
 
-from contopt._validate import FloatArray
+from contopt._validate import FloatArray, as_flag
 from contopt.compile import CompiledLevel
 from contopt.exceptions import InputError
 from contopt.interface import StackSolver
@@ -41,7 +41,7 @@ class ProjectionSolver(StackSolver):
 
     def __init__(self, options: InverseOptions = DEFAULT, keep_projectors: bool = True) -> None:
         self.options = inverse_options(options)
-        self.keep_projectors = keep_projectors
+        self.keep_projectors = as_flag(keep_projectors, "keep_projectors")
 
     def row_activations(self, levels: list[CompiledLevel]) -> list[FloatArray | None]:
         return [lv.h for lv in levels]

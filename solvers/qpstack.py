@@ -21,7 +21,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from contopt._validate import FloatArray, as_positive
+from contopt._validate import FloatArray, as_flag, as_positive
 from contopt.compile import CompiledLevel
 from contopt.exceptions import ContoptError, InputError, SolverError
 from contopt.interface import StackSolver
@@ -172,7 +172,7 @@ class QPStackSolver(StackSolver):
         self.backend: Backend = make_backend(self.backend_name, **settings)
         default = backend_spec(self.backend_name).tolerance
         self.tol = default if tolerance is None else as_positive(tolerance, "tolerance")
-        self.check_kkt = bool(check_kkt)
+        self.check_kkt = as_flag(check_kkt, "check_kkt")
 
     def _solve(
         self, levels: list[CompiledLevel], L: FloatArray | None

@@ -176,3 +176,21 @@ def test_task_weights_inside_a_level_are_each_tasks_own(backend: str) -> None:
     b = s.solve_velocity([[Task(J2, r2, weight=0.1), Task(J1, r1, weight=1.0)]]).dq
     np.testing.assert_allclose(a, want, atol=1e-6)
     np.testing.assert_allclose(b, want, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    ("call", "name"),
+    [
+        (lambda: contopt.make_solver("continuous", keep_projectors="no"), "keep_projectors"),
+        (lambda: contopt.make_solver("pinv", keep_projectors=1), "keep_projectors"),
+        (lambda: contopt.make_solver("hqp-daqp", check_kkt="yes"), "check_kkt"),
+        (lambda: contopt.transition([0.5], True), "beta"),
+        (lambda: Task(np.eye(2), np.zeros(2), weight=True), "weight"),
+        (lambda: Inequality(np.eye(2), np.zeros(2), -1.0, 1.0, gain=True), "gain"),
+    ],
+)
+def test_flags_and_numbers_are_not_taken_by_truthiness(call, name) -> None:
+    if "hqp-daqp" not in contopt.available_solvers() and name == "check_kkt":
+        pytest.skip("daqp not installed")
+    with pytest.raises(contopt.InputError, match=name):
+        call()
