@@ -272,6 +272,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ContoptError, MissingExtra) as exc:
         print(f"contopt {args.command}: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
+    except OSError as exc:  # an output path that cannot be written, a file system error
+        where = str(exc.filename) if exc.filename is not None else ""
+        where = where if len(where) <= 120 else where[:117] + "..."
+        what = exc.strerror or type(exc).__name__
+        print(
+            f"contopt {args.command}: error: {where + ': ' if where else ''}{what} "
+            "(check --out and the paths given)",
+            file=sys.stderr,
+        )
+        return 2
     except KeyboardInterrupt:
         print(f"contopt {args.command}: interrupted; outputs left incomplete", file=sys.stderr)
         return 130

@@ -115,9 +115,14 @@ def continuous_hierarchy_compiled(
         dq, projs, status = kernel()(J_all, r_all, h_all, layout, _floats(opts))
     except SystemError as exc:
         # a signal handler that raised while the kernel ran (SIGTERM, Ctrl-C): CPython
-        # reports "returned a result with an exception set" caused by that exception
-        if exc.__cause__ is not None:
-            raise exc.__cause__ from None
+        # reports "returned a result with an exception set" caused by that exception,
+        # possibly through another such SystemError (numba's own helpers): re-raise the
+        # first cause that is not one
+        inner: BaseException | None = exc
+        while isinstance(inner, SystemError):
+            inner = inner.__cause__ or inner.__context__
+        if inner is not None:
+            raise inner from None
         raise
     if status != OK:
         return None

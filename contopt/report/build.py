@@ -407,7 +407,10 @@ def _scale(sc: Any, duration_scale: float | str | None, quick: bool) -> float:
         return float(sc.quick_scale)
     if isinstance(duration_scale, str):
         raise InputError("duration_scale", "a number > 0 or 'quick'", repr(duration_scale))
-    return float(duration_scale)
+    value = float(duration_scale)
+    if not (math.isfinite(value) and value > 0.0):
+        raise InputError("duration_scale", "a finite number > 0 or 'quick'", repr(value))
+    return value
 
 
 def make_plan(

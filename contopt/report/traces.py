@@ -123,7 +123,9 @@ def _value(v: str) -> Any:
 def figure_names(report: Path) -> list[str]:
     """The figures a report can rebuild: the file stems of its ``figures/`` PNGs (not the
     pictures of the arm, rendered, nor the compute-time figure, whose distributions need
-    every step)."""
+    every step). A folder that is not a report is an error, not an empty list."""
+    if not (report / "metrics.csv").is_file():
+        raise InputError("--from", "a report folder (with metrics.csv)", str(report))
     return sorted(
         p.stem
         for p in (report / "figures").glob("*.png")

@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -162,6 +163,8 @@ def simulate(
     dur = sc.duration if duration is None else float(duration)
     if not (math.isfinite(dur) and dur > 0):
         raise ScenarioError(f"duration: expected a number > 0, got {duration!r}")
+    if out is not None:
+        _writable_folder(Path(out))  # before the run, not after it
     robot = _load_robot(sc)
     controller = Controller(sc, robot, solver, lvl)
     label = f"contopt run {sc.name} --solver {solver} --level {lvl}"
@@ -334,6 +337,15 @@ def _json_safe(x: Any) -> Any:
     if isinstance(x, np.generic):
         return _json_safe(x.item())
     return x
+
+
+def _writable_folder(d: Path) -> None:
+    """Create the output folder ``d`` (and its parents), or raise an OSError naming it."""
+    d.mkdir(parents=True, exist_ok=True)
+    if not d.is_dir():
+        raise NotADirectoryError(20, "not a directory", str(d))
+    if not os.access(d, os.W_OK | os.X_OK):
+        raise PermissionError(13, "not writable", str(d))
 
 
 def write_outputs(result: RunResult, out: str | Path) -> Path:

@@ -305,9 +305,15 @@ def load_scenario(scenario: str | Path | Scenario, **overrides: Any) -> Scenario
     if isinstance(scenario, Scenario):
         return scenario.with_options(**overrides)
     spec = str(scenario)
+    if "\x00" in spec or len(spec) > 4096:
+        shown = spec[:60].replace("\x00", "\\0") + ("..." if len(spec) > 60 else "")
+        raise ScenarioError(
+            f"{shown}: expected a scenario name or a path (no NUL character, at most 4096 "
+            f"characters; got {len(spec)})"
+        )
     text_overrides: dict[str, Any] = {}
     base = spec
-    if ":" in spec and not Path(spec).is_file():
+    if ":" in spec and not _is_file(Path(spec)):
         base, _, rest = spec.partition(":")
         if len(base) == 1 and rest.startswith(("\\", "/")):  # a Windows drive letter
             base, rest = spec, ""
@@ -324,18 +330,31 @@ def load_scenario(scenario: str | Path | Scenario, **overrides: Any) -> Scenario
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ScenarioError(f"{path}: cannot read the scenario file ({exc.strerror})") from exc
+    except UnicodeDecodeError as exc:
+        raise ScenarioError(
+            f"{path}: expected a UTF-8 text file, got byte 0x{exc.object[exc.start]:02x} at "
+            f"position {exc.start} ({exc.reason})"
+        ) from exc
     sc = parse_scenario(text, source=path)
     return sc.with_options(**{**text_overrides, **overrides})
 
 
+def _is_file(p: Path) -> bool:
+    """``p.is_file()``, False where the name itself is unusable (too long for the system)."""
+    try:
+        return p.is_file()
+    except OSError:
+        return False
+
+
 def _resolve(spec: str) -> Path:
     p = Path(spec)
-    if p.suffix == ".toml" or p.parent != Path(".") or p.is_file():
-        if not p.is_file():
+    if p.suffix == ".toml" or p.parent != Path(".") or _is_file(p):
+        if not _is_file(p):
             raise ScenarioError(f"{p}: scenario file not found")
         return p
     builtin = scenario_dir() / f"{spec}.toml"
-    if builtin.is_file():
+    if _is_file(builtin):
         return builtin
     raise ScenarioError(
         f"{spec}: no such built-in scenario (built-in: {', '.join(list_scenarios())}) "
