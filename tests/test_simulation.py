@@ -457,3 +457,13 @@ def test_a_bad_budget_is_an_input_error() -> None:
         Budget(10.0, project_margin=0.0)
     with pytest.raises(contopt.InputError, match="budget"):
         simulate("exp1", "continuous", duration=0.01, budget=10.0)  # type: ignore[arg-type]
+
+
+def test_an_override_gets_the_checks_of_the_file() -> None:
+    # a servo gain that the file would refuse is refused as an override too
+    from contopt.exceptions import ScenarioError
+    from contopt.sim.scenario import load_scenario
+
+    with pytest.raises(ScenarioError, match="servo.gain"):
+        load_scenario("exp1:servo_gain=1e9")
+    assert load_scenario("exp1:servo_gain=100").servo_gain == 100.0

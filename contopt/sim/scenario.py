@@ -412,18 +412,24 @@ def parse_scenario(text: str, source: str | Path | None = None) -> Scenario:
         text=text,
         source=None if source is None else str(source),
     )
-    if sc.servo_kind == "dynamic" and sc.servo_gain * period >= 1.0:
+    _check_whole(sc, where)
+    if sc.robot != "pa10" and source is not None and not Path(sc.robot).is_absolute():
+        sc = dataclasses.replace(sc, robot=str(Path(source).parent / sc.robot))
+    return sc
+
+
+def _check_whole(sc: Scenario, where: str) -> None:
+    """The checks on the scenario as a whole, run on the file and again after overrides
+    (``exp1:servo_gain=1e9`` is refused as the same gain in the file is)."""
+    if sc.servo_kind == "dynamic" and sc.servo_gain * sc.control_period >= 1.0:
         raise ScenarioError(
             f"{where}: servo.gain: expected gain * control_period < 1 for a stable servo, "
-            f"got {sc.servo_gain:g} * {period:g}"
+            f"got {sc.servo_gain:g} * {sc.control_period:g}"
         )
     if sc.moves and sc.main_task is None:
         raise ScenarioError(
             f"{where}: events: a move_target event needs a visual or frame_position task"
         )
-    if sc.robot != "pa10" and source is not None and not Path(sc.robot).is_absolute():
-        sc = dataclasses.replace(sc, robot=str(Path(source).parent / sc.robot))
-    return sc
 
 
 def _read_stack(r: TableReader, to_rad: float, n_q0: int) -> tuple[tuple[TaskSpec, ...], ...]:
@@ -577,7 +583,9 @@ def _apply_overrides(sc: Scenario, options: dict[str, Any], where: str) -> Scena
         if v is None:
             raise ScenarioError(f"{where}: override {key}: unexpected value {value!r}")
         changes[attr] = v
-    return dataclasses.replace(sc, **changes, overrides={**sc.overrides, **options})
+    out = dataclasses.replace(sc, **changes, overrides={**sc.overrides, **options})
+    _check_whole(out, f"{where} (with the overrides {options})")
+    return out
 
 
 def _choice(v: Any, options: tuple[str, ...]) -> str | None:
