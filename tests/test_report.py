@@ -795,3 +795,38 @@ def test_the_committed_example_keeps_its_traces_within_their_stated_size() -> No
     size = sum(f.stat().st_size for f in traces.rglob("*") if f.is_file())
     assert size < 6e6, size  # README: "under 6 MB"
     assert (example / "figures").is_dir() and any(traces.iterdir())
+
+
+@pytest.mark.parametrize(
+    "corrupt",
+    [
+        lambda d: (d / "metrics.json").write_text("[]"),
+        lambda d: (d / "metrics.json").write_text("null"),
+        lambda d: (d / "metrics.json").write_text("{}"),
+        lambda d: (d / "metrics.json").write_text(
+            (d / "metrics.json").read_text().replace('"steps": 50', '"steps": "many"')
+        ),
+        lambda d: (d / "trace.npz").write_bytes((d / "trace.npz").read_bytes()[:100]),
+        lambda d: (d / "trace.npz").write_bytes(b""),
+        lambda d: (d / "trace_meta.json").write_text('{"trunc'),
+        lambda d: (d / "key.json").write_text("{"),
+    ],
+)
+def test_a_corrupt_cached_run_is_made_again(tmp_path: Path, corrupt) -> None:
+    """A stored run is reused only when its key, the schema of its metrics and the
+    digests of its files all check; otherwise the report makes it again."""
+    import hashlib
+
+    from contopt.report.runs import RunSpec, cached_record, execute_run
+
+    spec = RunSpec("exp1", "exp1", "pinv", "velocity", 0.05, 1.0, "")
+    out = execute_run(spec, str(tmp_path))
+    folder = Path(out["folder"])
+    assert out["metrics"]["steps"] == 50
+    assert cached_record(spec, tmp_path) is not None  # intact: reused
+    key = json.loads((folder / "key.json").read_text())
+    assert (
+        key["files"]["trace.npz"] == hashlib.sha256((folder / "trace.npz").read_bytes()).hexdigest()
+    )
+    corrupt(folder)
+    assert cached_record(spec, tmp_path) is None

@@ -225,17 +225,50 @@ def failed_metrics(spec: RunSpec, reason: str) -> dict[str, Any]:
 
 
 # ---------------------------------------------------------------------- cache
+#: The files of a stored run whose digests ``key.json`` records.
+RUN_FILES = ("metrics.json", "trace.npz", "trace_meta.json")
+
+
+def _digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _metrics_ok(m: Any) -> bool:
+    """The schema a stored run's metrics must have to be reused."""
+    if not isinstance(m, dict):
+        return False
+    steps, t = m.get("steps"), m.get("simulated_time")
+    return (
+        isinstance(steps, int)
+        and not isinstance(steps, bool)
+        and steps >= 0
+        and isinstance(t, int | float)
+        and not isinstance(t, bool)
+    )
+
+
 def cached_record(spec: RunSpec, runs_dir: Path) -> RunRecord | None:
-    """The finished run of ``spec`` in ``runs_dir``, if its folder is complete and matches."""
+    """The finished run of ``spec`` in ``runs_dir``, if its folder is complete, matches
+    and is intact: its key, the schema of its metrics, and the SHA-256 of each of its
+    files against the digests written with it (a truncated, emptied or edited file, a
+    trace with a key missing: the run is made again)."""
     folder = runs_dir / spec.folder_name()
     try:
         key = json.loads((folder / "key.json").read_text())
+        if not isinstance(key, dict) or key.get("key") != spec.key():
+            return None
+        files = key.get("files")
+        if not isinstance(files, dict) or "metrics.json" not in files:
+            return None
+        for name, digest in files.items():
+            if name not in RUN_FILES or _digest(folder / name) != digest:
+                return None
         metrics = json.loads((folder / "metrics.json").read_text())
     except (OSError, ValueError):
         return None
-    if key.get("key") != spec.key():
+    if not _metrics_ok(metrics):
         return None
-    if metrics.get("steps") and not (folder / "trace.npz").is_file():
+    if metrics["steps"] and "trace.npz" not in files:
         return None
     return RunRecord(spec, metrics, folder, cached=True)
 
@@ -309,7 +342,8 @@ def execute_run(spec: RunSpec, runs_dir: str) -> dict[str, Any]:
     tmp.mkdir(parents=True, exist_ok=True)
     if not (tmp / "metrics.json").is_file():
         (tmp / "metrics.json").write_text(json.dumps(metrics, indent=2, default=str) + "\n")
-    key = {"key": spec.key(), "code": code_fingerprint(), "spec": asdict(spec)}
+    files = {name: _digest(tmp / name) for name in RUN_FILES if (tmp / name).is_file()}
+    key = {"key": spec.key(), "code": code_fingerprint(), "spec": asdict(spec), "files": files}
     (tmp / "key.json").write_text(json.dumps(key, indent=2, default=str) + "\n")
     if final.exists():
         shutil.rmtree(final, ignore_errors=True)
