@@ -830,3 +830,17 @@ def test_a_corrupt_cached_run_is_made_again(tmp_path: Path, corrupt) -> None:
     )
     corrupt(folder)
     assert cached_record(spec, tmp_path) is None
+
+
+def test_switches_at_the_infeasible_target_count_only_that_phase() -> None:
+    from contopt.report.claims import CLAIMS
+
+    claim = next(c for c in CLAIMS if c.key == "exp2-chatter")
+    t = np.arange(100) * 0.01
+    a = np.zeros((100, 2))
+    a[10:12, 0] = 0.5  # before the first move: not counted (2 switches)
+    a[40:60:2, 1] = 1.0  # between the moves: 10 pulses, 20 switches
+    a[80:82, 0] = 0.3  # after the second move: not counted
+    meta = {"events": {"move_target": [{"at": 0.3}, {"at": 0.7}], "force": []}}
+    assert claim.measure({}, ({"t": t, "activations": a}, meta)) == 20.0
+    assert claim.measure({}, None) is None

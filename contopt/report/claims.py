@@ -202,6 +202,25 @@ def _before_return(tr: Trace) -> int | None:
     return k if 0 < k < tr[0]["t"].size else None
 
 
+def _switches_at_infeasible_target(m: dict[str, Any], tr: Trace | None) -> float | None:
+    """Activation switches of the limit rows (a row entering or leaving its band) from
+    the first move of the target to the second (to the end without one): the
+    entering-leaving oscillation of Fig. 6, counted on the run's full trace."""
+    if tr is None:
+        return None
+    moves = tr[1]["events"]["move_target"]
+    t = tr[0]["t"]
+    if not moves or t.size < 2:
+        return None
+    k0 = int(np.searchsorted(t, moves[0]["at"] - 1e-9))
+    k1 = int(np.searchsorted(t, moves[1]["at"] - 1e-9)) if len(moves) > 1 else t.size
+    a = tr[0]["activations"][k0:k1]
+    if a.shape[0] < 2 or a.shape[1] == 0:
+        return None
+    on = np.nan_to_num(a, nan=0.0) > 0.0
+    return float(np.count_nonzero(on[1:] != on[:-1]))
+
+
 def _plateau(m: dict[str, Any], tr: Trace | None) -> float | None:
     """Relative change of the main task's error over the last 20 % before the target
     returns: small when the law has stopped as close as it can."""
@@ -375,6 +394,20 @@ CLAIMS: tuple[Claim, ...] = (
         per_time_scale=True,
         on_stopped=True,
         divergence_holds=True,
+    ),
+    Claim(
+        "exp2-chatter",
+        "exp2",
+        "velocity",
+        "At the infeasible target the pseudo-inverse chatters: the entering-leaving "
+        "oscillation at the limit",
+        "Fig. 6",
+        "activation switches of the limit rows while the target is infeasible",
+        _switches_at_infeasible_target,
+        20.0,
+        True,
+        {"continuous": False, "pinv": True},
+        on_stopped=True,
     ),
     Claim(
         "exp2-stops",

@@ -100,7 +100,7 @@ PAPER_FIGURES: tuple[PaperFigure, ...] = (
         "velocity",
         "error+command",
         "exp2: an infeasible target from the first move, a reachable one from the second",
-        ("exp2-jerky", "exp2-stops", "exp2-returns"),
+        ("exp2-jerky", "exp2-chatter", "exp2-stops", "exp2-returns"),
     ),
 )
 
