@@ -129,8 +129,13 @@ def inertia_factor(A: FloatArray) -> FloatArray:
     """
     if not np.isfinite(A).all():
         raise InputError("inertia", "finite entries", "NaN or inf")
-    if np.abs(A - A.T).max() > 1e-9 * max(1.0, np.abs(A).max()):
-        raise InputError("inertia", "a symmetric matrix", "an asymmetric one")
+    # relative to the matrix's own size (an absolute floor let 1e-12 * (I + upper ones)
+    # pass as symmetric while the same matrix times 1e12 was refused)
+    asym = float(np.abs(A - A.T).max(initial=0.0))
+    if asym > 1e-9 * float(np.abs(A).max(initial=0.0)):
+        raise InputError(
+            "inertia", "a symmetric matrix", f"an asymmetric one (max |A - A^T| = {asym:.3g})"
+        )
     # LAPACK's dpotrf directly: scipy's cho_factor wrapper costs five times the
     # factorisation at these sizes
     c, info = dpotrf(A, lower=1, clean=1)

@@ -194,3 +194,13 @@ def test_flags_and_numbers_are_not_taken_by_truthiness(call, name) -> None:
         pytest.skip("daqp not installed")
     with pytest.raises(contopt.InputError, match=name):
         call()
+
+
+@pytest.mark.parametrize("scale", [1e-12, 1.0, 1e12])
+def test_inertia_symmetry_is_checked_relative_to_its_size(scale: float) -> None:
+    A = scale * (np.eye(3) + np.triu(np.ones((3, 3)), 1))
+    stack = [Task(np.eye(3), np.zeros(3))]
+    with pytest.raises(contopt.InputError, match="symmetric"):
+        contopt.make_solver("continuous").solve_torque(stack, A)
+    tau = contopt.make_solver("continuous").solve_torque(stack, scale * np.eye(3)).tau
+    assert np.isfinite(tau).all()
