@@ -16,7 +16,7 @@ attained (equality rows). Two anchors, timed in the same process and loop as con
 solvers:
 
 * ``anchor:daqp`` -- ``daqp.solve`` called directly (equality rows ``sense = 5``), with
-  the settings of contopt's DAQP backend (proximal iterations for the semidefinite
+  the settings of contopt's DAQP backend, read from it (proximal iterations for the semidefinite
   Hessians :math:`J_i^\top J_i`);
 * ``anchor:qpsolvers-daqp`` -- the same cascade through ``qpsolvers.solve_qp(...,
   solver="daqp")``, the interface most users call.
@@ -37,15 +37,15 @@ import numpy as np
 from contopt.exceptions import MissingDependency, SolverError
 from contopt.stack import Inequality, StackEntry
 
-#: The settings of contopt's DAQP backend (``contopt.solvers.backends.daqp_``).
-DAQP_SETTINGS: dict[str, Any] = {
-    "primal_tol": 1e-9,
-    "eps_prox": 1e-2,
-    "eta_prox": 1e-13,
-    "iter_limit": 100_000,
-}
 _INF = 1e30
-NAMES = ("anchor:daqp", "anchor:qpsolvers-daqp")
+
+
+def daqp_settings() -> dict[str, Any]:
+    """The settings of contopt's DAQP backend (those ``hqp-daqp`` runs with), read from
+    the backend itself."""
+    from contopt.solvers.backends import make_backend
+
+    return dict(make_backend("daqp").settings)
 
 
 def _bounds(ineq: Inequality) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -103,6 +103,7 @@ class DaqpCascade(_Cascade):
         except ImportError as exc:
             raise MissingDependency("the daqp anchor", "daqp", "daqp") from exc
         self._solve = daqp.solve
+        self._settings = daqp_settings()
 
     def level_qp(
         self,
@@ -119,7 +120,7 @@ class DaqpCascade(_Cascade):
         bl = np.concatenate([e, lo])
         sense = np.zeros(bu.size, dtype=np.int32)
         sense[: e.size] = 5
-        x, _, flag, _ = self._solve(H, f, A, bu, bl, sense, **DAQP_SETTINGS)
+        x, _, flag, _ = self._solve(H, f, A, bu, bl, sense, **self._settings)
         if flag < 1:
             raise SolverError(f"{self.name}: daqp exit flag {flag}")
         return np.asarray(x)
@@ -138,6 +139,7 @@ class QpsolversCascade(_Cascade):
         if "daqp" not in qpsolvers.available_solvers:
             raise MissingDependency("the qpsolvers anchor", "daqp", "daqp")
         self._solve_qp = qpsolvers.solve_qp
+        self._settings = daqp_settings()
 
     def level_qp(
         self,
@@ -157,20 +159,23 @@ class QpsolversCascade(_Cascade):
             A=E if E.size else None,
             b=e if E.size else None,
             solver="daqp",
-            **DAQP_SETTINGS,
+            **self._settings,
         )
         if x is None:
             raise SolverError(f"{self.name}: no solution")
         return np.asarray(x)
 
 
+#: The anchors by name.
+ANCHORS: dict[str, type[_Cascade]] = {c.name: c for c in (DaqpCascade, QpsolversCascade)}
+NAMES = tuple(ANCHORS)
+
+
 def make_anchor(name: str) -> Any:
     """An anchor by name (see :data:`NAMES`)."""
-    if name == "anchor:daqp":
-        return DaqpCascade()
-    if name == "anchor:qpsolvers-daqp":
-        return QpsolversCascade()
-    raise SolverError(f"unknown anchor {name!r}; expected one of {', '.join(NAMES)}")
+    if name not in ANCHORS:
+        raise SolverError(f"unknown anchor {name!r}; expected one of {', '.join(NAMES)}")
+    return ANCHORS[name]()
 
 
 #: The continuous law on its NumPy reference path, timed beside the default one.

@@ -24,13 +24,14 @@ the same with a :class:`~contopt.PreparedStack` updated from pink's tasks, and
 
 from __future__ import annotations
 
+import gc
 import importlib.util
 import time
 from typing import Any
 
 import numpy as np
 
-from contopt.bench.common import BenchConfig, BenchResult, Table
+from contopt.bench.common import BenchConfig, BenchResult, Cell, Table, fmt_ratio
 from contopt.exceptions import MissingDependency
 
 DT = 1e-3
@@ -164,33 +165,33 @@ def run_peers(config: BenchConfig, repeat: int | None = None) -> BenchResult:
         "wqp-daqp, solve only": lambda t: wqp.solve_velocity(stacks[t]),
     }
     times: dict[str, list[float]] = {k: [] for k in calls}
-    for t in range(config.warmup + steps):
-        for name, f in calls.items():  # in turn at each step
-            t0 = time.perf_counter()
-            f(t)
-            if t >= config.warmup:
-                times[name].append(time.perf_counter() - t0)
-    med = {k: float(np.median(v)) * 1e6 for k, v in times.items()}
+    enabled = gc.isenabled()
+    gc.disable()  # as the guard of the other benchmarks: no collection inside a call
+    try:
+        for t in range(config.warmup + steps):
+            for name, f in calls.items():  # in turn at each step
+                t0 = time.perf_counter()
+                f(t)
+                if t >= config.warmup:
+                    times[name].append(time.perf_counter() - t0)
+    finally:
+        if enabled:
+            gc.enable()
+    cells = {k: Cell.of(v) for k, v in times.items()}
+    pink_cell = cells["pink.solve_ik"]
     table = Table(["call", "median [us]", "q25 [us]", "q75 [us]", "/ pink.solve_ik"])
-    for k, v in times.items():
-        a = np.array(v) * 1e6
+    for k, c in cells.items():
         table.rows.append(
-            [
-                k,
-                f"{med[k]:.1f}",
-                f"{np.percentile(a, 25):.1f}",
-                f"{np.percentile(a, 75):.1f}",
-                f"{med[k] / med['pink.solve_ik']:.2f}",
-            ]
+            [k, f"{c.median_us:.1f}", f"{c.q25_us:.1f}", f"{c.q75_us:.1f}", fmt_ratio(c, pink_cell)]
         )
+    built, prep, only = (cells[k] for k in list(calls)[2:5])
     notes = [
         f"agreement with pink (max abs difference of dq over 10 steps, relative to 1 + "
         f"max |dq|): mink {dmink:.1e}, contopt wqp-daqp {dwqp:.1e}",
-        "ratios: wqp-daqp with its stack built / pink.solve_ik = "
-        f"{med[list(calls)[2]] / med['pink.solve_ik']:.2f}; with a prepared stack / pink = "
-        f"{med[list(calls)[3]] / med['pink.solve_ik']:.2f}; solve only / pink = "
-        f"{med[list(calls)[4]] / med['pink.solve_ik']:.2f}; mink / pink = "
-        f"{med['mink.solve_ik'] / med['pink.solve_ik']:.2f}",
+        f"ratios: wqp-daqp with its stack built / pink.solve_ik = {fmt_ratio(built, pink_cell)}; "
+        f"with a prepared stack / pink = {fmt_ratio(prep, pink_cell)}; solve only / pink = "
+        f"{fmt_ratio(only, pink_cell)}; mink / pink = "
+        f"{fmt_ratio(cells['mink.solve_ik'], pink_cell)}",
     ]
     setup = [
         "PA-10, pose task on the camera frame (costs 1, 1), posture task (cost 1e-2), "
@@ -205,7 +206,7 @@ def run_peers(config: BenchConfig, repeat: int | None = None) -> BenchResult:
         tables=[("### median time per step [us]", table)],
         notes=notes,
         records=[
-            {"benchmark": "peers", "call": k, "median_us": med[k], "repeats": len(v)}
-            for k, v in times.items()
+            {"benchmark": "peers", "call": k, "median_us": c.median_us, "repeats": c.repeats}
+            for k, c in cells.items()
         ],
     )

@@ -30,6 +30,7 @@ import numpy as np
 
 from contopt.report.runs import RunRecord
 from contopt.report.write import status_of
+from contopt.sim.metrics import activation_switches
 
 Trace = tuple[dict[str, np.ndarray], dict[str, Any]]
 #: ``measure(metrics, trace) -> value`` (None: not measurable on this run).
@@ -217,8 +218,7 @@ def _switches_at_infeasible_target(m: dict[str, Any], tr: Trace | None) -> float
     a = tr[0]["activations"][k0:k1]
     if a.shape[0] < 2 or a.shape[1] == 0:
         return None
-    on = np.nan_to_num(a, nan=0.0) > 0.0
-    return float(np.count_nonzero(on[1:] != on[:-1]))
+    return float(activation_switches(a))
 
 
 def _plateau(m: dict[str, Any], tr: Trace | None) -> float | None:
