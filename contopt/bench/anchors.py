@@ -45,7 +45,8 @@ def daqp_settings() -> dict[str, Any]:
     the backend itself."""
     from contopt.solvers.backends import make_backend
 
-    return dict(make_backend("daqp").settings)
+    backend: Any = make_backend("daqp")  # DaqpBackend: its settings dict
+    return dict(backend.settings)
 
 
 def _bounds(ineq: Inequality) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
