@@ -85,6 +85,30 @@ def _pinv(M, tol, lam, gram_cond):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
+def _subsets(part, full, h):  # type: ignore[no-untyped-def]
+    """Every subset of the partial indices ``part`` (bit i of s: ``part[i]`` is in),
+    with the indices ``full`` always in: the weights ``prod h (in) * prod (1 - h) (out)``
+    (2^k,), the index rows (2^k, |full| + k), their lengths (2^k,)."""
+    k = part.size
+    n = 1 << k
+    w = np.ones(n)
+    idx = np.empty((n, full.size + k), dtype=np.int64)
+    cnt = np.empty(n, dtype=np.int64)
+    for s in range(n):
+        idx[s, : full.size] = full
+        q = full.size
+        for i in range(k):
+            if (s >> i) & 1:
+                w[s] *= h[part[i]]
+                idx[s, q] = part[i]
+                q += 1
+            else:
+                w[s] *= 1.0 - h[part[i]]
+        cnt[s] = q
+    return w, idx, cnt
+
+
+@njit(cache=True)
 def _mix(B, hr, hc, tol, lam, coupling_tol, max_subsets, gram_cond):  # type: ignore[no-untyped-def]
     """``X = sum w_R w_S (D_R B D_S)^#`` (c, r) and ``Z = sum w_R w_S (D_R B D_S)^+ (D_R B
     D_S)`` (c, c), with the status (0, or 1: too many subsets)."""
@@ -127,42 +151,23 @@ def _mix(B, hr, hc, tol, lam, coupling_tol, max_subsets, gram_cond):  # type: ig
             return X, Z, 0
     if kr + kc > 62 or (1 << (kr + kc)) > max_subsets:
         return X, Z, 1
-    for sa in range(1 << kr):
-        wa = 1.0
-        nrows = fr.size
-        for i in range(kr):
-            if (sa >> i) & 1:
-                wa *= hr[pr[i]]
-                nrows += 1
-            else:
-                wa *= 1.0 - hr[pr[i]]
-        if wa == 0.0 or nrows == 0:
+    rw, ridx, rn = _subsets(pr, fr, hr)
+    _, cidx, cn = _subsets(pc, fc, hc)  # the index rows once, not once per row subset
+    for sa in range(rw.size):
+        if rw[sa] == 0.0 or rn[sa] == 0:
             continue
-        rows = np.empty(nrows, dtype=np.int64)
-        rows[: fr.size] = fr
-        q = fr.size
-        for i in range(kr):
-            if (sa >> i) & 1:
-                rows[q] = pr[i]
-                q += 1
-        for sb in range(1 << kc):
-            w = wa
-            ncols = fc.size
-            for j in range(kc):
-                if (sb >> j) & 1:
-                    w *= hc[pc[j]]
-                    ncols += 1
-                else:
-                    w *= 1.0 - hc[pc[j]]
-            if w == 0.0 or ncols == 0:
+        rows = ridx[sa, : rn[sa]]
+        nrows = rows.size
+        for sb in range(cn.size):
+            # the row weight times each column factor in turn (the same products, to the
+            # last bit, as when the weights were formed inside this loop)
+            w = rw[sa]
+            for j in range(pc.size):
+                w *= hc[pc[j]] if (sb >> j) & 1 else 1.0 - hc[pc[j]]
+            if w == 0.0 or cn[sb] == 0:
                 continue
-            cols = np.empty(ncols, dtype=np.int64)
-            cols[: fc.size] = fc
-            q = fc.size
-            for j in range(kc):
-                if (sb >> j) & 1:
-                    cols[q] = pc[j]
-                    q += 1
+            cols = cidx[sb, : cn[sb]]
+            ncols = cols.size
             M = np.empty((nrows, ncols))
             for a in range(nrows):
                 for b in range(ncols):
