@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from contopt._validate import FloatArray
-from contopt.activation import stacked_side_activations
+from contopt.activation import _unit_transition
 from contopt.exceptions import InputError
 from contopt.stack import Inequality, Level, StackEntry, Task
 
@@ -53,47 +53,73 @@ class CompiledLevel:
         return self.C.shape[0] > 0
 
 
-def _inequality_rows(
-    t: Inequality, level: Level
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
-    """Activated rows (J, ref, h) and damper rows (C, lo, up) of one inequality."""
-    h_both = stacked_side_activations(t.value, t.lower, t.upper, t.buffer)
-    # a side is absent only where its bound is exactly -inf / +inf: a NaN bound (from a
-    # trusted() entry) stays in, reaches the reference and is refused by compile_stack
-    fin_lo = t.lower != -np.inf
-    fin_up = t.upper != np.inf
-    lam = t.gain
-    target_lo = t.lower + t.buffer
-    target_up = t.upper - t.buffer
-    if level == "velocity":
-        ref_lo = lam * (target_lo - t.value)
-        ref_up = lam * (target_up - t.value)
-        c_lo = lam * (t.lower - t.value)
-        c_up = lam * (t.upper - t.value)
-    else:
-        edot = np.zeros_like(t.value) if t.velocity is None else t.velocity
-        drift = np.zeros_like(t.value) if t.drift is None else t.drift
-        kp, kd = lam * lam, 2.0 * lam
-        ref_lo = kp * (target_lo - t.value) - kd * edot - drift
-        ref_up = kp * (target_up - t.value) - kd * edot - drift
-        c_lo = kp * (t.lower - t.value) - kd * edot - drift
-        c_up = kp * (t.upper - t.value) - kd * edot - drift
-    if fin_lo.all() and fin_up.all():
-        return (
-            np.concatenate((t.J, t.J)),
-            np.concatenate((ref_lo, ref_up)),
-            h_both,
-            t.J,
-            c_lo,
-            c_up,
-        )
-    h_lo, h_up = h_both[: t.value.size], h_both[t.value.size :]
-    Jr = np.vstack([t.J[fin_lo], t.J[fin_up]])
-    ref = np.concatenate([ref_lo[fin_lo], ref_up[fin_up]])
-    h = np.concatenate([h_lo[fin_lo], h_up[fin_up]])
-    c_lo = np.where(fin_lo, c_lo, -np.inf)
-    c_up = np.where(fin_up, c_up, np.inf)
-    return Jr, ref, h, t.J, c_lo, c_up
+class InequalityRows:
+    """The activated rows (J, ref, h) and damper rows (C, lo, up) of one inequality.
+
+    What does not change between control steps -- the targets of the bands, the masks
+    of the finite bounds, the stacked Jacobian while ``J`` is the same array -- is kept:
+    :func:`compile_level` builds one per call, a
+    :class:`~contopt.prepared.PreparedStack` one per inequality, kept.
+    """
+
+    __slots__ = ("t", "lo_t", "up_t", "buf2", "fin_lo", "fin_up", "finite", "_J", "_JJ")
+
+    def __init__(self, t: Inequality) -> None:
+        self.t = t
+        self.lo_t = t.lower + t.buffer
+        self.up_t = t.upper - t.buffer
+        self.buf2 = np.concatenate((t.buffer, t.buffer))
+        # a side is absent only where its bound is exactly -inf / +inf: a NaN bound (from
+        # a trusted() entry) stays in, reaches the reference and is refused by
+        # compile_stack
+        self.fin_lo = t.lower != -np.inf
+        self.fin_up = t.upper != np.inf
+        self.finite = bool(self.fin_lo.all() and self.fin_up.all())
+        self._J: FloatArray | None = None
+        self._JJ = _no_rows(t.n)
+
+    def rows(
+        self, level: Level
+    ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``(J, ref, h, C, lo, up)`` at the entry's current numbers: the lower rows
+        then the upper ones; at torque level the PD form ``kp (.) - kd e_dot - drift``."""
+        t = self.t
+        e = t.value
+        m = e.size
+        x = np.empty(2 * m)
+        np.subtract(t.lower, e, out=x[:m])
+        np.subtract(e, t.upper, out=x[m:])
+        x /= self.buf2
+        x += 1.0
+        h = _unit_transition(x)  # eq. (33) on both sides
+        lam = t.gain
+        ref = np.empty(2 * m)
+        np.subtract(self.lo_t, e, out=ref[:m])
+        np.subtract(self.up_t, e, out=ref[m:])
+        lo = t.lower - e
+        up = t.upper - e
+        k = lam if level == "velocity" else lam * lam
+        ref *= k
+        lo *= k
+        up *= k
+        if level != "velocity":
+            for v in (None if t.velocity is None else (2.0 * lam) * t.velocity, t.drift):
+                if v is not None:
+                    ref[:m] -= v
+                    ref[m:] -= v
+                    lo -= v
+                    up -= v
+        if self.finite:
+            if t.J is not self._J:
+                self._J, self._JJ = t.J, np.concatenate((t.J, t.J))
+            return self._JJ, ref, h, t.J, lo, up
+        fl, fu = self.fin_lo, self.fin_up
+        Jr = np.vstack([t.J[fl], t.J[fu]])
+        ref = np.concatenate([ref[:m][fl], ref[m:][fu]])
+        h = np.concatenate([h[:m][fl], h[m:][fu]])
+        lo = np.where(fl, lo, -np.inf)
+        up = np.where(fu, up, np.inf)
+        return Jr, ref, h, t.J, lo, up
 
 
 _NO_ROWS: dict[int, FloatArray] = {}
@@ -129,8 +155,10 @@ def _single_task(t: Task, n: int) -> CompiledLevel:
     )
 
 
-def _single_inequality(t: Inequality, n: int, level: Level) -> CompiledLevel:
-    Jr, ref, h, C, lo, up = _inequality_rows(t, level)
+def _single_inequality(
+    t: Inequality, n: int, level: Level, rows: InequalityRows | None = None
+) -> CompiledLevel:
+    Jr, ref, h, C, lo, up = (InequalityRows(t) if rows is None else rows).rows(level)
     return CompiledLevel(
         J=Jr,
         ref=ref,
@@ -173,7 +201,7 @@ def compile_level(entries: list[StackEntry], n: int, level: Level) -> CompiledLe
             ws.append(np.ones(m) if t.activation is None else t.activation)
             tw.append((m, t.weight))
         else:
-            Jr, ref, h, C, lo, up = _inequality_rows(t, level)
+            Jr, ref, h, C, lo, up = InequalityRows(t).rows(level)
             Js.append(Jr)
             refs.append(ref)
             hs.append(h)

@@ -18,9 +18,9 @@ wherever it accepts a stack::
 What may change: a task's ``J``, ``ref`` and ``activation`` (if it had one); an
 inequality's ``J``, ``value``, ``velocity`` and ``drift`` (if given when prepared).
 Bounds, bands, gains, weights and names are the structure: prepare again to change them.
-The compiled levels are rebuilt from the entries at each solve; an inequality with
-finite bounds on both sides goes through a lean path (eqs. (2), (33): the same numbers
-as :func:`~contopt.compile.compile_stack`).
+The compiled levels are rebuilt from the entries at each solve, by the code of
+:func:`~contopt.compile.compile_stack`; an entry alone on its level keeps what does not
+change between steps (its :class:`~contopt.compile.InequalityRows`, its compiled task).
 """
 
 from __future__ import annotations
@@ -32,12 +32,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from contopt._validate import FloatArray
-from contopt.activation import _unit_transition
 from contopt.compile import (
-    _EMPTY,
     CompiledLevel,
-    _no_rows,
+    InequalityRows,
+    _single_inequality,
     _single_task,
     compile_level,
     compile_stack,
@@ -50,64 +48,16 @@ UPDATABLE = {Task: ("J", "ref", "activation"), Inequality: ("J", "value", "veloc
 
 
 class _FastInequality:
-    """The compiled rows of an inequality with finite bounds, from its numbers: the
-    lower rows then the upper rows (as :func:`contopt.compile._inequality_rows`)."""
+    """The compiled level of an inequality alone on its level, from its kept rows."""
 
-    __slots__ = ("t", "lo_t", "up_t", "buf2", "_J", "_JJ", "_uni")
+    __slots__ = ("t", "rows")
 
     def __init__(self, t: Inequality) -> None:
         self.t = t
-        self.lo_t = t.lower + t.buffer
-        self.up_t = t.upper - t.buffer
-        self.buf2 = np.concatenate((t.buffer, t.buffer))
-        self._J: FloatArray | None = None
-        self._JJ = np.zeros((0, 0))
-        self._uni = np.ones(2 * t.value.size, dtype=bool)
+        self.rows = InequalityRows(t)
 
     def level(self, level: Level) -> CompiledLevel:
-        # the expressions of contopt.compile._inequality_rows, in the same order (the
-        # same numbers to the last bit), written into fresh arrays with out=
-        t = self.t
-        e = t.value
-        m = e.size
-        x = np.empty(2 * m)
-        np.subtract(t.lower, e, out=x[:m])
-        np.subtract(e, t.upper, out=x[m:])
-        x /= self.buf2
-        x += 1.0
-        h = _unit_transition(x)
-        lam = t.gain
-        ref = np.empty(2 * m)
-        lo = t.lower - e
-        up = t.upper - e
-        np.subtract(self.lo_t, e, out=ref[:m])
-        np.subtract(self.up_t, e, out=ref[m:])
-        k = lam if level == "velocity" else lam * lam
-        ref *= k
-        lo *= k
-        up *= k
-        if level != "velocity":
-            for v in (None if t.velocity is None else (2.0 * lam) * t.velocity, t.drift):
-                if v is not None:
-                    ref[:m] -= v
-                    ref[m:] -= v
-                    lo -= v
-                    up -= v
-        if t.J is not self._J:
-            self._J, self._JJ = t.J, np.concatenate((t.J, t.J))
-        return CompiledLevel(
-            J=self._JJ,
-            ref=ref,
-            h=h,
-            unilateral=self._uni,
-            A=_no_rows(t.n),
-            b=_EMPTY,
-            w=None,
-            C=t.J,
-            lo=lo,
-            up=up,
-            names=[t.name],
-        )
+        return _single_inequality(self.t, self.t.n, level, self.rows)
 
 
 class _FastTask:
@@ -150,10 +100,8 @@ class PreparedStack:
         for g in self.groups:
             t = g[0]
             fast: _FastInequality | _FastTask | None = None
-            if len(g) == 1 and isinstance(t, Task):
-                fast = _FastTask(t)
-            elif len(g) == 1 and np.isfinite(t.lower).all() and np.isfinite(t.upper).all():
-                fast = _FastInequality(t)
+            if len(g) == 1:
+                fast = _FastTask(t) if isinstance(t, Task) else _FastInequality(t)
             self._fast.append(fast)
 
     def __len__(self) -> int:
