@@ -165,16 +165,11 @@ def key_instants(
 
 # ---------------------------------------------------------------------- child process
 def _load(source: str, duration_scale: float) -> tuple[Any, Any]:
-    from contopt.robot import RobotModel
+    from contopt.robot import load_robot
     from contopt.sim.scenario import load_scenario
 
     sc = load_scenario(source).time_scaled(duration_scale)
-    if sc.robot == "pa10":
-        robot = RobotModel.pa10()
-    else:
-        p = Path(sc.robot)
-        robot = RobotModel.from_urdf(p) if p.suffix == ".urdf" else RobotModel.from_mjcf(p)
-    return sc, robot
+    return sc, load_robot(sc.robot)
 
 
 def _targets(sc: Any, t: float) -> tuple[np.ndarray, Sequence[float] | None, str | None]:

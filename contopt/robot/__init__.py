@@ -9,6 +9,7 @@ level (``builder.torque(q, dq)``); :mod:`contopt.robot.vision` holds the camera 
 and the image-moment features.
 """
 
+from contopt.robot.catalog import load_robot, robot_names
 from contopt.robot.model import Capsule, RobotModel
 from contopt.robot.tasks import (
     Builder,
@@ -34,4 +35,6 @@ __all__ = [
     "RobotModel",
     "TaskBuilder",
     "VisualServo",
+    "load_robot",
+    "robot_names",
 ]

@@ -75,7 +75,8 @@ class Capsule:
 class RobotModel:
     """A fixed-base robot with revolute / prismatic joints, in Pinocchio and MuJoCo.
 
-    Build it with :meth:`from_mjcf`, :meth:`from_urdf` or :meth:`pa10`. All methods take
+    Build it with :meth:`from_mjcf`, :meth:`from_urdf`, :meth:`pa10` or :meth:`puma560`
+    (or by name with :func:`contopt.robot.load_robot`). All methods take
     numpy arrays and return new numpy arrays; ``n`` is the number of joints
     (``nq == nv == n``, checked at load).
 
@@ -163,10 +164,28 @@ class RobotModel:
             raise InputError(f"model file {p}", "a URDF file Pinocchio can read", str(exc)) from exc
         _check_pin_joints(pin_model, p)
         try:
-            mj_model = mujoco.MjModel.from_xml_path(str(p))
+            text = p.read_text(encoding="utf-8")
+        except (OSError, UnicodeDecodeError) as exc:
+            raise InputError(f"model file {p}", "a readable UTF-8 URDF file", str(exc)) from exc
+        stripped = _without_meshes(text, p)
+        try:
+            if stripped is None:
+                mj_model = mujoco.MjModel.from_xml_path(str(p))
+            else:
+                mj_model = mujoco.MjModel.from_xml_string(stripped)
         except ValueError as exc:
             raise InputError(f"model file {p}", "a URDF file MuJoCo can compile", str(exc)) from exc
+        # a URDF has no simulator options: those of the bundled models (MuJoCo's defaults
+        # are a 2 ms step and the explicit Euler integrator)
+        mj_model.opt.timestep = 0.001
+        mj_model.opt.integrator = int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST)
         return cls(pin_model, mj_model, p)
+
+    @classmethod
+    def puma560(cls) -> RobotModel:
+        """The bundled 6-joint PUMA 560 (``contopt/robot/models/puma560.xml``)."""
+        with as_file(files("contopt.robot") / "models" / "puma560.xml") as p:
+            return cls.from_mjcf(p)
 
     @classmethod
     def pa10(cls) -> RobotModel:
@@ -175,6 +194,21 @@ class RobotModel:
             return cls.from_mjcf(p)
 
     # ------------------------------------------------------------------ helpers
+    @property
+    def end_effector(self) -> str:
+        """Name of the end-effector frame: ``"ee"`` where the model has a frame of that
+        name (the bundled models: their tool flange), else the last frame Pinocchio
+        attaches to the last joint (a URDF's tool link, e.g. ``tool0``)."""
+        if _has_frame(self.pin_model, "ee"):
+            return "ee"
+        last = self.pin_model.njoints - 1
+        names = [
+            f.name
+            for f in self.pin_model.frames
+            if f.parentJoint == last and f.type in (pin.FrameType.BODY, pin.FrameType.OP_FRAME)
+        ]
+        return str(names[-1]) if names else str(self.pin_model.names[last])
+
     def frame_id(self, frame: str) -> int:
         """Pinocchio frame id of ``frame`` (a site / OP_FRAME first, then a body, ...).
 
@@ -465,6 +499,30 @@ def _existing(path: str | Path) -> Path:
     if not p.is_file():
         raise InputError("path", "an existing model file", str(p))
     return p
+
+
+def _without_meshes(text: str, path: Path) -> str | None:
+    """The URDF without its ``<visual>`` / ``<collision>`` elements if they use meshes.
+
+    MuJoCo's URDF compiler resolves mesh files relative to the file and does not know
+    ROS ``package://`` URIs; contopt needs only the kinematics and inertias (Pinocchio's
+    URDF reader does not load geometry either), so the MuJoCo copy of such a model has no
+    geometry (no contacts). Returns None when the file has no mesh (MuJoCo reads it as
+    it is).
+    """
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as exc:
+        raise InputError(f"model file {path}", "a well-formed URDF (XML) file", str(exc)) from exc
+    if root.find(".//mesh") is None:
+        return None
+    for link in root.iter("link"):
+        for tag in ("visual", "collision"):
+            for child in link.findall(tag):
+                link.remove(child)
+    return ET.tostring(root, encoding="unicode")
 
 
 def _check_mj_joints(m: mujoco.MjModel, path: Path) -> None:

@@ -61,7 +61,7 @@ class Controller:
     def __init__(self, scenario: Scenario, robot: RobotModel, solver: str, level: str) -> None:
         self.robot = robot
         self.level = level
-        q0 = np.array(scenario.q0)
+        q0 = scenario.initial_configuration(robot)
         self.levels: list[list[Builder]] = []
         self.infos: list[LevelInfo] = []
         for lv in scenario.ordered_levels():

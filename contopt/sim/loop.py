@@ -138,11 +138,8 @@ def run_loop(
                 f"body of the model"
             )
         body_ids.append(bid)
-    q0 = np.array(scenario.q0)
-    if q0.shape != (n,):
-        raise ScenarioError(
-            f"{scenario.source or scenario.name}: q0: expected {n} joint values, got {q0.size}"
-        )
+    torque_in = _joint_torque_input(m, d, n, robot.path)
+    q0 = scenario.initial_configuration(robot)
     d.qpos[:] = q0
     d.qvel[:] = 0.0
     mujoco.mj_forward(m, d)
@@ -229,9 +226,9 @@ def run_loop(
                     if level == "velocity":
                         # M(q) kv (cmd - dq) + b(q, dq) in one RNEA (armature included)
                         dqs = d.qvel.copy()
-                        d.ctrl[:] = pin.rnea(pm, pdata, d.qpos.copy(), dqs, kv * (cmd - dqs))
+                        torque_in[:] = pin.rnea(pm, pdata, d.qpos.copy(), dqs, kv * (cmd - dqs))
                     else:
-                        d.ctrl[:] = cmd
+                        torque_in[:] = cmd
                     mujoco.mj_step(m, d)
             if d.ncon:
                 out.contact_steps += 1
@@ -293,3 +290,27 @@ def stderr_progress(label: str) -> Callable[[float, float], None]:
 
 
 __all__ = ["LoopOutcome", "Trace", "run_loop", "stderr_progress"]
+
+
+def _joint_torque_input(m: mujoco.MjModel, d: mujoco.MjData, n: int, path: object) -> FloatArray:
+    """Where the loop writes the joint torques: ``d.ctrl`` when the model has one
+    gear-1 motor per joint in joint order (the bundled models), ``d.qfrc_applied`` when it
+    has no actuator (a URDF: MuJoCo's URDF compiler adds none)."""
+    if m.nu == 0:
+        return d.qfrc_applied
+    motors = (
+        m.nu == n
+        and np.array_equal(m.actuator_trnid[:, 0], np.arange(n))
+        and np.all(m.actuator_trntype == int(mujoco.mjtTrn.mjTRN_JOINT))
+        and np.all(m.actuator_gaintype == int(mujoco.mjtGain.mjGAIN_FIXED))
+        and np.all(m.actuator_biastype == int(mujoco.mjtBias.mjBIAS_NONE))
+        and np.allclose(m.actuator_gainprm[:, 0], 1.0)
+        and np.allclose(m.actuator_gear[:, 0], 1.0)
+        and not np.any(m.actuator_ctrllimited)
+    )
+    if not motors:
+        raise ScenarioError(
+            f"model file {path}: expected one unlimited gear-1 motor per joint in joint order "
+            f"(or no actuator at all), got {m.nu} actuators of another kind"
+        )
+    return d.ctrl

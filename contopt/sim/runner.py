@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from contopt.exceptions import InputError, ScenarioError
-from contopt.robot import RobotModel
+from contopt.robot import RobotModel, load_robot
 from contopt.robot.tasks import task_kinds
 from contopt.runtime.threads import blas_threads
 from contopt.sim.budget import Budget, BudgetExceeded
@@ -97,11 +97,8 @@ def quick(scenario: str | Path | Scenario) -> Scenario:
 
 
 def _load_robot(sc: Scenario) -> RobotModel:
-    if sc.robot == "pa10":
-        return RobotModel.pa10()
-    path = Path(sc.robot)
     try:
-        return RobotModel.from_urdf(path) if path.suffix == ".urdf" else RobotModel.from_mjcf(path)
+        return load_robot(sc.robot)
     except ValueError as exc:
         raise ScenarioError(f"{sc.source or sc.name}: robot: {exc}") from exc
 

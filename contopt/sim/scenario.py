@@ -15,13 +15,17 @@ Layout (every key except ``stack`` has a default)::
 
     name = "exp1"                 # default: the file's stem
     description = "..."
-    robot = "pa10"                # or a path to an MJCF / URDF file (relative to the TOML)
+    robot = "pa10"                # "pa10" | "puma560" | "ur5" (contopt.robot.load_robot)
+                                  # or a path to an MJCF / URDF file (relative to the TOML)
+    robot_specific = "..."        # why q0 / targets / bodies hold for this robot only: the
+                                  # robot override (NAME:robot='ur5', --robot) is refused
     level = "velocity"            # "velocity" | "torque"
     duration = 10.0               # [s]
     control_period = 0.001        # [s], a multiple of the model's timestep
     angle_unit = "deg"            # unit of q0 and posture q_ref: "deg" | "rad"
-    q0 = [0, 30, 0, 60, 0, 45, 0]
-    seed = 0                      # recorded; the built-in scenarios draw nothing at random
+    q0 = [0, 30, 0, 60, 0, 45, 0]  # or "neutral" (mid-range) / "random" (seeded, in the
+                                  # middle 60 % of each range): any robot's
+    seed = 0                      # recorded; drives q0 = "random"
     limits_priority = "as_written" # "top" | "bottom" | "as_written" | "none" (no limits)
     max_joint_speed = 50.0        # [rad/s] divergence bound
     hard_stops = false            # keep MuJoCo's joint-range constraints (mechanical stops)
@@ -83,6 +87,7 @@ from typing import Any
 import numpy as np
 
 from contopt.exceptions import ScenarioError
+from contopt.robot.catalog import is_builtin, robot_names
 from contopt.robot.tasks.kinds import Param, TaskKind, task_kinds
 from contopt.sim.reader import TableReader, show
 
@@ -94,11 +99,13 @@ else:  # pragma: no cover
 LEVELS = ("velocity", "torque")
 LIMITS_PRIORITIES = ("as_written", "top", "bottom", "none")
 SERVO_KINDS = ("dynamic", "kinematic")
+Q0_RULES = ("neutral", "random")
 
 _TOP_KEYS = {
     "name",
     "description",
     "robot",
+    "robot_specific",
     "level",
     "duration",
     "control_period",
@@ -176,6 +183,8 @@ class Scenario:
     rcond: float
     quick_scale: float
     levels: tuple[tuple[TaskSpec, ...], ...]
+    q0_rule: str = ""  # "" (q0 written out), "neutral" or "random"
+    robot_specific: str = ""
     moves: tuple[MoveTarget, ...] = ()
     forces: tuple[Force, ...] = ()
     text: str = ""
@@ -236,6 +245,28 @@ class Scenario:
         if not options:
             return self
         return _apply_overrides(self, options, self.source or self.name)
+
+    def initial_configuration(self, robot: Any) -> np.ndarray:
+        """``q0`` for ``robot`` (a :class:`~contopt.robot.RobotModel`): as written, the
+        middle of its ranges (``q0 = "neutral"``) or drawn with ``seed`` in the middle 60 %
+        of each range (``q0 = "random"``), shape (n,).
+
+        Raises
+        ------
+        ScenarioError
+            A written ``q0`` whose length is not the robot's number of joints.
+        """
+        if self.q0_rule == "neutral":
+            return robot.neutral()
+        if self.q0_rule == "random":
+            return robot.random_configuration(np.random.default_rng(self.seed), margin=0.2)
+        q0 = np.array(self.q0, dtype=float)
+        if q0.shape != (robot.n,):
+            raise ScenarioError(
+                f"{self.source or self.name}: q0: expected {robot.n} joint values (robot "
+                f"{self.robot}), got {q0.size}"
+            )
+        return q0
 
     @property
     def main_task(self) -> TaskSpec | None:
@@ -376,8 +407,12 @@ def parse_scenario(text: str, source: str | Path | None = None) -> Scenario:
     level = r.choice("level", LEVELS, "velocity")
     unit = r.choice("angle_unit", ("deg", "rad"), "rad")
     to_rad = np.pi / 180.0 if unit == "deg" else 1.0
-    q0 = r.vector("q0", None)
-    q0 = tuple(float(x) * to_rad for x in q0)
+    q0_rule = r.get("q0") if isinstance(r.get("q0"), str) else ""
+    if q0_rule:
+        q0_rule = r.choice("q0", Q0_RULES, None)
+        q0: tuple[float, ...] = ()
+    else:
+        q0 = tuple(float(x) * to_rad for x in r.vector("q0", None))
     servo = r.table("servo")
     servo.only({"kind", "gain"})
     solver = r.table("solver")
@@ -386,13 +421,15 @@ def parse_scenario(text: str, source: str | Path | None = None) -> Scenario:
     solver.only({"damping", "rcond"})
     quick = r.table("quick")
     quick.only({"duration_scale"})
-    levels = _read_stack(r, to_rad, len(q0))
+    levels = _read_stack(r, to_rad, len(q0) if q0 else None)
     moves, forces = _read_events(r)
     period = r.number("control_period", 0.001, positive=True)
     sc = Scenario(
         name=name,
         description=r.string("description", ""),
         robot=r.string("robot", "pa10"),
+        robot_specific=r.string("robot_specific", ""),
+        q0_rule=q0_rule,
         level=level,
         duration=r.number("duration", None, positive=True),
         control_period=period,
@@ -413,7 +450,7 @@ def parse_scenario(text: str, source: str | Path | None = None) -> Scenario:
         source=None if source is None else str(source),
     )
     _check_whole(sc, where)
-    if sc.robot != "pa10" and source is not None and not Path(sc.robot).is_absolute():
+    if not is_builtin(sc.robot) and source is not None and not Path(sc.robot).is_absolute():
         sc = dataclasses.replace(sc, robot=str(Path(source).parent / sc.robot))
     return sc
 
@@ -432,7 +469,9 @@ def _check_whole(sc: Scenario, where: str) -> None:
         )
 
 
-def _read_stack(r: TableReader, to_rad: float, n_q0: int) -> tuple[tuple[TaskSpec, ...], ...]:
+def _read_stack(
+    r: TableReader, to_rad: float, n_q0: int | None
+) -> tuple[tuple[TaskSpec, ...], ...]:
     raw = r.get("stack")
     if raw is None:
         raise ScenarioError(f"{r.where}: stack: expected a list of [[stack]] levels, got nothing")
@@ -467,7 +506,7 @@ def _read_stack(r: TableReader, to_rad: float, n_q0: int) -> tuple[tuple[TaskSpe
     return tuple(levels)
 
 
-def _read_task(r: TableReader, to_rad: float, n_q0: int) -> TaskSpec:
+def _read_task(r: TableReader, to_rad: float, n_q0: int | None) -> TaskSpec:
     if not isinstance(r.data, dict):
         raise ScenarioError(f"{r.where}: {r.prefix}: expected a table, got {show(r.data)}")
     kinds = task_kinds()
@@ -483,7 +522,7 @@ def _read_task(r: TableReader, to_rad: float, n_q0: int) -> TaskSpec:
     return TaskSpec(kind.name, name, p)
 
 
-def _read_param(r: TableReader, param: Param, to_rad: float, n_q0: int) -> Any:
+def _read_param(r: TableReader, param: Param, to_rad: float, n_q0: int | None) -> Any:
     """One parameter of a task table, checked against its declaration: a field that is
     absent takes the declared default (a required one is an error naming the field)."""
     key = param.name
@@ -494,7 +533,10 @@ def _read_param(r: TableReader, param: Param, to_rad: float, n_q0: int) -> Any:
             key, None, positive=param.positive, nonneg=param.nonneg, maximum=param.maximum
         )
     if param.type in ("vector", "angles"):
-        size = n_q0 if param.type == "angles" or param.size == "n" else param.size
+        per_joint = param.type == "angles" or param.size == "n"
+        if per_joint and n_q0 is None:
+            raise r.fail(key, "no per-joint value in a scenario whose q0 is a rule", r.get(key))
+        size = n_q0 if per_joint else param.size
         v = r.vector(key, size)  # type: ignore[arg-type]
         return tuple(x * to_rad for x in v) if param.type == "angles" else v
     if param.type == "points":
@@ -573,6 +615,7 @@ def _apply_overrides(sc: Scenario, options: dict[str, Any], where: str) -> Scena
         "max_joint_speed": ("max_joint_speed", _positive),
         "hard_stops": ("hard_stops", lambda v: v if isinstance(v, bool) else None),
         "seed": ("seed", lambda v: v if isinstance(v, int) and not isinstance(v, bool) else None),
+        "robot": ("robot", lambda v: _robot_override(sc, v, where)),
     }
     changes: dict[str, Any] = {}
     for key, value in options.items():
@@ -586,6 +629,35 @@ def _apply_overrides(sc: Scenario, options: dict[str, Any], where: str) -> Scena
     out = dataclasses.replace(sc, **changes, overrides={**sc.overrides, **options})
     _check_whole(out, f"{where} (with the overrides {options})")
     return out
+
+
+def _robot_override(sc: Scenario, value: Any, where: str) -> str:
+    """The robot of ``robot=...``, refused where the scenario is written for its own."""
+    if not isinstance(value, str) or not value:
+        raise ScenarioError(
+            f"{where}: override robot: expected one of {robot_names()} or a model file path, "
+            f"got {value!r}"
+        )
+    if value == sc.robot:
+        return value
+    if sc.robot_specific:
+        raise ScenarioError(
+            f"{where}: override robot={value!r} refused: the scenario is written for robot "
+            f"{sc.robot!r} ({sc.robot_specific}); run a portable scenario on other robots"
+        )
+    if not sc.q0_rule:
+        raise ScenarioError(
+            f"{where}: override robot={value!r} refused: its q0 is written for robot "
+            f"{sc.robot!r}'s joints (a portable scenario says q0 = \"neutral\" or \"random\")"
+        )
+    if not is_builtin(value):
+        p = Path(value)
+        if p.suffix.lower() not in (".xml", ".urdf") or not _is_file(p):
+            raise ScenarioError(
+                f"{where}: override robot: expected one of {robot_names()} or an existing "
+                f".xml / .urdf file, got {value!r}"
+            )
+    return value
 
 
 def _choice(v: Any, options: tuple[str, ...]) -> str | None:

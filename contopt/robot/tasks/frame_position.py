@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from numpy.typing import ArrayLike
 
 from contopt._validate import FloatArray, as_vector
@@ -87,7 +89,18 @@ class FramePosition(TaskBuilder):
 
 
 def _build(robot: RobotModel, p: dict[str, Any], q0: FloatArray, name: str) -> FramePosition:
-    return FramePosition(robot, p["frame"], p["target"], p["gain"], weight=p["weight"], name=name)
+    frame = p["frame"] or robot.end_effector
+    if p["target"] is not None:
+        target = np.asarray(p["target"], dtype=float)
+    else:  # relative to where the frame starts: the same entry means something on any arm
+        target = robot.frame_placement(q0, frame)[1] + np.asarray(p["offset"], dtype=float)
+    return FramePosition(robot, frame, target, p["gain"], weight=p["weight"], name=name)
+
+
+def _check(p: dict[str, Any]) -> tuple[str, str, Any] | None:
+    if (p["target"] is None) == (p["offset"] is None):
+        return ("target", "exactly one of target and offset", "both" if p["target"] else "neither")
+    return None
 
 
 KIND = register_kind(
@@ -95,12 +108,15 @@ KIND = register_kind(
         name="frame_position",
         builder=FramePosition,
         params=(
-            Param("frame", "string", "ee"),
-            Param("target", "vector", size=3, doc="[m]"),
+            Param("frame", "string", "", doc='default "": the robot\'s end effector'),
+            Param("target", "vector", None, size=3, doc="[m], world"),
+            Param("offset", "vector", None, size=3, doc="[m], from the frame's position at q0"),
             Param("gain", "number", 1.0, positive=True, rate=True),
             Param("weight", "number", 1.0, positive=True),
         ),
         build=_build,
-        doc="position of a frame's origin in the world.",
+        check=_check,
+        doc="position of a frame's origin in the world (``target``), or relative to where it "
+        "starts (``offset``).",
     )
 )
