@@ -648,7 +648,7 @@ def _robot_override(sc: Scenario, value: Any, where: str) -> str:
     if not sc.q0_rule:
         raise ScenarioError(
             f"{where}: override robot={value!r} refused: its q0 is written for robot "
-            f"{sc.robot!r}'s joints (a portable scenario says q0 = \"neutral\" or \"random\")"
+            f'{sc.robot!r}\'s joints (a portable scenario says q0 = "neutral" or "random")'
         )
     if not is_builtin(value):
         p = Path(value)

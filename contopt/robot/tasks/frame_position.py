@@ -5,7 +5,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-
 from numpy.typing import ArrayLike
 
 from contopt._validate import FloatArray, as_vector
