@@ -65,6 +65,7 @@ OPTIONAL = frozenset(
         "numba",
         "pink",
         "mink",
+        "example_robot_data",  # a data package (robots extra): no module, files only
     }
 )
 
@@ -127,8 +128,11 @@ def _run(args: argparse.Namespace) -> int:
     from contopt.sim import load_scenario, simulate
 
     sc = load_scenario(args.scenario)
+    if args.robot is not None:
+        sc = sc.with_options(robot=args.robot)
     level = args.level or sc.level
-    out = args.out or str(Path("runs") / f"{sc.name}-{args.solver}-{level}")
+    on = "" if args.robot is None else f"-{Path(args.robot).stem}"
+    out = args.out or str(Path("runs") / f"{sc.name}{on}-{args.solver}-{level}")
     (Path(out) / "metrics.json").unlink(missing_ok=True)  # not complete until written again
     t0 = time.perf_counter()
     res = simulate(sc, args.solver, level, out, args.duration, progress=True)
@@ -141,12 +145,13 @@ def _run(args: argparse.Namespace) -> int:
         )
         return 0
     status = "ok"
+    robot = "" if args.robot is None else f" --robot {args.robot}"
     if m["diverged"]:
         status = f"diverged at t = {m['diverged_time']:.3f} s: {m['diverged_cause']}"
     elif m["failed"]:
         status = f"failed: {m['failed']}"
     print(
-        f"contopt run {sc.name} --solver {args.solver} --level {level}: {status}; "
+        f"contopt run {sc.name} --solver {args.solver} --level {level}{robot}: {status}; "
         f"final task error {_fmt(m['final_task_error'])}, max limit violation "
         f"{_fmt(m['max_limit_violation'])} rad, max command jump {_fmt(m['max_command_jump'])}, "
         f"{m['activation_switches']} switches, realtime x{_fmt(m['realtime_factor'])} "
@@ -215,6 +220,12 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--level", choices=["velocity", "torque"], default=None)
     r.add_argument("--out", default=None, help="output folder")
     r.add_argument("--duration", type=float, default=None, help="override the duration [s]")
+    r.add_argument(
+        "--robot",
+        default=None,
+        help="run on this robot: pa10, puma560, ur5 or an MJCF / URDF path (a scenario "
+        "written for one robot refuses it)",
+    )
     r.set_defaults(func=_run)
 
     rep = sub.add_parser("report", help="comparison report across scenarios and solvers")
@@ -245,6 +256,12 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         help="safety net: a run taking more than this many seconds of wall time is stopped "
         "and is an error (the report exits 1); default: none, every run goes to its end",
+    )
+    rep.add_argument(
+        "--robot",
+        default=None,
+        help="run on this robot (pa10, puma560, ur5 or an MJCF / URDF path): the portable "
+        "scenarios and the robot's own",
     )
     rep.add_argument("--quick", action="store_true", help="short scenarios, main solvers")
     rep.add_argument("--out", default="reports/latest")

@@ -59,6 +59,9 @@ OPTIONAL: dict[str, str] = {
     "numba": "numba",
     "pin-pink": "pink",
     "mink": "mink",
+    # a data package (URDF files under its cmeel prefix, found with importlib.metadata):
+    # no module of that name exists, the entry keeps the tables complete
+    "example-robot-data": "example_robot_data",
 }
 
 #: Distributions a core install may import.

@@ -89,6 +89,9 @@ from contopt.runtime.provenance import load_average
 #: the joint limits under the visual task is the paper's Fig. 5 ("the joint limits are
 #: then violated"), against Figs. 6-7 with the limits on top.
 DEFAULT_VARIANTS = {"exp1": ["limits_priority='none'"], "exp2": ["limits_priority='bottom'"]}
+#: Built-in scenarios that are not the paper's and stay out of the default report: the
+#: portable demonstration that runs on any arm (``--scenarios reach`` or ``--robot``).
+NOT_IN_DEFAULT = ("reach",)
 #: Time scale of the default report: a number, or "quick" for each scenario's own
 #: ``[quick] duration_scale``.
 DEFAULT_SCALE: float | str = "quick"
@@ -157,6 +160,7 @@ def main_report(args: argparse.Namespace) -> int:
         duration_scale=getattr(args, "duration_scale", None),
         timeout=getattr(args, "timeout", None),
         command=cmd if cmd and " report" in cmd else None,
+        robot=getattr(args, "robot", None),
     )
     n_reused = sum(r.cached for r in res.records)
     print(
@@ -187,6 +191,7 @@ def build_report(
     duration_scale: float | str | None = None,
     timeout: float | None = None,
     command: str | None = None,
+    robot: str | None = None,
     dpi: int | None = None,
     render: bool = True,
     progress: bool = True,
@@ -222,6 +227,11 @@ def build_report(
         goes to its end.
     command : str, optional
         The command line recorded in the report (default: rebuilt from the arguments).
+    robot : str, optional
+        Run the scenarios on this robot (:func:`contopt.robot.load_robot`: a built-in
+        name or a model file). Without ``scenarios``: the portable built-in scenarios and
+        those written for this robot; a named scenario written for another robot is
+        refused (ScenarioError).
     dpi : int, optional
         Resolution of the figures (default 80, 72 with ``quick``).
     render : bool
@@ -240,7 +250,7 @@ def build_report(
     for lv in levels or ():
         if lv not in LEVELS:
             raise InputError("--level", "velocity or torque", repr(lv))
-    plan = make_plan(scenarios, solvers, levels, quick, duration_scale, timeout)
+    plan = make_plan(scenarios, solvers, levels, quick, duration_scale, timeout, robot)
     outdir = Path(out)
     outdir.mkdir(parents=True, exist_ok=True)
     for name in ("index.html", "report.md"):  # not complete until written again
@@ -249,7 +259,7 @@ def build_report(
     shutil.rmtree(figdir, ignore_errors=True)
     figdir.mkdir()
     dpi = dpi or figs.MIN_DPI
-    command = command or _command(outdir, scenarios, solvers, levels, jobs, quick, verify)
+    command = command or _command(outdir, scenarios, solvers, levels, jobs, quick, verify, robot)
     runnable = [s for s in plan.specs if s.solver not in plan.missing]
     extras: list[Extra] = []
     verify_info: dict[str, Any] = {"status": "skipped (--no-verify)"} if not verify else {}
@@ -317,6 +327,16 @@ def build_report(
     return ReportResult(outdir, records, time.perf_counter() - t0, gl, verify_info)
 
 
+def with_option(spec: str, key: str, value: str) -> str:
+    """``spec`` with one more ``key=value`` override (a TOML string)."""
+    item = f"{key}={_toml_string(value)}"
+    return f"{spec},{item}" if ":" in spec and not Path(spec).is_file() else f"{spec}:{item}"
+
+
+def _toml_string(value: str) -> str:
+    return "'" + value + "'" if "'" not in value else '"' + value.replace('"', '\\"') + '"'
+
+
 def _log(what: str) -> None:
     sys.stderr.write(f"contopt report: {what}\n")
     sys.stderr.flush()
@@ -330,10 +350,13 @@ def _command(
     jobs: int,
     quick: bool,
     verify: bool,
+    robot: str | None = None,
 ) -> str:
     parts = ["contopt", "report"]
     if scenarios:
         parts += ["--scenarios", *scenarios]
+    if robot:
+        parts += ["--robot", robot]
     if solvers:
         parts += ["--solvers", *solvers]
     if levels:
@@ -420,17 +443,28 @@ def make_plan(
     quick: bool,
     duration_scale: float | str | None = None,
     timeout: float | None = None,
+    robot: str | None = None,
 ) -> Plan:
     """Load the scenarios (a bad one raises ScenarioError) and list the runs."""
     from contopt.sim.runner import list_scenarios, load_scenario
 
     if scenarios:
         names = list(scenarios)
+    elif robot is not None:
+        names = []
+        for n in list_scenarios():
+            sc = load_scenario(n)
+            if sc.robot == robot or (sc.q0_rule and not sc.robot_specific):
+                names.append(n)
     else:
         names = []
         for n in list_scenarios():
+            if n in NOT_IN_DEFAULT:
+                continue
             names.append(n)
             names += [f"{n}:{v}" for v in DEFAULT_VARIANTS.get(n, [])]
+    if robot is not None:
+        names = [with_option(n, "robot", robot) for n in names]
     available = contopt.available_solvers()
     if solvers and list(solvers) == ["all"]:
         chosen = list(available)

@@ -164,7 +164,9 @@ def simulate(
         _writable_folder(Path(out))  # before the run, not after it
     robot = _load_robot(sc)
     controller = Controller(sc, robot, solver, lvl)
-    label = f"contopt run {sc.name} --solver {solver} --level {lvl}"
+    label = f"contopt run {sc.name} --solver {solver} --level {lvl}" + (
+        f" --robot {sc.robot}" if "robot" in sc.overrides else ""
+    )
     if lvl == "torque" and not controller.solver.supports_torque:
         outcome = _empty_outcome(robot.n, len(controller.levels), len(controller.row_names()))
         outcome.failed = f"solver {solver!r} has no torque-level variant"
@@ -195,6 +197,7 @@ def simulate(
     )
     metrics: dict[str, Any] = {
         "scenario": sc.name,
+        "robot": sc.robot,
         "solver": solver,
         "level": lvl,
         "duration": dur,
