@@ -8,7 +8,9 @@ that the continuous law is smooth, uses the whole joint domain and reaches the t
 locks (Fig. 4), that joint limits at the bottom of the stack are violated (Fig. 5), that
 the pseudo-inverse is jerky at an infeasible target (Fig. 6), and that the continuous
 law stops at the limit as close as possible and recovers when the target comes back
-(Fig. 7). :data:`CLAIMS` turns each into a number computed from a run (its metrics and,
+(Fig. 7), and on the PUMA that a push on joint 3 is first followed, then taken up by
+the wrist, then resisted once joints 3 and 4 are in their bands (Fig. 8). :data:`CLAIMS`
+turns each into a number computed from a run (its metrics and,
 where needed, its trace) and a threshold; :func:`evaluate` gives, for each claim and
 each run of its scenario, the value and whether the claim holds for that run, beside
 what the paper says for the continuous law and the pseudo-inverse.
@@ -28,6 +30,7 @@ from typing import Any
 
 import numpy as np
 
+from contopt.report import push
 from contopt.report.runs import RunRecord
 from contopt.report.write import status_of
 from contopt.sim.metrics import activation_switches
@@ -113,16 +116,7 @@ def _band_depth(m: dict[str, Any], tr: Trace | None) -> float | None:
     return float(m["min_limit_distance"]) / (0.5 * float(buffer["beta"]))
 
 
-def _push_window(tr: Trace) -> tuple[int, int, int] | None:
-    meta = tr[1]
-    forces = meta["events"]["force"]
-    if not forces:
-        return None
-    # from the times, not the control period: a report's kept traces are decimated
-    t = tr[0]["t"]
-    k0 = int(np.searchsorted(t, forces[0]["start"] - 1e-9))
-    k1 = int(np.searchsorted(t, forces[0]["stop"] - 1e-9))
-    return (k0, k1, (k0 + k1) // 2) if k1 > k0 + 4 else None
+_push_window = push.push_window
 
 
 def _pushed_joint(meta: dict[str, Any]) -> int:
@@ -362,6 +356,80 @@ CLAIMS: tuple[Claim, ...] = (
         "torque",
         "When the force is relaxed, the task is recovered",
         "Fig. 4",
+        "final error of the visual task",
+        _metric("final_task_error"),
+        1e-3,
+        False,
+        {"continuous": True},
+    ),
+    # Fig. 8, the PUMA 560 (section VI-B): the push on the third joint
+    Claim(
+        "puma-free",
+        "puma_force",
+        "torque",
+        "Joint 3 first moves freely in the direction of the force",
+        "Fig. 8",
+        "J3's motion in the first half of the push [deg]",
+        push.free_motion("J3"),
+        10.0,
+        True,
+        {"continuous": True},
+    ),
+    Claim(
+        "puma-wrist",
+        "puma_force",
+        "torque",
+        "The wrist (Joint 6) moves to compensate the motion and execute the task",
+        "Fig. 8",
+        "J6's motion during the push before it enters its band [deg]",
+        push.motion_before_band("J6"),
+        5.0,
+        True,
+        {"continuous": True},
+    ),
+    Claim(
+        "puma-wrist-limit",
+        "puma_force",
+        "torque",
+        "Joint 6 reaches its limit",
+        "Fig. 8",
+        "largest activation of J6's limit rows during the push",
+        push.band_in_push("J6"),
+        0.1,
+        True,
+        {"continuous": True},
+    ),
+    Claim(
+        "puma-takeover",
+        "puma_force",
+        "torque",
+        "Joint 4 can then be used instead of 6",
+        "Fig. 8",
+        "J4's motion during the push after J6 entered its band [deg] (0: J6 never did)",
+        push.takeover("J4", after="J6"),
+        5.0,
+        True,
+        {"continuous": True},
+    ),
+    Claim(
+        "puma-resists",
+        "puma_force",
+        "torque",
+        "When both Joints 3 and 4 reach the activation buffer, the robot resists",
+        "Fig. 8",
+        "J3's speed at the end of the push over its peak in the first half, with J3 and "
+        "J4 in their bands then (else inf)",
+        push.locked("J3", held_by=("J3", "J4")),
+        0.3,
+        False,
+        {"continuous": True},
+    ),
+    Claim(
+        "puma-recovers",
+        "puma_force",
+        "torque",
+        "When the force is relaxed, the task is recovered",
+        "Fig. 8",
         "final error of the visual task",
         _metric("final_task_error"),
         1e-3,

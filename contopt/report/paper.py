@@ -16,6 +16,8 @@ time-scaled run moves them). Each is written as a PNG and a PDF
 * Fig. 4: the push (force scenario, torque level): the pushed joint moves, a joint
   enters its band, the pushed joint stops;
 * Fig. 5: exp2 with the limits under the task: the limit is violated;
+* Fig. 8: the PUMA 560 pushed on joint 3 (puma_force, torque level): J3 moves, the
+  continuous law's activations of J6, J4 and J3 in the order they enter their bands;
 * Figs. 6-7: exp2: the command of the pseudo-inverse against the continuous law's, and
   the task error, stopped at the limit then reaching the target when it comes back.
 """
@@ -31,6 +33,7 @@ import numpy as np
 
 from contopt.report import figures as figs
 from contopt.report.claims import band_entry_in_push, base_name
+from contopt.report.push import activation_of
 from contopt.report.runs import RunRecord
 
 plt = figs.plt
@@ -54,6 +57,8 @@ class PaperFigure:
     kind: str  # "joint", "joint+command", "push", "error+command"
     title: str
     claims: tuple[str, ...]
+    pushed: str = "E1"  # "push": the joint the force moves
+    story: tuple[str, ...] = ()  # "push": joints whose bands the continuous law's panel shows
 
 
 PAPER_FIGURES: tuple[PaperFigure, ...] = (
@@ -83,6 +88,24 @@ PAPER_FIGURES: tuple[PaperFigure, ...] = (
         "push",
         "a push on the forearm: the pushed joint, the joint that enters its band",
         ("force-free", "force-band", "force-locked", "force-recovers"),
+    ),
+    PaperFigure(
+        "fig8",
+        "Fig. 8",
+        "puma_force",
+        "torque",
+        "push",
+        "the PUMA 560 pushed on its third joint: J3, and the bands of J6, J4 and J3",
+        (
+            "puma-free",
+            "puma-wrist",
+            "puma-wrist-limit",
+            "puma-takeover",
+            "puma-resists",
+            "puma-recovers",
+        ),
+        pushed="J3",
+        story=("J6", "J4", "J3"),
     ),
     PaperFigure(
         "fig5",
@@ -228,6 +251,30 @@ def _lock_marks(axs: list[Any], runs: list[Run]) -> None:
         )
 
 
+_STORY_STYLES = (
+    {"ls": "-", "color": "black"},
+    {"ls": "--", "color": "tab:green"},
+    {"ls": ":", "color": "tab:purple"},
+)
+
+
+def _story_axes(ax: Any, runs: list[Run], joints: tuple[str, ...]) -> Any:
+    """The continuous law's activation of each joint of ``joints`` (the larger of its
+    two limit rows): the order in which they enter their bands."""
+    law, _, arrays, meta = next((r for r in runs if r[0] == "continuous"), runs[0])
+    t = arrays["t"]
+    for k, joint in enumerate(joints):
+        h = activation_of((arrays, meta), joint)
+        if h is None:
+            continue
+        style = dict(_STORY_STYLES[k % len(_STORY_STYLES)])
+        ax.plot(*figs.envelope(t, h), label=f"h of {joint}", lw=1.4, **style)
+    ax.set_ylabel(f"h, {law}")
+    ax.set_ylim(-0.05, 1.1)
+    ax.legend(loc="upper left", ncol=len(joints), frameon=False, fontsize=figs.FONT)
+    return ax
+
+
 def _command_axes(ax: Any, runs: list[Run], j: int | None) -> None:
     """The command of joint ``j`` (or its largest joint, inf-norm) [rad/s or N m]."""
     for law, label, arrays, _ in runs:
@@ -271,9 +318,10 @@ def paper_figure(spec: PaperFigure, recs: Sequence[RunRecord], path: Path, dpi: 
         _command_axes(axes[1][0], runs, j)
         axs = [axes[0][0], axes[1][0]]
     elif spec.kind == "push":
-        fig, axes = plt.subplots(2, 1, figsize=(6.6, 5.0), squeeze=False, sharex=True)
+        rows = 3 if spec.story else 2
+        fig, axes = plt.subplots(rows, 1, figsize=(6.6, 2.5 * rows), squeeze=False, sharex=True)
         names = meta0["joint_names"]
-        pushed = names.index("E1") if "E1" in names else 3
+        pushed = names.index(spec.pushed) if spec.pushed in names else min(3, len(names) - 1)
         ax = axes[0][0]
         for law, label, arrays, _ in runs:
             t = arrays["t"]
@@ -290,6 +338,8 @@ def paper_figure(spec: PaperFigure, recs: Sequence[RunRecord], path: Path, dpi: 
         ax2.set_ylim(-0.05, 1.1)
         axs = [ax, ax2]
         _lock_marks(axs, runs)
+        if spec.story:
+            axs.append(_story_axes(axes[2][0], runs, spec.story))
     else:  # error+command
         fig, axes = plt.subplots(2, 1, figsize=(6.6, 5.0), squeeze=False, sharex=True)
         level = int(next((i for i, k in enumerate(meta0["level_kinds"]) if "visual" in k), 1))

@@ -1,0 +1,165 @@
+"""Measures of a push experiment on a run's trace (Figs. 4 and 8 of the paper).
+
+A push scenario applies one external force from ``start`` to ``stop`` (its first
+``force`` event); the paper's story is a sequence on named joints: the pushed joint moves
+freely, another joint moves to keep the task, reaches its activation band, a third one
+takes over, and once the freedom is gone the pushed joint stops although the push goes
+on. The functions here read that sequence off a trace ``(arrays, meta)`` (arrays ``t``,
+``q``, ``dq``, ``activations``; meta ``joint_names``, ``row_names``, ``events``); each
+returns None where the run does not allow the measure (no push, a run stopped early).
+The claim rows of :mod:`contopt.report.claims` are built from them.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+Trace = tuple[dict[str, np.ndarray], dict[str, Any]]
+
+
+def push_window(tr: Trace) -> tuple[int, int, int] | None:
+    """Sample indices ``(k0, k1, half)`` of the first push: its start, its end and the
+    middle (from the trace's times, not the control period: a report's kept traces are
+    decimated); None without a push of at least 5 samples."""
+    forces = tr[1]["events"]["force"]
+    if not forces:
+        return None
+    t = tr[0]["t"]
+    k0 = int(np.searchsorted(t, forces[0]["start"] - 1e-9))
+    k1 = int(np.searchsorted(t, forces[0]["stop"] - 1e-9))
+    return (k0, k1, (k0 + k1) // 2) if k1 > k0 + 4 else None
+
+
+def joint_index(meta: dict[str, Any], joint: str) -> int | None:
+    names = meta["joint_names"]
+    return names.index(joint) if joint in names else None
+
+
+def joint_rows(meta: dict[str, Any], joint: str) -> list[int]:
+    """Indices of the activation rows of ``joint``'s limits (``<joint>_min``, ``_max``)."""
+    names = meta.get("row_names") or []
+    return [i for i, r in enumerate(names) if r in (f"{joint}_min", f"{joint}_max")]
+
+
+def activation_of(tr: Trace, joint: str) -> np.ndarray | None:
+    """The larger activation of ``joint``'s two limit rows at every sample, (T,)."""
+    rows = joint_rows(tr[1], joint)
+    a = tr[0].get("activations")
+    if not rows or a is None or a.size == 0:
+        return None
+    return np.nan_to_num(a[:, rows], nan=0.0).max(axis=1)
+
+
+def band_entry(tr: Trace, joint: str) -> int | None:
+    """First sample of the push at which ``joint`` is in its band (activation > 0)."""
+    w = push_window(tr)
+    h = activation_of(tr, joint)
+    if w is None or h is None:
+        return None
+    k0, k1, _ = w
+    hits = np.flatnonzero(h[k0:k1] > 0.0)
+    return k0 + int(hits[0]) if hits.size else None
+
+
+def motion_deg(tr: Trace, joint: str, start: int, stop: int) -> float | None:
+    """Largest excursion of ``joint`` from its value at ``start`` over ``[start, stop]``
+    [deg]."""
+    j = joint_index(tr[1], joint)
+    q = tr[0]["q"]
+    if j is None or stop > q.shape[0] or stop <= start:
+        return None
+    return float(np.degrees(np.abs(q[start:stop, j] - q[start, j]).max()))
+
+
+def free_motion(joint: str) -> Any:
+    """``measure``: how far ``joint`` moves in the first half of the push [deg]."""
+
+    def measure(m: dict[str, Any], tr: Trace | None) -> float | None:
+        if tr is None or (w := push_window(tr)) is None:
+            return None
+        k0, _, half = w
+        return motion_deg(tr, joint, k0, half + 1)
+
+    measure.__doc__ = f"{joint}'s motion in the first half of the push [deg]"
+    return measure
+
+
+def motion_before_band(joint: str) -> Any:
+    """``measure``: how far ``joint`` moves during the push before it enters its band
+    (to the end of the push if it never does) [deg]."""
+
+    def measure(m: dict[str, Any], tr: Trace | None) -> float | None:
+        if tr is None or (w := push_window(tr)) is None:
+            return None
+        k0, k1, _ = w
+        k = band_entry(tr, joint)
+        return motion_deg(tr, joint, k0, (k1 if k is None else k) + 1)
+
+    return measure
+
+
+def band_in_push(joint: str) -> Any:
+    """``measure``: the largest activation of ``joint``'s limit rows during the push."""
+
+    def measure(m: dict[str, Any], tr: Trace | None) -> float | None:
+        if tr is None or (w := push_window(tr)) is None:
+            return None
+        h = activation_of(tr, joint)
+        if h is None or w[1] > h.size:
+            return None
+        return float(h[w[0] : w[1]].max())
+
+    return measure
+
+
+def takeover(joint: str, after: str) -> Any:
+    """``measure``: how far ``joint`` moves during the push after ``after`` has entered
+    its band [deg]; 0 when ``after`` never enters it (nothing to take over)."""
+
+    def measure(m: dict[str, Any], tr: Trace | None) -> float | None:
+        if tr is None or (w := push_window(tr)) is None:
+            return None
+        k = band_entry(tr, after)
+        if k is None:
+            return 0.0
+        return motion_deg(tr, joint, k, w[1] + 1)
+
+    return measure
+
+
+def locked(joint: str, held_by: tuple[str, ...] = ()) -> Any:
+    """``measure``: speed of ``joint`` over the last fifth of the push over its peak in
+    the first half, counted only while the joints ``held_by`` (default: any joint) are in
+    their bands over that fifth; infinite otherwise.
+
+    The pushed joint also slows when the posture task's spring balances the push (on the
+    PA-10, pushes along other directions with no joint in its band give ratios of
+    0.07-0.19), so a ratio without the freedom gone is no lock."""
+
+    def measure(m: dict[str, Any], tr: Trace | None) -> float | None:
+        if tr is None or (w := push_window(tr)) is None:
+            return None
+        k0, k1, half = w
+        arrays, meta = tr
+        dq = arrays["dq"]
+        j = joint_index(meta, joint)
+        if j is None or k1 > dq.shape[0]:
+            return None
+        tail = slice(k1 - (k1 - k0) // 5, k1)
+        if held_by:
+            for other in held_by:
+                h = activation_of(tr, other)
+                if h is None or not bool(np.all(h[tail] > 0.0)):
+                    return math.inf
+        else:
+            a = arrays["activations"][tail]
+            if not (a.size and float(np.nanmax(np.nan_to_num(a, nan=0.0))) > 0.0):
+                return math.inf
+        peak = float(np.abs(dq[k0:half, j]).max())
+        end = float(np.abs(dq[tail, j]).mean())
+        return end / peak if peak > 0 else None
+
+    return measure
