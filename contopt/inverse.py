@@ -608,6 +608,39 @@ def _any_partial(h: FloatArray) -> bool:
 # --------------------------------------------------------------------------- public API
 
 
+def _exponent(M: FloatArray, damping: float) -> int:
+    r"""The power of two ``k`` that brings ``max |M|`` into [0.5, 1) (0 for a zero matrix
+    or with damping).
+
+    The undamped inverses are homogeneous, :math:`(cJ)^{H\oplus} = J^{H\oplus}/c`, and the
+    projectors invariant; factorising ``2^k M`` and scaling the inverse back by ``2^k``
+    is exact (powers of two) and keeps every intermediate away from overflow and
+    underflow, so the operators hold over the whole double range (without it the
+    squared norms underflow below about 1e-154). The damped inverse is not homogeneous
+    (``damping`` has the units of ``J``): it is computed as given."""
+    if damping > 0.0 or M.size == 0:
+        return 0
+    top = float(np.abs(M).max())
+    if top == 0.0 or not math.isfinite(top):
+        return 0
+    return -int(np.frexp(top)[1])
+
+
+def _unscaled(X: FloatArray, k: int, argument: str) -> FloatArray:
+    """``2^k X``, refused when it is not representable (an inverse beyond 1.8e308)."""
+    if k == 0:
+        return X
+    with np.errstate(over="ignore"):
+        out = np.ldexp(X, k)
+    if not np.isfinite(out).all():
+        raise InputError(
+            argument,
+            "a matrix whose inverse is representable in double precision",
+            f"entries of order {2.0 ** (-k):.3g} with an inverse beyond 1.8e308",
+        )
+    return out
+
+
 def _options(rcond: float | None, damping: float, max_subsets: int | None) -> InverseOptions:
     return InverseOptions(
         rcond=RCOND if rcond is None else rcond,
@@ -646,8 +679,10 @@ def continuous_inverse(
     """
     Jm = as_matrix(J, "J")
     hv = as_activation(h, "h", Jm.shape[0])
-    X, _ = activated_inverse(Jm, hv, None, _options(rcond, damping, max_subsets), want_proj=False)
-    return X
+    k = _exponent(Jm, damping)
+    Js = np.ldexp(Jm, k) if k else Jm
+    X, _ = activated_inverse(Js, hv, None, _options(rcond, damping, max_subsets), want_proj=False)
+    return _unscaled(X, k, "J")
 
 
 def continuous_inverse_left(
@@ -674,13 +709,16 @@ def continuous_inverse_left(
     Qm = as_matrix(Q, "Q")
     _, U, sigma = as_symmetric_activation(W, "W", Qm.shape[0], sym_tol, eig_tol)
     opts = _options(rcond, damping, max_subsets)
+    k = _exponent(Qm, damping)
+    if k:
+        Qm = np.ldexp(Qm, k)
     scale = float(np.linalg.norm(Qm))
     if U is None:
         X, _ = activated_inverse(Qm, sigma, None, opts, scale=scale, want_proj=False)
-        return X
+        return _unscaled(X, k, "Q")
     sigma = snap(sigma)
     X, _ = activated_inverse(U.T @ Qm, sigma, None, opts, scale=scale, want_proj=False)
-    return X @ U.T
+    return _unscaled(X @ U.T, k, "Q")
 
 
 def continuous_inverse_right(
@@ -706,13 +744,16 @@ def continuous_inverse_right(
     Jm = as_matrix(J, "J")
     _, U, sigma = as_symmetric_activation(W, "W", Jm.shape[1], sym_tol, eig_tol)
     opts = _options(rcond, damping, max_subsets)
+    k = _exponent(Jm, damping)
+    if k:
+        Jm = np.ldexp(Jm, k)
     scale = float(np.linalg.norm(Jm))
     if U is None:
         X, _ = activated_inverse(Jm, None, sigma, opts, scale=scale, want_proj=False)
-        return X
+        return _unscaled(X, k, "J")
     sigma = snap(sigma)
     X, _ = activated_inverse(Jm @ U, None, sigma, opts, scale=scale, want_proj=False)
-    return U @ X
+    return _unscaled(U @ X, k, "J")
 
 
 def snap(sigma: FloatArray, tol: float = SNAP_TOL) -> FloatArray:
@@ -731,6 +772,9 @@ def null_space_projector(
     """
     Jm = as_matrix(J, "J")
     hv = as_activation(h, "h", Jm.shape[0])
+    k = _exponent(Jm, damping)  # the projector is scale-invariant: computed on 2^k J
+    if k:
+        Jm = np.ldexp(Jm, k)
     X, _ = activated_inverse(Jm, hv, None, _options(rcond, damping, None), want_proj=False)
     P = np.eye(Jm.shape[1]) - X @ Jm
     return 0.5 * (P + P.T)

@@ -254,3 +254,49 @@ def test_gram_kernel_with_a_singular_subset_takes_the_svd(monkeypatch):
     X = contopt.continuous_inverse(J, h)
     assert _kernels(calls) == ["svd"]
     np.testing.assert_allclose(X, literal_continuous_inverse(J, h), atol=1e-10)
+
+
+# ---------------------------------------------------------------------- homogeneity
+_HOMOGENEOUS_CASES = [
+    (np.array([[1.0, 0.5, 0.0], [0.0, 1.0, 0.3]]), np.array([0.5, 0.3])),
+    (np.array([[1.0, 2.0, 3.0], [1.0, 2.0, 3.0]]), np.array([1.0, 1.0])),  # duplicate rows
+    (np.array([[1.0, 2.0, 3.0], [1.0, 2.0, 3.0]]), np.array([0.7, 0.2])),
+    (np.random.default_rng(3).normal(size=(4, 7)), np.array([1.0, 0.6, 0.0, 0.25])),
+]
+# from far below the square root of the smallest normal double (where squared norms
+# underflow) to the largest accepted entry (MAX_MAGNITUDE = 1e50)
+_SCALES = [10.0**e for e in (-300, -250, -200, -170, -160, -155, -100, -50, -8, 8, 30, 45)]
+
+
+@pytest.mark.parametrize("case", range(len(_HOMOGENEOUS_CASES)))
+def test_operators_are_homogeneous_over_the_double_range(case):
+    """``c X(cJ) = X(J)`` and ``P(cJ) = P(J)`` for every undamped operator."""
+    J, h = _HOMOGENEOUS_CASES[case]
+    W = np.diag(h)
+    Wc = np.diag(np.linspace(1.0, 0.2, J.shape[1]))
+    ref = {
+        "inverse": contopt.continuous_inverse(J, h),
+        "left": contopt.continuous_inverse_left(J, W),
+        "right": contopt.continuous_inverse_right(J, Wc),
+        "projector": contopt.null_space_projector(J, h),
+    }
+    for c in _SCALES:
+        got = {
+            "inverse": c * contopt.continuous_inverse(c * J, h),
+            "left": c * contopt.continuous_inverse_left(c * J, W),
+            "right": c * contopt.continuous_inverse_right(c * J, Wc),
+            "projector": contopt.null_space_projector(c * J, h),
+        }
+        for key, value in got.items():
+            err = np.abs(value - ref[key]).max() / max(1.0, np.abs(ref[key]).max())
+            assert err < 1e-12, f"{key} at c = {c:g}: {err:.3g}"
+
+
+def test_an_unrepresentable_inverse_is_a_named_error():
+    J0 = np.array([[1.0, 0.5, 0.0], [0.0, 1.0, 0.3]])
+    J = J0 * 1e-310  # subnormal entries
+    with pytest.raises(contopt.InputError, match="J: expected a matrix whose inverse is"):
+        contopt.continuous_inverse(J, [0.5, 0.3])
+    # the projector is scale-invariant: representable at any scale
+    P = contopt.null_space_projector(J, [0.5, 0.3])
+    np.testing.assert_allclose(P, contopt.null_space_projector(J0, [0.5, 0.3]), rtol=0, atol=1e-9)
