@@ -30,14 +30,11 @@ def _example_robot_data(relative: str) -> Path:
     try:
         files = importlib.metadata.files("example-robot-data") or []
     except importlib.metadata.PackageNotFoundError:
-        raise MissingDependency(
-            f"robot {relative!r} comes from the example-robot-data package, which is not "
-            "installed: pip install 'contopt[robots]'"
-        ) from None
+        raise MissingDependency(f"robot file {relative!r}", "example-robot-data", "robots") from None
     for f in files:
         if str(f).endswith("robots/" + relative):
             return Path(str(f.locate()))
-    raise MissingDependency(f"example-robot-data is installed but has no file {relative!r}")
+    raise InputError("robot", f"a file of the installed example-robot-data, {relative!r}", "none")
 
 
 _BUILTIN: dict[str, Callable[[], RobotModel]] = {
