@@ -30,7 +30,8 @@ def _example_robot_data(relative: str) -> Path:
     try:
         files = importlib.metadata.files("example-robot-data") or []
     except importlib.metadata.PackageNotFoundError:
-        raise MissingDependency(f"robot file {relative!r}", "example-robot-data", "robots") from None
+        what = f"robot file {relative!r}"
+        raise MissingDependency(what, "example-robot-data", "robots") from None
     for f in files:
         if str(f).endswith("robots/" + relative):
             return Path(str(f.locate()))
