@@ -679,9 +679,10 @@ def continuous_inverse(
     """
     Jm = as_matrix(J, "J")
     hv = as_activation(h, "h", Jm.shape[0])
-    k = _exponent(Jm, damping)
+    opts = _options(rcond, damping, max_subsets)  # checks damping before its use
+    k = _exponent(Jm, opts.damping)
     Js = np.ldexp(Jm, k) if k else Jm
-    X, _ = activated_inverse(Js, hv, None, _options(rcond, damping, max_subsets), want_proj=False)
+    X, _ = activated_inverse(Js, hv, None, opts, want_proj=False)
     return _unscaled(X, k, "J")
 
 
@@ -709,7 +710,7 @@ def continuous_inverse_left(
     Qm = as_matrix(Q, "Q")
     _, U, sigma = as_symmetric_activation(W, "W", Qm.shape[0], sym_tol, eig_tol)
     opts = _options(rcond, damping, max_subsets)
-    k = _exponent(Qm, damping)
+    k = _exponent(Qm, opts.damping)
     if k:
         Qm = np.ldexp(Qm, k)
     scale = float(np.linalg.norm(Qm))
@@ -744,7 +745,7 @@ def continuous_inverse_right(
     Jm = as_matrix(J, "J")
     _, U, sigma = as_symmetric_activation(W, "W", Jm.shape[1], sym_tol, eig_tol)
     opts = _options(rcond, damping, max_subsets)
-    k = _exponent(Jm, damping)
+    k = _exponent(Jm, opts.damping)
     if k:
         Jm = np.ldexp(Jm, k)
     scale = float(np.linalg.norm(Jm))
@@ -772,9 +773,10 @@ def null_space_projector(
     """
     Jm = as_matrix(J, "J")
     hv = as_activation(h, "h", Jm.shape[0])
-    k = _exponent(Jm, damping)  # the projector is scale-invariant: computed on 2^k J
+    opts = _options(rcond, damping, None)
+    k = _exponent(Jm, opts.damping)  # the projector is scale-invariant: computed on 2^k J
     if k:
         Jm = np.ldexp(Jm, k)
-    X, _ = activated_inverse(Jm, hv, None, _options(rcond, damping, None), want_proj=False)
+    X, _ = activated_inverse(Jm, hv, None, opts, want_proj=False)
     P = np.eye(Jm.shape[1]) - X @ Jm
     return 0.5 * (P + P.T)

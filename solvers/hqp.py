@@ -163,7 +163,9 @@ class HqpSolver(QPStackSolver):
             if c1:
                 self._widen(S.C[:c1] @ x, la[:c1], ua[:c1])
             if me:
-                tol = self.rcond * S.factors[i] * float(np.linalg.norm(levels[i].A))
+                # ||E|| of the normalised rows (f ||A|| in exact arithmetic), not
+                # f * ||A||: the norm of rows of 1e-200 underflows to 0
+                tol = self.rcond * float(np.linalg.norm(E))
                 V, N = _lock(E @ N, N, V, tol)
         final: dict[str, Any] | None = None
         if solved and N.shape[1]:

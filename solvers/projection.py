@@ -48,13 +48,15 @@ class ProjectionSolver(StackSolver):
 
     def velocity(self, levels: list[CompiledLevel]) -> Solution:
         hs = self.row_activations(levels)
-        dq, projs = self.hierarchy([lv.J for lv in levels], [lv.ref for lv in levels], hs)
+        Js, refs = self._in_range([lv.J for lv in levels], [lv.ref for lv in levels])
+        dq, projs = self.hierarchy(Js, refs, hs)
         return Solution(solver=self.name, level="velocity", dq=dq, projectors=projs, activations=hs)
 
     def torque(self, levels: list[CompiledLevel], L: FloatArray, bias: FloatArray) -> Solution:
         hs = self.row_activations(levels)
-        Jt = normalise_all([lv.J for lv in levels], L)
-        u, projs = self.hierarchy(Jt, [lv.ref for lv in levels], hs)
+        Jn = normalise_all([lv.J for lv in levels], L)
+        Jt, refs = self._in_range(Jn, [lv.ref for lv in levels])
+        u, projs = self.hierarchy(Jt, refs, hs)
         return Solution(
             solver=self.name,
             level="torque",
@@ -63,6 +65,34 @@ class ProjectionSolver(StackSolver):
             projectors=projs,
             activations=hs,
         )
+
+    def _in_range(
+        self, Js: list[FloatArray], refs: list[FloatArray]
+    ) -> tuple[list[FloatArray], list[FloatArray]]:
+        r"""The levels, each with its rows and reference scaled by a power of two when its
+        largest entry lies outside [2^-64, 2^64] (undamped laws only).
+
+        A level's contribution :math:`J^{H\oplus}(r - J\dot q)` and its projector do not
+        change when its rows and reference are multiplied by one factor, and a power of
+        two does so exactly; outside that range the rank tolerance's norm and the Gram
+        matrices underflow or overflow (tasks of 1e-200 lost their rank decisions). The
+        damped inverse is not homogeneous (``damping`` has the units of the rows): a
+        damped law takes its levels as they are."""
+        if self.options.damping > 0.0:
+            return Js, refs
+        out_J, out_r = list(Js), list(refs)
+        for i, J in enumerate(Js):
+            if J.size == 0:
+                continue
+            top = float(np.abs(J).max())
+            if top == 0.0 or _LOW <= top <= _HIGH or not np.isfinite(top):
+                continue
+            k = -int(np.frexp(top)[1])
+            out_J[i], out_r[i] = np.ldexp(J, k), np.ldexp(refs[i], k)
+        return out_J, out_r
+
+
+_LOW, _HIGH = 2.0**-64, 2.0**64
 
 
 def inverse_options(options: Any) -> InverseOptions:

@@ -87,10 +87,9 @@ class StackRows:
                 if not fin.all():
                     keep, C, lo, up = fin, C[fin], lo[fin], up[fin]
             if normalise:
-                rows = E.shape[0] + C.shape[0]
-                sq = float(np.vdot(E, E)) + float(np.vdot(C, C))
-                if rows and sq > 0.0 and np.isfinite(sq):
-                    f = self.factors[k] = float(np.sqrt(rows / sq))
+                f = _rms_factor(E, C)
+                if f != 1.0:
+                    self.factors[k] = f
                     E, e, C, lo, up = f * E, f * e, f * C, f * lo, f * up
             Es.append(E)
             es.append(e)
@@ -255,3 +254,22 @@ def check_settings(settings: dict[str, Any], what: str) -> dict[str, Any]:
         if isinstance(v, float | np.floating) and not np.isfinite(v):
             raise InputError(f"{what} setting {key!r}", "a finite number", repr(v))
     return settings
+
+
+def _rms_factor(E: FloatArray, C: FloatArray) -> float:
+    """The factor that gives the rows of ``[E; C]`` a unit root-mean-square norm (1 for
+    no rows or zero rows).
+
+    The sum of squares is taken on the rows scaled by a power of two (exact) that brings
+    their largest entry into [0.5, 1): entries of 1e-200 (or 1e40) have squares that
+    underflow (overflow), and the level would be left unnormalised."""
+    rows = E.shape[0] + C.shape[0]
+    if rows == 0:
+        return 1.0
+    top = max(float(np.abs(E).max()) if E.size else 0.0, float(np.abs(C).max()) if C.size else 0.0)
+    if top == 0.0 or not np.isfinite(top):
+        return 1.0
+    k = -int(np.frexp(top)[1])
+    Es, Cs = np.ldexp(E, k), np.ldexp(C, k)
+    sq = float(np.vdot(Es, Es)) + float(np.vdot(Cs, Cs))
+    return float(np.ldexp(np.sqrt(rows / sq), k))

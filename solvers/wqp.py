@@ -111,7 +111,7 @@ class WqpSolver(QPStackSolver):
         M = np.eye(n) if L is None else L.T
         F = np.vstack([sq[:, None] * S.E, np.sqrt(self.damping) * M])
         f = np.concatenate([sq * S.lo[: S.me], np.zeros(n)])
-        qp = LevelQP(F, f, S.C, S.lo[S.me :], S.up[S.me :], 0)
+        qp = LevelQP(*_in_range(F, f, S.C, S.lo[S.me :], S.up[S.me :]), 0)
         try:
             res = self._solve_qp(("wqp",), qp, None, "weighted QP")
         except InfeasibleProblem as exc:
@@ -152,3 +152,36 @@ def _first_infeasible(S: StackRows) -> int | None:
         ):
             return k
     return None
+
+
+_LOW, _HIGH = 2.0**-64, 2.0**64
+
+
+def _power_of_two(top: FloatArray) -> FloatArray:
+    """Exponents ``k`` bringing each ``top > 0`` into [0.5, 1); 0 where ``top`` is in
+    [2^-64, 2^64], zero or not finite (those are left as they are)."""
+    k = -np.frexp(top)[1]
+    keep = (top == 0.0) | ~np.isfinite(top) | ((top >= _LOW) & (top <= _HIGH))
+    return np.where(keep, 0, k)
+
+
+def _in_range(
+    F: FloatArray, f: FloatArray, C: FloatArray, lo: FloatArray, up: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """The same QP with its numbers in a range the backends' absolute tolerances suit.
+
+    The least squares ``||F x - f||^2`` (damping rows included) times one power of two
+    squared, and each constraint row (with its bounds) times its own power of two,
+    define the same minimiser and feasible set, exactly (powers of two); without it a
+    stack of rows of 1e20 was reported infeasible by DAQP. Only numbers outside
+    [2^-64, 2^64] are scaled: the problems of usual units are passed as they are."""
+    if F.size:
+        kF = int(_power_of_two(np.array([np.abs(F).max()]))[0])
+        if kF:
+            F, f = np.ldexp(F, kF), np.ldexp(f, kF)
+    if C.shape[0]:
+        kC = _power_of_two(np.abs(C).max(axis=1))
+        if kC.any():
+            C = np.ldexp(C, kC[:, None])
+            lo, up = np.ldexp(lo, kC), np.ldexp(up, kC)
+    return F, f, C, lo, up

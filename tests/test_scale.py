@@ -1,0 +1,84 @@
+"""Every law at any scale of the double range (issue: no silent wrong answer at any
+scale): a level's rows and target multiplied by one factor leave the answer of the
+projection laws and of the hierarchical QPs unchanged, and a weighted QP of large
+numbers is solved, not reported infeasible."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import contopt
+from contopt import Inequality, Task
+
+# a task level that scales, over a posture that does not; duplicate rows test the rank
+# decisions (whose norm underflowed below about 1e-154)
+_RNG = np.random.default_rng(0)
+_J = _RNG.normal(size=(3, 7))
+_R = _RNG.normal(size=3)
+_CASES = {
+    "full rank": (_J, _R),
+    "duplicate rows": (np.vstack([_J[:2], _J[:1]]), np.r_[_R[:2], _R[:1]]),
+}
+_POSTURE = Task(np.eye(7), 0.1 * _RNG.normal(size=7))
+_Q = np.r_[0.95, -0.93, _RNG.uniform(-0.5, 0.5, 5)]  # two joints in their bands (h 0.25, 0.5)
+_SCALES = (1e-300, 1e-200, 1e-100, 1e-20, 1e20, 1e45)
+
+
+def _laws() -> list[str]:
+    return [s for s in contopt.available_solvers() if not s.startswith("wqp-")]
+
+
+def _task_stack(c: float, J: np.ndarray, r: np.ndarray) -> list:
+    return [Task(c * J, c * r), _POSTURE]
+
+
+def _limit_stack(c: float) -> list:
+    lo, hi = -1.1 * np.ones(7), 1.1 * np.ones(7)
+    return [
+        Inequality(c * np.eye(7), c * _Q, c * lo, c * hi, buffer=c * 0.3, gain=10.0),
+        Task(c * _J, c * _R),
+        Task(c * np.eye(7), c * 0.1 * _Q),
+    ]
+
+
+@pytest.mark.parametrize("name", _laws())
+def test_a_scaled_level_leaves_the_answer_unchanged(name: str) -> None:
+    solver = contopt.make_solver(name)
+    # the QP backends' own declared accuracy (first-order ones: about 1e-6 here)
+    tol = max(1e-12, 10.0 * getattr(solver, "tol", 0.0))
+    for case, (J, r) in _CASES.items():
+        ref = solver.solve_velocity(_task_stack(1.0, J, r)).dq
+        for c in _SCALES:
+            dq = solver.solve_velocity(_task_stack(c, J, r)).dq
+            err = float(np.abs(dq - ref).max())
+            assert err < tol * max(1.0, float(np.abs(ref).max())), f"{case}, c = {c:g}: {err:.3g}"
+
+
+@pytest.mark.parametrize("name", ["continuous", "pinv"])
+def test_fractional_activations_at_any_scale(name: str) -> None:
+    solver = contopt.make_solver(name)
+    ref = solver.solve_velocity(_limit_stack(1.0))
+    assert any(0.0 < h < 1.0 for h in ref.activations[0]) or name == "pinv"
+    for c in _SCALES:
+        sol = solver.solve_velocity(_limit_stack(c))
+        np.testing.assert_allclose(sol.activations[0], ref.activations[0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(sol.dq, ref.dq, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("name", [s for s in contopt.available_solvers() if s.startswith("wqp-")])
+def test_weighted_qp_of_large_numbers_is_solved(name: str) -> None:
+    """The weighted QP's damping is absolute (its definition, as pink's), so it is not
+    homogeneous towards small numbers; towards large ones the damping vanishes and the
+    answer is the undamped one, which the backend must find (DAQP called rows of 1e20
+    infeasible before the QP was brought into range)."""
+    solver = contopt.make_solver(name)
+
+    def stack(c: float) -> list:
+        return [Task(c * _J, c * _R), Task(c * np.eye(7), c * 0.1 * _Q)]
+
+    ref = solver.solve_velocity(stack(1.0)).dq  # damping 1e-12 of costs of order 1
+    for c in (1e20, 1e45):
+        dq = solver.solve_velocity(stack(c)).dq
+        err = float(np.abs(dq - ref).max())
+        assert err < 1e-6 * max(1.0, float(np.abs(ref).max())), f"c = {c:g}: {err:.3g}"
