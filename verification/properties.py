@@ -85,6 +85,20 @@ def check_matches_literal(op: Operator, J: FloatArray, h: FloatArray) -> dict[st
     return {"err": err, "tol": tol}
 
 
+# ------------------------------------------------------------------ 2b. homogeneity
+def check_homogeneity(op: Operator, J: FloatArray, h: FloatArray, exponent: int) -> dict[str, float]:
+    """``c op(cJ, h) = op(J, h)`` at ``c = 10^exponent``: the undamped inverse is
+    homogeneous of degree -1, over the whole double range (its rank tolerance is
+    relative, so a change of units changes nothing)."""
+    c = 10.0**exponent
+    tol = _tol(J)
+    ref = op(J, h)
+    err = float(np.abs(c * op(c * J, h) - ref).max(initial=0.0))
+    if not err <= tol:  # NaN fails too
+        _fail("c op(cJ, h) differs from op(J, h)", err=err, tol=tol, c=c)
+    return {"err": err, "tol": tol}
+
+
 # ------------------------------------------------------------------ 3. continuity
 def lipschitz_modulus(J: FloatArray, rcond: float = RCOND) -> float:
     r"""Stated modulus :math:`L = \max_{S, i\notin S}\|J^+_{S\cup i} - J^+_S\|_2`.

@@ -460,6 +460,21 @@ def _cases() -> list[Case]:
                 "equals the literal sum over all 2^m subsets of the coupling matrices",
             )
         )
+    # the negative control: pinv(HJ)H with a tolerance on ||J||_F computed as is (its
+    # square underflows below about 1e-154), as a direct implementation would
+    for name, op, exp in (("continuous_inverse", _lib, "pass"), ("pinv(HJ)H", _bad, "fail")):
+        out.append(
+            Case(
+                "homogeneous",
+                name,
+                exp,
+                st.tuples(mixed, st.integers(-300, 45)),
+                lambda x, op=op: pr.check_homogeneity(op, x[0].J, x[0].h, x[1]),
+                "(7)",
+                "c J^{H(+)}(cJ) = J^{H(+)}(J) for c = 10^k, k in [-300, 45] (entries are "
+                "refused above 1e50)",
+            )
+        )
     for name, op in OPERATORS.items():
         out.append(
             Case(
