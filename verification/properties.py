@@ -86,7 +86,9 @@ def check_matches_literal(op: Operator, J: FloatArray, h: FloatArray) -> dict[st
 
 
 # ------------------------------------------------------------------ 2b. homogeneity
-def check_homogeneity(op: Operator, J: FloatArray, h: FloatArray, exponent: int) -> dict[str, float]:
+def check_homogeneity(
+    op: Operator, J: FloatArray, h: FloatArray, exponent: int
+) -> dict[str, float]:
     """``c op(cJ, h) = op(J, h)`` at ``c = 10^exponent``: the undamped inverse is
     homogeneous of degree -1, over the whole double range (its rank tolerance is
     relative, so a change of units changes nothing)."""
