@@ -46,9 +46,10 @@ def test_the_sequence_is_read_in_order() -> None:
     tr = _trace()
     assert push.push_window(tr) == (1000, 3000, 2000)
     assert math.isclose(push.free_motion("J3")({}, tr), np.degrees(0.5 * 1.0), rel_tol=1e-2)
-    assert math.isclose(push.motion_before_band("J6")({}, tr), np.degrees(0.2), rel_tol=1e-2)
+    assert math.isclose(push.free_motion("J6")({}, tr), np.degrees(0.2), rel_tol=1e-2)
     assert math.isclose(push.band_in_push("J6")({}, tr), 0.6, rel_tol=1e-9)
-    assert math.isclose(push.takeover("J4", after="J6")({}, tr), np.degrees(0.15), rel_tol=2e-2)
+    # J4 still before J6 enters its band, moving after: it takes over
+    assert push.takeover("J4", after="J6")({}, tr) > 100.0
     assert push.locked("J3", held_by=("J3", "J4"))({}, tr) == 0.0
 
 
@@ -57,6 +58,10 @@ def test_each_measure_fails_where_the_story_does() -> None:
     assert push.locked("J3", held_by=("J3", "J4"))({}, _trace(j4_band=False)) == math.inf
     # J3 keeps moving to the end of the push: the ratio is 1, not a lock
     assert push.locked("J3", held_by=("J3", "J4"))({}, _trace(j3_stops=False)) == 1.0
+    # J4 moving at one speed all along: it does not take over
+    arrays, meta = _trace()
+    arrays["dq"][1000:3000, 3] = 0.3
+    assert math.isclose(push.takeover("J4", after="J6")({}, (arrays, meta)), 1.0)
     # J6 never enters its band: nothing to take over, and J6 moves through the push
     tr = _trace(j6_band=False)
     assert push.takeover("J4", after="J6")({}, tr) == 0.0

@@ -215,3 +215,31 @@ def test_reach_runs_on_other_arms(robot: str) -> None:
     np.testing.assert_allclose(res.trace.q[0], q0, atol=1e-2)
     lo, hi = rb.q_min, rb.q_max
     assert np.all(q0 >= lo + 0.2 * (hi - lo)) and np.all(q0 <= hi - 0.2 * (hi - lo))
+
+
+def test_fig8_sequence_on_the_puma() -> None:
+    """puma_force (quick scale) with the continuous law: the paper's Fig. 8 story, as
+    the claim rows read it; "J4 then takes over from J6" is the departure the scenario
+    file documents (J4 already moves before J6 enters its band)."""
+    from contopt.report.claims import CLAIMS
+    from contopt.sim import quick
+
+    sc = quick("puma_force")
+    res = simulate(sc, "continuous")
+    assert not res.metrics["diverged"] and res.metrics["contact_steps"] == 0
+    arrays = {k: getattr(res.trace, k) for k in ("t", "q", "dq", "activations")}
+    tr = (arrays, res.meta)
+    got = {c.key: c.measure(res.metrics, tr) for c in CLAIMS if c.scenario == "puma_force"}
+    holds = {
+        c.key: (got[c.key] >= c.threshold if c.above else got[c.key] <= c.threshold)
+        for c in CLAIMS
+        if c.scenario == "puma_force"
+    }
+    assert holds == {
+        "puma-free": True,
+        "puma-wrist": True,
+        "puma-wrist-limit": True,
+        "puma-takeover": False,
+        "puma-resists": True,
+        "puma-recovers": True,
+    }, got

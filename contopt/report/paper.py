@@ -239,15 +239,15 @@ def _lock_marks(axs: list[Any], runs: list[Run]) -> None:
         color = _style(law, arrays["t"].size).get("color", "0.2")
         for ax in axs:
             ax.axvline(t, color=color, lw=0.9, ls=":")
-        axs[-1].annotate(
+        axs[-1].text(  # right, mid-height: clear of the curves (0 or 1 there) and the label
+            0.99,
+            0.66 - 0.1 * i,
             f"{law}: {row} enters its band, t = {t:.2f} s",
-            xy=(t, 0.5),
-            xytext=(-4, -12 * i),
-            textcoords="offset points",
+            transform=axs[-1].transAxes,
             fontsize=figs.FONT,
             color=color,
             ha="right",
-            va="center",
+            va="top",
         )
 
 

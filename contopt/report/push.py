@@ -87,20 +87,6 @@ def free_motion(joint: str) -> Any:
     return measure
 
 
-def motion_before_band(joint: str) -> Any:
-    """``measure``: how far ``joint`` moves during the push before it enters its band
-    (to the end of the push if it never does) [deg]."""
-
-    def measure(m: dict[str, Any], tr: Trace | None) -> float | None:
-        if tr is None or (w := push_window(tr)) is None:
-            return None
-        k0, k1, _ = w
-        k = band_entry(tr, joint)
-        return motion_deg(tr, joint, k0, (k1 if k is None else k) + 1)
-
-    return measure
-
-
 def band_in_push(joint: str) -> Any:
     """``measure``: the largest activation of ``joint``'s limit rows during the push."""
 
@@ -116,16 +102,25 @@ def band_in_push(joint: str) -> Any:
 
 
 def takeover(joint: str, after: str) -> Any:
-    """``measure``: how far ``joint`` moves during the push after ``after`` has entered
-    its band [deg]; 0 when ``after`` never enters it (nothing to take over)."""
+    """``measure``: the mean speed of ``joint`` during the push after ``after`` has
+    entered its band, over its mean speed from the push's start to that entry: above 1
+    when ``joint`` is used instead of ``after`` once ``after`` is held; 0 when ``after``
+    never enters its band (nothing to take over)."""
 
     def measure(m: dict[str, Any], tr: Trace | None) -> float | None:
         if tr is None or (w := push_window(tr)) is None:
             return None
+        k0, k1, _ = w
         k = band_entry(tr, after)
         if k is None:
             return 0.0
-        return motion_deg(tr, joint, k, w[1] + 1)
+        j = joint_index(tr[1], joint)
+        dq = tr[0]["dq"]
+        if j is None or k1 > dq.shape[0] or not (k0 < k < k1):
+            return None
+        before = float(np.abs(dq[k0:k, j]).mean())
+        after_ = float(np.abs(dq[k:k1, j]).mean())
+        return after_ / before if before > 0 else math.inf
 
     return measure
 
