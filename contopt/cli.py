@@ -1,4 +1,4 @@
-"""Command line: ``contopt verify | bench | run | report``.
+"""Command line: ``contopt verify | bench | run | report | figure | sweep``.
 
 Every failure ends with one line on stderr and a non-zero status: a usage error (2), a
 contopt error such as a missing or malformed scenario file (2), a command whose optional
@@ -41,6 +41,7 @@ NEEDS: dict[str, tuple[str, tuple[str, ...]]] = {
     "run": ("sim", ("contopt.sim",)),
     "report": ("report", ("contopt.report", "contopt.sim", "contopt.verification.runner")),
     "figure": ("report", ("contopt.report.traces", "matplotlib", "contopt.sim")),
+    "sweep": ("sweep", ("contopt.sweep.cli", "distributed", "pyarrow", "matplotlib")),
 }
 
 #: Top-level modules of contopt's optional dependencies (an extra of ``pyproject.toml``).
@@ -66,6 +67,9 @@ OPTIONAL = frozenset(
         "pink",
         "mink",
         "example_robot_data",  # a data package (robots extra): no module, files only
+        "dask",
+        "distributed",
+        "pyarrow",
     }
 )
 
@@ -168,6 +172,13 @@ def _report(args: argparse.Namespace) -> int:
     from contopt import report
 
     return report.main_report(args)
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    """``contopt sweep SPEC.toml --out DIR``: see :mod:`contopt.sweep.cli`."""
+    from contopt.sweep.cli import main as sweep_main
+
+    return sweep_main(args)
 
 
 def _positive_seconds(text: str) -> float:
@@ -275,6 +286,14 @@ def build_parser() -> argparse.ArgumentParser:
     fig.add_argument("--from", dest="source", default="reports/latest", help="report folder")
     fig.add_argument("--out", default=None, help="output folder (default: the report's figures/)")
     fig.set_defaults(func=_figure)
+
+    from contopt.sweep.options import add_arguments as sweep_arguments  # argparse only
+
+    sw = sub.add_parser(
+        "sweep", help="statistical comparison of the laws over many drawn runs, on Dask"
+    )
+    sweep_arguments(sw)
+    sw.set_defaults(func=_sweep)
     return p
 
 

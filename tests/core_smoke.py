@@ -62,6 +62,9 @@ OPTIONAL: dict[str, str] = {
     # a data package (URDF files under its cmeel prefix, found with importlib.metadata):
     # no module of that name exists, the entry keeps the tables complete
     "example-robot-data": "example_robot_data",
+    "dask": "dask",
+    "distributed": "distributed",
+    "pyarrow": "pyarrow",
 }
 
 #: Distributions a core install may import.
@@ -74,6 +77,7 @@ COMMANDS: dict[str, tuple[list[str], str]] = {
     "bench": (["bench", "inverse"], "bench"),
     "verify": (["verify"], "verify"),
     "figure": (["figure", "list"], "report"),
+    "sweep": (["sweep", "sweep.toml"], "sweep"),
 }
 
 

@@ -18,6 +18,7 @@ Layers, lowest first (a module may import its own layer or a lower one)::
     sim           contopt.sim.*
     verification  contopt.verification.* (uses sim's scenarios, runs the CLI in processes)
     bench, report contopt.bench.*, contopt.report.* (one layer; neither imports the other)
+    sweep         contopt.sweep.* (the same layer: it uses the report's writers and claims)
     cli           contopt.cli
 
 Rules:
@@ -87,6 +88,7 @@ LAYERS = {
     "verification": 5,
     "bench": 6,
     "report": 6,
+    "sweep": 6,
     "cli": 7,
 }
 

@@ -1,0 +1,162 @@
+"""``contopt sweep SPEC.toml --out DIR``: the arguments and what the command does.
+
+:func:`add_arguments` declares the options on a parser (the ``contopt sweep``
+sub-command's, or ``python -m contopt.sweep``'s); :func:`main` runs the command:
+
+1. read the sweep file and plan its runs (every sample with every solver);
+2. read ``DIR``'s dataset: the runs whose rows are there are done (``--retry-failed``:
+   except those recorded ``error`` or ``lost``); ``--plan`` prints the plan, what is
+   missing and the projection of a 10,000-run sweep, and stops;
+3. run the missing ones on Dask (a LocalCluster of ``--workers`` processes, or the
+   cluster at ``--scheduler``), writing rows as they finish; the session's figures
+   (throughput, memory per worker, per-task overhead) go to ``DIR/sessions.jsonl``;
+4. write each non-``ok`` sample's scenario to ``DIR/samples/<sample_id>.toml``, the
+   page ``DIR/index.html`` (and ``report.md``), and print the re-run commands of the
+   runs that could not be made.
+
+Exit status: 0, or 1 when some runs could not be made (``error`` / ``lost``: the page
+lists them at its top), as ``contopt report`` does; errors in the sweep file are
+``SweepError`` (a ``ScenarioError``: status 2 from the command line).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import os
+import sys
+import time
+from dataclasses import asdict
+from pathlib import Path
+from typing import Any
+
+from contopt.sweep.plan import RunTask, make_plan
+from contopt.sweep.spec import SweepError, SweepSpec, read_sweep
+from contopt.sweep.store import FolderLock, compact, read_rows, remove_temporaries
+
+#: Statuses that are results (not made again by ``--retry-failed``).
+RESULTS = ("ok", "diverged", "failed")
+
+
+def default_out(spec: SweepSpec) -> Path:
+    return Path("reports") / "sweeps" / spec.name
+
+
+def missing_runs(
+    tasks: list[RunTask], rows: list[dict[str, Any]], retry_failed: bool
+) -> list[RunTask]:
+    """The planned runs with no row (or, with ``retry_failed``, a row that is no result)."""
+    done = {r["run_id"] for r in rows if not retry_failed or r.get("status") in RESULTS}
+    return [t for t in tasks if t.run_id not in done]
+
+
+def read_sessions(folder: Path) -> list[dict[str, Any]]:
+    """The sessions recorded in ``folder/sessions.jsonl`` (a line cut short is skipped)."""
+    path = folder / "sessions.jsonl"
+    out = []
+    if path.is_file():
+        for line in path.read_text().splitlines():
+            try:
+                out.append(json.loads(line))
+            except json.JSONDecodeError:
+                continue
+    return out
+
+
+def main(args: argparse.Namespace) -> int:
+    """Run ``contopt sweep`` with parsed ``args`` (see the module docstring)."""
+    spec = read_sweep(args.spec)
+    folder = Path(args.out) if args.out else default_out(spec)
+    if args.resume and not (folder / "sweep.toml").is_file():
+        raise SweepError(f"{folder}: --resume: no sweep here (no sweep.toml)")
+    tasks = make_plan(spec)
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "sweep.toml").write_text(spec.text, encoding="utf-8")
+    rows = read_rows(folder).rows
+    todo = missing_runs(tasks, rows, args.retry_failed)
+    planned = {t.run_id for t in tasks}
+    earlier = len(tasks) - len(todo)
+    if args.plan:
+        from contopt.sweep.scale import plan_text
+
+        print(plan_text(spec, tasks, todo, rows, read_sessions(folder), folder))
+        return 0
+    if todo and not args.report_only:
+        with FolderLock(folder):
+            remove_temporaries(folder)
+            session = _run(spec, todo, folder, args, earlier, len(tasks))
+            with (folder / "sessions.jsonl").open("a") as fh:
+                fh.write(json.dumps(asdict(session)) + "\n")
+            compact(folder)
+        rows = read_rows(folder).rows
+    mine = [r for r in rows if r["run_id"] in planned]
+    by_id = {t.run_id: t for t in tasks}
+    bad = [r for r in mine if r.get("status") != "ok"]
+    samples = folder / "samples"
+    for r in bad:
+        samples.mkdir(exist_ok=True)
+        t = by_id[r["run_id"]]
+        (samples / f"{t.sample.sample_id}.toml").write_text(t.sample.text, encoding="utf-8")
+    if not args.no_report:
+        from contopt.sweep.page import write_page
+
+        index = write_page(spec, tasks, mine, read_sessions(folder), folder)
+        print(f"contopt sweep {spec.name}: page {index}")
+    unmade = [r for r in mine if r.get("status") in ("error", "lost")]
+    counts = {s: sum(r.get("status") == s for r in mine) for s in RESULTS + ("error", "lost")}
+    shown = ", ".join(f"{n} {s}" for s, n in counts.items() if n)
+    print(
+        f"contopt sweep {spec.name}: {len(mine)}/{len(tasks)} runs in {folder / 'results'}"
+        + (f" ({shown})" if shown else "")
+    )
+    for r in unmade:
+        t = by_id[r["run_id"]]
+        print(f"  {r['status']}: {t.command(str(folder))}  # {r.get('cause')}")
+    return 1 if unmade or len(mine) < len(tasks) else 0
+
+
+def _run(
+    spec: SweepSpec,
+    todo: list[RunTask],
+    folder: Path,
+    args: argparse.Namespace,
+    earlier: int,
+    total: int,
+) -> Any:
+    import dask
+    from distributed import Client, LocalCluster
+
+    from contopt.sweep.run import execute
+
+    cluster = None
+    if args.scheduler:
+        client = Client(args.scheduler, timeout="30s")
+    else:
+        n = args.workers or os.cpu_count() or 1
+        with dask.config.set({"distributed.scheduler.allowed-failures": spec.retries}):
+            cluster = LocalCluster(
+                n_workers=n,
+                threads_per_worker=1,
+                processes=True,
+                dashboard_address=None,
+                silence_logs=logging.ERROR,
+            )
+        client = Client(cluster)
+    try:
+        return execute(
+            spec,
+            todo,
+            folder,
+            client,
+            earlier=earlier,
+            total=total,
+            flush_seconds=args.flush_seconds,
+        )
+    finally:
+        t0 = time.monotonic()
+        client.close()
+        if cluster is not None:
+            cluster.close()
+        if time.monotonic() - t0 > 5:
+            print("contopt sweep: the cluster took long to stop", file=sys.stderr)

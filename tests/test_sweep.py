@@ -1,0 +1,356 @@
+"""``contopt sweep`` on real Dask clusters that the tests start: a LocalCluster, a
+scheduler and two workers as separate processes, a worker killed mid-sweep, a sweep
+interrupted (SIGINT) and resumed, a corrupt part, malformed sweep files.
+
+Every sweep here is the same small one (exp1's quick variant cut to 0.6 s of simulated
+time, 6 samples, 2 solvers: 12 runs of about half a second); the sweep that runs
+uninterrupted on the LocalCluster is the reference the others are compared with, row
+for row, up to the timing columns (:data:`contopt.sweep.worker.VOLATILE`).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+pytest.importorskip("distributed")
+pytest.importorskip("pyarrow")
+
+from contopt.sweep.plan import make_plan  # noqa: E402
+from contopt.sweep.spec import SweepError, read_sweep  # noqa: E402
+from contopt.sweep.store import read_rows  # noqa: E402
+from contopt.sweep.worker import VOLATILE  # noqa: E402
+
+DASK = Path(sys.executable).parent / "dask"
+
+SWEEP = """
+name = "tiny"
+scenario = "exp1"
+duration = {duration}
+samples = {samples}
+seed = 3
+solvers = ["continuous", "pinv"]
+
+[draw]
+target = {{kind = "uniform", low = [-0.04, -0.04, 0.0], high = [0.04, 0.04, 0.0]}}
+gain.visual = {{kind = "loguniform", low = 0.7, high = 1.4}}
+q0 = {{kind = "normal", std = 1.0}}
+"""
+
+
+def sweep_command(*args: str) -> list[str]:
+    """The command line of ``contopt sweep`` (one place to change it)."""
+    return [str(Path(sys.executable).parent / "contopt"), "sweep", *args]
+
+
+def sweep(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        sweep_command(*args), capture_output=True, text=True, timeout=timeout, cwd="/tmp"
+    )
+
+
+def spec_file(folder: Path, duration: float = 0.6, samples: int = 6) -> Path:
+    p = folder / "tiny.toml"
+    p.write_text(SWEEP.format(duration=duration, samples=samples))
+    return p
+
+
+def rows_by_id(folder: Path) -> dict[str, dict[str, Any]]:
+    return {r["run_id"]: r for r in read_rows(folder, quiet=True).rows}
+
+
+def stable(row: dict[str, Any]) -> dict[str, Any]:
+    """A row without the columns that depend on the machine, its load or the worker."""
+    return {k: v for k, v in row.items() if k not in VOLATILE}
+
+
+def same(a: Any, b: Any) -> bool:
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    return bool(a == b)
+
+
+def assert_same_rows(got: dict[str, dict[str, Any]], want: dict[str, dict[str, Any]]) -> None:
+    assert sorted(got) == sorted(want)
+    for k in want:
+        g, w = stable(got[k]), stable(want[k])
+        keys = set(g) | set(w)
+        diff = [c for c in sorted(keys) if not same(g.get(c), w.get(c))]
+        assert not diff, (k, {c: (g.get(c), w.get(c)) for c in diff})
+
+
+@pytest.fixture(scope="module")
+def reference(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, dict]]:
+    """The small sweep on a LocalCluster of two workers, uninterrupted."""
+    d = tmp_path_factory.mktemp("reference")
+    spec = spec_file(d)
+    r = sweep(str(spec), "--out", str(d / "out"), "--workers", "2")
+    assert r.returncode == 0, r.stderr
+    return spec, rows_by_id(d / "out")
+
+
+def test_local_cluster(reference: tuple[Path, dict[str, dict]]) -> None:
+    spec, rows = reference
+    tasks = make_plan(read_sweep(spec))
+    assert len(rows) == len(tasks) == 12
+    assert {r["status"] for r in rows.values()} == {"ok"}
+    assert len({r["worker"] for r in rows.values()}) >= 1
+    # paired: every sample with both solvers, on the same draw
+    by_sample: dict[str, set[str]] = {}
+    for r in rows.values():
+        by_sample.setdefault(r["sample_id"], set()).add(r["solver"])
+    assert all(s == {"continuous", "pinv"} for s in by_sample.values())
+    out = spec.parent / "out"
+    assert (out / "index.html").is_file()
+    page = (out / "index.html").read_text()
+    assert "exp1-chatter" in page and "bootstrap" in page
+
+
+class Cluster:
+    """A ``dask scheduler`` and ``dask worker`` processes on 127.0.0.1."""
+
+    def __init__(self, tmp: Path, workers: int = 2, allowed_failures: int = 3) -> None:
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
+        self.address = f"tcp://127.0.0.1:{port}"
+        log = (tmp / "dask.log").open("w")
+        env = {
+            **os.environ,
+            "PYTHONUNBUFFERED": "1",
+            "DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": str(allowed_failures),
+        }
+        self.scheduler = subprocess.Popen(
+            [str(DASK), "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+            stdout=log,
+            stderr=log,
+            env=env,
+            cwd=tmp,
+        )
+        self.workers = {
+            f"w{i}": subprocess.Popen(
+                [
+                    str(DASK),
+                    "worker",
+                    self.address,
+                    "--nthreads",
+                    "1",
+                    "--no-nanny",
+                    "--name",
+                    f"w{i}",
+                    "--no-dashboard",
+                    "--host",
+                    "127.0.0.1",
+                ],
+                stdout=log,
+                stderr=log,
+                env=env,
+                cwd=tmp,
+            )
+            for i in range(workers)
+        }
+        from distributed import Client
+
+        self.client = Client(self.address, timeout="30s")
+        self.client.wait_for_workers(workers, timeout=60)
+
+    def address_of(self, name: str) -> str:
+        info = self.client.scheduler_info()["workers"]
+        return next(a for a, w in info.items() if w.get("name") == name)
+
+    def stop(self) -> None:
+        self.client.close()
+        for p in [*self.workers.values(), self.scheduler]:
+            if p.poll() is None:
+                p.terminate()
+        for p in [*self.workers.values(), self.scheduler]:
+            try:
+                p.wait(10)
+            except subprocess.TimeoutExpired:
+                p.kill()
+
+
+@pytest.fixture
+def cluster(tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[Cluster]:
+    c = Cluster(tmp_path, allowed_failures=getattr(request, "param", 3))
+    try:
+        yield c
+    finally:
+        c.stop()
+
+
+def test_scheduler(
+    reference: tuple[Path, dict[str, dict]], cluster: Cluster, tmp_path: Path
+) -> None:
+    spec, want = reference
+    out = tmp_path / "out"
+    r = sweep(str(spec), "--out", str(out), "--scheduler", cluster.address)
+    assert r.returncode == 0, r.stderr
+    got = rows_by_id(out)
+    assert_same_rows(got, want)
+    workers = {cluster.address_of(n) for n in cluster.workers}
+    assert {r["worker"] for r in got.values()} <= workers
+
+
+def kill_mid_run(cluster: Cluster, tmp_path: Path) -> tuple[Any, set[str], dict, str]:
+    """Start a sweep on ``cluster``, kill worker w0 while it runs a run (after some rows
+    are written): the sweep's process, the killed runs, the rows before, w0's address."""
+    spec = spec_file(tmp_path, duration=1.5, samples=5)
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        sweep_command(
+            str(spec), "--out", str(out), "--scheduler", cluster.address,
+            "--flush-seconds", "0.1", "--no-report",
+        ),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd="/tmp",
+    )  # fmt: skip
+    victim = cluster.address_of("w0")
+    killed: set[str] = set()
+    before: dict[str, dict] = {}
+    deadline = time.monotonic() + 90
+    while time.monotonic() < deadline and proc.poll() is None:
+        before = rows_by_id(out)
+        running = cluster.client.processing(workers=[victim]).get(victim, [])
+        if before and running:
+            killed = {str(k).split("-")[1] for k in running}
+            cluster.workers["w0"].kill()
+            break
+        time.sleep(0.05)
+    if not killed:
+        proc.kill()
+        out_, err = proc.communicate()
+        pytest.fail(f"the sweep ended before a worker could be killed mid-run:\n{out_}{err}")
+    return proc, killed, before, victim
+
+
+def test_worker_killed(cluster: Cluster, tmp_path: Path) -> None:
+    """The run in flight on the killed worker is retried on the other one."""
+    proc, killed, before, victim = kill_mid_run(cluster, tmp_path)
+    _, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 0, stderr
+    after = rows_by_id(tmp_path / "out")
+    assert len(after) == 10
+    for k, row in before.items():  # no finished row lost (nor changed)
+        assert after[k] == row
+    for k in killed:
+        assert after[k]["status"] == "ok"
+        assert after[k]["worker"] != victim
+
+
+@pytest.mark.parametrize("cluster", [0], indirect=True)
+def test_worker_killed_no_retry_left(cluster: Cluster, tmp_path: Path) -> None:
+    """With no retry left (the scheduler's allowed-failures = 0), the killed run is
+    recorded ``lost`` with the cause, and its command runs it alone."""
+    proc, killed, before, _ = kill_mid_run(cluster, tmp_path)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 1, stderr
+    after = rows_by_id(tmp_path / "out")
+    assert len(after) == 10
+    lost = {k for k, r in after.items() if r["status"] == "lost"}
+    assert lost and lost <= killed
+    assert all("KilledWorker" in after[k]["cause"] for k in lost)
+    for k, row in before.items():
+        assert after[k] == row
+    commands = [line.split("  # ")[0].split(": ", 1)[1] for line in stdout.splitlines()
+                if line.startswith("  lost: ")]  # fmt: skip
+    assert len(commands) == len(lost)
+    argv = commands[0].split()
+    assert argv[0] == "contopt" and Path(argv[2]).is_file()
+    r = subprocess.run(
+        [sys.executable, "-m", "contopt.cli", *argv[1:], "--out", str(tmp_path / "alone")],
+        capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert r.returncode == 0 and ": ok;" in r.stdout, r.stdout + r.stderr
+
+
+def test_interrupt_and_resume(reference: tuple[Path, dict[str, dict]], tmp_path: Path) -> None:
+    spec, want = reference
+    out = tmp_path / "out"
+    args = (str(spec), "--out", str(out), "--workers", "2", "--flush-seconds", "0.1")
+    proc = subprocess.Popen(
+        sweep_command(*args),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd="/tmp",
+    )
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not list((out / "results").glob("part-*.parquet")):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=60)
+    partial = rows_by_id(out)
+    assert proc.returncode == 130, stderr
+    assert 0 < len(partial) < len(want), "the interruption came too late to test a resume"
+    for k, row in partial.items():
+        assert stable(row) == stable(want[k])
+    # a part cut short is detected, set aside, and its runs are made again
+    parts = sorted((out / "results").glob("part-*.parquet"))
+    data = parts[0].read_bytes()
+    parts[0].write_bytes(data[: len(data) // 2])
+    r = sweep(*args)
+    assert r.returncode == 0, r.stderr
+    assert "unreadable part set aside" in r.stderr
+    assert (out / "results" / "corrupt" / parts[0].name).is_file()
+    assert_same_rows(rows_by_id(out), want)
+    # and once complete, the same command runs nothing
+    r = sweep(*args, "--no-report")
+    assert r.returncode == 0 and "sweep tiny:" not in r.stderr
+
+
+@pytest.mark.parametrize(
+    ("body", "field"),
+    [
+        (
+            'scenario = "exp1"\nsamples = 2\nsolvers = ["pinv"]\n[draw]\n'
+            'gain.visual = {kind = "uniform", low = 2.0, high = 1.0}\n',
+            "draw.gain.visual.high",
+        ),
+        (
+            'scenario = "exp1"\nsamples = 2\nsolvers = ["pinv"]\n[draw]\n'
+            'gain.visual = {kind = "gaussian", std = 1.0}\n',
+            "draw.gain.visual.kind",
+        ),
+        ('scenario = "exp1"\nsamples = 0\nsolvers = ["pinv"]\n', "samples"),
+        ('scenario = "exp1"\nsamples = 2\nsolvers = ["nope"]\n', "solvers[0]"),
+        ('scenario = "exp1"\nsamples = 2\nsolvers = ["pinv"]\nsampels = 3\n', "sampels"),
+        (
+            'scenario = "exp1"\nsamples = 2\nsolvers = ["pinv"]\n[draw]\n'
+            'robot = {kind = "choice", values = ["ur5"]}\n',
+            "draw.robot",
+        ),
+        (
+            'scenario = "exp1"\nsamples = 2\nsolvers = ["pinv"]\n[draw]\ngain.wrist = 2.0\n',
+            "draw.gain.wrist",
+        ),
+        (
+            'scenario = "exp1"\nsamples = 2\nsolvers = ["pinv"]\n[draw]\n'
+            'buffer = {kind = "uniform", low = 2.0, high = 3.0}\n',
+            "draw.buffer",
+        ),
+    ],
+)
+def test_malformed_sweep_file(tmp_path: Path, body: str, field: str) -> None:
+    p = tmp_path / "bad.toml"
+    p.write_text(body)
+    with pytest.raises(SweepError) as err:
+        make_plan(read_sweep(p))
+    assert str(p) in str(err.value) and field in str(err.value), str(err.value)
+
+
+def test_malformed_sweep_file_command(tmp_path: Path) -> None:
+    p = tmp_path / "bad.toml"
+    p.write_text('scenario = "exp1"\nsamples = "many"\nsolvers = ["pinv"]\n')
+    r = sweep(str(p), "--out", str(tmp_path / "out"))
+    assert r.returncode == 2
+    assert r.stderr.count("\n") == 1 and f"{p}: samples: expected" in r.stderr, r.stderr
