@@ -29,7 +29,7 @@ def _trace(j4_band: bool = True, j6_band: bool = True, j3_stops: bool = True):
     q = np.cumsum(dq, axis=0) * 0.001
     a = np.zeros((T, len(ROWS)))
     if j6_band:
-        a[t >= 1.5, ROWS.index("J6_max")] = np.clip((t[t >= 1.5] - 1.5) * 2, 0, 0.6)
+        a[t >= 1.5, ROWS.index("J6_max")] = 0.6  # held (h > 0.5) from 1.5 s
     if j4_band:
         a[t >= 2.0, ROWS.index("J4_min")] = 0.3
     a[t >= 2.1, ROWS.index("J3_max")] = 0.4
@@ -58,6 +58,10 @@ def test_each_measure_fails_where_the_story_does() -> None:
     assert push.locked("J3", held_by=("J3", "J4"))({}, _trace(j4_band=False)) == math.inf
     # J3 keeps moving to the end of the push: the ratio is 1, not a lock
     assert push.locked("J3", held_by=("J3", "J4"))({}, _trace(j3_stops=False)) == 1.0
+    # J6 only at its band's edge (h <= 0.5): not held, nothing to take over
+    arrays, meta = _trace()
+    arrays["activations"][:, ROWS.index("J6_max")] *= 0.5
+    assert push.takeover("J4", after="J6")({}, (arrays, meta)) == 0.0
     # J4 moving at one speed all along: it does not take over
     arrays, meta = _trace()
     arrays["dq"][1000:3000, 3] = 0.3

@@ -220,7 +220,7 @@ def test_reach_runs_on_other_arms(robot: str) -> None:
 def test_fig8_sequence_on_the_puma() -> None:
     """puma_force (quick scale) with the continuous law: the paper's Fig. 8 story, as
     the claim rows read it; "J4 then takes over from J6" is the departure the scenario
-    file documents (J4 already moves before J6 enters its band)."""
+    file documents (J4 is already moving, and held, before J6 is)."""
     from contopt.report.claims import CLAIMS
     from contopt.sim import quick
 

@@ -405,8 +405,8 @@ CLAIMS: tuple[Claim, ...] = (
         "torque",
         "Joint 4 can then be used instead of 6",
         "Fig. 8",
-        "J4's mean speed in the push after J6 enters its band over its speed before "
-        "(0: J6 never does)",
+        "J4's mean speed in the push once J6 is held (h > 0.5) over its speed before "
+        "(0: J6 never is)",
         push.takeover("J4", after="J6"),
         1.5,
         True,

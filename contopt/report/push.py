@@ -53,14 +53,15 @@ def activation_of(tr: Trace, joint: str) -> np.ndarray | None:
     return np.nan_to_num(a[:, rows], nan=0.0).max(axis=1)
 
 
-def band_entry(tr: Trace, joint: str) -> int | None:
-    """First sample of the push at which ``joint`` is in its band (activation > 0)."""
+def band_entry(tr: Trace, joint: str, level: float = 0.0) -> int | None:
+    """First sample of the push at which ``joint``'s activation exceeds ``level`` (0: it
+    is in its band; 0.5: it is held, halfway into the band)."""
     w = push_window(tr)
     h = activation_of(tr, joint)
     if w is None or h is None:
         return None
     k0, k1, _ = w
-    hits = np.flatnonzero(h[k0:k1] > 0.0)
+    hits = np.flatnonzero(h[k0:k1] > level)
     return k0 + int(hits[0]) if hits.size else None
 
 
@@ -101,17 +102,26 @@ def band_in_push(joint: str) -> Any:
     return measure
 
 
+#: Activation from which a joint counts as held by its limit (``takeover``).
+HELD = 0.5
+
+
 def takeover(joint: str, after: str) -> Any:
-    """``measure``: the mean speed of ``joint`` during the push after ``after`` has
-    entered its band, over its mean speed from the push's start to that entry: above 1
-    when ``joint`` is used instead of ``after`` once ``after`` is held; 0 when ``after``
-    never enters its band (nothing to take over)."""
+    """``measure``: the mean speed of ``joint`` during the push once ``after`` is held
+    by its limit (activation above :data:`HELD`), over its mean speed from the push's
+    start to then: above 1 when ``joint`` is used instead of ``after``; 0 when ``after``
+    is never held (nothing to take over).
+
+    Held, not merely in its band: a joint that starts at its band's edge enters it at
+    once, and the speed before would then be the push's first instants (a search found
+    pushes that passed a first-entry version of this measure with J4 speeding up for
+    another reason, see puma_force.toml)."""
 
     def measure(m: dict[str, Any], tr: Trace | None) -> float | None:
         if tr is None or (w := push_window(tr)) is None:
             return None
         k0, k1, _ = w
-        k = band_entry(tr, after)
+        k = band_entry(tr, after, HELD)
         if k is None:
             return 0.0
         j = joint_index(tr[1], joint)
