@@ -57,7 +57,7 @@ class StackSolver:
             raise InputError(
                 f"options of solver {cls.name or cls.__name__!r}",
                 f"some of ({', '.join(params)})",
-                str(exc),
+                str(exc).removeprefix("got "),
             ) from exc
         return super().__new__(cls)
 

@@ -17,6 +17,7 @@ call costs microseconds; fewer calls is what makes a step fast).
 
 from __future__ import annotations
 
+import inspect
 from typing import Any, ClassVar
 
 import numpy as np
@@ -168,7 +169,21 @@ class QPStackSolver(StackSolver):
         self, tolerance: float | None = None, check_kkt: bool = False, **settings: Any
     ) -> None:
         check_settings(settings, f"{self.backend_name} backend")
-        self.backend: Backend = make_backend(self.backend_name, **settings)
+        try:
+            self.backend: Backend = make_backend(self.backend_name, **settings)
+        except InputError as exc:  # an unknown name: say what the solver itself takes too
+            own = [
+                p
+                for c in type(self).__mro__
+                if "__init__" in vars(c) and c is not object
+                for p in inspect.signature(vars(c)["__init__"]).parameters
+                if p not in ("self", "settings")
+            ]
+            raise InputError(
+                f"options of solver {self.name!r}",
+                f"its own ({', '.join(dict.fromkeys(own))}) or {exc.expected}",
+                exc.got,
+            ) from exc
         default = backend_spec(self.backend_name).tolerance
         self.tol = default if tolerance is None else as_positive(tolerance, "tolerance")
         self.check_kkt = as_flag(check_kkt, "check_kkt")

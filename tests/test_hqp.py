@@ -419,3 +419,19 @@ def test_an_infeasible_inequality_level_is_reported_relaxed_by_every_backend() -
         assert sol.info["relaxed_levels"] == [1], name
         np.testing.assert_allclose(sol.dq, [2.0, 0.0], atol=1e-5, err_msg=name)
         assert abs(sol.info["violations"][1] - 4.0) < 1e-5, name
+
+
+def test_an_unknown_option_lists_the_solvers_own_options_too() -> None:
+    """``level_ratio`` is a wqp option: hqp-daqp's error names hqp's own options beside
+    the backend's settings (it listed the 19 DAQP settings alone)."""
+    import contopt
+
+    if "hqp-daqp" not in contopt.available_solvers():
+        pytest.skip("daqp not installed")
+    with pytest.raises(contopt.InputError) as info:
+        contopt.make_solver("hqp-daqp", level_ratio=1.0)
+    msg = str(info.value)
+    assert "options of solver 'hqp-daqp'" in msg
+    for own in ("tolerance", "rcond", "margin", "damping", "check_kkt"):
+        assert own in msg
+    assert "eps_prox" in msg and "level_ratio" in msg
