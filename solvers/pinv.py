@@ -22,10 +22,11 @@ Rank decisions use the same tolerance as the continuous law (``rcond * ||J||_F``
 from __future__ import annotations
 
 import numpy as np
+from scipy.linalg.lapack import dgesdd as _dgesdd
 
 from contopt._validate import FloatArray
 from contopt.compile import CompiledLevel
-from contopt.inverse import DEFAULT, InverseOptions, batched_pinv, frobenius
+from contopt.inverse import DEFAULT, InverseOptions, frobenius
 from contopt.solvers.projection import ProjectionSolver
 
 
@@ -52,17 +53,42 @@ def pinv_hierarchy(
         tol = opts.rcond * frobenius(J)
         HJ = J if h is None else h[:, None] * J
         M = HJ @ P
-        Mp = batched_pinv(M, tol, opts.damping)
+        Mp, Vk = _inverse_and_row_space(M, tol, opts.damping)
         r = ref - J @ dq
         dq = dq + Mp @ (r if h is None else h * r)
-        # the projector uses the exact (truncated) inverse even when the command is
+        # the projector is that of the exact (truncated) inverse even when the command is
         # damped: a damped I - J#J is not a projector and lets lower levels override
-        # this one (a full-rank posture would undo the top task)
-        P = P - (Mp if opts.damping == 0.0 else batched_pinv(M, tol, 0.0)) @ M
+        # this one (a full-rank posture would undo the top task). It is taken from the
+        # orthonormal basis of M's row space, not as M^+ M: near a singularity the
+        # product carries errors of eps * cond(M) (1e-9 at a singular value of 1e-7)
+        # in the directions it removes, which the next level's inverse then amplified
+        # by 1/1e-9 (a top-task residual of 3e9)
+        P = P - Vk.T @ Vk
         P = 0.5 * (P + P.T)
         if keep_projectors:
             projectors.append(P.copy())
     return dq, projectors
+
+
+def _inverse_and_row_space(
+    M: FloatArray, tol: float, damping: float
+) -> tuple[FloatArray, FloatArray]:
+    """``(M^#, V_k)`` from one SVD: the inverse of :func:`~contopt.inverse.batched_pinv`
+    (singular values ``<= tol`` dropped, ``damping`` filtering the others) and the
+    orthonormal rows ``V_k`` (k, c) spanning M's row space at that rank, so that
+    ``V_k^T V_k`` is the exact projector ``M^+ M``."""
+    if M.size == 0:
+        return np.zeros((M.shape[1], M.shape[0])), np.zeros((0, M.shape[1]))
+    u, s, vt, info = _dgesdd(M, full_matrices=0)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dgesdd failed (info={info})")
+    keep = s > tol
+    if damping > 0.0:
+        inv = np.where(keep, s / (s * s + damping * damping), 0.0)
+    else:
+        with np.errstate(divide="ignore"):
+            inv = np.where(keep, 1.0 / np.where(keep, s, 1.0), 0.0)
+    return (vt.T * inv) @ u.T, vt[keep]
 
 
 class PinvSolver(ProjectionSolver):

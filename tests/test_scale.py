@@ -82,3 +82,25 @@ def test_weighted_qp_of_large_numbers_is_solved(name: str) -> None:
         dq = solver.solve_velocity(stack(c)).dq
         err = float(np.abs(dq - ref).max())
         assert err < 1e-6 * max(1.0, float(np.abs(ref).max())), f"c = {c:g}: {err:.3g}"
+
+
+@pytest.mark.parametrize("name", ["continuous", "pinv"])
+@pytest.mark.parametrize("smin", [1e-4, 1e-6, 1e-7, 1e-8, 1e-9])
+def test_near_singular_top_task(name: str, smin: float) -> None:
+    """A consistent 4 x 7 top task of smallest singular value ``smin`` (above the rank
+    tolerance) over a posture: the answer is the lexicographic optimum to about
+    eps * cond. pinv's projector taken as M^+ M left a top residual of 3e9 at 1e-7."""
+    rng = np.random.default_rng(1)
+    U, _ = np.linalg.qr(rng.normal(size=(4, 4)))
+    V, _ = np.linalg.qr(rng.normal(size=(7, 7)))
+    S = np.diag([1.0, 0.5, 0.1, smin])
+    J = U @ S @ V[:, :4].T
+    r = J @ rng.normal(size=7)
+    post = Task(np.eye(7), rng.normal(size=7))
+    x1 = V[:, :4] @ np.linalg.solve(S, U.T @ r)  # the top task's least-norm solution
+    N = V[:, 4:]
+    ref = x1 + N @ (N.T @ (post.ref - x1))  # then the posture in its null space
+    dq = contopt.make_solver(name).solve_velocity([Task(J, r), post]).dq
+    bound = 1e3 * np.finfo(float).eps / smin
+    assert np.linalg.norm(dq - ref) <= bound * np.linalg.norm(ref)
+    assert np.linalg.norm(J @ dq - r) <= bound * np.linalg.norm(r)

@@ -461,14 +461,21 @@ def _cases() -> list[Case]:
             )
         )
     # the negative control: pinv(HJ)H with a tolerance on ||J||_F computed as is (its
-    # square underflows below about 1e-154), as a direct implementation would
-    for name, op, exp in (("continuous_inverse", _lib, "pass"), ("pinv(HJ)H", _bad, "fail")):
+    # square underflows below about 1e-154, so round-off singular values of a
+    # rank-deficient J are kept and inverted), as a direct implementation would; drawn
+    # where that happens, so that its failure does not depend on the search's luck
+    deficient = st.tuples(sg.instances(jac_kind="rank_deficient"), st.integers(-300, -170))
+    for name, op, exp, strategy in (
+        ("continuous_inverse", _lib, "pass", st.tuples(mixed, st.integers(-300, 45))),
+        ("continuous_inverse, rank-deficient J", _lib, "pass", deficient),
+        ("pinv(HJ)H, rank-deficient J", _bad, "fail", deficient),
+    ):
         out.append(
             Case(
                 "homogeneous",
                 name,
                 exp,
-                st.tuples(mixed, st.integers(-300, 45)),
+                strategy,
                 lambda x, op=op: pr.check_homogeneity(op, x[0].J, x[0].h, x[1]),
                 "(7)",
                 "c J^{H(+)}(cJ) = J^{H(+)}(J) for c = 10^k, k in [-300, 45] (entries are "
