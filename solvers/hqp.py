@@ -49,6 +49,15 @@ units of the tasks. Without it, a level whose Jacobian and target are of order 1
 "solved" by the starting point (every backend here returned 0 for it) and passes every
 check. Costs and violations in ``Solution.info`` are in the tasks' own units.
 
+Accuracy: each level's residual is met to the backend's tolerance (``tolerance``,
+relative to the normalised rows); in a direction of singular value :math:`\sigma` of a
+level the answer is therefore determined only to about tolerance / :math:`\sigma` (a
+consistent 4 x 7 top task with :math:`\sigma_{min} = 10^{-7}` over a posture: top
+residuals of 1e-7, answers 40-65 % from the lexicographic optimum, where ``continuous``
+and ``pinv`` are within 1e-9), and DAQP stops at its iteration limit (``exitflag -4``,
+a SolverError) on levels with singular values of 1e-6 and below. Near singular tasks,
+use the projection laws or damping.
+
 Checks (never trusting a backend's status): each QP's point must be finite, meet its
 constraints within the backend's declared tolerance and cost no more than the previous level's
 point (which is feasible for it); at the end each level's cost must be within tolerance
