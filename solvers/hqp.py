@@ -54,8 +54,8 @@ relative to the normalised rows); in a direction of singular value :math:`\sigma
 level the answer is therefore determined only to about tolerance / :math:`\sigma` (a
 consistent 4 x 7 top task with :math:`\sigma_{min} = 10^{-7}` over a posture: top
 residuals of 1e-7, answers 40-65 % from the lexicographic optimum, where ``continuous``
-and ``pinv`` are within 1e-9), and DAQP stops at its iteration limit (``exitflag -4``,
-a SolverError) on levels with singular values of 1e-6 and below. Near singular tasks,
+and ``pinv`` are within 1e-9); DAQP stopped at its iteration limit (``exitflag -4``, a
+SolverError) on the same stack at :math:`\sigma_{min} = 10^{-6}`. Near singular tasks,
 use the projection laws or damping.
 
 Checks (never trusting a backend's status): each QP's point must be finite, meet its
