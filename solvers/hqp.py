@@ -39,8 +39,13 @@ least-norm one of the ``pinv`` hierarchy. At torque level :math:`x = \ddot q` an
 :math:`\tau = A\ddot q + b`.
 
 Shortcuts that give the QP's own answer without calling it: a level with no rows is
-skipped; an inequality-only level already met by the current point has optimum 0; once
-``rank V = n`` the point is fixed and the remaining levels are only evaluated.
+skipped; an inequality-only level already met by the current point has optimum 0; a
+level without inequality rows whose least-squares minimiser over the remaining freedom
+(least-norm increment, or damped) meets the rows kept from the levels above is that
+minimiser (the QP's optimum, computed exactly; this is how an active-set HQP treats a
+level whose constraints are inactive); once ``rank V = n`` the point is fixed and the
+remaining levels are only evaluated. ``Solution.info["status"]`` says, per level, which
+of them applied (``"least squares"``, ``"satisfied"``, ...) or the backend's status.
 
 Every level's rows are first scaled by one factor giving them a unit root-mean-square
 norm (:class:`~.qpstack.StackRows` with ``normalise=True``): the level's optimum set is
@@ -49,14 +54,15 @@ units of the tasks. Without it, a level whose Jacobian and target are of order 1
 "solved" by the starting point (every backend here returned 0 for it) and passes every
 check. Costs and violations in ``Solution.info`` are in the tasks' own units.
 
-Accuracy: each level's residual is met to the backend's tolerance (``tolerance``,
-relative to the normalised rows); in a direction of singular value :math:`\sigma` of a
-level the answer is therefore determined only to about tolerance / :math:`\sigma` (a
-consistent 4 x 7 top task with :math:`\sigma_{min} = 10^{-7}` over a posture: top
-residuals of 1e-7, answers 40-65 % from the lexicographic optimum, where ``continuous``
-and ``pinv`` are within 1e-9); DAQP stopped at its iteration limit (``exitflag -4``, a
-SolverError) on the same stack at :math:`\sigma_{min} = 10^{-6}`. Near singular tasks,
-use the projection laws or damping.
+Accuracy: a level solved by the backend has its residual met to the backend's
+tolerance (``tolerance``, relative to the normalised rows), so in a direction of
+singular value :math:`\sigma` the answer is determined only to about tolerance /
+:math:`\sigma`. Before the least-squares shortcut, a consistent 4 x 7 top task with
+:math:`\sigma_{min} = 10^{-7}` over a posture came out 40-65 % from the lexicographic
+optimum, and DAQP stopped at its iteration limit (``exitflag -4``) at
+:math:`10^{-6}`; such levels are now solved exactly while their kept rows hold (3e-10
+from the optimum at :math:`10^{-7}`, every backend), and by the backend, with that
+accuracy, where a constraint is active.
 
 Checks (never trusting a backend's status): each QP's point must be finite, meet its
 constraints within the backend's declared tolerance and cost no more than the previous level's
@@ -74,7 +80,7 @@ from scipy.linalg.lapack import dgesdd
 from contopt._validate import FloatArray, as_positive
 from contopt.compile import CompiledLevel
 from contopt.exceptions import SolverError
-from contopt.inverse import DEFAULT
+from contopt.inverse import DEFAULT, batched_pinv
 from contopt.solvers.qp import LevelQP, make_qp
 from contopt.solvers.qpstack import QPStackSolver, StackRows
 
@@ -145,13 +151,25 @@ class HqpSolver(QPStackSolver):
                     status[i] = "satisfied"
                     self._widen(Cx, la[c0:c1], ua[c0:c1])
                     continue
-            qp = _level_qp(E, e, C, lo, up, V, x, S.C[:c0], la[:c0], ua[:c0])
             D = None
             if self.damping > 0.0:  # rows lam M (x - x_prev), in the level's scaled units
                 D = (self.damping * S.factors[i]) * (np.eye(n) if L is None else L.T)
-                qp = _damped(qp, D, x)
-            res = self._solve_qp(("level", i), qp, i, f"level {i}")
-            x_new = res.z[:n]  # type: ignore[index]
+            qp: LevelQP | None = None
+            res: Any = None
+            x_new = None
+            if mo == 0:  # a task level: its least squares, if the kept rows allow it
+                tol = self.rcond * float(np.linalg.norm(E))
+                x_ls = _free_least_squares(E, e, N, x, D, tol)
+                Cx = S.C[:c0] @ x_ls
+                if bool(((la[:c0] <= Cx) & (Cx <= ua[:c0])).all()):
+                    x_new, its, how = x_ls, 0, "least squares"
+            if x_new is None:
+                qp = _level_qp(E, e, C, lo, up, V, x, S.C[:c0], la[:c0], ua[:c0])
+                if D is not None:
+                    qp = _damped(qp, D, x)
+                res = self._solve_qp(("level", i), qp, i, f"level {i}")
+                x_new = res.z[:n]
+                its, how = res.iterations, res.status
             X = np.empty((n, 2))
             X[:, 0], X[:, 1] = x, x_new
             rho, scale = _level_cost(E, e, C, lo, up, X)
@@ -163,11 +181,11 @@ class HqpSolver(QPStackSolver):
                 raise SolverError(
                     f"{self.name}: level {i}: the backend's point costs {cost_new * u:.6g}, "
                     f"more than the feasible point of the level above ({rho[0] * u:.6g})",
-                    problem=qp.as_dict(),
+                    problem=None if qp is None else qp.as_dict(),
                     result=res,
                 )
             x = x_new
-            optimum[i], iters[i], status[i] = rho[1], res.iterations, res.status
+            optimum[i], iters[i], status[i] = rho[1], its, how
             solved += 1
             if c1:
                 self._widen(S.C[:c1] @ x, la[:c1], ua[:c1])
@@ -240,6 +258,35 @@ class HqpSolver(QPStackSolver):
                 result=res,
             )
         return z, {"iterations": res.iterations, "status": res.status}
+
+
+def _free_least_squares(
+    E: FloatArray,
+    e: FloatArray,
+    N: FloatArray,
+    x: FloatArray,
+    D: FloatArray | None,
+    tol: float,
+) -> FloatArray:
+    """The level's minimiser over ``x + N z`` (the freedom the levels above leave), with
+    the least-norm increment: ``z = (E N)^+ (e - E x)`` with the rank tolerance ``tol``,
+    or the damped least squares of ``[E N; D N] z = [e - E x; 0]``.
+
+    When the kept inequality rows of the levels above hold there, this is the level's QP
+    optimum (a convex QP whose unconstrained minimiser is feasible), computed exactly:
+    an iterative or proximal backend meets the residual only to its tolerance, which
+    leaves the answer undetermined by tolerance / sigma in the directions of small
+    singular values sigma (40-65 % off the optimum at sigma = 1e-7), and DAQP's proximal
+    iterations stopped at their limit at sigma = 1e-6."""
+    A = E @ N
+    b = e - E @ x
+    if D is None:
+        z = batched_pinv(A, tol, 0.0) @ b
+    else:
+        DN = D @ N
+        z = np.linalg.lstsq(np.vstack([A, DN]), np.concatenate([b, np.zeros(DN.shape[0])]))[0]
+    out: FloatArray = x + N @ z
+    return out
 
 
 def _level_cost(

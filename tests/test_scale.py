@@ -84,12 +84,17 @@ def test_weighted_qp_of_large_numbers_is_solved(name: str) -> None:
         assert err < 1e-6 * max(1.0, float(np.abs(ref).max())), f"c = {c:g}: {err:.3g}"
 
 
-@pytest.mark.parametrize("name", ["continuous", "pinv"])
+@pytest.mark.parametrize(
+    "name", ["continuous", "pinv"] + [s for s in _laws() if s.startswith("hqp-")]
+)
 @pytest.mark.parametrize("smin", [1e-4, 1e-6, 1e-7, 1e-8, 1e-9])
 def test_near_singular_top_task(name: str, smin: float) -> None:
     """A consistent 4 x 7 top task of smallest singular value ``smin`` (above the rank
     tolerance) over a posture: the answer is the lexicographic optimum to about
-    eps * cond. pinv's projector taken as M^+ M left a top residual of 3e9 at 1e-7."""
+    eps * cond. pinv's projector taken as M^+ M left a top residual of 3e9 at 1e-7; the
+    hierarchical QPs, whose backends meet residuals to their tolerance, were 40-65 %
+    off at 1e-7 and DAQP stopped at its iteration limit at 1e-6 (their task levels are
+    now solved by least squares while no kept row is violated)."""
     rng = np.random.default_rng(1)
     U, _ = np.linalg.qr(rng.normal(size=(4, 4)))
     V, _ = np.linalg.qr(rng.normal(size=(7, 7)))

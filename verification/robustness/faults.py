@@ -118,7 +118,22 @@ def _patch_result(solver: Any) -> Callable[[], None]:
             return res._replace(z=z, ok=True, status="patched: NaN with a solved status")
 
         backend.solve = lying
-        return lambda: delattr(backend, "solve")
+        # the hierarchical QP solves a task level whose kept rows hold by least squares,
+        # without the backend: that path lies too
+        from contopt.solvers import hqp as hqp_
+
+        saved_ls = hqp_._free_least_squares
+
+        def lying_ls(*a: Any, **k: Any) -> Any:
+            return np.full_like(saved_ls(*a, **k), np.nan)
+
+        hqp_._free_least_squares = lying_ls
+
+        def undo_qp() -> None:
+            delattr(backend, "solve")
+            hqp_._free_least_squares = saved_ls
+
+        return undo_qp
     from contopt.solvers import compiled as compiled_
     from contopt.solvers import continuous as continuous_
     from contopt.solvers import pinv as pinv_
