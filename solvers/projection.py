@@ -80,19 +80,23 @@ class ProjectionSolver(StackSolver):
         damped law takes its levels as they are."""
         if self.options.damping > 0.0:
             return Js, refs
-        out_J, out_r = list(Js), list(refs)
+        out_J: list[FloatArray] | None = None
         for i, J in enumerate(Js):
-            if J.size == 0:
+            sq = float(np.vdot(J, J))  # one reduction, no copy: the common case
+            if _LOW2 <= sq <= _HIGH2 or (sq == 0.0 and not J.any()) or sq != sq:
                 continue
             top = float(np.abs(J).max())
-            if top == 0.0 or _LOW <= top <= _HIGH or not np.isfinite(top):
+            if not np.isfinite(top):
                 continue
+            if out_J is None:
+                out_J, out_r = list(Js), list(refs)
             k = -int(np.frexp(top)[1])
             out_J[i], out_r[i] = np.ldexp(J, k), np.ldexp(refs[i], k)
-        return out_J, out_r
+        return (Js, refs) if out_J is None else (out_J, out_r)
 
 
-_LOW, _HIGH = 2.0**-64, 2.0**64
+# squared Frobenius norms inside which a level is left as it is (norms of 2^-64 to 2^64)
+_LOW2, _HIGH2 = 2.0**-128, 2.0**128
 
 
 def inverse_options(options: Any) -> InverseOptions:
