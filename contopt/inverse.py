@@ -777,6 +777,37 @@ def null_space_projector(
     k = _exponent(Jm, opts.damping)  # the projector is scale-invariant: computed on 2^k J
     if k:
         Jm = np.ldexp(Jm, k)
+    if opts.damping == 0.0:
+        return _projector_mixture(Jm, hv, opts)
     X, _ = activated_inverse(Jm, hv, None, opts, want_proj=False)
     P = np.eye(Jm.shape[1]) - X @ Jm
+    return 0.5 * (P + P.T)
+
+
+def _projector_mixture(J: FloatArray, h: FloatArray, opts: InverseOptions) -> FloatArray:
+    """``sum_Q w_Q (I - V_Q^T V_Q)`` with ``V_Q`` the orthonormal rows (SVD, rank
+    tolerance ``rcond * ||J||_F``) spanning each subset matrix's row space: the undamped
+    projector of eq. (10), each term exact to round-off.
+
+    ``I - X J`` with the mixed inverse ``X`` carries errors of eps * cond^2 near a
+    singularity (entries of 39 for a 6 x 3 J of singular values down to 1e-9, where the
+    mixture is a projector); the subsets are enumerated over the partial rows only (rows
+    at 1 are in every subset, rows at 0 in none)."""
+    m, n = J.shape
+    tol = opts.rcond * frobenius(J)
+    part = np.flatnonzero((h > 0.0) & (h < 1.0))
+    if (1 << part.size) > opts.max_subsets:
+        raise EnumerationTooLarge(
+            f"null_space_projector: {part.size} partial activations need {1 << part.size} "
+            f"subsets, more than max_subsets = {opts.max_subsets}"
+        )
+    masks = subset_masks(part.size)
+    w = subset_weights(masks, h[part])
+    rows = np.broadcast_to((h >= 1.0).astype(float), (masks.shape[0], m)).copy()
+    rows[:, part] = masks
+    B = rows[:, :, None] * J[None]
+    _, sv, vt = np.linalg.svd(B, full_matrices=False)
+    keep = (sv > tol)[:, :, None]
+    R = np.einsum("sij,sik->sjk", vt * keep, vt)  # row-space projector of each subset
+    P = np.eye(n) - _wsum(w, R)
     return 0.5 * (P + P.T)

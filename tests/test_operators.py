@@ -300,3 +300,31 @@ def test_an_unrepresentable_inverse_is_a_named_error():
     # the projector is scale-invariant: representable at any scale
     P = contopt.null_space_projector(J, [0.5, 0.3])
     np.testing.assert_allclose(P, contopt.null_space_projector(J0, [0.5, 0.3]), rtol=0, atol=1e-9)
+
+
+def test_null_space_projector_near_singular_is_the_mixture():
+    """A 6 x 3 J of singular values 1, 1e-3 and 1e-9..1e-5 with fractional h: the
+    projector of eq. (10) equals the literal mixture of the subsets' null-space
+    projectors (each from its SVD) to round-off. Computed as I - X J it was off by up to
+    39 (eps * cond^2)."""
+    import itertools
+
+    rng = np.random.default_rng(3)
+    worst = 0.0
+    for _ in range(40):
+        U, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+        V, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        J = U[:, :3] @ np.diag([1.0, 1e-3, 10.0 ** rng.uniform(-9, -5)]) @ V.T
+        h = rng.uniform(0.05, 0.95, 6)
+        tol = inv.RCOND * np.linalg.norm(J)
+        ref = np.zeros((3, 3))
+        for S in itertools.product([0, 1], repeat=6):
+            w = np.prod([hi if si else 1 - hi for hi, si in zip(h, S, strict=True)])
+            _, s, vt = np.linalg.svd(J * np.array(S)[:, None])
+            Vk = vt[: int((s > tol).sum())]
+            ref += w * (np.eye(3) - Vk.T @ Vk)
+        P = contopt.null_space_projector(J, h)
+        worst = max(worst, float(np.abs(P - ref).max()))
+        ev = np.linalg.eigvalsh(P)
+        assert ev.min() > -1e-12 and ev.max() < 1 + 1e-12
+    assert worst < 1e-12, worst
