@@ -126,12 +126,30 @@ def batched_pinv(M: FloatArray, tol: float, damping: float) -> FloatArray:
             raise np.linalg.LinAlgError(f"dgesdd failed (info={info})")
     else:
         u, s, vt = np.linalg.svd(M, full_matrices=False)
-    if damping > 0.0:
-        inv = np.where(s > tol, s / (s * s + damping * damping), 0.0)
-    else:
-        with np.errstate(divide="ignore"):
-            inv = np.where(s > tol, 1.0 / np.where(s > tol, s, 1.0), 0.0)
+    inv = _filtered(s, tol, damping)
     return np.matmul(np.swapaxes(vt, -1, -2) * inv[..., None, :], np.swapaxes(u, -1, -2))
+
+
+def _filtered(s: FloatArray, tol: float, damping: float) -> FloatArray:
+    """The inverse's singular values: ``1/s`` (or ``s / (s^2 + damping^2)``), 0 at or
+    below ``tol``."""
+    if damping > 0.0:
+        return np.where(s > tol, s / (s * s + damping * damping), 0.0)
+    with np.errstate(divide="ignore"):
+        return np.where(s > tol, 1.0 / np.where(s > tol, s, 1.0), 0.0)
+
+
+def pinv_and_row_space(M: FloatArray, tol: float, damping: float) -> tuple[FloatArray, FloatArray]:
+    """``(M^#, V_k)`` from one SVD of a matrix ``M`` (r, c): the inverse of
+    :func:`batched_pinv` and the orthonormal rows ``V_k`` (k, c) spanning M's row space at
+    that rank, so that ``V_k^T V_k`` is the projector ``M^+ M`` exact to round-off (the
+    product ``M^+ M`` carries errors of eps * cond(M) near a singularity)."""
+    if M.size == 0:
+        return np.zeros((M.shape[1], M.shape[0])), np.zeros((0, M.shape[1]))
+    u, s, vt, info = _dgesdd(M, full_matrices=0)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dgesdd failed (info={info})")
+    return (vt.T * _filtered(s, tol, damping)) @ u.T, vt[s > tol]
 
 
 @lru_cache(maxsize=32)
@@ -608,9 +626,17 @@ def _any_partial(h: FloatArray) -> bool:
 # --------------------------------------------------------------------------- public API
 
 
-def _exponent(M: FloatArray, damping: float) -> int:
-    r"""The power of two ``k`` that brings ``max |M|`` into [0.5, 1) (0 for a zero matrix
-    or with damping).
+def unit_exponent(top: float) -> int:
+    """The power of two ``k`` that brings ``top > 0`` into [0.5, 1) (0 for 0 or a value
+    that is not finite): ``2^k x`` is exact, unlike a division by ``top``."""
+    if top == 0.0 or not math.isfinite(top):
+        return 0
+    return -int(np.frexp(top)[1])
+
+
+def _scaled(M: FloatArray, damping: float) -> tuple[FloatArray, int]:
+    r"""``(2^k M, k)`` with the power of two ``k`` that brings ``max |M|`` into [0.5, 1)
+    (``k = 0`` for a zero matrix or with damping).
 
     The undamped inverses are homogeneous, :math:`(cJ)^{H\oplus} = J^{H\oplus}/c`, and the
     projectors invariant; factorising ``2^k M`` and scaling the inverse back by ``2^k``
@@ -619,11 +645,9 @@ def _exponent(M: FloatArray, damping: float) -> int:
     squared norms underflow below about 1e-154). The damped inverse is not homogeneous
     (``damping`` has the units of ``J``): it is computed as given."""
     if damping > 0.0 or M.size == 0:
-        return 0
-    top = float(np.abs(M).max())
-    if top == 0.0 or not math.isfinite(top):
-        return 0
-    return -int(np.frexp(top)[1])
+        return M, 0
+    k = unit_exponent(float(np.abs(M).max()))
+    return (np.ldexp(M, k) if k else M), k
 
 
 def _unscaled(X: FloatArray, k: int, argument: str) -> FloatArray:
@@ -680,8 +704,7 @@ def continuous_inverse(
     Jm = as_matrix(J, "J")
     hv = as_activation(h, "h", Jm.shape[0])
     opts = _options(rcond, damping, max_subsets)  # checks damping before its use
-    k = _exponent(Jm, opts.damping)
-    Js = np.ldexp(Jm, k) if k else Jm
+    Js, k = _scaled(Jm, opts.damping)
     X, _ = activated_inverse(Js, hv, None, opts, want_proj=False)
     return _unscaled(X, k, "J")
 
@@ -710,9 +733,7 @@ def continuous_inverse_left(
     Qm = as_matrix(Q, "Q")
     _, U, sigma = as_symmetric_activation(W, "W", Qm.shape[0], sym_tol, eig_tol)
     opts = _options(rcond, damping, max_subsets)
-    k = _exponent(Qm, opts.damping)
-    if k:
-        Qm = np.ldexp(Qm, k)
+    Qm, k = _scaled(Qm, opts.damping)
     scale = float(np.linalg.norm(Qm))
     if U is None:
         X, _ = activated_inverse(Qm, sigma, None, opts, scale=scale, want_proj=False)
@@ -745,9 +766,7 @@ def continuous_inverse_right(
     Jm = as_matrix(J, "J")
     _, U, sigma = as_symmetric_activation(W, "W", Jm.shape[1], sym_tol, eig_tol)
     opts = _options(rcond, damping, max_subsets)
-    k = _exponent(Jm, opts.damping)
-    if k:
-        Jm = np.ldexp(Jm, k)
+    Jm, k = _scaled(Jm, opts.damping)
     scale = float(np.linalg.norm(Jm))
     if U is None:
         X, _ = activated_inverse(Jm, None, sigma, opts, scale=scale, want_proj=False)
@@ -774,9 +793,7 @@ def null_space_projector(
     Jm = as_matrix(J, "J")
     hv = as_activation(h, "h", Jm.shape[0])
     opts = _options(rcond, damping, None)
-    k = _exponent(Jm, opts.damping)  # the projector is scale-invariant: computed on 2^k J
-    if k:
-        Jm = np.ldexp(Jm, k)
+    Jm, _ = _scaled(Jm, opts.damping)  # the projector is scale-invariant: on 2^k J
     if opts.damping == 0.0:
         return _projector_mixture(Jm, hv, opts)
     X, _ = activated_inverse(Jm, hv, None, opts, want_proj=False)

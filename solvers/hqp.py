@@ -72,7 +72,7 @@ of its optimum.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from scipy.linalg.lapack import dgesdd
@@ -80,7 +80,7 @@ from scipy.linalg.lapack import dgesdd
 from contopt._validate import FloatArray, as_positive
 from contopt.compile import CompiledLevel
 from contopt.exceptions import SolverError
-from contopt.inverse import DEFAULT, batched_pinv
+from contopt.inverse import DEFAULT
 from contopt.solvers.qp import LevelQP, make_qp
 from contopt.solvers.qpstack import QPStackSolver, StackRows
 
@@ -157,9 +157,15 @@ class HqpSolver(QPStackSolver):
             qp: LevelQP | None = None
             res: Any = None
             x_new = None
+            svd = None
+            if me:
+                # one SVD of E N for the least squares below and the lock after the level;
+                # the tolerance on ||E|| of the normalised rows (f ||A|| in exact
+                # arithmetic), not f * ||A||: the norm of rows of 1e-200 underflows to 0
+                svd = _svd(E @ N, self.rcond * float(np.linalg.norm(E)))
             if mo == 0:  # a task level: its least squares, if the kept rows allow it
-                tol = self.rcond * float(np.linalg.norm(E))
-                x_ls = _free_least_squares(E, e, N, x, D, tol)
+                assert svd is not None
+                x_ls = _free_least_squares(E, e, N, x, D, svd)
                 Cx = S.C[:c0] @ x_ls
                 if bool(((la[:c0] <= Cx) & (Cx <= ua[:c0])).all()):
                     x_new, its, how = x_ls, 0, "least squares"
@@ -189,11 +195,8 @@ class HqpSolver(QPStackSolver):
             solved += 1
             if c1:
                 self._widen(S.C[:c1] @ x, la[:c1], ua[:c1])
-            if me:
-                # ||E|| of the normalised rows (f ||A|| in exact arithmetic), not
-                # f * ||A||: the norm of rows of 1e-200 underflows to 0
-                tol = self.rcond * float(np.linalg.norm(E))
-                V, N = _lock(E @ N, N, V, tol)
+            if svd is not None:
+                V, N = _lock(svd, N, V)
         final: dict[str, Any] | None = None
         if solved and N.shape[1]:
             x, final = self._least_norm(x, V, S.C, la, ua, L)
@@ -260,16 +263,32 @@ class HqpSolver(QPStackSolver):
         return z, {"iterations": res.iterations, "status": res.status}
 
 
+class _SVD(NamedTuple):
+    """Full SVD of a level's free rows ``E N`` and their rank at the lock tolerance."""
+
+    u: FloatArray
+    s: FloatArray
+    vt: FloatArray
+    k: int
+
+
+def _svd(M: FloatArray, tol: float) -> _SVD:
+    u, s, vt, info = dgesdd(M, compute_uv=1, full_matrices=1)
+    if info != 0:
+        raise SolverError(f"SVD of the locked rows failed (LAPACK info {info})")
+    return _SVD(u, s, vt, int((s > tol).sum()))
+
+
 def _free_least_squares(
     E: FloatArray,
     e: FloatArray,
     N: FloatArray,
     x: FloatArray,
     D: FloatArray | None,
-    tol: float,
+    svd: _SVD,
 ) -> FloatArray:
     """The level's minimiser over ``x + N z`` (the freedom the levels above leave), with
-    the least-norm increment: ``z = (E N)^+ (e - E x)`` with the rank tolerance ``tol``,
+    the least-norm increment: ``z = (E N)^+ (e - E x)`` at the rank ``svd.k`` of the lock,
     or the damped least squares of ``[E N; D N] z = [e - E x; 0]``.
 
     When the kept inequality rows of the levels above hold there, this is the level's QP
@@ -278,13 +297,14 @@ def _free_least_squares(
     leaves the answer undetermined by tolerance / sigma in the directions of small
     singular values sigma (40-65 % off the optimum at sigma = 1e-7), and DAQP's proximal
     iterations stopped at their limit at sigma = 1e-6."""
-    A = E @ N
     b = e - E @ x
     if D is None:
-        z = batched_pinv(A, tol, 0.0) @ b
+        k = svd.k
+        z = svd.vt[:k].T @ ((svd.u[:, :k].T @ b) / svd.s[:k])
     else:
         DN = D @ N
-        z = np.linalg.lstsq(np.vstack([A, DN]), np.concatenate([b, np.zeros(DN.shape[0])]))[0]
+        A = np.vstack([E @ N, DN])
+        z = np.linalg.lstsq(A, np.concatenate([b, np.zeros(DN.shape[0])]))[0]
     out: FloatArray = x + N @ z
     return out
 
@@ -366,12 +386,9 @@ def _damped(qp: LevelQP, D: FloatArray, x: FloatArray) -> LevelQP:
     return qp._replace(F=np.vstack([qp.F, Dz]), f=np.concatenate([qp.f, D @ x]))
 
 
-def _lock(M: FloatArray, N: FloatArray, V: FloatArray, tol: float) -> tuple[FloatArray, FloatArray]:
-    """Add the row space of ``M = E N`` (in the coordinates of ``N``) to ``V``."""
-    _, s, vt, info = dgesdd(M, compute_uv=1, full_matrices=1)
-    if info != 0:
-        raise SolverError(f"SVD of the locked rows failed (LAPACK info {info})")
-    k = int((s > tol).sum())
+def _lock(svd: _SVD, N: FloatArray, V: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Add the row space of ``E N`` (its SVD; in the coordinates of ``N``) to ``V``."""
+    k, vt = svd.k, svd.vt
     if k == 0:
         return V, N
     return np.vstack([V, vt[:k] @ N.T]), N @ vt[k:].T

@@ -22,11 +22,10 @@ Rank decisions use the same tolerance as the continuous law (``rcond * ||J||_F``
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg.lapack import dgesdd as _dgesdd
 
 from contopt._validate import FloatArray
 from contopt.compile import CompiledLevel
-from contopt.inverse import DEFAULT, InverseOptions, frobenius
+from contopt.inverse import DEFAULT, InverseOptions, frobenius, pinv_and_row_space
 from contopt.solvers.projection import ProjectionSolver
 
 
@@ -53,7 +52,7 @@ def pinv_hierarchy(
         tol = opts.rcond * frobenius(J)
         HJ = J if h is None else h[:, None] * J
         M = HJ @ P
-        Mp, Vk = _inverse_and_row_space(M, tol, opts.damping)
+        Mp, Vk = pinv_and_row_space(M, tol, opts.damping)
         r = ref - J @ dq
         dq = dq + Mp @ (r if h is None else h * r)
         # the projector is that of the exact (truncated) inverse even when the command is
@@ -68,27 +67,6 @@ def pinv_hierarchy(
         if keep_projectors:
             projectors.append(P.copy())
     return dq, projectors
-
-
-def _inverse_and_row_space(
-    M: FloatArray, tol: float, damping: float
-) -> tuple[FloatArray, FloatArray]:
-    """``(M^#, V_k)`` from one SVD: the inverse of :func:`~contopt.inverse.batched_pinv`
-    (singular values ``<= tol`` dropped, ``damping`` filtering the others) and the
-    orthonormal rows ``V_k`` (k, c) spanning M's row space at that rank, so that
-    ``V_k^T V_k`` is the exact projector ``M^+ M``."""
-    if M.size == 0:
-        return np.zeros((M.shape[1], M.shape[0])), np.zeros((0, M.shape[1]))
-    u, s, vt, info = _dgesdd(M, full_matrices=0)
-    if info != 0:
-        raise np.linalg.LinAlgError(f"dgesdd failed (info={info})")
-    keep = s > tol
-    if damping > 0.0:
-        inv = np.where(keep, s / (s * s + damping * damping), 0.0)
-    else:
-        with np.errstate(divide="ignore"):
-            inv = np.where(keep, 1.0 / np.where(keep, s, 1.0), 0.0)
-    return (vt.T * inv) @ u.T, vt[keep]
 
 
 class PinvSolver(ProjectionSolver):

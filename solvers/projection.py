@@ -21,7 +21,7 @@ from contopt._validate import FloatArray, as_flag
 from contopt.compile import CompiledLevel
 from contopt.exceptions import InputError
 from contopt.interface import StackSolver
-from contopt.inverse import DEFAULT, InverseOptions
+from contopt.inverse import DEFAULT, InverseOptions, unit_exponent
 from contopt.solution import Solution
 
 
@@ -85,12 +85,11 @@ class ProjectionSolver(StackSolver):
             sq = float(np.vdot(J, J))  # one reduction, no copy: the common case
             if _LOW2 <= sq <= _HIGH2 or (sq == 0.0 and not J.any()) or sq != sq:
                 continue
-            top = float(np.abs(J).max())
-            if not np.isfinite(top):
+            k = unit_exponent(float(np.abs(J).max()))
+            if k == 0:
                 continue
             if out_J is None:
                 out_J, out_r = list(Js), list(refs)
-            k = -int(np.frexp(top)[1])
             out_J[i], out_r[i] = np.ldexp(J, k), np.ldexp(refs[i], k)
         return (Js, refs) if out_J is None else (out_J, out_r)
 

@@ -26,6 +26,7 @@ from contopt._validate import FloatArray, as_flag, as_positive
 from contopt.compile import CompiledLevel
 from contopt.exceptions import ContoptError, InputError, SolverError
 from contopt.interface import StackSolver
+from contopt.inverse import unit_exponent
 from contopt.solution import Solution
 from contopt.solvers.backends import get as backend_spec
 from contopt.solvers.backends import make_backend
@@ -284,7 +285,7 @@ def _rms_factor(E: FloatArray, C: FloatArray) -> float:
     top = max(float(np.abs(E).max()) if E.size else 0.0, float(np.abs(C).max()) if C.size else 0.0)
     if top == 0.0 or not np.isfinite(top):
         return 1.0
-    k = -int(np.frexp(top)[1])
+    k = unit_exponent(top)
     Es, Cs = np.ldexp(E, k), np.ldexp(C, k)
     sq = float(np.vdot(Es, Es)) + float(np.vdot(Cs, Cs))
     return float(np.ldexp(np.sqrt(rows / sq), k))

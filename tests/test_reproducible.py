@@ -4,21 +4,12 @@ import math
 
 import pytest
 
-from contopt.sim.metrics import METRIC_KEYS
+from contopt.sim.metrics import METRIC_KEYS, WALL_CLOCK_KEYS
 from contopt.sim.runner import simulate
 
-#: The metrics measured on the wall clock (contopt.sim.metrics.compute_metrics); every
-#: other one, the simulated times included, must repeat exactly.
-WALL_CLOCK = frozenset(
-    {
-        "step_time_median_s",
-        "step_time_p99_s",
-        "solve_time_median_s",
-        "realtime_factor",
-        "controller_share",
-        "wall_time_s",
-    }
-)
+#: The metrics measured on the wall clock; every other one, the simulated times
+#: included, must repeat exactly.
+WALL_CLOCK = frozenset(WALL_CLOCK_KEYS)
 
 
 def _numbers(metrics: dict) -> dict:

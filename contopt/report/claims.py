@@ -116,9 +116,6 @@ def _band_depth(m: dict[str, Any], tr: Trace | None) -> float | None:
     return float(m["min_limit_distance"]) / (0.5 * float(buffer["beta"]))
 
 
-_push_window = push.push_window
-
-
 def _pushed_joint(meta: dict[str, Any]) -> int:
     """The joint the push moves: E1 on the PA-10 (the paper's 'Joint 4')."""
     names = meta["joint_names"]
@@ -127,7 +124,7 @@ def _pushed_joint(meta: dict[str, Any]) -> int:
 
 def _yield_deg(m: dict[str, Any], tr: Trace | None) -> float | None:
     """How far the pushed joint moves in the first half of the push [deg]."""
-    if tr is None or (w := _push_window(tr)) is None:
+    if tr is None or (w := push.push_window(tr)) is None:
         return None
     k0, _, half = w
     q = tr[0]["q"]
@@ -142,7 +139,7 @@ def band_entry_in_push(
 ) -> tuple[str, float] | None:
     """The first constraint row to enter its band during the push, and when (the row's
     name, t [s]); None without a push or when no row enters."""
-    w = _push_window((arrays, meta))
+    w = push.push_window((arrays, meta))
     a = arrays.get("activations")
     if w is None or a is None or a.size == 0:
         return None
@@ -158,31 +155,9 @@ def band_entry_in_push(
     return name, float(arrays["t"][k0 + k])
 
 
-def _lock_ratio(m: dict[str, Any], tr: Trace | None) -> float | None:
-    """Speed of the pushed joint over the last fifth of the push, over its peak in the
-    first half, counted only while a limit row is in its band there: a pushed joint
-    held by the posture task's spring alone slows down too (measured: 0.07-0.19 with no
-    row in its band on pushes along other directions), so a ratio without a joint in
-    its band is no lock and the measure is then infinite."""
-    if tr is None or (w := _push_window(tr)) is None:
-        return None
-    k0, k1, half = w
-    dq = tr[0]["dq"]
-    if k1 > dq.shape[0]:
-        return None
-    j = _pushed_joint(tr[1])
-    tail = slice(k1 - (k1 - k0) // 5, k1)
-    a = tr[0]["activations"][tail]
-    if not (a.size and float(np.nanmax(np.nan_to_num(a, nan=0.0))) > 0.0):
-        return math.inf
-    peak = float(np.abs(dq[k0:half, j]).max())
-    end = float(np.abs(dq[tail, j]).mean())
-    return end / peak if peak > 0 else None
-
-
 def _band_during_push(m: dict[str, Any], tr: Trace | None) -> float | None:
     """Largest activation of a constraint row during the push (a joint in its band)."""
-    if tr is None or (w := _push_window(tr)) is None:
+    if tr is None or (w := push.push_window(tr)) is None:
         return None
     k0, k1, _ = w
     a = tr[0]["activations"][k0:k1]
@@ -345,7 +320,7 @@ CLAIMS: tuple[Claim, ...] = (
         "Fig. 4",
         "E1's speed at the end of the push over its peak in the first half, with a "
         "joint in its band then (none: inf)",
-        _lock_ratio,
+        push.locked("E1"),  # a joint in its band required (push.locked's docstring)
         0.3,
         False,
         {"continuous": True},

@@ -49,6 +49,16 @@ METRIC_KEYS = (
     "mujoco_warnings",
     "contact_steps",
 )
+#: The metrics read off the wall clock (the machine's speed and load decide them); every
+#: other metric of a run repeats exactly when the run is made again.
+WALL_CLOCK_KEYS = (
+    "step_time_median_s",
+    "step_time_p99_s",
+    "solve_time_median_s",
+    "realtime_factor",
+    "controller_share",
+    "wall_time_s",
+)
 
 
 def limit_violation(q: FloatArray, q_min: FloatArray, q_max: FloatArray) -> FloatArray:

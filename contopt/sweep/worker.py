@@ -23,6 +23,8 @@ import socket
 import time
 from typing import Any
 
+from contopt.sim.metrics import WALL_CLOCK_KEYS
+
 #: Row statuses: the run went to its end, its law diverged or failed during it (results
 #: of the law), it could not be made (``error``), its worker died on every attempt
 #: (``lost``), after Dask's retries.
@@ -30,12 +32,7 @@ STATUSES = ("ok", "diverged", "failed", "error", "lost")
 #: Columns that depend on the machine, its load or the worker (left out when two sweeps'
 #: datasets are compared row for row).
 VOLATILE = (
-    "step_time_median_s",
-    "step_time_p99_s",
-    "solve_time_median_s",
-    "realtime_factor",
-    "controller_share",
-    "wall_time_s",
+    *WALL_CLOCK_KEYS,
     "worker",
     "host",
     "pid",

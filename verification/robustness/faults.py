@@ -138,7 +138,7 @@ def _patch_result(solver: Any) -> Callable[[], None]:
     from contopt.solvers import continuous as continuous_
     from contopt.solvers import pinv as pinv_
 
-    saved = (continuous_.activated_inverse, pinv_._inverse_and_row_space)
+    saved = (continuous_.activated_inverse, pinv_.pinv_and_row_space)
     saved_compiled = compiled_.continuous_hierarchy_compiled
 
     def nan_compiled(*a: Any, **k: Any) -> Any:
@@ -153,11 +153,11 @@ def _patch_result(solver: Any) -> Callable[[], None]:
         X, V = saved[1](*a, **k)
         return np.full_like(X, np.nan), V
 
-    continuous_.activated_inverse, pinv_._inverse_and_row_space = nan_inverse, nan_pinv
+    continuous_.activated_inverse, pinv_.pinv_and_row_space = nan_inverse, nan_pinv
     compiled_.continuous_hierarchy_compiled = nan_compiled
 
     def undo() -> None:
-        continuous_.activated_inverse, pinv_._inverse_and_row_space = saved
+        continuous_.activated_inverse, pinv_.pinv_and_row_space = saved
         compiled_.continuous_hierarchy_compiled = saved_compiled
 
     return undo
