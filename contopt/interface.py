@@ -69,8 +69,26 @@ class StackSolver:
         raise SolverError(f"solver {self.name!r} has no torque-level variant")
 
     # public entry points ---------------------------------------------------------
+    def prepared_velocity(self, prepared: PreparedStack) -> Solution | None:
+        """A law's fast path on a prepared stack, or None (the default: none, the stack
+        is compiled as any other). A law that has one returns the same answer as
+        :meth:`velocity` on the compiled levels."""
+        return None
+
+    def prepared_torque(
+        self, prepared: PreparedStack, A: FloatArray, b: FloatArray
+    ) -> Solution | None:
+        """:meth:`prepared_velocity` at torque level (``A``, ``b`` checked)."""
+        return None
+
     def solve_velocity(self, tasks: list[StackEntry] | PreparedStack) -> Solution:
         t0 = time.perf_counter()
+        if isinstance(tasks, PreparedStack):
+            fast = self.prepared_velocity(tasks)
+            if fast is not None:
+                fast.time_s = time.perf_counter() - t0
+                _check_finite(fast, self.name)
+                return fast
         levels = (
             tasks.levels("velocity")
             if isinstance(tasks, PreparedStack)
@@ -91,6 +109,15 @@ class StackSolver:
     ) -> Solution:
         """Torque ``tau = A qdd + bias`` realising the stack (``bias`` keyword-only)."""
         t0 = time.perf_counter()
+        if isinstance(tasks, PreparedStack) and self.supports_torque:
+            n = tasks.n
+            A = as_matrix(inertia, "inertia", n, n)
+            b = np.zeros(n) if bias is None else as_vector(bias, "bias", n)
+            fast = self.prepared_torque(tasks, A, b)
+            if fast is not None:
+                fast.time_s = time.perf_counter() - t0
+                _check_finite(fast, self.name)
+                return fast
         levels = (
             tasks.levels("torque")
             if isinstance(tasks, PreparedStack)

@@ -26,7 +26,7 @@ change between steps (its :class:`~contopt.compile.InequalityRows`, its compiled
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -41,6 +41,7 @@ from contopt.compile import (
     compile_stack,
 )
 from contopt.exceptions import InputError
+from contopt.flatrows import FlatRows
 from contopt.stack import Inequality, Level, StackEntry, Task
 
 #: The numbers an :meth:`PreparedStack.update` may change, per kind of entry.
@@ -103,6 +104,14 @@ class PreparedStack:
             if len(g) == 1:
                 fast = _FastTask(t) if isinstance(t, Task) else _FastInequality(t)
             self._fast.append(fast)
+        self._flat: FlatRows | None = None
+
+    def flat_rows(self, rows_kernel: Callable[..., None] | None = None) -> FlatRows:
+        """The stack's activated rows in one block (:class:`~contopt.flatrows.FlatRows`),
+        allocated at the first call and kept: the projection laws' fast path."""
+        if self._flat is None:
+            self._flat = FlatRows(self.groups, self.n, rows_kernel)
+        return self._flat
 
     def __len__(self) -> int:
         return len(self.groups)

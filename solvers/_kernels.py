@@ -209,15 +209,18 @@ def hierarchy(J_all, r_all, h_all, layout, fparams):  # type: ignore[no-untyped-
     """The continuous hierarchy (see :mod:`.compiled`): ``(dq, projectors, status)``.
 
     ``layout``: the L levels' row counts, L flags (the level has activations), then
-    ``max_subsets``, ``keep_projectors``, ``n``; ``fparams``: ``rcond``, ``damping``,
-    the coupling, snap and Gram tolerances.
+    ``max_subsets``, ``keep_projectors``, ``n``, ``check_range`` (status OUT_OF_RANGE
+    when a level's squared Frobenius norm is nonzero and outside [2^-128, 2^128]: the
+    caller then scales it, see ``ProjectionSolver._in_range``); ``fparams``: ``rcond``,
+    ``damping``, the coupling, snap and Gram tolerances.
     """
-    L = (layout.size - 3) // 2
+    L = (layout.size - 4) // 2
     sizes = layout[:L]
     has_h = layout[L : 2 * L]
     max_subsets = layout[2 * L]
     keep = layout[2 * L + 1] != 0
     n = layout[2 * L + 2]
+    check_range = layout[2 * L + 3] != 0
     rcond, lam, coupling_tol, snap_tol, gram_cond = (
         fparams[0],
         fparams[1],
@@ -238,8 +241,12 @@ def hierarchy(J_all, r_all, h_all, layout, fparams):  # type: ignore[no-untyped-
         ref = r_all[off : off + m]
         h = h_all[off : off + m]
         off += m
+        sq = np.sum(J * J)
+        if check_range and not (2.0**-128 <= sq <= 2.0**128):
+            if sq != 0.0 or np.any(J != 0.0):  # out of range, or underflowed to 0
+                return dq, projs, 3
         resid = ref - J @ dq
-        tol = rcond * np.sqrt(np.sum(J * J))
+        tol = rcond * np.sqrt(sq)
         ortho = has_h[lv] == 0 and _orthonormal_columns(J)
         if diag_mode:
             if ortho:
@@ -296,3 +303,31 @@ def hierarchy(J_all, r_all, h_all, layout, fparams):  # type: ignore[no-untyped-
             else:
                 projs[lv] = P
     return dq, projs, 0
+
+
+@njit(cache=True)
+def inequality_rows(e, lower, upper, buf, lo_t, up_t, k, v, use_v, ref, h):  # type: ignore[no-untyped-def]
+    """The activated rows of an inequality with finite bounds on both sides, written into
+    ``ref`` and ``h`` (2m each: the lower rows, then the upper ones), as
+    :meth:`contopt.compile.InequalityRows.rows` computes them: ``h = f_1(x)`` of eq. (33)
+    with ``x = (lower - e) / buffer + 1`` (the upper side mirrored), ``ref = k (target -
+    e) - v`` (``v``: the torque level's damping and drift terms, when ``use_v``)."""
+    m = e.size
+    for i in range(m):
+        for side in range(2):
+            j = i if side == 0 else m + i
+            if side == 0:
+                x = (lower[i] - e[i]) / buf[i] + 1.0
+                r = k * (lo_t[i] - e[i])
+            else:
+                x = (e[i] - upper[i]) / buf[i] + 1.0
+                r = k * (up_t[i] - e[i])
+            if use_v:
+                r -= v[i]
+            ref[j] = r
+            if x >= 1.0:
+                h[j] = 1.0
+            elif x > 0.0:
+                h[j] = 0.5 * (1.0 + np.tanh(1.0 / (1.0 - x) - 1.0 / x))
+            else:
+                h[j] = 0.0

@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from contopt._validate import FloatArray
+from contopt.flatrows import FlatRows
 from contopt.inverse import COUPLING_TOL, SNAP_TOL, InverseOptions
 
 #: A subset's Gram matrix G is used when ``||G^-1||_F * max(GRAM_COND * tr(G), tol^2)
@@ -44,7 +45,7 @@ from contopt.inverse import COUPLING_TOL, SNAP_TOL, InverseOptions
 GRAM_COND = 1e-4
 
 #: Status codes of the kernel.
-OK, TOO_MANY_SUBSETS, LAPACK_FAILED = 0, 1, 2
+OK, TOO_MANY_SUBSETS, LAPACK_FAILED, OUT_OF_RANGE = 0, 1, 2, 3
 
 
 def available() -> bool:
@@ -103,6 +104,7 @@ def continuous_hierarchy_compiled(
             opts.max_subsets,
             keep_projectors,
             n,
+            False,  # the levels are in range (ProjectionSolver._in_range)
         ],
         dtype=np.int64,
     )
@@ -111,8 +113,48 @@ def continuous_hierarchy_compiled(
     h_all = np.concatenate(
         [_ones(J.shape[0]) if h is None else h for J, h in zip(Js, hs, strict=True)]
     )
+    dq, projs, status = _run(J_all, r_all, h_all, layout, _floats(opts))
+    if status != OK:
+        return None
+    return dq, (list(projs[:L]) if keep_projectors else [])
+
+
+def rows_kernel() -> Any:
+    """The compiled rows of a bounded inequality (:func:`._kernels.inequality_rows`)."""
+    from contopt.solvers import _kernels
+
+    return _kernels.inequality_rows
+
+
+def flat_hierarchy(
+    flat: FlatRows, J: FloatArray, opts: InverseOptions, keep_projectors: bool
+) -> tuple[FloatArray, list[FloatArray]] | None:
+    """The kernel on the rows of a prepared stack in one block (``J``: ``flat.J``, or
+    its mass-normalised form): ``(dq, projectors)``, or None when the step needs the
+    general path -- more than ``max_subsets`` subsets, a LAPACK failure, or (undamped)
+    a level whose squared norm lies outside [2^-128, 2^128], which
+    ``ProjectionSolver._in_range`` scales."""
+    key = (opts.max_subsets, bool(keep_projectors), opts.damping == 0.0)
+    layout = flat.layouts.get(key)
+    if layout is None:
+        layout = flat.layouts[key] = np.array(
+            [*flat.sizes, *flat.has_h, key[0], key[1], flat.n, key[2]], dtype=np.int64
+        )
     try:
-        dq, projs, status = kernel()(J_all, r_all, h_all, layout, _floats(opts))
+        dq, projs, status = _run(J, flat.ref, flat.h, layout, _floats(opts))
+    except np.linalg.LinAlgError:
+        return None
+    if status != OK:
+        return None
+    return dq, (list(projs) if keep_projectors else [])
+
+
+def _run(
+    J: FloatArray, r: FloatArray, h: FloatArray, layout: Any, floats: FloatArray
+) -> tuple[FloatArray, FloatArray, int]:
+    """The kernel, with a signal raised while it ran re-raised as itself."""
+    try:
+        return kernel()(J, r, h, layout, floats)  # type: ignore[no-any-return]
     except SystemError as exc:
         # a signal handler that raised while the kernel ran (SIGTERM, Ctrl-C): CPython
         # reports "returned a result with an exception set" caused by that exception,
@@ -124,9 +166,6 @@ def continuous_hierarchy_compiled(
         if inner is not None:
             raise inner from None
         raise
-    if status != OK:
-        return None
-    return dq, (list(projs[:L]) if keep_projectors else [])
 
 
 _ONES: dict[int, FloatArray] = {}

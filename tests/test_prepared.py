@@ -84,3 +84,117 @@ def test_bad_numbers_are_refused(index, numbers, match) -> None:
     prepared = PreparedStack([ineq, task, [part, posture]])
     with pytest.raises(InputError, match=match):
         prepared.update(index, **numbers)
+
+
+def _mixed_stack(rng: np.random.Generator, n: int = 7) -> list:
+    """Every kind of level FlatRows handles: a bounded inequality, a one-sided one (the
+    general rows), a task with activations, a shared level and a posture."""
+    ineq, task, part, posture = _entries(rng, n)
+    q = ineq.value
+    one_sided = Inequality(
+        rng.standard_normal((2, n)), rng.standard_normal(2), [-2.0, -np.inf], [np.inf, 2.0],
+        buffer=0.5, gain=5.0, velocity=np.zeros(2),
+    )  # fmt: skip
+    return [ineq, one_sided, part, [task, Task(np.eye(n)[:2], -q[:2])], posture]
+
+
+def _move(prepared: PreparedStack, rng: np.random.Generator, k: int) -> None:
+    ineq = prepared.entry(0)
+    lo, up = ineq.lower, ineq.upper
+    # some joints deep in their bands, some outside them, some free
+    q = np.where(np.arange(7) % 3 == k % 3, lo + rng.uniform(-0.02, 0.12, 7), 0.5 * (lo + up))
+    prepared.update(0, value=q, velocity=rng.standard_normal(7))
+    prepared.update(1, value=rng.uniform(-2.5, 2.5, 2), velocity=rng.standard_normal(2))
+    prepared.update(2, J=rng.standard_normal((2, 7)), activation=rng.uniform(0, 1, 2))
+    prepared.update((3, 0), J=rng.standard_normal((3, 7)), ref=rng.standard_normal(3))
+
+
+@pytest.mark.parametrize("level", ["velocity", "torque"])
+def test_flat_rows_are_compile_stacks_rows(level: str) -> None:
+    """The one block of the fast path holds each level's (J, ref, h) of compile_stack,
+    with the compiled rows of a bounded inequality and the NumPy ones."""
+    from contopt.flatrows import FlatRows
+
+    kernels = [None]
+    pytest.importorskip("numba")
+    from contopt.solvers import compiled
+
+    kernels.append(compiled.rows_kernel())
+    rng = np.random.default_rng(3)
+    stack = _mixed_stack(rng)
+    prepared = PreparedStack(stack)
+    for k in range(12):
+        _move(prepared, rng, k)
+        want = compile_stack(stack, level)
+        for kern in kernels:
+            flat = FlatRows(prepared.groups, 7, kern)
+            flat.fill(level)
+            off = 0
+            for lv, m, has in zip(want, flat.sizes, flat.has_h, strict=True):
+                assert m == lv.J.shape[0]
+                assert has == (lv.h is not None)
+                np.testing.assert_array_equal(flat.J[off : off + m], lv.J)
+                np.testing.assert_allclose(flat.ref[off : off + m], lv.ref, rtol=1e-15, atol=0)
+                h = np.ones(m) if lv.h is None else lv.h
+                # 0.5 (1 + tanh(.)) near 0 cancels: a round-off in the argument (the
+                # kernel's own division and tanh) is 1e-16 absolute, more relative
+                np.testing.assert_allclose(flat.h[off : off + m], h, rtol=1e-12, atol=1e-15)
+                off += m
+
+
+def _assert_close(a: np.ndarray, b: np.ndarray, what: str) -> None:
+    scale = max(1.0, float(np.abs(b).max(initial=0.0)))
+    err = float(np.abs(a - b).max(initial=0.0)) / scale
+    assert err <= 1e-12, f"{what}: {err:.3g}"
+
+
+@pytest.mark.parametrize("damping", [0.0, 0.05])
+def test_continuous_fast_path_equals_the_general_path(damping: float) -> None:
+    """The continuous law on a prepared stack (one block, one kernel call) gives what it
+    gives on the compiled levels, at both levels, dq, tau, qdd, projectors, activations;
+    and a kept solution does not change at the next step."""
+    pytest.importorskip("numba")
+    opts = contopt.InverseOptions(damping=damping)
+    fast = contopt.make_solver("continuous", options=opts)
+    ref = contopt.make_solver("continuous", options=opts)
+    rng = np.random.default_rng(4)
+    stack = _mixed_stack(rng)
+    prepared = PreparedStack(stack)
+    M = rng.standard_normal((7, 7))
+    A = M @ M.T / 7 + 0.5 * np.eye(7)
+    b = rng.standard_normal(7)
+    kept = None
+    for k in range(12):
+        _move(prepared, rng, k)
+        if kept is not None:
+            np.testing.assert_array_equal(kept[0].activations[0], kept[1])
+        got = fast.prepared_velocity(prepared)
+        assert got is not None, "the fast path declined a plain step"
+        want = ref.velocity(compile_stack(stack, "velocity"))
+        _assert_close(got.dq, want.dq, "dq")
+        for P, Q in zip(got.projectors, want.projectors, strict=True):
+            _assert_close(P, Q, "projector")
+        for x, y in zip(got.activations, want.activations, strict=True):
+            assert (x is None) == (y is None)
+            if x is not None:
+                _assert_close(x, y, "activation")
+        kept = (got, got.activations[0].copy())
+        tq = fast.solve_torque(prepared, A, bias=b)
+        tw = ref.solve_torque(stack, A, bias=b)
+        _assert_close(tq.tau, tw.tau, "tau")
+        _assert_close(tq.qdd, tw.qdd, "qdd")
+
+
+def test_continuous_fast_path_hands_an_out_of_range_level_to_the_general_path() -> None:
+    """Undamped, a level of norm 1e-200 must be scaled (ProjectionSolver._in_range):
+    the kernel declines it and the general path answers."""
+    pytest.importorskip("numba")
+    rng = np.random.default_rng(5)
+    J = rng.standard_normal((3, 7))
+    r = rng.standard_normal(3)
+    tiny = [Task(1e-200 * J, 1e-200 * r), Task(np.eye(7), np.zeros(7))]
+    prepared = PreparedStack(tiny)
+    s = contopt.make_solver("continuous")
+    assert s.prepared_velocity(prepared) is None
+    want = contopt.make_solver("continuous").solve_velocity([Task(J, r), tiny[1]]).dq
+    _assert_close(s.solve_velocity(prepared).dq, want, "dq")
