@@ -280,3 +280,28 @@ def test_the_joint_target_kind_added_in_one_file(pa10: RobotModel, tmp_path: Pat
     res = simulate(load_scenario(scenario), "continuous")
     assert not res.metrics["failed"]
     assert res.trace.q[-1, 5] < res.trace.q[0, 5]  # W1 goes from 0.8 toward 0.2 rad
+
+
+def test_visual_kernel_equals_the_numpy_reference(pa10: RobotModel) -> None:
+    """The visual task's compiled features and Jacobian equal the NumPy of _evaluate
+    (the reference) to 1e-12 relative, on random poses and non-planar targets; its
+    refusals are the reference's."""
+    pytest.importorskip("numba")
+    rng = np.random.default_rng(7)
+    for trial in range(40):
+        q = rng.uniform(-1.0, 1.0, 7)
+        R, p = pa10.frame_placement(q, "camera")
+        centre = p + rng.uniform(0.3, 1.5) * R[:, 2]
+        points = centre + rng.uniform(-0.1, 0.1, (int(rng.integers(4, 9)), 3))
+        fast = VisualServo(pa10, points, [0.0, 0.0, 0.5], 2.0)
+        slow = VisualServo(pa10, points, [0.0, 0.0, 0.5], 2.0)
+        slow.compiled = False
+        e1, J1 = fast.error_and_jacobian(q)
+        e2, J2 = slow.error_and_jacobian(q)
+        np.testing.assert_allclose(e1, e2, rtol=1e-12, atol=1e-14)
+        scale = np.abs(J2).max()
+        assert np.abs(J1 - J2).max() <= 1e-12 * scale, trial
+    behind = VisualServo(pa10, points, [0.0, 0.0, 0.5], 2.0)
+    behind.points = p - 1.0 * R[:, 2] + rng.uniform(-0.1, 0.1, (4, 3))
+    with pytest.raises(InputError, match="in front of the camera"):
+        behind.error_and_jacobian(q)

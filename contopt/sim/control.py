@@ -76,6 +76,7 @@ class Controller:
         self.solver_name = solver
         self.solver: StackSolver = make_solver(solver, **solver_options(solver, scenario))
         self._prepared: PreparedStack | None = None
+        self._row_layout: tuple[int, int, int, np.ndarray] | None = None
         self.constraint_level = next(
             (
                 i
@@ -188,33 +189,17 @@ class Controller:
         if k is None:
             return np.zeros(0)
         entries = stack[k]
-        n_rows = sum(
-            int(np.isfinite(e.lower).sum() + np.isfinite(e.upper).sum())
-            for e in entries
-            if isinstance(e, Inequality)
-        )
+        if self._row_layout is None:  # the level's structure is fixed: counted once
+            self._row_layout = _row_layout(entries)
+        n_rows, n_act, n_qp, act_index = self._row_layout
         a = sol_acts[k] if k < len(sol_acts) else None
         if a is None:
             return np.full(n_rows, np.nan)
         a = np.asarray(a, dtype=float)
-        n_act = sum(
-            int(np.isfinite(e.lower).sum() + np.isfinite(e.upper).sum())
-            if isinstance(e, Inequality)
-            else e.J.shape[0]
-            for e in entries
-        )
-        n_qp = sum(e.J.shape[0] for e in entries if isinstance(e, Inequality))
         out: list[FloatArray] = []
         if a.size == n_act:  # activated-row layout (continuous, pinv)
-            pos = 0
-            for e in entries:
-                if isinstance(e, Inequality):
-                    m = int(np.isfinite(e.lower).sum() + np.isfinite(e.upper).sum())
-                    out.append(a[pos : pos + m])
-                    pos += m
-                else:
-                    pos += e.J.shape[0]
-        elif a.size == n_qp:  # one indicator per inequality row (QP solvers)
+            return a[act_index]
+        if a.size == n_qp:  # one indicator per inequality row (QP solvers)
             pos = 0
             for e in entries:
                 if not isinstance(e, Inequality):
@@ -229,6 +214,24 @@ class Controller:
         else:
             return np.full(n_rows, np.nan)
         return np.concatenate(out) if out else np.zeros(0)
+
+
+def _row_layout(entries: list[StackEntry]) -> tuple[int, int, int, np.ndarray]:
+    """``(n_rows, n_act, n_qp, act_index)`` of a constraint level: its unilateral rows,
+    its activated rows (both sides of each finite bound, tasks' rows), its QP inequality
+    rows, and where the unilateral rows lie among the activated ones."""
+    index: list[np.ndarray] = []
+    pos = n_qp = 0
+    for e in entries:
+        if isinstance(e, Inequality):
+            m = int(np.isfinite(e.lower).sum() + np.isfinite(e.upper).sum())
+            index.append(np.arange(pos, pos + m))
+            n_qp += e.J.shape[0]
+        else:
+            m = e.J.shape[0]
+        pos += m
+    act_index = np.concatenate(index) if index else np.zeros(0, dtype=int)
+    return act_index.size, pos, n_qp, act_index
 
 
 def solver_options(solver: str, sc: Scenario) -> dict[str, Any]:

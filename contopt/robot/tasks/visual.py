@@ -72,6 +72,9 @@ class VisualServo(TaskBuilder):
     """
 
     has_target = True
+    #: Whether :meth:`jacobian` uses the compiled kernel (when Numba is installed); the
+    #: NumPy of :meth:`_evaluate` is the reference.
+    compiled = True
 
     def __init__(
         self,
@@ -198,11 +201,18 @@ class VisualServo(TaskBuilder):
         return self.desired - s, J
 
     def _jacobian(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
-        """``(s, J_s)``, :math:`J_s = L_s M J_q` (:func:`contopt.robot.vision.task_jacobian`)."""
+        """``(s, J_s)``, :math:`J_s = L_s M J_q` (:func:`contopt.robot.vision.task_jacobian`),
+        by the compiled kernel when :attr:`compiled` (the same formulas in one call;
+        ``tests/test_vision.py`` compares both), else by :meth:`_evaluate`."""
         R, p = self.model.frame_placement(q, self.frame)
-        s, L = self._evaluate(R, p, True)
         Jw = self.model.frame_jacobian(q, self.frame)  # (6, n) world-aligned
-        J = L[:, :3] @ (R.T @ Jw[:3]) + L[:, 3:] @ (R.T @ Jw[3:])
+        kernel = _kernel() if self.compiled else None
+        status = -1
+        if kernel is not None:
+            s, J, status = kernel(self._points, R, p, Jw, self.z_star, self.a_star)
+        if status != 0:  # NumPy: the reference, and the named errors
+            s, L = self._evaluate(R, p, True)
+            J = L[:, :3] @ (R.T @ Jw[:3]) + L[:, 3:] @ (R.T @ Jw[3:])
         self._last = (q.tobytes(), s)
         return s, J
 
@@ -224,6 +234,22 @@ class VisualServo(TaskBuilder):
         pin.forwardKinematics(pm, data, q)
         M = pin.updateFramePlacement(pm, data, self._fid)
         return self._evaluate(np.asarray(M.rotation), np.asarray(M.translation), False)[0]
+
+
+_KERNEL: list[Any] = []
+
+
+def _kernel() -> Any:
+    """The compiled features and Jacobian (:mod:`._visual_kernel`), None without Numba;
+    imported (compiled, or loaded from Numba's cache) on first use."""
+    if not _KERNEL:
+        try:
+            from contopt.robot.tasks._visual_kernel import features_jacobian
+        except ImportError:
+            _KERNEL.append(None)
+        else:
+            _KERNEL.append(features_jacobian)
+    return _KERNEL[0]
 
 
 def _build(robot: RobotModel, p: dict[str, Any], q0: FloatArray, name: str) -> VisualServo:
