@@ -282,6 +282,10 @@ def _rms_factor(E: FloatArray, C: FloatArray) -> float:
     rows = E.shape[0] + C.shape[0]
     if rows == 0:
         return 1.0
+    sq = float(np.vdot(E, E)) + float(np.vdot(C, C))  # two reductions, no copy
+    if _LOW2 <= sq <= _HIGH2:  # the common case: no square under- or overflows
+        # the value below: scaling by 2^k is exact, and sqrt(4^-k x) is 2^-k sqrt(x)
+        return float(np.sqrt(rows / sq))
     top = max(float(np.abs(E).max()) if E.size else 0.0, float(np.abs(C).max()) if C.size else 0.0)
     if top == 0.0 or not np.isfinite(top):
         return 1.0
@@ -289,3 +293,7 @@ def _rms_factor(E: FloatArray, C: FloatArray) -> float:
     Es, Cs = np.ldexp(E, k), np.ldexp(C, k)
     sq = float(np.vdot(Es, Es)) + float(np.vdot(Cs, Cs))
     return float(np.ldexp(np.sqrt(rows / sq), k))
+
+
+# squared norms inside which no square of an entry can have under- or overflowed
+_LOW2, _HIGH2 = 2.0**-128, 2.0**128

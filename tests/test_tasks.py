@@ -301,6 +301,11 @@ def test_visual_kernel_equals_the_numpy_reference(pa10: RobotModel) -> None:
         np.testing.assert_allclose(e1, e2, rtol=1e-12, atol=1e-14)
         scale = np.abs(J2).max()
         assert np.abs(J1 - J2).max() <= 1e-12 * scale, trial
+        # the drift is a second difference of the features (step 1e-4 rad): their
+        # round-off, 1e-16, becomes 1e-8 of it
+        dq = rng.standard_normal(7)
+        d1, d2 = fast.drift(q, dq), slow.drift(q, dq)
+        assert np.abs(d1 - d2).max() <= 1e-6 * max(1.0, np.abs(d2).max()), trial
     behind = VisualServo(pa10, points, [0.0, 0.0, 0.5], 2.0)
     behind.points = p - 1.0 * R[:, 2] + rng.uniform(-0.1, 0.1, (4, 3))
     with pytest.raises(InputError, match="in front of the camera"):

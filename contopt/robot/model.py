@@ -107,6 +107,7 @@ class RobotModel:
         self._acc_key: bytes | None = None
         self._frame_ids: dict[str, int] = {}
         self._zeros = np.zeros(self.n)
+        self._lower = np.tril_indices(self.n, -1)  # where crba leaves the lower triangle
         _check_placements(self, self.path)
 
     # ------------------------------------------------------------------ loading
@@ -337,8 +338,10 @@ class RobotModel:
 
         ``crba`` fills the upper triangle only; the result is symmetrised.
         """
-        M = pin.crba(self.pin_model, self._data_dyn, self._vec(q))
-        return np.triu(M) + np.triu(M, 1).T
+        M = np.array(pin.crba(self.pin_model, self._data_dyn, self._vec(q)))
+        lower = self._lower
+        M[lower] = M.T[lower]
+        return M
 
     def bias(self, q: ArrayLike, dq: ArrayLike) -> FloatArray:
         """Gravity + Coriolis/centrifugal torques ``rnea(q, dq, 0)``, shape (n,).

@@ -233,10 +233,17 @@ class VisualServo(TaskBuilder):
         pm, data = self.model.pin_model, self._data_fd
         pin.forwardKinematics(pm, data, q)
         M = pin.updateFramePlacement(pm, data, self._fid)
-        return self._evaluate(np.asarray(M.rotation), np.asarray(M.translation), False)[0]
+        R, p = np.asarray(M.rotation), np.asarray(M.translation)
+        kernel = _kernel() if self.compiled else None
+        if kernel is not None:  # the features alone: a Jacobian of no columns
+            s, _, status = kernel(self._points, R, p, _NO_COLUMNS, self.z_star, self.a_star)
+            if status == 0:
+                return s  # type: ignore[no-any-return]
+        return self._evaluate(R, p, False)[0]
 
 
 _KERNEL: list[Any] = []
+_NO_COLUMNS = np.zeros((6, 0))
 
 
 def _kernel() -> Any:
