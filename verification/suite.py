@@ -392,7 +392,8 @@ def cases() -> list[Case]:
 
     The stack cases of the continuous law run on its default path (compiled when Numba
     is installed) and again on the NumPy reference (operator ``continuous [numpy]``),
-    beside the case that the two agree (``compiled_agrees``).
+    beside the cases that the two agree (``compiled_agrees``) and that the fast path on a
+    prepared stack agrees with the reference (``prepared_agrees``).
     """
     global _PATH
     out = _cases()
@@ -429,7 +430,33 @@ def _agreement_cases() -> list[Case]:
                 max_examples=40,
             )
         )
+        out.append(
+            Case(
+                "prepared_agrees",
+                f"continuous(damping={damping:g})",
+                "pass",
+                stacks("mixed", lower_activations=True),
+                lambda s, f=_OnPrepared(fast), r=ref: hy.check_paths_agree(f, r, s),
+                "(16), (31)",
+                "on a PreparedStack (the rows in one block, one kernel call: the fast path "
+                "of a control loop) the law equals the NumPy reference to 1e-12 relative",
+                max_examples=40,
+            )
+        )
     return out
+
+
+class _OnPrepared:
+    """A solver called on a :class:`~contopt.PreparedStack` of each stack it is given."""
+
+    def __init__(self, solver: Any) -> None:
+        self.solver = solver
+
+    def solve_velocity(self, tasks: Any) -> Any:
+        return self.solver.solve_velocity(contopt.PreparedStack(tasks))
+
+    def solve_torque(self, tasks: Any, A: Any) -> Any:
+        return self.solver.solve_torque(contopt.PreparedStack(tasks), A)
 
 
 def _cases() -> list[Case]:
