@@ -139,6 +139,35 @@ def _filtered(s: FloatArray, tol: float, damping: float) -> FloatArray:
         return np.where(s > tol, 1.0 / np.where(s > tol, s, 1.0), 0.0)
 
 
+#: What a mixture's projector is: None (not wanted), ``"cols"`` (the mixture of the
+#: projectors onto the subset matrices' column spaces, r x r) or ``"rows"`` (onto their
+#: row spaces, c x c).
+Proj = str | None
+
+
+def svd_mixture(
+    M: FloatArray, w: FloatArray, tol: float, damping: float, proj: Proj
+) -> tuple[FloatArray, FloatArray | None]:
+    r"""``(sum_s w_s M_s^#, sum_s w_s P_s)`` from one batched SVD of a stack ``M`` (S, r, c).
+
+    The inverse is :func:`batched_pinv`'s; each projector is taken from the orthonormal
+    singular vectors kept at the rank tolerance, :math:`U_k U_k^	op` (``"cols"``) or
+    :math:`V_k V_k^	op` (``"rows"``), exact to round-off. The products
+    :math:`M M^+` or :math:`M^+ M` carry errors of eps * cond(M) in the directions they
+    remove (2.8e-4 in a 6 x 3 mixture of singular values down to 1e-9)."""
+    u, sv, vt = np.linalg.svd(M, full_matrices=False)
+    inv = _filtered(sv, tol, damping)
+    X = _wsum(w, np.matmul(np.swapaxes(vt, -1, -2) * inv[..., None, :], np.swapaxes(u, -1, -2)))
+    if proj is None:
+        return X, None
+    keep = (sv > tol)[..., None, :]
+    if proj == "cols":
+        B = u * keep
+        return X, _wsum(w, B @ np.swapaxes(B, -1, -2))
+    Vk = np.swapaxes(vt, -1, -2) * keep
+    return X, _wsum(w, Vk @ np.swapaxes(Vk, -1, -2))
+
+
 def pinv_and_row_space(M: FloatArray, tol: float, damping: float) -> tuple[FloatArray, FloatArray]:
     """``(M^#, V_k)`` from one SVD of a matrix ``M`` (r, c): the inverse of
     :func:`batched_pinv` and the orthonormal rows ``V_k`` (k, c) spanning M's row space at
@@ -258,10 +287,11 @@ def _enumerate(
     partial: np.ndarray,
     tol: float,
     opts: InverseOptions,
-    want_proj: bool,
+    proj: Proj,
     K: FloatArray | None = None,
 ) -> tuple[FloatArray, FloatArray | None]:
-    """Mixture over the subsets of the partial rows of ``Ca`` (the others always in).
+    """Mixture over the subsets of the partial rows of ``Ca`` (the others always in), and
+    the mixture of their projectors (``proj``, see :data:`Proj`).
 
     ``K`` is the Gram matrix ``Ca Ca^T`` when the caller has it. The subset inverses
     go through one of three kernels, each a single batched LAPACK call: the row Gram
@@ -282,13 +312,12 @@ def _enumerate(
     M = pat.rowmask[:, :, None] * Ca  # (2^k, r, c)
     out: tuple[FloatArray, FloatArray | None] | None = None
     if r <= c:
-        out = _gram_rows(M, Ca @ Ca.T if K is None else K, pat, w, tol, opts.damping, want_proj)
+        out = _gram_rows(M, Ca @ Ca.T if K is None else K, pat, w, tol, opts.damping, proj)
     elif r - k >= c:
-        out = _gram_cols(M, w, tol, opts.damping, want_proj)
+        out = _gram_cols(M, w, tol, opts.damping, proj)
     if out is not None:
         return out
-    P = batched_pinv(M, tol, opts.damping)  # (2^k, c, r)
-    return _wsum(w, P), (_wsum(w, M @ P) if want_proj else None)
+    return svd_mixture(M, w, tol, opts.damping, proj)
 
 
 #: The Gram kernels are used when the smallest eigenvalue of the worst-conditioned
@@ -337,7 +366,7 @@ def _gram_rows(
     w: FloatArray,
     tol: float,
     damping: float,
-    want_proj: bool,
+    proj: Proj,
 ) -> tuple[FloatArray, FloatArray | None] | None:
     r"""Subset inverses of independent rows through their Gram matrix ``K = C C^T``.
 
@@ -358,13 +387,14 @@ def _gram_rows(
     if Ainv is None or (damping == 0.0 and not _gram_accepted(Ainv[-1], float(K.trace()), tol)):
         return None
     P = np.swapaxes(M, 1, 2) @ Ainv  # (2^k, c, r): C^T D A^-1
-    if not want_proj:
+    if proj is None:
         return _wsum(w, P), None
-    return _wsum(w, P), _wsum(w, DKD @ Ainv)
+    # well conditioned (the guard above): the products are exact to about 1e-13
+    return _wsum(w, P), _wsum(w, DKD @ Ainv if proj == "cols" else P @ M)
 
 
 def _gram_cols(
-    M: FloatArray, w: FloatArray, tol: float, damping: float, want_proj: bool
+    M: FloatArray, w: FloatArray, tol: float, damping: float, proj: Proj
 ) -> tuple[FloatArray, FloatArray | None] | None:
     r"""Subset inverses of full-column-rank subset matrices through ``G = M^T M``.
 
@@ -387,7 +417,9 @@ def _gram_cols(
     if Ginv is None or (damping == 0.0 and not _gram_accepted(Ginv[0], top, tol)):
         return None
     P = Ginv @ Mt  # (2^k, c, r)
-    return _wsum(w, P), (_wsum(w, M @ P) if want_proj else None)
+    if proj is None:
+        return _wsum(w, P), None
+    return _wsum(w, P), _wsum(w, M @ P if proj == "cols" else P @ M)
 
 
 def coupling_components(C: FloatArray) -> np.ndarray:
@@ -426,13 +458,15 @@ def _closed_form_gains(n2: FloatArray, tol: float, damping: float) -> FloatArray
 
 
 def _row_mixture(
-    C: FloatArray, h: FloatArray, tol: float, opts: InverseOptions, want_proj: bool
+    C: FloatArray, h: FloatArray, tol: float, opts: InverseOptions, proj: Proj
 ) -> tuple[FloatArray, FloatArray | None]:
     r"""Row-activated mixture of ``C`` (r, c) by ``h`` (r,).
 
-    Returns ``X = sum_Q w_Q pinv(D_Q C)`` of shape (c, r) and, if ``want_proj``,
-    ``Y = sum_Q w_Q (D_Q C) pinv(D_Q C)`` of shape (r, r) (the mixture of the
-    projectors onto the column spaces of the subset matrices).
+    Returns ``X = sum_Q w_Q pinv(D_Q C)`` of shape (c, r) and the mixture of the subset
+    matrices' projectors (``proj``): onto their column spaces,
+    ``sum_Q w_Q (D_Q C) pinv(D_Q C)`` (r, r), or onto their row spaces,
+    ``sum_Q w_Q pinv(D_Q C) (D_Q C)`` (c, c); each from an orthonormal basis where the
+    subsets go through the SVD (:func:`svd_mixture`).
     """
     r, c = C.shape
     pos = h > 0.0
@@ -441,12 +475,12 @@ def _row_mixture(
     else:
         active = np.flatnonzero(pos)
         if active.size == 0:
-            return np.zeros((c, r)), (np.zeros((r, r)) if want_proj else None)
+            return np.zeros((c, r)), _no_projector(proj, r, c)
         Ca, ha = C[active], h[active]
     partial = ha < 1.0
     if not partial.any():
-        Xa = batched_pinv(Ca, tol, opts.damping)
-        return _scatter(Xa, (Ca @ Xa) if want_proj else None, active, r, c)
+        Xa, Ya = svd_mixture(Ca[None], _ONE, tol, opts.damping, proj)
+        return _scatter(Xa, Ya, active, r, c, proj)
     K = None
     ra = Ca.shape[0]
     if ra <= c:
@@ -460,23 +494,51 @@ def _row_mixture(
         if float(off2.max()) <= (COUPLING_TOL * float(d2.min())) ** 2:
             g = _closed_form_gains(d2, tol, opts.damping)
             Xa = Ca.T * (ha * g)
-            return _scatter(Xa, np.diag(ha * g * d2) if want_proj else None, active, r, c)
+            return _scatter(Xa, _closed_form_projector(Ca, ha, g, d2, proj), active, r, c, proj)
     if int(np.count_nonzero(partial)) < COMPONENT_MIN:
-        Xa, Ya = _enumerate(Ca, ha, partial, tol, opts, want_proj, K)
-        return _scatter(Xa, Ya, active, r, c)
-    return _by_components(Ca, ha, partial, tol, opts, want_proj, active, r, c)
+        Xa, Ya = _enumerate(Ca, ha, partial, tol, opts, proj, K)
+        return _scatter(Xa, Ya, active, r, c, proj)
+    return _by_components(Ca, ha, partial, tol, opts, proj, active, r, c)
+
+
+_ONE = np.ones(1)
+_ONE.flags.writeable = False
+
+
+def _no_projector(proj: Proj, r: int, c: int) -> FloatArray | None:
+    if proj is None:
+        return None
+    return np.zeros((r, r) if proj == "cols" else (c, c))
+
+
+def _closed_form_projector(
+    rows: FloatArray, h: FloatArray, g: FloatArray, n2: FloatArray, proj: Proj
+) -> FloatArray | None:
+    """The projector mixture of mutually orthogonal rows: ``diag(h g |c|^2)`` onto the
+    column spaces, ``sum_i h_i g_i c_i c_i^T`` onto the row spaces."""
+    if proj is None:
+        return None
+    if proj == "cols":
+        return np.diag(h * g * n2)
+    return (rows.T * (h * g)) @ rows
 
 
 def _scatter(
-    Xa: FloatArray, Ya: FloatArray | None, active: np.ndarray | None, r: int, c: int
+    Xa: FloatArray,
+    Ya: FloatArray | None,
+    active: np.ndarray | None,
+    r: int,
+    c: int,
+    proj: Proj = "cols",
 ) -> tuple[FloatArray, FloatArray | None]:
-    """Place the mixture of the active rows into the full (c, r) and (r, r) results."""
+    """Place the mixture of the active rows into the full (c, r) and (r, r) results (a
+    row-space projector, (c, c), needs no placing)."""
     if active is None:
         return Xa, Ya
     X = np.zeros((c, r))
     X[:, active] = Xa
-    if Ya is None:
-        return X, None
+    if Ya is None or proj == "rows":
+        return X, Ya
     Y = np.zeros((r, r))
     Y[np.ix_(active, active)] = Ya
     return X, Y
@@ -488,15 +550,16 @@ def _by_components(
     partial: np.ndarray,
     tol: float,
     opts: InverseOptions,
-    want_proj: bool,
+    proj: Proj,
     active: np.ndarray | None,
     r: int,
     c: int,
 ) -> tuple[FloatArray, FloatArray | None]:
-    """The mixture as a sum over the coupling components (their costs add)."""
+    """The mixture as a sum over the coupling components (their costs add; so do their
+    row-space projectors, the components' row spaces being orthogonal)."""
     ra = Ca.shape[0]
     Xa = np.zeros((c, ra))
-    Ya = np.zeros((ra, ra)) if want_proj else None
+    Ya = _no_projector(proj, ra, c)
     labels = coupling_components(Ca)
     comps = np.unique(labels)
     # components without partial rows: one pinv for all of them together (they are
@@ -506,12 +569,18 @@ def _by_components(
         sel = labels == lab
         if partial[sel].any():
             has_partial[sel] = True
+
+    def place(idx: np.ndarray, Xc: FloatArray, Yc: FloatArray | None) -> None:
+        Xa[:, idx] = Xc
+        if Ya is not None and Yc is not None:
+            if proj == "cols":
+                Ya[np.ix_(idx, idx)] = Yc
+            else:
+                Ya[...] += Yc
+
     fixed = np.flatnonzero(~has_partial)
     if fixed.size:
-        Xf = batched_pinv(Ca[fixed], tol, opts.damping)
-        Xa[:, fixed] = Xf
-        if Ya is not None:
-            Ya[np.ix_(fixed, fixed)] = Ca[fixed] @ Xf
+        place(fixed, *svd_mixture(Ca[fixed][None], _ONE, tol, opts.damping, proj))
     # single partial rows forming a component alone: closed form h c^T / |c|^2
     sizes = np.bincount(labels, minlength=ra)
     single = has_partial & (sizes[labels] == 1)
@@ -520,20 +589,14 @@ def _by_components(
         rows = Ca[idx]
         n2 = np.einsum("ij,ij->i", rows, rows)
         g = _closed_form_gains(n2, tol, opts.damping)
-        Xa[:, idx] = rows.T * (ha[idx] * g)
-        if Ya is not None:
-            Ya[idx, idx] = ha[idx] * g * n2
+        place(idx, rows.T * (ha[idx] * g), _closed_form_projector(rows, ha[idx], g, n2, proj))
     # coupled components with partial rows: enumerate the partial rows of each
     for lab in comps:
         sel = np.flatnonzero(labels == lab)
         if not has_partial[sel[0]] or sel.size == 1:
             continue
-        Xc, Yc = _enumerate(Ca[sel], ha[sel], partial[sel], tol, opts, want_proj)
-        Xa[:, sel] = Xc
-        if Ya is not None:
-            assert Yc is not None
-            Ya[np.ix_(sel, sel)] = Yc
-    return _scatter(Xa, Ya, active, r, c)
+        place(sel, *_enumerate(Ca[sel], ha[sel], partial[sel], tol, opts, proj))
+    return _scatter(Xa, Ya, active, r, c, proj)
 
 
 def _joint_mixture(
@@ -546,7 +609,8 @@ def _joint_mixture(
     r"""Rows and columns both activated.
 
     ``X = sum_{R,S} w_R(hr) w_S(hc) pinv(D_R B D_S)`` of shape (c, r) and
-    ``Z = sum w pinv(M) M`` of shape (c, c) with ``M = D_R B D_S``.
+    ``Z = sum w pinv(M) M`` of shape (c, c) with ``M = D_R B D_S``, each projector from
+    its SVD basis (:func:`svd_mixture`).
     """
     r, c = B.shape
     pr = np.flatnonzero((hr > 0) & (hr < 1))
@@ -566,9 +630,8 @@ def _joint_mixture(
     cm = np.broadcast_to((hc >= 1.0).astype(float), (masks.shape[0], c)).copy()
     cm[:, pc] = masks[:, pr.size :]
     M = rm[:, :, None] * B[None, :, :] * cm[:, None, :]
-    P = batched_pinv(M, tol, opts.damping)
-    X = _wsum(w, P)
-    Z = _wsum(w, P @ M)
+    X, Z = svd_mixture(M, w, tol, opts.damping, "rows")
+    assert Z is not None
     return X, Z
 
 
@@ -592,7 +655,9 @@ def activated_inverse(
 
     ``X`` (c, r) is the inverse; ``Z`` (c, c) the mixture of the row-space projectors,
     symmetric with ``0 <= Z <= diag(h_cols)`` (each projector lies under its
-    :math:`D_S`, and :math:`\sum_S w_S D_S = \mathrm{diag}(h_{cols})`).
+    :math:`D_S`, and :math:`\sum_S w_S D_S = \mathrm{diag}(h_{cols})`), each taken from
+    its subset's SVD basis where the subset goes through the SVD (``X B`` carried errors of
+    eps * cond^2 near a singularity: 2.8e-4 on a 6 x 3 J of singular values down to 1e-9).
     ``None`` stands for all ones. ``scale`` is the norm the rank tolerance is relative
     to (default ``||B||_F``).
     """
@@ -606,16 +671,19 @@ def activated_inverse(
     if col_partial:
         assert h_cols is not None
         Bm = B if h_rows is None else B * (h_rows >= 1.0)[:, None]
-        # columns activated: transpose, row-activate, transpose back
-        Xt, Y = _row_mixture(Bm.T, h_cols, tol, opts, want_proj=want_proj)
+        # columns activated: transpose, row-activate, transpose back (the column
+        # spaces of the transposed subsets are the row spaces of the subsets)
+        Xt, Y = _row_mixture(Bm.T, h_cols, tol, opts, "cols" if want_proj else None)
         return Xt.T, Y
     Bm = B if h_cols is None else B * (h_cols >= 1.0)[None, :]
+    proj = "rows" if want_proj else None
     if h_rows is None:
         # no partial activation anywhere: one pseudo-inverse
-        X = batched_pinv(Bm, tol, opts.damping)
-    else:
-        X, _ = _row_mixture(Bm, h_rows, tol, opts, want_proj=False)
-    return X, (X @ Bm if want_proj else None)
+        if not want_proj:
+            return batched_pinv(Bm, tol, opts.damping), None
+        X, Z = svd_mixture(Bm[None], _ONE, tol, opts.damping, proj)
+        return X, Z
+    return _row_mixture(Bm, h_rows, tol, opts, proj)
 
 
 def _any_partial(h: FloatArray) -> bool:

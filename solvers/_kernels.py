@@ -48,7 +48,10 @@ def _chol_inv(G):  # type: ignore[no-untyped-def]
 
 @njit(cache=True)
 def _pinv(M, tol, lam, gram_cond):  # type: ignore[no-untyped-def]
-    """``(damped inverse, exact inverse)`` of a small matrix M (r, c), both (c, r)."""
+    """``(damped inverse, row-space projector)`` of a small matrix M (r, c): (c, r) and
+    (c, c). Through the Gram matrix when it is well conditioned (the projector is then
+    ``M^+ M``, exact to about 1e-12); through the SVD otherwise, the projector from the
+    orthonormal rows kept, ``V_k V_k^T`` (``M^+ M`` carries errors of eps * cond(M))."""
     r, c = M.shape
     wide = r <= c
     G = M @ M.T if wide else M.T @ M
@@ -61,27 +64,25 @@ def _pinv(M, tol, lam, gram_cond):  # type: ignore[no-untyped-def]
         if g * max(gram_cond * tr, tol * tol) < 1.0:
             X0 = M.T @ Gi if wide else Gi @ M.T
             if lam == 0.0:
-                return X0, X0
+                return X0, X0 @ M
             Gd = G.copy()
             for i in range(G.shape[0]):
                 Gd[i, i] += lam * lam
             Gdi, ok2 = _chol_inv(Gd)
             if ok2:
                 Xd = M.T @ Gdi if wide else Gdi @ M.T
-                return Xd, X0
+                return Xd, X0 @ M
     U, s, Vt = np.linalg.svd(M, full_matrices=False)
-    inv0 = np.zeros(s.size)
     invd = np.zeros(s.size)
+    k = 0
     for i in range(s.size):
         if s[i] > tol:
-            inv0[i] = 1.0 / s[i]
-            invd[i] = s[i] / (s[i] * s[i] + lam * lam)
+            invd[i] = 1.0 / s[i] if lam == 0.0 else s[i] / (s[i] * s[i] + lam * lam)
+            k += 1
     V = Vt.T.copy()
-    X0 = (V * inv0) @ U.T
-    if lam == 0.0:
-        return X0, X0
     Xd = (V * invd) @ U.T
-    return Xd, X0
+    Vk = np.ascontiguousarray(V[:, :k])  # singular values sorted: the first k are kept
+    return Xd, Vk @ Vk.T
 
 
 @njit(cache=True)
@@ -172,11 +173,10 @@ def _mix(B, hr, hc, tol, lam, coupling_tol, max_subsets, gram_cond):  # type: ig
             for a in range(nrows):
                 for b in range(ncols):
                     M[a, b] = B[rows[a], cols[b]]
-            Xd, X0 = _pinv(M, tol, lam, gram_cond)
+            Xd, Q = _pinv(M, tol, lam, gram_cond)
             for b in range(ncols):
                 for a in range(nrows):
                     X[cols[b], rows[a]] += w * Xd[b, a]
-            Q = X0 @ M
             for a in range(ncols):
                 for b in range(ncols):
                     Z[cols[a], cols[b]] += w * Q[a, b]

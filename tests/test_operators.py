@@ -125,7 +125,14 @@ def _spy_kernels(monkeypatch):
 
         return spied
 
+    orig_mix = inv.svd_mixture
+
+    def spy_mix(M, w, tol, damping, proj):
+        calls.append(("svd", M.shape[0]) if M.shape[0] > 1 else ("pinv", 1))
+        return orig_mix(M, w, tol, damping, proj)
+
     monkeypatch.setattr(inv, "batched_pinv", spy)
+    monkeypatch.setattr(inv, "svd_mixture", spy_mix)
     monkeypatch.setattr(inv, "_gram_rows", gram("rows", orig_rows))
     monkeypatch.setattr(inv, "_gram_cols", gram("cols", orig_cols))
     return calls
@@ -328,3 +335,42 @@ def test_null_space_projector_near_singular_is_the_mixture():
         ev = np.linalg.eigvalsh(P)
         assert ev.min() > -1e-12 and ev.max() < 1 + 1e-12
     assert worst < 1e-12, worst
+
+
+@pytest.mark.parametrize("path", ["numpy", "compiled"])
+def test_hierarchy_projector_near_singular_is_the_mixture(path):
+    """The continuous law's own projector (eq. (16) as implemented, the mixture Z of
+    activated_inverse and of the compiled kernels) on the near-singular draws of
+    test_null_space_projector_near_singular_is_the_mixture equals the literal mixture of
+    the subsets' null-space projectors. Taken as X B it was 2.8e-4 off on these draws;
+    each SVD subset's projector now comes from its orthonormal basis (the compiled
+    kernels' well-conditioned subsets, cond < 1e4, through their Gram matrix: 1e-12)."""
+    import itertools
+
+    from contopt.solvers import compiled
+    from contopt.solvers.continuous import continuous_hierarchy
+
+    if path == "compiled" and not compiled.available():
+        pytest.skip("numba not installed")
+    rng = np.random.default_rng(3)
+    worst = 0.0
+    for _ in range(40):
+        U, _ = np.linalg.qr(rng.normal(size=(6, 6)))
+        V, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        J = U[:, :3] @ np.diag([1.0, 1e-3, 10.0 ** rng.uniform(-9, -5)]) @ V.T
+        h = rng.uniform(0.05, 0.95, 6)
+        tol = inv.RCOND * np.linalg.norm(J)
+        ref = np.zeros((3, 3))
+        for S in itertools.product([0, 1], repeat=6):
+            w = np.prod([hi if si else 1 - hi for hi, si in zip(h, S, strict=True)])
+            _, s, vt = np.linalg.svd(J * np.array(S)[:, None])
+            Vk = vt[: int((s > tol).sum())]
+            ref += w * (np.eye(3) - Vk.T @ Vk)
+        if path == "numpy":
+            P = continuous_hierarchy([J], [np.zeros(6)], [h])[1][0]
+        else:
+            out = compiled.continuous_hierarchy_compiled([J], [np.zeros(6)], [h], inv.DEFAULT)
+            assert out is not None
+            P = out[1][0]
+        worst = max(worst, float(np.abs(P - ref).max()))
+    assert worst < 1e-11, worst

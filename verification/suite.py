@@ -417,6 +417,7 @@ def _agreement_cases() -> list[Case]:
         opts = {"options": InverseOptions(damping=damping)}
         fast = contopt.make_solver("continuous", path="compiled", **opts)
         ref = contopt.make_solver("continuous", path="numpy", **opts)
+        on_prepared = _OnPrepared(fast)
         out.append(
             Case(
                 "compiled_agrees",
@@ -436,7 +437,7 @@ def _agreement_cases() -> list[Case]:
                 f"continuous(damping={damping:g})",
                 "pass",
                 stacks("mixed", lower_activations=True),
-                lambda s, f=_OnPrepared(fast), r=ref: hy.check_paths_agree(f, r, s),
+                lambda s, f=on_prepared, r=ref: hy.check_paths_agree(f, r, s),
                 "(16), (31)",
                 "on a PreparedStack (the rows in one block, one kernel call: the fast path "
                 "of a control loop) the law equals the NumPy reference to 1e-12 relative",
