@@ -61,6 +61,7 @@ class FlatRows:
         self.slots: list[tuple[int, int, int, Any]] = []
         self.sizes: list[int] = []
         self.has_h: list[bool] = []
+        uni: list[np.ndarray] = []
         off = 0
         for g in groups:
             t = g[0]
@@ -75,7 +76,14 @@ class FlatRows:
             self.slots.append((kind, off, m, extra))
             self.sizes.append(m)
             self.has_h.append(has_h)
+            uni.append(
+                np.full(m, kind == _BOUNDED)
+                if kind != _GENERIC
+                else compile_level(g, n, "velocity").unilateral
+            )
             off += m
+        #: Which rows come from inequalities (:attr:`CompiledLevel.unilateral`).
+        self.unilateral = np.concatenate(uni) if uni else np.zeros(0, dtype=bool)
         #: What a kernel keeps per set of options (its integer layout of the rows).
         self.layouts: dict[Any, Any] = {}
         self.J = np.zeros((off, n))
@@ -127,10 +135,10 @@ class FlatRows:
         ref[:] = r2
         h[:] = h2
 
-    def activations(self) -> list[FloatArray | None]:
-        """Each level's activations (copies, so that a kept Solution does not change),
-        None for a level without them."""
-        hc = self.h.copy()
+    def activations(self, h: FloatArray | None = None) -> list[FloatArray | None]:
+        """Each level's activations, from ``h`` (default :attr:`h`) copied, so that a kept
+        Solution does not change; None for a level without them."""
+        hc = (self.h if h is None else h).copy()
         out: list[FloatArray | None] = []
         off = 0
         for m, has in zip(self.sizes, self.has_h, strict=True):

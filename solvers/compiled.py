@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from contopt._validate import FloatArray
+from contopt.exceptions import InputError, MissingDependency
 from contopt.flatrows import FlatRows
 from contopt.inverse import COUPLING_TOL, SNAP_TOL, InverseOptions
 
@@ -51,6 +52,21 @@ OK, TOO_MANY_SUBSETS, LAPACK_FAILED, OUT_OF_RANGE = 0, 1, 2, 3
 def available() -> bool:
     """Whether Numba is installed (the compiled path can be used)."""
     return importlib.util.find_spec("numba") is not None
+
+
+#: Values of a law's ``path``: the compiled kernels when Numba is installed, else NumPy
+#: (``auto``); the NumPy reference; the compiled kernels (Numba required).
+PATHS = ("auto", "numpy", "compiled")
+
+
+def use_compiled(path: Any, what: str) -> bool:
+    """Whether a law built with ``path`` (one of :data:`PATHS`) runs compiled; ``what``
+    names the compiled path in the error raised when Numba is required and missing."""
+    if not isinstance(path, str) or path not in PATHS:
+        raise InputError("path", f"one of {', '.join(PATHS)}", repr(path))
+    if path == "compiled" and not available():
+        raise MissingDependency(what, "numba", "jit")
+    return path == "compiled" or (path == "auto" and available())
 
 
 _KERNEL: Any = None
@@ -127,10 +143,11 @@ def rows_kernel() -> Any:
 
 
 def flat_hierarchy(
-    flat: FlatRows, J: FloatArray, opts: InverseOptions, keep_projectors: bool
+    flat: FlatRows, J: FloatArray, h: FloatArray, opts: InverseOptions, keep_projectors: bool
 ) -> tuple[FloatArray, list[FloatArray]] | None:
     """The kernel on the rows of a prepared stack in one block (``J``: ``flat.J``, or
-    its mass-normalised form): ``(dq, projectors)``, or None when the step needs the
+    its mass-normalised form; ``h``: ``flat.h``, or the law's activations of those rows):
+    ``(dq, projectors)``, or None when the step needs the
     general path -- more than ``max_subsets`` subsets, a LAPACK failure, or (undamped)
     a level whose squared norm lies outside [2^-128, 2^128], which
     ``ProjectionSolver._in_range`` scales."""
@@ -141,7 +158,7 @@ def flat_hierarchy(
             [*flat.sizes, *flat.has_h, key[0], key[1], flat.n, key[2]], dtype=np.int64
         )
     try:
-        dq, projs, status = _run(J, flat.ref, flat.h, layout, _floats(opts))
+        dq, projs, status = _run(J, flat.ref, h, layout, _floats(opts))
     except np.linalg.LinAlgError:
         return None
     if status != OK:

@@ -67,13 +67,9 @@ import dataclasses
 import numpy as np
 
 from contopt._validate import FloatArray
-from contopt.exceptions import InputError, MissingDependency
-from contopt.interface import inertia_factor
 from contopt.inverse import DEFAULT, InverseOptions, activated_inverse, eigh, frobenius, snap
-from contopt.prepared import PreparedStack
-from contopt.solution import Solution
 from contopt.solvers import compiled
-from contopt.solvers.projection import ProjectionSolver, from_normalised, normalise
+from contopt.solvers.projection import ProjectionSolver
 
 
 def _is_diagonal(P: FloatArray) -> bool:
@@ -174,9 +170,8 @@ def continuous_hierarchy(
     return dq, projectors
 
 
-#: Values of ``path``: the compiled kernels when Numba is installed, else NumPy
-#: (``auto``); the NumPy reference; the compiled kernels (Numba required).
-PATHS = ("auto", "numpy", "compiled")
+#: Values of ``path`` (:data:`contopt.solvers.compiled.PATHS`).
+PATHS = compiled.PATHS
 
 
 class ContinuousSolver(ProjectionSolver):
@@ -204,60 +199,10 @@ class ContinuousSolver(ProjectionSolver):
         self, options: InverseOptions = DEFAULT, keep_projectors: bool = True, path: str = "auto"
     ) -> None:
         super().__init__(options, keep_projectors)
-        if not isinstance(path, str) or path not in PATHS:
-            raise InputError("path", f"one of {', '.join(PATHS)}", repr(path))
-        if path == "compiled" and not compiled.available():
-            raise MissingDependency("the compiled path of the continuous law", "numba", "jit")
+        self.compiled = compiled.use_compiled(path, "the compiled path of the continuous law")
         self.path = path
-        self.compiled = path == "compiled" or (path == "auto" and compiled.available())
         if self.compiled:
             compiled.warm_up()  # compiles (or loads) the kernels now, not in the loop
-
-    def prepared_velocity(self, prepared: PreparedStack) -> Solution | None:
-        """The compiled path on a prepared stack: its rows refreshed in one block
-        (:class:`~contopt.flatrows.FlatRows`) and passed to the kernel in one call, with
-        no compiled level built; None (the general path) without Numba, or when the
-        kernel declines the step (see :func:`~.compiled.flat_hierarchy`)."""
-        if not self.compiled:
-            return None
-        flat = prepared.flat_rows(compiled.rows_kernel())
-        flat.fill("velocity")
-        out = compiled.flat_hierarchy(flat, flat.J, self.options, self.keep_projectors)
-        if out is None:
-            return None
-        dq, projs = out
-        return Solution(
-            solver=self.name,
-            level="velocity",
-            dq=dq,
-            projectors=projs,
-            activations=flat.activations(),
-        )
-
-    def prepared_torque(
-        self, prepared: PreparedStack, A: FloatArray, b: FloatArray
-    ) -> Solution | None:
-        """:meth:`prepared_velocity` at torque level: the block of rows is normalised by
-        one triangular solve, ``J L^-T`` (:func:`~.projection.normalise`)."""
-        if not self.compiled:
-            return None
-        L = inertia_factor(A)
-        flat = prepared.flat_rows(compiled.rows_kernel())
-        flat.fill("torque")
-        out = compiled.flat_hierarchy(
-            flat, normalise(flat.J, L), self.options, self.keep_projectors
-        )
-        if out is None:
-            return None
-        u, projs = out
-        return Solution(
-            solver=self.name,
-            level="torque",
-            tau=L @ u + b,
-            qdd=from_normalised(u, L),
-            projectors=projs,
-            activations=flat.activations(),
-        )
 
     def hierarchy(
         self, Js: list[FloatArray], refs: list[FloatArray], hs: list[FloatArray | None]

@@ -81,6 +81,7 @@ from contopt._validate import FloatArray, as_positive
 from contopt.compile import CompiledLevel
 from contopt.exceptions import SolverError
 from contopt.inverse import DEFAULT
+from contopt.solvers import compiled
 from contopt.solvers.qp import LevelQP, make_qp
 from contopt.solvers.qpstack import QPStackSolver, StackRows
 
@@ -105,6 +106,13 @@ class HqpSolver(QPStackSolver):
         (:class:`~contopt.inverse.InverseOptions`), whose answer it equals on task
         stacks; the rows kept for the levels below are the exact ones, as their
         projectors are.
+    path : {"auto", "numpy", "compiled"}
+        The steps in which no level needs the backend (levels met by the current point,
+        task levels solved by their least squares, see the module docstring) run on one
+        compiled kernel (:mod:`._hqp_kernel`, Numba) with ``"compiled"``, or with
+        ``"auto"`` (default) when Numba is installed; the first level that needs the
+        backend hands the step to the Python cascade (``"numpy"``: always), the
+        reference, whose answers the kernel's equal to round-off (``tests/test_hqp.py``).
     **settings
         Backend settings.
     """
@@ -117,17 +125,28 @@ class HqpSolver(QPStackSolver):
         rcond: float = DEFAULT.rcond,
         margin: float = 1e-10,
         damping: float = 0.0,
+        path: str = "auto",
         **settings: Any,
     ) -> None:
         super().__init__(tolerance, **settings)
         self.damping = as_positive(damping, "damping", allow_zero=True)
         self.rcond = as_positive(rcond, "rcond", allow_zero=True)
         self.margin = as_positive(margin, "margin", allow_zero=True)
+        #: Whether the steps that call no backend run on the compiled kernel.
+        self.compiled = compiled.use_compiled(path, "the compiled path of the hqp cascade")
+        self.path = path
+        self._eye: FloatArray | None = None
+        if self.compiled:
+            _warm_up()  # compiles (or loads) the kernel now, not in the first step
 
     def _solve(
         self, levels: list[CompiledLevel], L: FloatArray | None
     ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]]:
         S = StackRows(levels, normalise=True)
+        if self.compiled:
+            fast = self._compiled_cascade(S, L)
+            if fast is not None:
+                return fast
         n, nlev = S.n, len(levels)
         x = np.zeros(n)
         V, N = np.zeros((0, n)), np.eye(n)  # locked row space (r, n), its complement (n, n - r)
@@ -231,6 +250,40 @@ class HqpSolver(QPStackSolver):
         }
         return x, info, acts
 
+    def _compiled_cascade(
+        self, S: StackRows, L: FloatArray | None
+    ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]] | None:
+        """The step by the compiled kernel (:mod:`._hqp_kernel`) when no level needs the
+        backend; None otherwise (the Python cascade then computes it)."""
+        from contopt.solvers import _hqp_kernel as hk
+
+        n = S.n
+        if self._eye is None or self._eye.shape[0] != n:
+            self._eye = np.eye(n)
+        M = self._eye if L is None else np.ascontiguousarray(L.T)
+        st, x, codes, optimum, eq, vi, scales, act = hk.cascade(
+            S.W, S.lo, S.up, np.asarray(S.e_off), np.asarray(S.c_off), S.me, S.factors,
+            self.rcond, self.tol, self.margin, self.damping, M,
+        )  # fmt: skip
+        if st != hk.OK:
+            return None
+        rho = np.hypot(eq, vi)
+        unit = 1.0 / S.factors
+        status = [_STATUS[int(c)] for c in codes]
+        info = {
+            "backend": self.backend.name,
+            "residuals": (rho * unit).tolist(),
+            "task_residuals": (eq * unit).tolist(),
+            "violations": (vi * unit).tolist(),
+            "relaxed_levels": [int(k) for k in np.flatnonzero(vi > self.tol * scales)],
+            "optimum": (optimum * unit).tolist(),
+            "iterations": [0 if c == hk.LEAST_SQUARES else None for c in codes],
+            "status": status,
+            "final": None,
+            "qp_solves": sum(c == hk.LEAST_SQUARES for c in codes),
+        }
+        return x, info, S.level_activations(act)
+
     def _widen(self, Cx: FloatArray, la: FloatArray, ua: FloatArray) -> None:
         """Widen the kept bounds ``la, ua`` (in place) to contain ``Cx`` with the margin."""
         t = self.margin * (1.0 + np.abs(Cx))
@@ -261,6 +314,28 @@ class HqpSolver(QPStackSolver):
                 result=res,
             )
         return z, {"iterations": res.iterations, "status": res.status}
+
+
+_WARM: list[bool] = []
+
+
+def _warm_up() -> None:
+    """Run the compiled cascade once on a tiny stack (compiling it, or loading it from
+    Numba's cache: 0.1 s), so that no control step pays for it."""
+    if not _WARM:
+        from contopt.solvers import _hqp_kernel as hk
+
+        W = np.array([[1.0, 0.0], [0.0, 1.0], [1.0, 1.0]])
+        lo, up = np.array([0.5, 0.2, -1.0]), np.array([0.5, 0.2, 1.0])
+        hk.cascade(
+            W, lo, up, np.array([0, 1, 2, 2]), np.array([0, 0, 0, 1]), 2, np.ones(3),
+            1e-10, 1e-9, 1e-10, 0.0, np.eye(2),
+        )  # fmt: skip
+        _WARM.append(True)
+
+
+#: The kernel's level codes (:mod:`._hqp_kernel`) as the Python cascade names them.
+_STATUS = ("empty", "determined", "satisfied", "least squares")
 
 
 class _SVD(NamedTuple):

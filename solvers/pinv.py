@@ -25,7 +25,9 @@ import numpy as np
 
 from contopt._validate import FloatArray
 from contopt.compile import CompiledLevel
+from contopt.flatrows import FlatRows
 from contopt.inverse import DEFAULT, InverseOptions, frobenius, pinv_and_row_space
+from contopt.solvers import compiled
 from contopt.solvers.projection import ProjectionSolver
 
 
@@ -70,10 +72,44 @@ def pinv_hierarchy(
 
 
 class PinvSolver(ProjectionSolver):
-    """Classical pseudo-inverse laws (``pinv``)."""
+    """Classical pseudo-inverse laws (``pinv``).
+
+    Parameters
+    ----------
+    options : InverseOptions
+    keep_projectors : bool
+    path : {"auto", "numpy", "compiled"}
+        On a :class:`~contopt.PreparedStack`, ``compiled`` (and ``auto`` when Numba is
+        installed) computes the hierarchy with the continuous law's kernel at the binary
+        activations of eq. (3): at binary :math:`H` the continuous inverse is
+        :math:`(HJ)^+H` and its projector that of eq. (6) (the property suite's
+        ``binary_equality`` and ``hierarchy_binary``), each subset inverse taken from its
+        Gram matrix when well conditioned, from the SVD otherwise, the projector from
+        its SVD basis as here. A step whose tasks carry fractional activations
+        (``pinv(diag(h) J) diag(h)``, not a continuous inverse) runs on
+        :func:`pinv_hierarchy`, the reference, as every step of ``numpy`` and every plain
+        stack does. ``tests/test_prepared.py`` checks both agree to 1e-12.
+    """
 
     name = "pinv"
     family = "pinv"
+
+    def __init__(
+        self, options: InverseOptions = DEFAULT, keep_projectors: bool = True, path: str = "auto"
+    ) -> None:
+        super().__init__(options, keep_projectors)
+        self.compiled = compiled.use_compiled(path, "the compiled path of pinv")
+        self.path = path
+        if self.compiled:
+            compiled.warm_up()
+
+    def flat_activations(self, flat: FlatRows) -> FloatArray | None:
+        """Eq. (3) on the block: the inequality rows at 1 inside their band, 0 outside;
+        None (the reference) when a task row has a fractional activation."""
+        h = np.where(flat.unilateral, (flat.h > 0.0).astype(float), flat.h)
+        if np.count_nonzero(h * (1.0 - h)):
+            return None
+        return h
 
     def hierarchy(
         self, Js: list[FloatArray], refs: list[FloatArray], hs: list[FloatArray | None]

@@ -20,9 +20,12 @@ from scipy.linalg.lapack import dtrtrs
 from contopt._validate import FloatArray, as_flag
 from contopt.compile import CompiledLevel
 from contopt.exceptions import InputError
-from contopt.interface import StackSolver
+from contopt.flatrows import FlatRows
+from contopt.interface import StackSolver, inertia_factor
 from contopt.inverse import DEFAULT, InverseOptions, unit_exponent
+from contopt.prepared import PreparedStack
 from contopt.solution import Solution
+from contopt.solvers import compiled
 
 
 class ProjectionSolver(StackSolver):
@@ -39,9 +42,69 @@ class ProjectionSolver(StackSolver):
         """Command and per-level projectors of the recursion."""
         raise NotImplementedError
 
+    #: Whether the law runs on the compiled kernel (:mod:`~contopt.solvers.compiled`).
+    compiled: bool = False
+
     def __init__(self, options: InverseOptions = DEFAULT, keep_projectors: bool = True) -> None:
         self.options = inverse_options(options)
         self.keep_projectors = as_flag(keep_projectors, "keep_projectors")
+
+    def flat_activations(self, flat: FlatRows) -> FloatArray | None:
+        """The activations the kernel takes for the rows of ``flat`` (all levels in one
+        block), or None when the law cannot run on it this step (the general path)."""
+        return flat.h
+
+    def prepared_velocity(self, prepared: PreparedStack) -> Solution | None:
+        """The compiled path on a prepared stack: its rows refreshed in one block
+        (:class:`~contopt.flatrows.FlatRows`) and passed to the kernel in one call, with
+        no compiled level built; None (the general path) without the compiled path, or
+        when the kernel declines the step (see :func:`~.compiled.flat_hierarchy`)."""
+        if not self.compiled:
+            return None
+        flat = prepared.flat_rows(compiled.rows_kernel())
+        flat.fill("velocity")
+        h = self.flat_activations(flat)
+        if h is None:
+            return None
+        out = compiled.flat_hierarchy(flat, flat.J, h, self.options, self.keep_projectors)
+        if out is None:
+            return None
+        dq, projs = out
+        return Solution(
+            solver=self.name,
+            level="velocity",
+            dq=dq,
+            projectors=projs,
+            activations=flat.activations(h),
+        )
+
+    def prepared_torque(
+        self, prepared: PreparedStack, A: FloatArray, b: FloatArray
+    ) -> Solution | None:
+        """:meth:`prepared_velocity` at torque level: the block of rows is normalised by
+        one triangular solve, ``J L^-T`` (:func:`normalise`)."""
+        if not self.compiled:
+            return None
+        L = inertia_factor(A)
+        flat = prepared.flat_rows(compiled.rows_kernel())
+        flat.fill("torque")
+        h = self.flat_activations(flat)
+        if h is None:
+            return None
+        # C order, as the general path passes its levels (and one compiled signature)
+        Jn = np.ascontiguousarray(normalise(flat.J, L))
+        out = compiled.flat_hierarchy(flat, Jn, h, self.options, self.keep_projectors)
+        if out is None:
+            return None
+        u, projs = out
+        return Solution(
+            solver=self.name,
+            level="torque",
+            tau=L @ u + b,
+            qdd=from_normalised(u, L),
+            projectors=projs,
+            activations=flat.activations(h),
+        )
 
     def row_activations(self, levels: list[CompiledLevel]) -> list[FloatArray | None]:
         return [lv.h for lv in levels]

@@ -134,10 +134,16 @@ class StackRows:
         vi = np.sqrt(np.maximum(cs[c_idx[1:]] - cs[c_idx[:-1]], 0.0))
         absR = np.abs(R)
         scale = np.sqrt(np.diff(e_idx) + np.diff(c_idx)) * (1.0 + float(absR.max(initial=0.0)))
+        m = self.me
+        act = (gap[m:] <= tol * (1.0 + absR[m:])).astype(float)
+        return eq, vi, scale, self.level_activations(act)
+
+    def level_activations(self, act: FloatArray) -> list[FloatArray | None]:
+        """The indicators ``act`` of the rows of ``C`` split by level, each over the rows
+        of its ``CompiledLevel.C`` (0 for a row dropped, None for a level without
+        inequality rows)."""
         acts: list[FloatArray | None] = [None] * len(self.levels)
         if self.C.shape[0]:
-            m = self.me
-            act = (gap[m:] <= tol * (1.0 + absR[m:])).astype(float)
             for k, lv in enumerate(self.levels):
                 if lv.C.shape[0] == 0:
                     continue
@@ -147,7 +153,7 @@ class StackRows:
                     a, full = np.zeros(lv.C.shape[0]), a
                     a[keep] = full
                 acts[k] = a
-        return eq, vi, scale, acts
+        return acts
 
 
 class QPStackSolver(StackSolver):

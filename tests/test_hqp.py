@@ -435,3 +435,69 @@ def test_an_unknown_option_lists_the_solvers_own_options_too() -> None:
     for own in ("tolerance", "rcond", "margin", "damping", "check_kkt"):
         assert own in msg
     assert "eps_prox" in msg and "level_ratio" in msg
+
+
+def _mixed_stack(rng: np.random.Generator, k: int) -> list[StackEntry]:
+    """Joint limits on top (k joints inside their bands), a task, one with partial
+    activations, a posture: the kernel's steps (no backend) and the backend's."""
+    q = rng.uniform(-0.5, 0.5, N)
+    q[:k] = rng.choice([-1.0, 1.0], k) * rng.uniform(0.9, 0.99, k)
+    act = np.array([1.0, 0.4, 0.0])
+    return [
+        joint_limits(q),
+        Task(rng.standard_normal((3, N)), 5.0 * rng.standard_normal(3)),
+        Task(rng.standard_normal((3, N)), rng.standard_normal(3), act),
+        Task(np.eye(N), rng.standard_normal(N)),
+    ]
+
+
+@pytest.mark.parametrize("level", ["velocity", "torque"])
+@pytest.mark.parametrize("damping", [0.0, 0.05])
+def test_compiled_cascade_equals_the_python_cascade(level: str, damping: float) -> None:
+    """``path="compiled"`` (the steps that call no backend on one kernel) gives the
+    Python cascade's answer, residuals, optimum, statuses and activations; where a level
+    needs the backend both run the same Python. Both kinds of step occur here."""
+    pytest.importorskip("numba")
+    name = "hqp-daqp" if "hqp-daqp" in HQP else HQP[0]
+    fast = contopt.make_solver(name, damping=damping, path="compiled")
+    ref = contopt.make_solver(name, damping=damping, path="numpy")
+    answered = []
+    kernel_step = fast._compiled_cascade
+
+    def counted(*args: Any) -> Any:
+        out = kernel_step(*args)
+        answered.append(out is not None)
+        return out
+
+    fast._compiled_cascade = counted  # type: ignore[method-assign]
+    rng = np.random.default_rng(11)
+    A = spd(3)
+    kinds = set()
+    for trial in range(40):
+        stack = _mixed_stack(rng, trial % 4)
+        if rng.uniform() < 0.3:
+            stack = stack[1:]  # task stacks only
+        if level == "velocity":
+            a, b = fast.solve_velocity(stack), ref.solve_velocity(stack)
+            xa, xb = a.dq, b.dq
+        else:
+            a, b = fast.solve_torque(stack, A), ref.solve_torque(stack, A)
+            xa, xb = a.qdd, b.qdd
+        assert xa is not None and xb is not None
+        assert np.abs(xa - xb).max() <= 1e-12 * (1.0 + np.abs(xb).max()), trial
+        assert a.info["status"] == b.info["status"], trial
+        for key in ("residuals", "optimum", "task_residuals", "violations"):
+            np.testing.assert_allclose(a.info[key], b.info[key], rtol=1e-9, atol=1e-12)
+        assert a.info["relaxed_levels"] == b.info["relaxed_levels"]
+        for x, y in zip(a.activations, b.activations, strict=True):
+            assert (x is None) == (y is None)
+            if x is not None:
+                np.testing.assert_array_equal(x, y)
+        kinds.add(all(s in ("satisfied", "least squares", "empty") for s in b.info["status"]))
+    assert kinds == {True, False}, "both kinds of step must occur"
+    assert any(answered) and not all(answered)
+
+
+def test_hqp_path_is_checked() -> None:
+    with pytest.raises(InputError, match="path"):
+        contopt.make_solver(HQP[0], path="fast")

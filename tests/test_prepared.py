@@ -98,14 +98,15 @@ def _mixed_stack(rng: np.random.Generator, n: int = 7) -> list:
     return [ineq, one_sided, part, [task, Task(np.eye(n)[:2], -q[:2])], posture]
 
 
-def _move(prepared: PreparedStack, rng: np.random.Generator, k: int) -> None:
+def _move(prepared: PreparedStack, rng: np.random.Generator, k: int, binary: bool = False) -> None:
     ineq = prepared.entry(0)
     lo, up = ineq.lower, ineq.upper
     # some joints deep in their bands, some outside them, some free
     q = np.where(np.arange(7) % 3 == k % 3, lo + rng.uniform(-0.02, 0.12, 7), 0.5 * (lo + up))
     prepared.update(0, value=q, velocity=rng.standard_normal(7))
     prepared.update(1, value=rng.uniform(-2.5, 2.5, 2), velocity=rng.standard_normal(2))
-    prepared.update(2, J=rng.standard_normal((2, 7)), activation=rng.uniform(0, 1, 2))
+    act = rng.integers(0, 2, 2).astype(float) if binary else rng.uniform(0, 1, 2)
+    prepared.update(2, J=rng.standard_normal((2, 7)), activation=act)
     prepared.update((3, 0), J=rng.standard_normal((3, 7)), ref=rng.standard_normal(3))
 
 
@@ -142,21 +143,29 @@ def test_flat_rows_are_compile_stacks_rows(level: str) -> None:
                 off += m
 
 
-def _assert_close(a: np.ndarray, b: np.ndarray, what: str) -> None:
+def _assert_close(a: np.ndarray, b: np.ndarray, what: str, cond: float = 1.0) -> None:
+    """``|a - b| <= 1e-12 max(1, |b|)``, times ``cond``: the conditioning of the step."""
     scale = max(1.0, float(np.abs(b).max(initial=0.0)))
     err = float(np.abs(a - b).max(initial=0.0)) / scale
-    assert err <= 1e-12, f"{what}: {err:.3g}"
+    assert err <= 1e-12 * cond, f"{what}: {err:.3g} (conditioning {cond:.3g})"
 
 
 @pytest.mark.parametrize("damping", [0.0, 0.05])
-def test_continuous_fast_path_equals_the_general_path(damping: float) -> None:
+@pytest.mark.parametrize("law", ["continuous", "pinv"])
+def test_fast_path_equals_the_general_path(law: str, damping: float) -> None:
     """The continuous law on a prepared stack (one block, one kernel call) gives what it
     gives on the compiled levels, at both levels, dq, tau, qdd, projectors, activations;
-    and a kept solution does not change at the next step."""
+    and a kept solution does not change at the next step. So does pinv, computed on the
+    same kernel at the binary activations of eq. (3), against its NumPy reference.
+
+    Some steps of these random stacks are ill-conditioned (|dq| up to 1e8 undamped, from
+    subsets whose projected rows are nearly singular): there the round-off of the
+    inputs (the activations' tanh, 1e-16) is amplified, and the bound is relative to
+    the conditioning, measured by max(1, |dq|)."""
     pytest.importorskip("numba")
     opts = contopt.InverseOptions(damping=damping)
-    fast = contopt.make_solver("continuous", options=opts)
-    ref = contopt.make_solver("continuous", options=opts)
+    fast = contopt.make_solver(law, options=opts)
+    ref = contopt.make_solver(law, options=opts, path="numpy" if law == "pinv" else "auto")
     rng = np.random.default_rng(4)
     stack = _mixed_stack(rng)
     prepared = PreparedStack(stack)
@@ -165,15 +174,16 @@ def test_continuous_fast_path_equals_the_general_path(damping: float) -> None:
     b = rng.standard_normal(7)
     kept = None
     for k in range(12):
-        _move(prepared, rng, k)
+        _move(prepared, rng, k, binary=law == "pinv")
         if kept is not None:
             np.testing.assert_array_equal(kept[0].activations[0], kept[1])
         got = fast.prepared_velocity(prepared)
         assert got is not None, "the fast path declined a plain step"
         want = ref.velocity(compile_stack(stack, "velocity"))
-        _assert_close(got.dq, want.dq, "dq")
+        cond = max(1.0, float(np.abs(want.dq).max()))
+        _assert_close(got.dq, want.dq, "dq", cond)
         for P, Q in zip(got.projectors, want.projectors, strict=True):
-            _assert_close(P, Q, "projector")
+            _assert_close(P, Q, "projector", cond)
         for x, y in zip(got.activations, want.activations, strict=True):
             assert (x is None) == (y is None)
             if x is not None:
@@ -181,8 +191,10 @@ def test_continuous_fast_path_equals_the_general_path(damping: float) -> None:
         kept = (got, got.activations[0].copy())
         tq = fast.solve_torque(prepared, A, bias=b)
         tw = ref.solve_torque(stack, A, bias=b)
-        _assert_close(tq.tau, tw.tau, "tau")
-        _assert_close(tq.qdd, tw.qdd, "qdd")
+        assert tq.qdd is not None and tw.qdd is not None
+        cond = max(1.0, float(np.abs(tw.qdd).max()))
+        _assert_close(tq.tau, tw.tau, "tau", cond)
+        _assert_close(tq.qdd, tw.qdd, "qdd", cond)
 
 
 def test_continuous_fast_path_hands_an_out_of_range_level_to_the_general_path() -> None:
@@ -198,3 +210,15 @@ def test_continuous_fast_path_hands_an_out_of_range_level_to_the_general_path() 
     assert s.prepared_velocity(prepared) is None
     want = contopt.make_solver("continuous").solve_velocity([Task(J, r), tiny[1]]).dq
     _assert_close(s.solve_velocity(prepared).dq, want, "dq")
+
+
+def test_pinv_fast_path_declines_fractional_task_activations() -> None:
+    """pinv(diag(h) J) diag(h) at a fractional task activation is not a continuous
+    inverse: that step runs on pinv's reference."""
+    pytest.importorskip("numba")
+    rng = np.random.default_rng(6)
+    prepared = PreparedStack(_mixed_stack(rng))
+    prepared.update(2, activation=[0.5, 1.0])
+    assert contopt.make_solver("pinv").prepared_velocity(prepared) is None
+    prepared.update(2, activation=[0.0, 1.0])
+    assert contopt.make_solver("pinv").prepared_velocity(prepared) is not None

@@ -444,6 +444,23 @@ def _agreement_cases() -> list[Case]:
                 max_examples=40,
             )
         )
+    for damping in (0.0, DAMPING):
+        opts = {"options": InverseOptions(damping=damping)}
+        pinv_fast = _OnPrepared(contopt.make_solver("pinv", path="compiled", **opts))
+        pinv_ref = contopt.make_solver("pinv", path="numpy", **opts)
+        out.append(
+            Case(
+                "prepared_agrees",
+                f"pinv(damping={damping:g})",
+                "pass",
+                stacks("binary", lower_activations=True),
+                lambda s, f=pinv_fast, r=pinv_ref: hy.check_paths_agree(f, r, s),
+                "(6), (21)-(22)",
+                "on a PreparedStack pinv runs on the continuous law's kernel at its binary "
+                "activations; it equals pinv's NumPy reference to 1e-12 relative",
+                max_examples=40,
+            )
+        )
     return out
 
 
