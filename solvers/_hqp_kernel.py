@@ -39,6 +39,40 @@ def _within(Cx, la, ua):  # type: ignore[no-untyped-def]
 
 
 @njit(cache=True)
+def evaluate(W, lo, up, e_off, c_off, me, x, tol):  # type: ignore[no-untyped-def]
+    """:meth:`~contopt.solvers.qpstack.StackRows.evaluate`: per level at ``x``,
+    ``(||E x - e||, ||violation||, scale, act)`` with ``act`` the indicators of the
+    inequality rows at (or beyond) a bound within ``tol``."""
+    nlev = e_off.size - 1
+    mc = W.shape[0] - me
+    R = W @ x
+    gap = np.minimum(R - lo, up - R)
+    top = 0.0
+    for j in range(R.size):
+        top = max(top, abs(R[j]))
+    eq = np.zeros(nlev)
+    vi = np.zeros(nlev)
+    scale = np.zeros(nlev)
+    for i in range(nlev):
+        se = 0.0
+        for j in range(e_off[i], e_off[i + 1]):
+            g = min(gap[j], 0.0)
+            se += g * g
+        sv = 0.0
+        for j in range(me + c_off[i], me + c_off[i + 1]):
+            g = min(gap[j], 0.0)
+            sv += g * g
+        eq[i] = np.sqrt(se)
+        vi[i] = np.sqrt(sv)
+        rows = (e_off[i + 1] - e_off[i]) + (c_off[i + 1] - c_off[i])
+        scale[i] = np.sqrt(float(rows)) * (1.0 + top)
+    act = np.zeros(mc)
+    for j in range(mc):
+        act[j] = 1.0 if gap[me + j] <= tol * (1.0 + abs(R[me + j])) else 0.0
+    return eq, vi, scale, act
+
+
+@njit(cache=True)
 def cascade(W, lo, up, e_off, c_off, me, factors, rcond, tol, margin, damping, M):  # type: ignore[no-untyped-def]
     """``(status, x, level_status, optimum, eq, vi, scale, act)``.
 
@@ -136,27 +170,7 @@ def cascade(W, lo, up, e_off, c_off, me, factors, rcond, tol, margin, damping, M
             N = N @ np.ascontiguousarray(vt[k:].T)
     if solved > 0 and N.shape[1] > 0:  # the final least-norm level needs the backend
         return NEEDS_BACKEND, x, status, optimum, eq, vi, scale, act
-    # StackRows.evaluate
-    R = W @ x
-    gap = np.minimum(R - lo, up - R)
-    top = 0.0
-    for j in range(R.size):
-        top = max(top, abs(R[j]))
-    for i in range(nlev):
-        se = 0.0
-        for j in range(e_off[i], e_off[i + 1]):
-            g = min(gap[j], 0.0)
-            se += g * g
-        sv = 0.0
-        for j in range(me + c_off[i], me + c_off[i + 1]):
-            g = min(gap[j], 0.0)
-            sv += g * g
-        eq[i] = np.sqrt(se)
-        vi[i] = np.sqrt(sv)
-        rows = (e_off[i + 1] - e_off[i]) + (c_off[i + 1] - c_off[i])
-        scale[i] = np.sqrt(float(rows)) * (1.0 + top)
-    for j in range(mc):
-        act[j] = 1.0 if gap[me + j] <= tol * (1.0 + abs(R[me + j])) else 0.0
+    eq, vi, scale, act = evaluate(W, lo, up, e_off, c_off, me, x, tol)
     for i in range(nlev):
         if status[i] == DETERMINED:
             optimum[i] = np.hypot(eq[i], vi[i])

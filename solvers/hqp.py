@@ -142,7 +142,7 @@ class HqpSolver(QPStackSolver):
     def _solve(
         self, levels: list[CompiledLevel], L: FloatArray | None
     ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]]:
-        S = StackRows(levels, normalise=True)
+        S = StackRows(levels, normalise=True, compiled=self.compiled)
         if self.compiled:
             fast = self._compiled_cascade(S, L)
             if fast is not None:
@@ -262,7 +262,7 @@ class HqpSolver(QPStackSolver):
             self._eye = np.eye(n)
         M = self._eye if L is None else np.ascontiguousarray(L.T)
         st, x, codes, optimum, eq, vi, scales, act = hk.cascade(
-            S.W, S.lo, S.up, np.asarray(S.e_off), np.asarray(S.c_off), S.me, S.factors,
+            S.W, S.lo, S.up, *S.offsets, S.me, S.factors,
             self.rcond, self.tol, self.margin, self.damping, M,
         )  # fmt: skip
         if st != hk.OK:

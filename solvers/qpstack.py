@@ -62,16 +62,22 @@ class StackRows:
         "me",
         "levels",
         "factors",
+        "compiled",
     )
 
-    def __init__(self, levels: list[CompiledLevel], normalise: bool = False) -> None:
+    def __init__(
+        self, levels: list[CompiledLevel], normalise: bool = False, compiled: bool = False
+    ) -> None:
         """``normalise``: scale each level's rows (equality and inequality rows, bounds
         and targets alike) by one factor that gives them a unit root-mean-square norm,
         ``factors[k]`` (1 for a level without rows). One positive factor per level
         leaves that level's optimum set unchanged, and the backends, whose tolerances are
         absolute, then see the same problem whatever the units of the tasks (a task
-        Jacobian of 1e-5 would otherwise be solved by the starting point)."""
+        Jacobian of 1e-5 would otherwise be solved by the starting point). ``compiled``:
+        :meth:`evaluate` by the compiled kernel (:func:`._hqp_kernel.evaluate`, the same
+        sums in one call)."""
         self.levels = levels
+        self.compiled = compiled
         self.n = n = levels[0].J.shape[1]
         self.factors = np.ones(len(levels))
         Es: list[FloatArray] = []
@@ -108,6 +114,18 @@ class StackRows:
         self.up = np.concatenate(es + ups)
         self.e_off, self.c_off = e_off, c_off
 
+    @property
+    def _labels(self) -> tuple[np.ndarray, np.ndarray]:
+        """The level of each row of ``E`` and of ``C``."""
+        e, c = self.offsets
+        lev = np.arange(len(self.levels))
+        return np.repeat(lev, np.diff(e)), np.repeat(lev, np.diff(c))
+
+    @property
+    def offsets(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(e_off, c_off)`` as integer arrays (what the kernels take)."""
+        return np.asarray(self.e_off), np.asarray(self.c_off)
+
     def level(self, k: int) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
         """``(E_k, e_k, C_k, lo_k, up_k)`` (views)."""
         e0, e1 = self.e_off[k], self.e_off[k + 1]
@@ -124,14 +142,24 @@ class StackRows:
         ``CompiledLevel.C`` at (or beyond) a bound within ``tol``, else 0.0 (None for a
         level without inequality rows).
         """
+        if self.compiled:
+            from contopt.solvers import _hqp_kernel
+
+            eq, vi, scale, act = _hqp_kernel.evaluate(
+                self.W, self.lo, self.up, *self.offsets, self.me, x, tol
+            )
+            return eq, vi, scale, self.level_activations(act)
         R = self.W @ x
         lo, up = self.lo, self.up
         gap = np.minimum(R - lo, up - R)  # < 0: violated, ~0: at a bound
-        cs = np.concatenate([[0.0], np.cumsum(np.square(np.minimum(gap, 0.0)))])
-        e_idx = np.asarray(self.e_off)
-        c_idx = self.me + np.asarray(self.c_off)
-        eq = np.sqrt(np.maximum(cs[e_idx[1:]] - cs[e_idx[:-1]], 0.0))
-        vi = np.sqrt(np.maximum(cs[c_idx[1:]] - cs[c_idx[:-1]], 0.0))
+        # each level's sum of squares on its own (bincount: one pass, no cancellation;
+        # differences of one cumulative sum lost a violation of 1e-9 below a task
+        # residual of 10, and reported 0)
+        sq = np.square(np.minimum(gap, 0.0))
+        nlev = len(self.levels)
+        eq = np.sqrt(np.bincount(self._labels[0], sq[: self.me], nlev))
+        vi = np.sqrt(np.bincount(self._labels[1], sq[self.me :], nlev))
+        e_idx, c_idx = np.asarray(self.e_off), np.asarray(self.c_off)
         absR = np.abs(R)
         scale = np.sqrt(np.diff(e_idx) + np.diff(c_idx)) * (1.0 + float(absR.max(initial=0.0)))
         m = self.me

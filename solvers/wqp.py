@@ -42,6 +42,7 @@ import numpy as np
 from contopt._validate import FloatArray, as_positive
 from contopt.compile import CompiledLevel
 from contopt.exceptions import InfeasibleProblem, SolverError
+from contopt.solvers import compiled
 from contopt.solvers.qp import LevelQP, is_feasible
 from contopt.solvers.qpstack import QPStackSolver, StackRows
 
@@ -58,6 +59,9 @@ class WqpSolver(QPStackSolver):
         among the levels with task rows, see :meth:`factors`).
     tolerance : float, optional
         Relative tolerance of the checks (default: the backend's declared ``tolerance``).
+    path : {"auto", "numpy", "compiled"}
+        The residuals and activations of the answer by one compiled call (``compiled``,
+        and ``auto`` when Numba is installed) or by NumPy (``numpy``, the reference).
     **settings
         Backend settings.
     """
@@ -74,6 +78,7 @@ class WqpSolver(QPStackSolver):
         level_ratio: float = 1e-4,
         damping: float = 1e-12,
         tolerance: float | None = None,
+        path: str = "auto",
         **settings: Any,
     ) -> None:
         super().__init__(
@@ -81,6 +86,10 @@ class WqpSolver(QPStackSolver):
         )
         self.level_ratio = as_positive(level_ratio, "level_ratio")
         self.damping = as_positive(damping, "damping", allow_zero=True)
+        #: Whether the answer's residuals and activations are evaluated by the compiled
+        #: kernel (:func:`._hqp_kernel.evaluate`).
+        self.compiled = compiled.use_compiled(path, "the compiled path of wqp")
+        self.path = path
 
     def factors(self, levels: list[CompiledLevel]) -> list[float]:
         """Cost factors :math:`c_k` of the levels, divided by the largest among the levels
@@ -96,7 +105,7 @@ class WqpSolver(QPStackSolver):
     def _solve(
         self, levels: list[CompiledLevel], L: FloatArray | None
     ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]]:
-        S = StackRows(levels)
+        S = StackRows(levels, compiled=self.compiled)
         n = S.n
         c = self.factors(levels)
         sq = np.repeat(np.sqrt(c), np.diff(S.e_off))
@@ -176,11 +185,15 @@ def _in_range(
     stack of rows of 1e20 was reported infeasible by DAQP. Only numbers outside
     [2^-64, 2^64] are scaled: the problems of usual units are passed as they are."""
     if F.size:
-        kF = int(_power_of_two(np.array([np.abs(F).max()]))[0])
+        top = float(np.abs(F).max())
+        kF = 0 if _LOW <= top <= _HIGH else int(_power_of_two(np.array([top]))[0])
         if kF:
             F, f = np.ldexp(F, kF), np.ldexp(f, kF)
     if C.shape[0]:
-        kC = _power_of_two(np.abs(C).max(axis=1))
+        tops = np.abs(C).max(axis=1)
+        if _LOW <= tops.min() and tops.max() <= _HIGH:  # every row in range: none scaled
+            return F, f, C, lo, up
+        kC = _power_of_two(tops)
         if kC.any():
             C = np.ldexp(C, kC[:, None])
             lo, up = np.ldexp(lo, kC), np.ldexp(up, kC)

@@ -486,8 +486,11 @@ def test_compiled_cascade_equals_the_python_cascade(level: str, damping: float) 
         assert xa is not None and xb is not None
         assert np.abs(xa - xb).max() <= 1e-12 * (1.0 + np.abs(xb).max()), trial
         assert a.info["status"] == b.info["status"], trial
+        # a row at its bound is met to round-off of x: its violation is 0 on one path
+        # and that round-off (|x| 1e-12 relative times the row) on the other
+        atol = 1e-12 * (1.0 + float(np.abs(xb).max())) * 100.0
         for key in ("residuals", "optimum", "task_residuals", "violations"):
-            np.testing.assert_allclose(a.info[key], b.info[key], rtol=1e-9, atol=1e-12)
+            np.testing.assert_allclose(a.info[key], b.info[key], rtol=1e-9, atol=atol)
         assert a.info["relaxed_levels"] == b.info["relaxed_levels"]
         for x, y in zip(a.activations, b.activations, strict=True):
             assert (x is None) == (y is None)
@@ -501,3 +504,22 @@ def test_compiled_cascade_equals_the_python_cascade(level: str, damping: float) 
 def test_hqp_path_is_checked() -> None:
     with pytest.raises(InputError, match="path"):
         contopt.make_solver(HQP[0], path="fast")
+
+
+@pytest.mark.parametrize("compiled", [False, True])
+def test_a_small_violation_under_a_large_residual_is_reported(compiled: bool) -> None:
+    """Each level's residual and violation are their own sums: with differences of one
+    cumulative sum, a violation of 1e-9 below a task residual of 10 came out 0."""
+    if compiled:
+        pytest.importorskip("numba")
+    from contopt.compile import compile_stack
+    from contopt.solvers.qpstack import StackRows
+
+    x = np.zeros(N)
+    x[0] = 1.0 + 1e-9  # the inequality x_0 <= 1 (gain 1, value 0) violated by 1e-9
+    task = Task(np.eye(N)[:1], np.array([-10.0]))  # residual |x_0 + 10| = 11
+    ineq = Inequality(np.eye(N)[:1], np.zeros(1), [-np.inf], [1.0], buffer=0.1, gain=1.0)
+    S = StackRows(compile_stack([task, ineq], "velocity"), compiled=compiled)
+    eq, vi, _, _ = S.evaluate(x, 1e-12)
+    assert abs(eq[0] - (11.0 + 1e-9)) < 1e-12
+    assert abs(vi[1] - 1e-9) < 1e-15
