@@ -128,10 +128,21 @@ def _patch_result(solver: Any) -> Callable[[], None]:
             return np.full_like(saved_ls(*a, **k), np.nan)
 
         hqp_._free_least_squares = lying_ls
+        # and so does the compiled cascade of the steps that call no backend
+        from contopt.solvers import _hqp_kernel
+
+        saved_cascade = _hqp_kernel.cascade
+
+        def lying_cascade(*a: Any) -> Any:
+            st, x, *rest = saved_cascade(*a)
+            return (st, np.full_like(x, np.nan), *rest)
+
+        _hqp_kernel.cascade = lying_cascade
 
         def undo_qp() -> None:
             delattr(backend, "solve")
             hqp_._free_least_squares = saved_ls
+            _hqp_kernel.cascade = saved_cascade
 
         return undo_qp
     from contopt.solvers import compiled as compiled_
@@ -153,12 +164,20 @@ def _patch_result(solver: Any) -> Callable[[], None]:
         X, V = saved[1](*a, **k)
         return np.full_like(X, np.nan), V
 
+    saved_flat = compiled_.flat_hierarchy
+
+    def nan_flat(*a: Any, **k: Any) -> Any:  # the fast path on a prepared stack
+        out = saved_flat(*a, **k)
+        return None if out is None else (np.full_like(out[0], np.nan), out[1])
+
     continuous_.activated_inverse, pinv_.pinv_and_row_space = nan_inverse, nan_pinv
     compiled_.continuous_hierarchy_compiled = nan_compiled
+    compiled_.flat_hierarchy = nan_flat
 
     def undo() -> None:
         continuous_.activated_inverse, pinv_.pinv_and_row_space = saved
         compiled_.continuous_hierarchy_compiled = saved_compiled
+        compiled_.flat_hierarchy = saved_flat
 
     return undo
 
