@@ -15,6 +15,13 @@ whose Hessian has eigenvalues of 1e-12, came back "PROXQP_DUAL_INFEASIBLE"); tru
 infeasible QPs then end at ``max_iter`` and contopt's LP decides. The retry after a
 failed attempt starts from ProxQP's own equality-constrained initial guess instead of
 the previous result.
+
+Iterations are capped: ``max_iter`` outer iterations (10 000) of at most ``max_iter_in``
+inner ones each (100 here; ProxQP's default, 1 500, let one QP of the default report run
+11.8 million inner iterations and 31 s before ``PROXQP_MAX_ITER_REACHED``). The worst
+call is then 10^6 inner iterations, about 3 s at the stacks' sizes on this project's
+machine, and ends in the backend's status, which contopt names in a ``SolverError``.
+The run of that report ended the same way, at the same step, in 6 s instead of 46 s.
 """
 
 from __future__ import annotations
@@ -31,7 +38,12 @@ class ProxqpBackend(Backend):
     name = "proxqp"
 
     def __init__(
-        self, eps_abs: float = 1e-9, eps_rel: float = 1e-9, max_iter: int = 10_000, **settings: Any
+        self,
+        eps_abs: float = 1e-9,
+        eps_rel: float = 1e-9,
+        max_iter: int = 10_000,
+        max_iter_in: int = 100,
+        **settings: Any,
     ) -> None:
         from proxsuite import proxqp  # the wrapped package: imported when the adapter is built
 
@@ -48,6 +60,7 @@ class ProxqpBackend(Backend):
             "eps_abs": eps_abs,
             "eps_rel": eps_rel,
             "max_iter": max_iter,
+            "max_iter_in": max_iter_in,
             "verbose": False,
             **settings,
         }
