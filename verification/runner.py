@@ -64,7 +64,11 @@ DEPARTURES: list[tuple[str, str, tuple[str, str, str] | str]] = [
         "(3)/(7) assumption",
         "each subset matrix must keep a constant rank: where J_2 u_j crosses 0 "
         "for an eigen-direction u_j of P with a fractional eigenvalue, the "
-        "undamped law has a pole; the damped option removes it",
+        "undamped law has a pole; the damped option removes the pole, but the exact "
+        "projectors it keeps (departure 8) still jump where a subset matrix changes rank "
+        "(a bounded jump, 0.11 rad/s on the suite's path over rank-deficient levels: "
+        "`stack_continuity [continuous(damping=0.05), rank change]`, expected to fail; "
+        "the damped case that passes is over well-conditioned levels)",
         ("stack_continuity", "continuous", "continuous(damping=0.05)"),
     ),
     (
@@ -208,7 +212,11 @@ def render_markdown(results: list[CaseResult], meta: dict) -> str:
         fb = "FAILS" if rb is not None and not rb.held else ("passes?" if rb else "not run")
         fg = "passes" if rg is not None and rg.held else ("FAILS" if rg else "not run")
         lines.append(f"| {eq} | {why} | `{bad}`: {fb} `{prop}` | `{good}`: {fg} |")
-    lines += ["", "## Counterexamples (shrunk by hypothesis)", ""]
+    lines += [
+        "",
+        "## Counterexamples (the first found; the thorough profile shrinks them)",
+        "",
+    ]
     for r in results:
         if r.held:
             continue

@@ -43,6 +43,8 @@ _CI: dict[str, Any] = dict(
     report_multiple_bugs=False,
 )
 PROFILES: dict[str, dict[str, Any]] = {
+    # the default (tests, reports): a negative control (a case expected to fail) reports
+    # the first counterexample found, unshrunk (see SHRINK_CONTROLS)
     "ci": _CI,
     # a preview (``contopt report --quick``): few examples, no shrinking of the
     # counterexamples (shrinking is most of the time of the cases expected to fail)
@@ -56,6 +58,12 @@ PROFILES: dict[str, dict[str, Any]] = {
     ),
 }
 
+
+#: The profiles that shrink the counterexamples of the negative controls. Shrinking was
+#: most of the suite's time (measured in the default report: 130 of its 178 s, 59 s for
+#: the printed recursion's projectors alone) and a control's verdict is the same
+#: without it; ``thorough`` shrinks them to a minimal counterexample.
+SHRINK_CONTROLS = ("thorough",)
 
 #: The environment variables that name the profile, the first one set wins.
 PROFILE_ENV = ("CONTOPT_PROFILE", "HYPOTHESIS_PROFILE")
@@ -129,7 +137,8 @@ def run_case(case: Case, profile: str | None = None) -> CaseResult:
     base = hypothesis_settings(profile)
     if case.max_examples is not None:
         base = settings(base, max_examples=min(base.max_examples, case.max_examples))
-    if not case.shrink:
+    control = case.expect == "fail" and active_profile(profile) not in SHRINK_CONTROLS
+    if not case.shrink or control:
         base = settings(base, phases=[Phase.explicit, Phase.reuse, Phase.generate])
 
     def run(x: Any) -> None:
@@ -200,17 +209,17 @@ def stacks(
     lower_activations: bool = False,
     posture: bool | None = None,
     max_n: int = 5,
+    lower_kinds: tuple[str, ...] = ("well", "rank_deficient"),
 ) -> hy.Stack:
-    """A 3-4 level stack: an activated top level, two random levels, maybe a posture."""
+    """A 3-4 level stack: an activated top level, two random levels (Jacobians of one of
+    ``lower_kinds``), maybe a posture."""
     n = draw(st.integers(3, max_n))
     m1 = draw(st.integers(1, n))
     Js = [draw(sg.jacobians("well", rows=m1, cols=n))]
     hs = [draw(sg.activations(m1, act_kind))]
     for _ in range(2):
         m = draw(st.integers(1, 3))
-        Js.append(
-            draw(sg.jacobians(draw(st.sampled_from(["well", "rank_deficient"])), rows=m, cols=n))
-        )
+        Js.append(draw(sg.jacobians(draw(st.sampled_from(list(lower_kinds))), rows=m, cols=n)))
         hs.append(draw(sg.activations(m, act_kind)) if lower_activations else np.ones(m))
     if posture if posture is not None else draw(st.booleans()):
         Js.append(np.eye(n))
@@ -226,14 +235,22 @@ def stacks(
 
 
 @st.composite
-def stack_paths(draw: st.DrawFn) -> hy.Stack:
-    """A stack whose top activation will move from ``hs[0]`` (a row at 0) to interior."""
-    s = draw(stacks("mixed", posture=True))
+def stack_paths(
+    draw: st.DrawFn, lower_kinds: tuple[str, ...] = ("well", "rank_deficient")
+) -> hy.Stack:
+    """A stack whose top activation will move from ``hs[0]`` (a row at 0) to interior
+    (``lower_kinds``: the Jacobians of the levels below, see :func:`stacks`)."""
+    s = draw(stacks("mixed", posture=True, lower_kinds=lower_kinds))
     h0 = s.hs[0].copy()
     h0[draw(st.integers(0, h0.size - 1))] = 0.0
     s.hs[0] = h0
     s.hs.append(draw(sg.activations(h0.size, "interior")))  # path end, popped by the check
     return s
+
+
+#: Paths over well-conditioned lower levels: every subset matrix keeps its rank along
+#: them (generically), the paper's assumption of section III-A.
+GENERIC = ("well",)
 
 
 def _split_path(s: hy.Stack) -> tuple[hy.Stack, np.ndarray, np.ndarray]:
@@ -270,6 +287,69 @@ def _torque(name: str, **options: Any) -> Callable[[hy.Stack, np.ndarray], np.nd
         return sol.tau
 
     return solve
+
+
+#: A path found by the suite (ci profile) on which the damped law jumps: L2's two rows
+#: are parallel to each other and nearly to L0's first row (rank 1), so along the path
+#: J_2 u_b, for the eigen-direction u_b of P_1 of eigenvalue 1, crosses the rank
+#: tolerance: that subset's exact projector drops its rank, P_2 jumps by 0.22 and dq by
+#: 0.11 (1.8e8 undamped, the pole). Damping bounds the command, not the jump of the exact
+#: projectors it keeps for strict priority (departure 8 of ``solvers/continuous.py``).
+DAMPED_RANK_PATH = hy.Stack(
+    Js=[
+        np.array(
+            [
+                [1.0010010809292618, 0.9996660835796535, 0.9996660835796535, 0.9996660835796535],
+                [0.1942947603542925, 0.19551368978894118, -0.5848420899182037, 0.19477417014368387],
+            ]
+        ),
+        np.array(
+            [
+                [1.0174246807545564, -0.3651295865993766, 0.0, 0.0],
+                [-0.7803829084227243, 0.7477241947362208, 0.0, 0.0],
+                [1.162658735720726, 0.8213958279633997, 0.0, 0.0],
+            ]
+        ),
+        np.array(
+            [
+                [
+                    -0.4039292862144369,
+                    -0.4027095611389369,
+                    -0.4027095611389369,
+                    -0.4027095611389369,
+                ],
+                [
+                    -0.8581652213255248,
+                    -0.8555738627013891,
+                    -0.8555738627013891,
+                    -0.8555738627013891,
+                ],
+            ]
+        ),
+        np.eye(4),
+    ],
+    refs=[
+        np.array([-0.611819630614152, 0.0564460569289722]),
+        np.array([0.5719258915439211, 0.7722453775068199, -0.40986935991183937]),
+        np.zeros(2),
+        np.array([0.641295773088236, 0.0, 0.5197687482894642, 0.0]),
+    ],
+    hs=[
+        np.array([0.4344309781790229, 0.0]),
+        np.ones(3),
+        np.ones(2),
+        np.ones(4),
+        np.array([0.2495622297711158, 0.05]),
+    ],
+    A=np.array(
+        [
+            [2.605173420667314, 0.0, 0.0, 1.3595506964289918],
+            [0.0, 2.4480994082983596, 0.0, 0.0],
+            [0.0, 0.0, 2.667686269488884, 0.0],
+            [1.3595506964289918, 0.0, 0.0, 1.378017021312498],
+        ]
+    ),
+)
 
 
 def _path_body(kind: str, solve: Callable) -> Callable[[hy.Stack], dict]:
@@ -752,23 +832,39 @@ def _cases() -> list[Case]:
                 max_examples=15,
             )
         )
-    path_cases: list[tuple[str, dict[str, Any], str, list]] = [
-        (f"continuous(damping={DAMPING})", damped_opts, "pass", []),
-        ("continuous", {}, "fail", [RANK_LOSS_PATH]),
-        ("pinv", {}, "fail", []),
+    # (operator, options, expected, explicit examples, lower levels' Jacobians, what)
+    path_cases: list[tuple[str, dict[str, Any], str, list, tuple[str, ...], str]] = [
+        (
+            f"continuous(damping={DAMPING})",
+            damped_opts,
+            "pass",
+            [],
+            GENERIC,
+            "well-conditioned lower levels (every subset keeps its rank, section III-A)",
+        ),
+        (
+            f"continuous(damping={DAMPING}), rank change",
+            damped_opts,
+            "fail",
+            [DAMPED_RANK_PATH],
+            ("well", "rank_deficient"),
+            "rank-deficient lower levels: a subset's exact projector changes rank",
+        ),
+        ("continuous", {}, "fail", [RANK_LOSS_PATH], ("well", "rank_deficient"), "any path"),
+        ("pinv", {}, "fail", [], ("well", "rank_deficient"), "any path"),
     ]
-    for name, opts, exp, exs in path_cases:
+    for name, opts, exp, exs, kinds, what in path_cases:
         solver = name.split("(")[0]
         out.append(
             Case(
                 "stack_continuity",
                 name,
                 exp,
-                stack_paths(),
+                stack_paths(kinds),
                 _path_body("velocity", _velocity(solver, **opts)),
                 "(16)",
                 "dq continuous along a path of activations of the top level "
-                "(undamped: only while every subset matrix keeps its rank)",
+                f"(undamped: only while every subset matrix keeps its rank); {what}",
                 max_examples=8,
                 examples=exs,
                 shrink=False,
@@ -781,10 +877,10 @@ def _cases() -> list[Case]:
                 "torque_continuity",
                 name,
                 exp,
-                stack_paths(),
+                stack_paths(kinds),
                 _path_body("torque", _torque(solver, **opts)),
                 "(31)",
-                "tau continuous along a path of activations of the top level",
+                f"tau continuous along a path of activations of the top level; {what}",
                 max_examples=8,
                 shrink=False,
             )

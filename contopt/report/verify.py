@@ -171,7 +171,13 @@ def verification_blocks(dest: Path, outdir: Path, info: dict[str, Any]) -> list[
     )
     fails = [r for r in res if not r.get("held")]
     if fails:
-        blocks.append(Heading(3, "Counterexamples (shrunk by hypothesis)", "counterexamples"))
+        blocks.append(
+            Heading(
+                3,
+                "Counterexamples (the first found; shrunk in the thorough profile)",
+                "counterexamples",
+            )
+        )
         for r in fails:
             text = f"{r.get('message') or ''}\n\n{r.get('counterexample') or ''}"
             if len(text) > 1500:
