@@ -33,6 +33,8 @@ QUICK = rb.RobustnessConfig(
         if f"hqp-{b}" in contopt.available_solvers()
     ),
     timeout_s=20.0,
+    soak_steps=3000,
+    soak_seconds=30.0,
 )
 
 
@@ -131,13 +133,70 @@ def test_outside_limits_campaign() -> None:
         assert t["min_rate_ratio"] >= 1.0 - 1e-6, name  # at least the damper's rate
 
 
+def test_soak_campaign_short() -> None:
+    """The soak's short version (the full one, 10^6 steps and 600 s per law, is
+    ``contopt verify --robustness``): memory, re-checks, bands entered and left, and a
+    30 s simulation with the target moved back and forth, without drift."""
+    d = rb.soak_campaign(QUICK)
+    assert d["ok"], d
+    assert {r["law"] for r in d["steps"]} >= {"continuous", "pinv"}
+    for r in d["steps"]:
+        assert r["band_entries"] > 0 and r["band_exits"] > 0
+        assert r["max_recheck_error"] <= 1e-9
+    for r in d["simulation"]:
+        assert r["complete"] and r["cycles"] == 3
+
+
+def test_soak_catches_a_leak_and_a_wrong_answer(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The soak's checks can fail: a law that keeps every solution (a leak) exceeds the
+    memory bound, one whose answers drift from its reference fails the re-check."""
+    from contopt.verification.robustness import soak
+
+    kept: list[Any] = []
+    real = contopt.make_solver
+
+    class Leaky:
+        def __init__(self, inner: Any, offset: float = 0.0) -> None:
+            self.inner, self.offset = inner, offset
+
+        def solve_velocity(self, stack: Any) -> Any:
+            sol = self.inner.solve_velocity(stack)
+            kept.append(np.zeros(20_000))  # 160 kB a step
+            sol.dq = sol.dq + self.offset
+            return sol
+
+    monkeypatch.setattr(soak.contopt, "make_solver", lambda name, **kw: (
+        Leaky(real(name, **kw)) if not kw else real(name, **kw)
+    ))  # fmt: skip
+    leak = soak.soak_steps("pinv", 1500, check_every=500)
+    assert leak["growth_mb"] > soak.MAX_GROWTH_MB and not leak["ok"]
+    kept.clear()
+    monkeypatch.setattr(soak.contopt, "make_solver", lambda name, **kw: (
+        Leaky(real(name, **kw), 1e-6) if not kw else real(name, **kw)
+    ))  # fmt: skip
+    monkeypatch.setattr(Leaky, "solve_velocity", lambda self, stack: _offset(self, stack))
+    wrong = soak.soak_steps("pinv", 1000, check_every=500)
+    assert wrong["max_recheck_error"] > soak.RECHECK_TOL and not wrong["ok"]
+
+
+def _offset(self: Any, stack: Any) -> Any:
+    sol = self.inner.solve_velocity(stack)
+    sol.dq = sol.dq + self.offset
+    return sol
+
+
 def test_verify_report_has_a_robustness_section(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     from contopt.verification import runner
 
     tiny = rb.RobustnessConfig(
-        cases=40, stacks=4, solvers=("pinv", "hqp-proxqp"), backends=("proxqp",)
+        cases=40,
+        stacks=4,
+        solvers=("pinv", "hqp-proxqp"),
+        backends=("proxqp",),
+        soak_steps=1000,
+        soak_seconds=0.0,
     )
     full = rb.run_robustness
     monkeypatch.setattr(runner, "cases", lambda: [])

@@ -1,6 +1,6 @@
 """``contopt verify --robustness``: the hardening campaigns, their figures and report.
 
-Six campaigns, each a function of a :class:`RobustnessConfig` returning its figures
+Seven campaigns, each a function of a :class:`RobustnessConfig` returning its figures
 (counts, rates, times) as a JSON-ready dict; every case runs in a worker process of
 :func:`~contopt.runtime.processes.run_isolated`, so that a crash or a hang in a backend is counted
 against that case only.
@@ -20,6 +20,9 @@ against that case only.
 6. :func:`command_line_campaign`: bad flags, missing or malformed scenario files and
    commands killed half-way, each ``contopt`` command in a subprocess of its own
    (:mod:`.cli`).
+7. :func:`soak_campaign`: one solver instance per law driven for 10^6 control steps
+   (memory, re-checked answers) and a 10-minute simulation per law (no drift of its
+   cycles' metrics), in this process (:mod:`.soak`).
 
 :func:`run_robustness` runs them all and writes ``robustness.json``, ``robustness.md``
 and two PNG figures in ``<out>/robustness``.
@@ -55,6 +58,10 @@ class RobustnessConfig:
     solvers: tuple[str, ...] | None = None
     backends: tuple[str, ...] | None = None
     timeout_s: float = 30.0
+    #: The soak campaign (:mod:`.soak`): control steps per law, simulated seconds per
+    #: law (0: no simulation).
+    soak_steps: int = 1_000_000
+    soak_seconds: float = 600.0
 
     def solver_names(self) -> list[str]:
         return list(self.solvers) if self.solvers is not None else contopt.available_solvers()
@@ -319,6 +326,14 @@ def command_line_campaign(cfg: RobustnessConfig = FULL) -> dict[str, Any]:
     return cli_campaign(full=True, timeout_s=max(cfg.timeout_s, 120.0))
 
 
+def soak_campaign(cfg: RobustnessConfig = FULL) -> dict[str, Any]:
+    """One solver instance per law for ``cfg.soak_steps`` steps, and exp1 for
+    ``cfg.soak_seconds`` of simulated time per law (:mod:`.soak`)."""
+    from contopt.verification.robustness import soak
+
+    return soak.soak_campaign(cfg.soak_steps, cfg.soak_seconds, seed=cfg.seed)
+
+
 CAMPAIGNS = {
     "malformed_inputs": malformed_campaign,
     "agreement": agreement_campaign,
@@ -326,6 +341,7 @@ CAMPAIGNS = {
     "infeasible_level": infeasible_campaign,
     "outside_limits": outside_campaign,
     "command_line": command_line_campaign,
+    "soak": soak_campaign,
 }
 
 

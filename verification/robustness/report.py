@@ -212,9 +212,47 @@ def markdown_section(d: dict[str, Any], level: int = 2) -> str:
     lines += _outside(d["outside_limits"], hh)
     if "command_line" in d:
         lines += _command_line(d["command_line"], hh)
+    if "soak" in d:
+        lines += _soak(d["soak"], hh)
     for fig in d.get("figures", []):
         lines += [f"![{Path(fig).stem}]({fig})", ""]
     return "\n".join(lines) + "\n"
+
+
+def _soak(d: dict[str, Any], hh: str) -> list[str]:
+    """The soak campaign: steps per law (memory, re-checks, bands entered) and the long
+    simulations (completion, drift)."""
+    lines = [
+        f"{hh} 7. Soak ({_verdict(d['ok'])})",
+        "",
+        f"One solver instance per law on a changing prepared stack; memory growth bound "
+        f"{d['max_growth_mb']:g} MB, re-check tolerance {d['recheck_tol']:g} (relative, "
+        f"against the law's NumPy reference), drift tolerance {d['drift_tol']:g}.",
+        "",
+        "| law | steps | us/step | RSS start [MB] | growth [MB] | worst re-check | "
+        "band entries / exits |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in d["steps"]:
+        lines.append(
+            f"| {r['law']} | {r['steps']} | {r['us_per_step']:.1f} | {r['rss_start_mb']:.1f} "
+            f"| {r['growth_mb']:.2f} | {r['max_recheck_error']:.2g} | "
+            f"{r['band_entries']} / {r['band_exits']} |"
+        )
+    if d["simulation"]:
+        lines += [
+            "",
+            "| law | simulated [s] | cycles | wall [s] | x real time | complete | "
+            "largest violation [rad] | drift |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        for r in d["simulation"]:
+            lines.append(
+                f"| {r['law']} | {r['sim_seconds']:g} | {r['cycles']} | {r['wall_seconds']:.1f} "
+                f"| {r['realtime_factor']:.1f} | {r['complete']} | {r['max_violation']:.2g} "
+                f"| {r['drift']:.2g} |"
+            )
+    return [*lines, ""]
 
 
 def plot_figures(d: dict[str, Any], folder: Path) -> list[Path]:
