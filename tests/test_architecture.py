@@ -84,6 +84,7 @@ LAYERS = {
     "solvers": 1,
     "facade": 2,
     "robot": 3,
+    "interop": 3,
     "sim": 4,
     "verification": 5,
     "bench": 6,

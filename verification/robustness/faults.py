@@ -137,7 +137,7 @@ def _patch_result(solver: Any) -> Callable[[], None]:
             st, x, *rest = saved_cascade(*a)
             return (st, np.full_like(x, np.nan), *rest)
 
-        _hqp_kernel.cascade = lying_cascade
+        _hqp_kernel.cascade = lying_cascade  # type: ignore[assignment]
 
         def undo_qp() -> None:
             delattr(backend, "solve")

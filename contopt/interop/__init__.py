@@ -1,0 +1,582 @@
+r"""Adapters from the IK libraries pink and mink to contopt's stacks and solvers.
+
+:mod:`contopt.interop.pink` takes a pink ``Configuration`` with pink tasks and limits,
+:mod:`contopt.interop.mink` a mink ``Configuration`` with mink tasks and limits, arranged
+in priority levels, and solves them with any contopt solver
+(:func:`contopt.make_solver`: ``continuous``, ``pinv``, ``hqp-*``, ``wqp-*``). This
+package holds what the two share; it imports neither peer (each adapter imports its own
+on first use, and raises :class:`~contopt.exceptions.MissingDependency` without it).
+
+The peers' problem
+------------------
+Both peers solve one QP over the displacement :math:`\Delta q` (``v = Δq / dt``):
+
+.. math::
+
+    \min_{\Delta q}\ \tfrac12 \sum_i \big(\|W_i(J_i\Delta q + \alpha_i e_i)\|^2
+    + \mu_i\|\Delta q\|^2\big) + \tfrac12\,\delta\,\|\Delta q\|^2
+    \quad\text{s.t.}\quad G\,\Delta q \le h,
+
+with, for task :math:`i`, its error :math:`e_i` (``compute_error``), Jacobian
+:math:`J_i` (``compute_jacobian``), :math:`W_i = \mathrm{diag}(\text{cost}_i)`, gain
+:math:`\alpha_i` (``gain``), Levenberg-Marquardt term
+:math:`\mu_i = \text{lm\_damping}_i\,\|W_i\alpha_ie_i\|^2`, the Tikhonov ``damping``
+:math:`\delta`, and the rows :math:`(G, h)` of every limit's
+``compute_qp_inequalities(configuration, dt)``.
+
+contopt's stack
+---------------
+Substituting :math:`\Delta q = v\,dt` and dividing the objective by :math:`dt^2` gives
+the same minimiser in velocity units. Each peer task becomes
+
+* ``Task(W_i J_i, -W_i α_i e_i / dt)``: the weighted rows of the peer's own error and
+  Jacobian (its conventions, the body-frame error and :math:`J_{log6}` of a frame task,
+  are taken over as they are), and, when :math:`\mu_i > 0`,
+* ``Task(sqrt(μ_i) I, 0)`` in the same level (its LM term);
+
+a level of the caller's is one contopt level holding the tasks of its peer tasks, and
+all the limits form one inequality level on top. The rows of a limit are paired where
+``G`` holds a row and its opposite (``[P; -P]``, the layout of the peers'
+``ConfigurationLimit`` and ``VelocityLimit``): :math:`-h_j \le a\,\Delta q \le h_i`
+becomes ``Inequality(a, value=0, lower=-h_j, upper=h_i, gain=1/dt)``; an unpaired row
+keeps ``lower = -inf``. The QP laws read an inequality as
+:math:`\lambda(\text{lower} - e) \le J v \le \lambda(\text{upper} - e)`, here exactly
+:math:`-h_j/dt \le a v \le h_i/dt`: the peer's constraint, hard.
+
+For ``wqp-*`` with one level (all the tasks in it) the weighted QP of
+:mod:`contopt.solvers.wqp` is then
+
+.. math::
+
+    \min_v \sum_i \|W_iJ_iv + W_i\alpha_ie_i/dt\|^2 + \sum_i\mu_i\|v\|^2
+    + \delta\|v\|^2 \quad\text{s.t.}\quad G v \le h/dt
+
+(its level factors are normalised to 1 on the first level with task rows, and its
+damping :math:`\delta` is relative to that factor): the peer's QP divided by
+:math:`dt^2`, so ``make_solver("wqp-daqp", damping=δ)`` returns the velocity of the
+peer's ``solve_ik(..., solver="daqp", damping=δ)`` (DAQP through qpsolvers). With more
+levels, ``wqp`` weighs level :math:`k` by ``level_ratio``:sup:`k`; ``hqp-*`` solves the
+levels in strict priority; ``continuous`` and ``pinv`` read each limit row as an
+activated task on its slack :math:`h` (the activation rises over a band of width
+``limit_band`` in the units of :math:`h`, clipped at half of the row's range
+``upper - lower``): on a ``ConfigurationLimit`` of gain :math:`g` this is contopt's joint
+limit ``Inequality(I, q, q_min, q_max, buffer=limit_band / g, gain=g / dt)``; a
+velocity limit, whose slack does not move, stays inactive for those two laws.
+
+Not taken over: pink's barriers and both peers' ``constraints`` (hard equalities: put
+such a task in the top level of an ``hqp-*`` solver instead), tasks whose objective is
+not the least squares above (mink's ``KineticEnergyRegularizationTask``, a task class
+redefining the QP objective outside the peer's package), and a Levenberg-Marquardt term
+in an upper level of a hierarchy fixes that level's optimum (the level becomes full
+rank, as a damped least squares is): lower levels then move only ``wqp``'s answer.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from types import ModuleType
+from typing import Any, cast
+
+import numpy as np
+
+from contopt._validate import FloatArray, as_float_array, as_matrix, as_positive, as_vector
+from contopt.exceptions import ContoptError, InputError, MissingDependency
+from contopt.interface import StackSolver
+from contopt.solution import Solution
+from contopt.solvers import make_solver
+from contopt.stack import Inequality, StackEntry, Task
+
+#: The extra of contopt that installs the peers.
+EXTRA = "interop"
+
+#: The peers with an adapter here (a task or limit of one is refused by the other).
+PEERS = ("pink", "mink")
+
+#: Default width of a limit row's activation band, in the units of its ``h``.
+LIMIT_BAND = 0.05
+
+
+@dataclass(frozen=True)
+class Peer:
+    """What an adapter says about its peer library.
+
+    Attributes
+    ----------
+    name : str
+        Import name of the peer (``"pink"``, ``"mink"``).
+    objective_methods : tuple of str
+        The methods of a task that define its QP objective in the peer: a task class
+        redefining one outside the peer's package is refused.
+    default_limits : callable
+        ``(module, configuration) -> list`` of the limits the peer applies when its
+        ``limits`` argument is ``None``.
+    """
+
+    name: str
+    objective_methods: tuple[str, ...]
+    default_limits: Callable[[ModuleType, Any], list[Any]]
+
+    def load(self) -> ModuleType:
+        """The peer's module, imported now (:class:`MissingDependency` without it)."""
+        try:
+            return importlib.import_module(self.name)
+        except ImportError as exc:
+            raise MissingDependency(f"contopt.interop.{self.name}", self.name, EXTRA) from exc
+
+
+def check_configuration(peer: Peer, module: ModuleType, configuration: Any) -> int:
+    """Refuse anything but the peer's ``Configuration``.
+
+    Parameters
+    ----------
+    peer : Peer
+    module : module
+        The peer's module (:meth:`Peer.load`).
+    configuration : object
+        What the caller passed as the configuration.
+
+    Returns
+    -------
+    int
+        The dimension ``nv`` of its tangent space.
+
+    Raises
+    ------
+    InputError
+        ``configuration`` is not a ``<peer>.Configuration``.
+    """
+    if not isinstance(configuration, module.Configuration):
+        raise InputError(
+            "configuration",
+            f"a {peer.name}.Configuration",
+            f"{type(configuration).__module__}.{type(configuration).__qualname__}",
+        )
+    return int(configuration.model.nv)
+
+
+def split_levels(peer: Peer, levels: Any) -> list[list[tuple[str, Any]]]:
+    """The caller's levels, each as a list of its tasks.
+
+    Parameters
+    ----------
+    peer : Peer
+    levels : list
+        Levels, highest priority first; each a task or a non-empty list of tasks.
+
+    Returns
+    -------
+    list of list of (str, object)
+        Per level, ``(label, task)`` with the label naming the task in ``levels``
+        (``"levels[1][0]"``, or ``"levels[1]"`` for a level given as a bare task).
+
+    Raises
+    ------
+    InputError
+        ``levels`` is not a non-empty list, or one of its levels is empty.
+    """
+    expected = (
+        f"a non-empty list of levels (highest priority first), each a {peer.name} task "
+        f"or a non-empty list of {peer.name} tasks"
+    )
+    if not isinstance(levels, list | tuple):
+        raise InputError("levels", expected, type(levels).__name__)
+    if len(levels) == 0:
+        raise InputError("levels", expected, "an empty list")
+    out = []
+    for k, level in enumerate(levels):
+        if isinstance(level, list | tuple):
+            if len(level) == 0:
+                raise InputError(
+                    f"levels[{k}]", f"a {peer.name} task or a non-empty list of them", "[]"
+                )
+            out.append([(f"levels[{k}][{j}]", t) for j, t in enumerate(level)])
+        else:
+            out.append([(f"levels[{k}]", level)])
+    return out
+
+
+def _check_task(peer: Peer, task: Any, where: str) -> None:
+    expected = (
+        f"a {peer.name} task with compute_error(configuration), "
+        "compute_jacobian(configuration), cost, gain and lm_damping"
+    )
+    got = f"{type(task).__module__}.{type(task).__qualname__}"
+    root = type(task).__module__.split(".")[0]
+    if root in PEERS and root != peer.name:
+        raise InputError(where, f"a {peer.name} task", f"a {root} task, {got}")
+    for method in ("compute_error", "compute_jacobian"):
+        if not callable(getattr(task, method, None)):
+            raise InputError(where, expected, f"{got} without {method}")
+    for attr in ("cost", "gain", "lm_damping"):
+        if not hasattr(task, attr):
+            raise InputError(where, expected, f"{got} without {attr}")
+    for cls in type(task).__mro__:
+        if cls.__module__.split(".")[0] == peer.name or cls is object:
+            break
+        for method in peer.objective_methods:
+            if method in vars(cls):
+                raise InputError(
+                    where,
+                    f"a task whose QP objective is {peer.name}'s least squares on its "
+                    "error and Jacobian",
+                    f"{got}, whose class {cls.__qualname__} redefines {method}",
+                )
+
+
+def _cost(task: Any, m: int, where: str) -> FloatArray:
+    """The diagonal of the task's weight matrix: ``cost`` (None: ones; a scalar or one
+    entry for every row; else one per row of the error)."""
+    cost = task.cost
+    if cost is None:
+        return np.ones(m)
+    try:
+        c = np.asarray(cost, dtype=float)
+        w = np.array(np.broadcast_to(c, (m,)) if c.ndim <= 1 else c, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"{where}.cost", f"None, a number or {m} numbers", repr(cost)) from exc
+    if w.shape != (m,) or not np.isfinite(w).all():
+        raise InputError(f"{where}.cost", f"None, a number or {m} finite numbers", repr(cost))
+    return w
+
+
+def convert_task(
+    peer: Peer, module: ModuleType, task: Any, configuration: Any, dt: float, where: str
+) -> list[Task]:
+    """One peer task as the contopt tasks of its level (see the package docstring).
+
+    Parameters
+    ----------
+    peer : Peer
+    module : module
+        The peer's module.
+    task : object
+        The peer task: ``compute_error``, ``compute_jacobian``, ``cost``, ``gain``,
+        ``lm_damping``.
+    configuration : object
+        The peer's configuration (checked by the caller).
+    dt : float
+        Integration time step [s] (> 0, checked by the caller).
+    where : str
+        The task's label in the caller's arguments, for the errors.
+
+    Returns
+    -------
+    list of Task
+        ``Task(W J, -W α e / dt)``, then ``Task(sqrt(μ) I, 0)`` when the
+        Levenberg-Marquardt term μ is not zero; ``[]`` for a task of no row.
+
+    Raises
+    ------
+    InputError
+        A task of the other peer, without what is needed, redefining the QP objective,
+        whose methods fail on the configuration or return arrays of the wrong shape.
+    """
+    _check_task(peer, task, where)
+    nv = int(configuration.model.nv)
+    try:
+        e = task.compute_error(configuration)
+        J = task.compute_jacobian(configuration)
+    except ContoptError:
+        raise
+    except Exception as exc:
+        raise InputError(
+            where,
+            f"a {peer.name} task whose compute_error and compute_jacobian accept it",
+            f"{type(exc).__name__}: {exc}",
+        ) from exc
+    e = as_vector(e, f"{where}.compute_error(configuration)")
+    m = e.size
+    if m == 0:
+        return []
+    J = as_matrix(J, f"{where}.compute_jacobian(configuration)")
+    if J.shape != (m, nv):
+        raise InputError(
+            f"{where}.compute_jacobian(configuration)",
+            f"shape ({m}, {nv}) (error rows, configuration.model.nv)",
+            f"shape {J.shape}",
+        )
+    gain = _number(task.gain, f"{where}.gain")
+    lm = _number(task.lm_damping, f"{where}.lm_damping")
+    w = _cost(task, m, where)
+    r = w * (-gain * e)  # the peer's weighted error (a displacement)
+    name = f"{where} {type(task).__name__}"
+    out = [Task(w[:, None] * J, r / dt, name=name)]
+    mu = lm * float(r @ r)
+    if mu > 0.0:
+        out.append(Task(np.sqrt(mu) * np.eye(nv), np.zeros(nv), name=f"{name} LM damping"))
+    return out
+
+
+def _number(x: Any, name: str) -> float:
+    if isinstance(x, str | bytes | bool | np.bool_):
+        raise InputError(name, "a real number", repr(x))
+    try:
+        v = float(x)
+    except (TypeError, ValueError) as exc:
+        raise InputError(name, "a real number", type(x).__name__) from exc
+    if not np.isfinite(v):
+        raise InputError(name, "a finite number", repr(v))
+    return v
+
+
+def limit_rows(G: FloatArray, h: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The rows ``G Δq <= h`` as ``lower <= A Δq <= upper``.
+
+    A row and its opposite (exactly ``-row``) make one two-sided row; an unpaired row
+    has ``lower = -inf``. The order is that of each row's first occurrence.
+
+    Parameters
+    ----------
+    G : ndarray, shape (p, n)
+    h : ndarray, shape (p,)
+
+    Returns
+    -------
+    A : ndarray, shape (r, n)
+    lower, upper : ndarray, shape (r,)
+    """
+    k = G.shape[0] // 2
+    if G.shape[0] == 2 * k and np.array_equal(G[k:], -G[:k]):  # [P; -P]: the peers' layout
+        return G[:k].copy(), -h[k:], h[:k].copy()
+    keys = [(row + 0.0).tobytes() for row in G]  # + 0.0: -0.0 and 0.0 alike
+    free: dict[bytes, list[int]] = {}
+    for i, k in enumerate(keys):
+        free.setdefault(k, []).append(i)
+    used = np.zeros(G.shape[0], dtype=bool)
+    rows, lo, up = [], [], []
+    for i in range(G.shape[0]):
+        if used[i]:
+            continue
+        used[i] = True
+        free[keys[i]].remove(i)
+        mirror = free.get((-G[i] + 0.0).tobytes())
+        rows.append(G[i])
+        up.append(h[i])
+        if mirror:
+            j = mirror.pop(0)
+            used[j] = True
+            lo.append(-h[j])
+        else:
+            lo.append(-np.inf)
+    return np.array(rows), np.array(lo), np.array(up)
+
+
+def convert_limit(
+    peer: Peer, limit: Any, configuration: Any, dt: float, band: float, where: str
+) -> Inequality | None:
+    """One peer limit as one contopt :class:`Inequality`, from its own
+    ``compute_qp_inequalities(configuration, dt)``.
+
+    Parameters
+    ----------
+    peer : Peer
+    limit : object
+        The peer limit.
+    configuration : object
+        The peer's configuration (checked by the caller).
+    dt : float
+        Integration time step [s] (> 0).
+    band : float
+        Width of each row's activation band in the units of ``h`` (> 0), clipped at
+        half of the row's range.
+    where : str
+        The limit's label in the caller's arguments, for the errors.
+
+    Returns
+    -------
+    Inequality or None
+        ``Inequality(A, 0, lower, upper, buffer, gain=1/dt)`` of :func:`limit_rows`
+        (rows with ``h = +inf`` dropped); None when the limit has no row.
+
+    Raises
+    ------
+    InputError
+        A limit of the other peer, a barrier, an object without
+        ``compute_qp_inequalities``, one that fails on the configuration or returns rows
+        of the wrong shape or non-finite numbers.
+    """
+    got = f"{type(limit).__module__}.{type(limit).__qualname__}"
+    root = type(limit).__module__.split(".")[0]
+    if root in PEERS and root != peer.name:
+        raise InputError(where, f"a {peer.name} limit", f"a {root} limit, {got}")
+    if not callable(getattr(limit, "compute_qp_inequalities", None)):
+        raise InputError(
+            where, f"a {peer.name} limit with compute_qp_inequalities(configuration, dt)", got
+        )
+    if callable(getattr(limit, "compute_qp_objective", None)):
+        raise InputError(
+            where,
+            f"a {peer.name} limit (inequalities only: a barrier's cost term is not taken over)",
+            got,
+        )
+    try:
+        res = limit.compute_qp_inequalities(configuration, dt)
+    except ContoptError:
+        raise
+    except Exception as exc:
+        raise InputError(
+            where,
+            f"a {peer.name} limit whose compute_qp_inequalities accepts the configuration",
+            f"{type(exc).__name__}: {exc}",
+        ) from exc
+    if res is None or getattr(res, "inactive", False):
+        return None
+    G, h = res
+    if G is None or h is None:
+        return None
+    nv = int(configuration.model.nv)
+    G = as_matrix(G, f"{where}: G of compute_qp_inequalities").copy()
+    if G.shape[0] == 0:
+        return None
+    if G.shape[1] != nv:
+        raise InputError(f"{where}: G of compute_qp_inequalities", f"{nv} columns", str(G.shape))
+    h = np.array(as_float_array(h, f"{where}: h of compute_qp_inequalities"), dtype=float)
+    if h.shape != (G.shape[0],):
+        raise InputError(
+            f"{where}: h of compute_qp_inequalities", f"{G.shape[0]} entries", str(h.shape)
+        )
+    keep = h != np.inf  # a row bounded by +inf bounds nothing
+    if not keep.all():
+        G, h = G[keep], h[keep]
+        if G.shape[0] == 0:
+            return None
+    h = as_vector(h, f"{where}: h of compute_qp_inequalities (but +inf)")
+    A, lo, up = limit_rows(G, h)
+    if (lo > up).any():
+        i = int(np.flatnonzero(lo > up)[0])
+        raise InputError(where, "rows with lower <= upper", f"[{lo[i]:g}, {up[i]:g}] at row {i}")
+    span = up - lo
+    if (span == 0).any():
+        raise InputError(where, "rows with lower < upper (an Inequality has a band)", "equal")
+    buffer = np.where(np.isfinite(span), np.minimum(band, 0.5 * span), band)
+    return Inequality(
+        A, np.zeros(A.shape[0]), lo, up, buffer=buffer, gain=1.0 / dt, name=f"{where} {got}"
+    )
+
+
+def build_stack(
+    peer: Peer,
+    configuration: Any,
+    levels: Any,
+    dt: float,
+    limits: Sequence[Any] | None,
+    limit_band: float,
+) -> list[list[StackEntry]]:
+    """The contopt stack of the peer's problem (see the package docstring).
+
+    Parameters
+    ----------
+    peer : Peer
+    configuration, levels, dt, limits, limit_band
+        As in :func:`contopt.interop.pink.build_stack`.
+
+    Returns
+    -------
+    list of list of Task / Inequality
+        The limits' level (when a limit has a row), then the caller's levels.
+    """
+    module = peer.load()
+    check_configuration(peer, module, configuration)
+    dt = as_positive(dt, "dt")
+    band = as_positive(limit_band, "limit_band")
+    groups = split_levels(peer, levels)
+    suffix = ""
+    if limits is None:
+        limits = peer.default_limits(module, configuration)
+        suffix = f" ({peer.name}'s default)"
+    elif not isinstance(limits, list | tuple):
+        raise InputError(
+            "limits",
+            f"None (the defaults of {peer.name}) or a list of {peer.name} limits",
+            type(limits).__name__,
+        )
+    stack: list[list[StackEntry]] = []
+    top = [
+        ineq
+        for i, lim in enumerate(limits)
+        if (ineq := convert_limit(peer, lim, configuration, dt, band, f"limits[{i}]{suffix}"))
+        is not None
+    ]
+    if top:
+        stack.append(list(top))
+    for k, group in enumerate(groups):
+        tasks: list[StackEntry] = []
+        for where, task in group:
+            tasks.extend(convert_task(peer, module, task, configuration, dt, where))
+        if not tasks:
+            raise InputError(f"levels[{k}]", "a level with at least one task row", "0 rows")
+        stack.append(tasks)
+    return stack
+
+
+def solver_of(solver: Any, options: dict[str, Any]) -> StackSolver:
+    """A contopt solver.
+
+    Parameters
+    ----------
+    solver : str or StackSolver
+        A registered name, built with ``options``, or a built solver (no ``options``).
+    options : dict
+
+    Returns
+    -------
+    StackSolver
+    """
+    if isinstance(solver, StackSolver):
+        if options:
+            raise InputError(
+                "options",
+                "no solver options beside a built solver (give them to make_solver)",
+                ", ".join(sorted(options)),
+            )
+        return solver
+    if not isinstance(solver, str):
+        raise InputError(
+            "solver",
+            "a solver name (contopt.available_solvers()) or a built StackSolver",
+            type(solver).__name__,
+        )
+    return make_solver(solver, **options)
+
+
+def solve(
+    peer: Peer,
+    configuration: Any,
+    levels: Any,
+    dt: float,
+    solver: Any,
+    limits: Sequence[Any] | None,
+    limit_band: float,
+    safety_break: bool,
+    options: dict[str, Any],
+) -> Solution:
+    """Check the configuration as the peer does, build the stack and solve it.
+
+    Parameters
+    ----------
+    peer : Peer
+    configuration, levels, dt, solver, limits, limit_band, safety_break
+        As in :func:`contopt.interop.pink.solve`.
+    options : dict
+        The solver's options, when it is given by name.
+
+    Returns
+    -------
+    Solution
+    """
+    module = peer.load()
+    check_configuration(peer, module, configuration)
+    law = solver_of(solver, options)
+    if safety_break:
+        try:
+            configuration.check_limits(safety_break=True)
+        except module.exceptions.NotWithinConfigurationLimits as exc:
+            raise InputError(
+                "configuration",
+                "a configuration within its joint limits (or safety_break=False)",
+                str(exc),
+            ) from exc
+    stack = build_stack(peer, configuration, levels, dt, limits, limit_band)
+    return law.solve_velocity(cast(list[StackEntry], stack))  # a list per level: accepted

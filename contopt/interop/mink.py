@@ -1,0 +1,293 @@
+r"""mink's tasks and limits, in priority levels, solved by any contopt solver.
+
+mink solves, for a ``mink.Configuration`` (a MuJoCo model and data) and a list of tasks,
+one QP over the displacement :math:`\Delta q` (``mink.solve_ik``, its ``build_ik``):
+
+.. math::
+
+    \min_{\Delta q}\ \tfrac12\Delta q^\top H\Delta q + c^\top\Delta q
+    \quad\text{s.t.}\quad G\Delta q \le h,
+    \qquad v = \Delta q / dt,
+
+    H = W^\top W + \big(\delta + \textstyle\sum_i\mu_i\big) I,\quad
+    c = -W^\top r,\quad W = [W_1J_1; W_2J_2; \dots],\ r = [-W_1\alpha_1e_1; \dots],
+
+for each task :math:`i` (``Task.compute_qp_residual``) its error :math:`e_i =`
+``task.compute_error(configuration)`` (a frame task's is the body twist
+:math:`\log(T_{0b}^{-1}T_{0t})`, its right-minus), its Jacobian :math:`J_i =`
+``task.compute_jacobian(configuration)`` (:math:`-J_{log6}(T_{tb})\,J` for a frame
+task, with mink's :math:`J_{log6}`: at a rotation error of zero, mink 1.3 leaves out the
+coupling term pink's keeps, and the peers then differ; the adapter takes mink's over),
+:math:`W_i = \mathrm{diag}(\text{cost})`, the gain :math:`\alpha_i`,
+:math:`\mu_i = \text{lm\_damping}\,\|W_i\alpha_ie_i\|^2` and the Tikhonov ``damping``
+:math:`\delta` (default 1e-12); :math:`(G, h)` stacks every limit's
+``compute_qp_inequalities(configuration, dt)`` (a ``mink.Constraint``):
+``ConfigurationLimit`` (:math:`g(q_{min}\ominus q) \le \Delta q \le g(q_{max}\ominus
+q)` on the limited hinge and slide joints, ``gain`` :math:`g`, default 0.95, and one row
+per limited ball joint), ``VelocityLimit`` (:math:`|\Delta q| \le dt\,v_{max}` on the
+joints named), ``CollisionAvoidanceLimit``; with ``limits=None`` mink takes
+``[ConfigurationLimit(configuration.model)]``.
+
+Here the tasks come in priority levels, ``levels = [level_0, level_1, ...]`` (each a
+task or a list of tasks sharing the level; mink's own call is the single level
+``[tasks]``), and the contopt stack is
+
+``[[Inequality(a, 0, -h_j, h_i, gain=1/dt) per limit],
+[Task(W_i J_i, -W_i α_i e_i / dt) (+ Task(sqrt(μ_i) I, 0)) per task of level 0], ...]``
+
+the limits as one inequality level on top (a row of ``G`` and its opposite make one
+two-sided row, a ball joint's row stays one-sided), every task from mink's own error,
+Jacobian, cost, gain and LM damping. Any contopt solver solves it for the velocity
+:math:`v`; for ``wqp-<backend>`` on one level its QP is mink's divided by :math:`dt^2`
+(its damping :math:`\delta` relative to that level), so
+
+``solve_ik(configuration, [tasks], dt, "wqp-daqp", damping=δ)`` equals
+``mink.solve_ik(configuration, tasks, dt, solver="daqp", damping=δ)``
+
+(``tests/test_interop.py``: to 1e-9 over 100 random cases on each of the PA-10 and the
+PUMA 560, about 1e-12 relative to the velocity; an ill-conditioned QP, e.g. a posture
+cost of 1e-3 at dt = 1 ms, agrees only to its conditioning, eps cond(H) (1 + |v|), as
+mink's own answer does with the optimum). The mapping and what is not taken over
+(``constraints``, mink's ``KineticEnergyRegularizationTask`` and other tasks whose QP
+objective is not mink's least squares) are described in :mod:`contopt.interop`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from types import ModuleType
+from typing import Any
+
+from contopt import interop as _shared
+from contopt._validate import FloatArray, as_positive
+from contopt.interop import LIMIT_BAND
+from contopt.solution import Solution
+from contopt.stack import Inequality, StackEntry, Task
+
+
+def _default_limits(module: ModuleType, configuration: Any) -> list[Any]:
+    """mink's limits when ``limits`` is None (``mink.solve_ik``): the configuration
+    limit of the model, at its default gain."""
+    return [module.ConfigurationLimit(configuration.model)]
+
+
+PEER = _shared.Peer(
+    name="mink",
+    objective_methods=("compute_qp_objective", "compute_qp_residual"),
+    default_limits=_default_limits,
+)
+
+
+def build_stack(
+    configuration: Any,
+    levels: Sequence[Any],
+    dt: float,
+    *,
+    limits: Sequence[Any] | None = None,
+    limit_band: float = LIMIT_BAND,
+) -> list[list[StackEntry]]:
+    """The contopt stack of mink's tasks and limits at the configuration.
+
+    Parameters
+    ----------
+    configuration : mink.Configuration
+        The robot's configuration (``update()`` called after a change of ``q``, as mink needs).
+    levels : list
+        Priority levels, highest first; each a mink task or a non-empty list of mink
+        tasks (one level). Every task needs ``compute_error(configuration)``,
+        ``compute_jacobian(configuration)``, ``cost``, ``gain`` and ``lm_damping``.
+    dt : float
+        Integration time step [s] (> 0): the displacement is ``v * dt``.
+    limits : list of mink limits, optional
+        Each with ``compute_qp_inequalities(configuration, dt)``; ``None`` (default):
+        mink's default (``[ConfigurationLimit(configuration.model)]``);
+        ``[]``: none.
+    limit_band : float
+        Width of a limit row's activation band, in the units of its ``h`` (a
+        displacement), clipped at half of the row's range; used by ``continuous`` and
+        ``pinv`` only.
+
+    Returns
+    -------
+    list of list of Task / Inequality
+        The levels of the stack: the limits' inequalities (one level, absent when no
+        limit has a row), then one level per entry of ``levels``, each holding
+        :func:`convert_task` of its tasks.
+
+    Raises
+    ------
+    InputError
+        ``configuration`` is not a ``mink.Configuration``, ``levels`` is not a
+        non-empty list of non-empty levels, a task or limit lacks what is needed or
+        refuses the configuration, ``dt`` or ``limit_band`` is not > 0.
+    MissingDependency
+        mink is not installed.
+    """
+    return _shared.build_stack(PEER, configuration, levels, dt, limits, limit_band)
+
+
+def convert_task(task: Any, configuration: Any, dt: float) -> list[Task]:
+    r"""One mink task as contopt tasks (one level's worth).
+
+    Parameters
+    ----------
+    task : mink task
+        With ``compute_error``, ``compute_jacobian``, ``cost``, ``gain``, ``lm_damping``.
+    configuration : mink.Configuration
+    dt : float
+        Integration time step [s].
+
+    Returns
+    -------
+    list of Task
+        ``[Task(W J, -W α e / dt)]`` with :math:`W = \mathrm{diag}(\text{cost})`, and
+        ``Task(sqrt(μ) I, 0)`` after it when :math:`\mu = \text{lm\_damping}\|W\alpha
+        e\|^2 > 0`; ``[]`` for a task of no row.
+
+    Raises
+    ------
+    InputError
+        As :func:`build_stack`.
+    MissingDependency
+        mink is not installed.
+    """
+    module = PEER.load()
+    _shared.check_configuration(PEER, module, configuration)
+    return _shared.convert_task(PEER, module, task, configuration, as_positive(dt, "dt"), "task")
+
+
+def convert_limit(
+    limit: Any, configuration: Any, dt: float, *, limit_band: float = LIMIT_BAND
+) -> Inequality | None:
+    """One mink limit as one contopt :class:`~contopt.Inequality`.
+
+    Parameters
+    ----------
+    limit : mink limit
+        With ``compute_qp_inequalities(configuration, dt)`` returning a
+        ``mink.Constraint`` ``(G, h)`` (the rows ``G Δq <= h``; inactive: no row).
+    configuration : mink.Configuration
+    dt : float
+        Integration time step [s].
+    limit_band : float
+        As in :func:`build_stack`.
+
+    Returns
+    -------
+    Inequality or None
+        ``Inequality(A, 0, lower, upper, gain=1/dt)`` over the rows of ``G`` (a row and
+        its opposite paired into one two-sided row), so that the QP laws see exactly
+        ``G v <= h / dt``; ``None`` when the limit has no row.
+
+    Raises
+    ------
+    InputError
+        As :func:`build_stack`.
+    MissingDependency
+        mink is not installed.
+    """
+    module = PEER.load()
+    _shared.check_configuration(PEER, module, configuration)
+    return _shared.convert_limit(
+        PEER,
+        limit,
+        configuration,
+        as_positive(dt, "dt"),
+        as_positive(limit_band, "limit_band"),
+        "limit",
+    )
+
+
+def solve(
+    configuration: Any,
+    levels: Sequence[Any],
+    dt: float,
+    solver: Any = "wqp-daqp",
+    *,
+    limits: Sequence[Any] | None = None,
+    limit_band: float = LIMIT_BAND,
+    safety_break: bool = False,
+    **options: Any,
+) -> Solution:
+    """Solve mink's tasks in priority levels with a contopt solver.
+
+    Parameters
+    ----------
+    configuration, levels, dt, limits, limit_band
+        As in :func:`build_stack`.
+    solver : str or StackSolver
+        A solver name (``contopt.available_solvers()``: ``continuous``, ``pinv``,
+        ``hqp-*``, ``wqp-*``), built with ``options`` at each call, or a solver built
+        once with :func:`contopt.make_solver` (for a control loop).
+    safety_break : bool
+        As mink's (default False): when True, refuse a configuration outside its joint
+        limits (``configuration.check_limits``).
+    **options
+        Options of the solver named (e.g. ``damping`` for ``wqp-*``, mink's
+        ``damping``); none with a built solver.
+
+    Returns
+    -------
+    Solution
+        contopt's solution: ``dq`` is the velocity :math:`v` (the displacement is
+        ``v * dt``), with the solver's activations and info.
+
+    Raises
+    ------
+    InputError
+        As :func:`build_stack`; a configuration outside its limits with
+        ``safety_break``; options beside a built solver.
+    SolverNotAvailable
+        The solver named is not installed.
+    InfeasibleProblem, SolverError
+        As the solver raises them.
+    MissingDependency
+        mink is not installed.
+    """
+    return _shared.solve(
+        PEER, configuration, levels, dt, solver, limits, limit_band, safety_break, options
+    )
+
+
+def solve_ik(
+    configuration: Any,
+    levels: Sequence[Any],
+    dt: float,
+    solver: Any = "wqp-daqp",
+    *,
+    limits: Sequence[Any] | None = None,
+    limit_band: float = LIMIT_BAND,
+    safety_break: bool = False,
+    **options: Any,
+) -> FloatArray:
+    """The velocity of :func:`solve`, as ``mink.solve_ik`` returns it.
+
+    Parameters
+    ----------
+    configuration, levels, dt, solver, limits, limit_band, safety_break, **options
+        As in :func:`solve`. mink's call ``mink.solve_ik(configuration, tasks, dt,
+        solver="daqp", damping=d)`` is ``solve_ik(configuration, [tasks], dt,
+        "wqp-daqp", damping=d)`` here (one level).
+
+    Returns
+    -------
+    ndarray, shape (nv,)
+        The velocity :math:`v` in the configuration's tangent space.
+
+    Raises
+    ------
+    InputError, SolverNotAvailable, InfeasibleProblem, SolverError, MissingDependency
+        As :func:`solve`.
+    """
+    dq = solve(
+        configuration,
+        levels,
+        dt,
+        solver,
+        limits=limits,
+        limit_band=limit_band,
+        safety_break=safety_break,
+        **options,
+    ).dq
+    assert dq is not None  # a velocity-level solution has its dq
+    return dq
