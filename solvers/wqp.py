@@ -6,12 +6,18 @@ r"""Weighted-QP baseline ``wqp-<backend>``: the single QP of pink and mink.
     \quad\text{s.t.}\quad lo_k \le C_k x \le up_k\ \text{for every level } k,
 
 with :math:`M = I` (velocity) or :math:`L^\top` (torque, so the damping is
-:math:`\delta\,\ddot q^\top A\ddot q`). Priorities become weights: by default
-:math:`c_k = r^k` for the level :math:`k` below the top (``level_ratio`` :math:`r =
-10^{-4}`). If any level of the stack carries a user weight (``Task(weight=...)``
-other than 1), the user's weights are the whole story: :math:`c_k = \text{weight}_k^2`
-for every level (tasks sharing a level keep their own weights: task t costs
-:math:`\text{weight}_t^2\|J_t x - r_t\|^2` within its level's factor). The factors are
+:math:`\delta\,\ddot q^\top A\ddot q`). Priorities become weights, and the user's
+weights multiply them, always:
+
+.. math:: c_k = r^k\,\text{weight}_k^2
+
+for the level :math:`k` below the top (``level_ratio`` :math:`r`, default
+:math:`10^{-4}`; ``Task(weight=...)``, default 1; tasks sharing a level keep their own
+weights: task t costs :math:`\text{weight}_t^2\|J_t x - r_t\|^2` within its level's
+factor). The two are separate options: a weight's value never changes what the other
+means (before, any weight other than 1 replaced the priority factors by the weights, so
+a weight of 1 + 1e-9 changed dq by 0.81 rad/s). pink's and mink's single QP of tasks
+with costs is one level with those weights, or ``level_ratio=1``. The factors are
 divided by the largest one of a level with task rows
 (the minimiser is unchanged). The damping :math:`\delta` (default :math:`10^{-12}`, as
 in pink) is relative to that largest factor: a damping relative to the smallest factor
@@ -95,10 +101,7 @@ class WqpSolver(QPStackSolver):
         """Cost factors :math:`c_k` of the levels, divided by the largest among the levels
         with task rows (the minimiser is unchanged; absolute solver tolerances then
         apply to a cost of order one: HiGHS does not converge on this QP scaled by 1e-4)."""
-        if any(lv.weight != 1.0 for lv in levels):
-            c = [lv.weight**2 for lv in levels]
-        else:
-            c = [self.level_ratio**k for k in range(len(levels))]
+        c = [self.level_ratio**k * lv.weight**2 for k, lv in enumerate(levels)]
         top = max((ck for ck, lv in zip(c, levels, strict=True) if lv.A.shape[0]), default=1.0)
         return [ck / top for ck in c]
 

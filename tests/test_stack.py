@@ -204,3 +204,32 @@ def test_inertia_symmetry_is_checked_relative_to_its_size(scale: float) -> None:
         contopt.make_solver("continuous").solve_torque(stack, A)
     tau = contopt.make_solver("continuous").solve_torque(stack, scale * np.eye(3)).tau
     assert np.isfinite(tau).all()
+
+
+@pytest.mark.parametrize("backend", ["daqp", "quadprog"])
+def test_wqp_weights_and_priority_factors_are_separate(backend: str) -> None:
+    """c_k = level_ratio^k weight_k^2, whatever the weights' values: a weight of
+    1 + 1e-9 changes the answer by round-off only (it used to switch the priority factors
+    off, 0.81 rad/s), and level_ratio = 1 gives the user's weights alone."""
+    name = f"wqp-{backend}"
+    if name not in contopt.available_solvers():
+        pytest.skip(f"{name} not installed")
+    rng = np.random.default_rng(8)
+    J1, J2 = rng.standard_normal((3, 7)), rng.standard_normal((5, 7))
+    r1, r2 = rng.standard_normal(3), rng.standard_normal(5)
+    s = contopt.make_solver(name)
+    one = s.solve_velocity([Task(J1, r1), Task(J2, r2)]).dq
+    nudged = s.solve_velocity([Task(J1, r1, weight=1.0 + 1e-9), Task(J2, r2)]).dq
+    np.testing.assert_allclose(nudged, one, atol=1e-6)
+    # the closed forms: factors 1 and ratio times the weights squared (a ratio of 1e-2,
+    # not the default 1e-4: quadprog's answer to a Hessian of condition 1e7 is 3e-5 off)
+    for ratio, w2 in ((1e-2, 0.5), (1.0, 0.5)):
+        c2 = ratio * w2**2
+        H = J1.T @ J1 + c2 * J2.T @ J2 + 1e-12 * np.eye(7)
+        want = np.linalg.solve(H, J1.T @ r1 + c2 * J2.T @ r2)
+        got = (
+            contopt.make_solver(name, level_ratio=ratio)
+            .solve_velocity([Task(J1, r1), Task(J2, r2, weight=w2)])
+            .dq
+        )
+        np.testing.assert_allclose(got, want, atol=1e-6)
