@@ -142,7 +142,7 @@ def test_soak_campaign_short() -> None:
     assert {r["law"] for r in d["steps"]} >= {"continuous", "pinv"}
     for r in d["steps"]:
         assert r["band_entries"] > 0 and r["band_exits"] > 0
-        assert r["max_recheck_error"] <= 1e-9
+        assert r["max_recheck_error"] <= r["recheck_tol"]
     for r in d["simulation"]:
         assert r["complete"] and r["cycles"] == 3
 

@@ -227,7 +227,8 @@ def _soak(d: dict[str, Any], hh: str) -> list[str]:
         "",
         f"One solver instance per law on a changing prepared stack; memory growth bound "
         f"{d['max_growth_mb']:g} MB, re-check tolerance {d['recheck_tol']:g} (relative, "
-        f"against the law's NumPy reference), drift tolerance {d['drift_tol']:g}.",
+        f"against the law's NumPy reference; a QP law's: its backend's declared agreement), "
+        f"drift tolerance {d['drift_tol']:g}.",
         "",
         "| law | steps | us/step | RSS start [MB] | growth [MB] | worst re-check | "
         "band entries / exits |",

@@ -8,9 +8,9 @@ Two parts, each per law (``continuous``, ``pinv``, ``hqp-daqp``, ``wqp-daqp`` by
    sinusoids of 1.1 times the joint range around its middle, so that rows enter and
    leave their bands all the time (counted). Every ``check_every`` steps the answer is
    re-checked against a fresh instance of the law's NumPy reference on a plain stack of
-   the same numbers (relative difference of ``dq``). The resident memory (Linux
-   ``/proc/self/statm``) is read after the first ``check_every`` steps and at the end:
-   its growth must stay below :data:`MAX_GROWTH_MB`.
+   the same numbers (relative difference of ``dq``, within :func:`recheck_tol`). The
+   resident memory (Linux ``/proc/self/statm``) is read after the first ``check_every``
+   steps and at the end: its growth must stay below :data:`MAX_GROWTH_MB`.
 2. **Simulation** (:func:`soak_simulation`). exp1 for ``sim_seconds`` of simulated time,
    the target moved back and forth every :data:`PERIOD` s (the scenario's own move and
    its opposite), so that the joint limits' rows enter and leave their bands in every
@@ -37,8 +37,21 @@ from contopt import Inequality, PreparedStack, Task
 #: Largest growth of the resident memory over a soak [MB] (a leak of 100 bytes per step
 #: would exceed it in 10^6 steps).
 MAX_GROWTH_MB = 50.0
-#: Largest relative difference of a re-checked answer from the NumPy reference.
+#: Largest relative difference of a re-checked answer from the NumPy reference, for the
+#: projection laws; a QP law's is its backend's declared agreement (the soaked instance
+#: warm-starts its backend, the fresh reference does not: both meet the QP only to the
+#: backend's tolerance; hqp-daqp: 2.2e-9 in 10^6 steps, against 1e-7 declared).
 RECHECK_TOL = 1e-9
+
+
+def recheck_tol(law: str) -> float:
+    """The re-check tolerance of ``law`` (see :data:`RECHECK_TOL`)."""
+    from contopt.solvers.backends import AGREEMENT
+
+    backend = law.split("-", 1)[1] if "-" in law else ""
+    return max(RECHECK_TOL, AGREEMENT.get(backend, RECHECK_TOL))
+
+
 #: Half-period of the target's back and forth motion in the simulation [s].
 PERIOD = 10.0
 #: Largest change of a cycle's metrics between the first complete and the last cycle
@@ -123,7 +136,8 @@ def soak_steps(law: str, steps: int, check_every: int = 1000, seed: int = 0) -> 
         "max_recheck_error": worst,
         "band_entries": entries,
         "band_exits": exits,
-        "ok": bool(worst <= RECHECK_TOL and not growth > MAX_GROWTH_MB and entries > 0),
+        "recheck_tol": recheck_tol(law),
+        "ok": bool(worst <= recheck_tol(law) and not growth > MAX_GROWTH_MB and entries > 0),
     }
 
 
