@@ -28,7 +28,7 @@ from contopt.prepared import PreparedStack
 from contopt.solution import Solution
 from contopt.solvers import available_solvers as _available_solvers
 from contopt.solvers import make_solver, solve_torque, solve_velocity
-from contopt.stack import Inequality, Task
+from contopt.stack import Inequality, Task, VelocityLimit
 
 __version__ = "0.1.0"
 
@@ -55,6 +55,7 @@ __all__ = [
     "SolverError",
     "SolverNotAvailable",
     "Task",
+    "VelocityLimit",
     "available_solvers",
     "bound_activations",
     "continuous_inverse",

@@ -19,7 +19,7 @@ import numpy as np
 from contopt._validate import FloatArray
 from contopt.activation import _unit_transition
 from contopt.exceptions import InputError
-from contopt.stack import Inequality, Level, StackEntry, Task
+from contopt.stack import Inequality, Level, StackEntry, Task, VelocityLimit
 
 
 @dataclass
@@ -263,6 +263,20 @@ def compile_stack(
         for t in group:
             if not isinstance(t, Task | Inequality):
                 raise InputError(f"tasks[{i}]", "a Task or an Inequality", type(t).__name__)
+            if isinstance(t, VelocityLimit):
+                if i > 0:
+                    raise InputError(
+                        f"tasks[{i}]",
+                        "a VelocityLimit in the top level, tasks[0] (it bounds the whole command)",
+                        f"one at level {i}",
+                    )
+                if level != "velocity":
+                    raise InputError(
+                        f"tasks[{i}]",
+                        "no VelocityLimit at torque level (it bounds the velocity command; "
+                        "bound the joint velocities through an Inequality on them instead)",
+                        "a VelocityLimit",
+                    )
             if n is None:
                 n = t.n
             elif t.n != n:

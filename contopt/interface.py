@@ -26,7 +26,7 @@ from contopt.compile import CompiledLevel, compile_stack
 from contopt.exceptions import InputError, SolverError
 from contopt.prepared import PreparedStack
 from contopt.solution import Solution
-from contopt.stack import StackEntry
+from contopt.stack import StackEntry, VelocityLimit, top_velocity_limits
 
 
 class StackSolver:
@@ -41,6 +41,9 @@ class StackSolver:
     name: ClassVar[str] = ""
     family: ClassVar[str] = ""
     supports_torque: ClassVar[bool] = True
+    #: Whether the law honours a :class:`~contopt.stack.VelocityLimit` by scaling its
+    #: command (the projection laws); the QP laws hold it as a constraint.
+    scales_velocity: ClassVar[bool] = False
 
     def __new__(cls, *args: Any, **options: Any) -> StackSolver:
         """Check the options against the constructor's signature before building.
@@ -86,6 +89,8 @@ class StackSolver:
         if isinstance(tasks, PreparedStack):
             fast = self.prepared_velocity(tasks)
             if fast is not None:
+                if self.scales_velocity and tasks.velocity_limits:
+                    _scale_to_limits(fast, tasks.velocity_limits)
                 fast.time_s = time.perf_counter() - t0
                 _check_finite(fast, self.name)
                 return fast
@@ -96,6 +101,14 @@ class StackSolver:
         )
         with _linalg_failures(self.name, levels):
             sol = self.velocity(levels)
+        if self.scales_velocity:
+            limits = (
+                tasks.velocity_limits
+                if isinstance(tasks, PreparedStack)
+                else top_velocity_limits(tasks)
+            )
+            if limits:
+                _scale_to_limits(sol, limits)
         sol.time_s = time.perf_counter() - t0
         _check_finite(sol, self.name)
         return sol
@@ -109,6 +122,13 @@ class StackSolver:
     ) -> Solution:
         """Torque ``tau = A qdd + bias`` realising the stack (``bias`` keyword-only)."""
         t0 = time.perf_counter()
+        if isinstance(tasks, PreparedStack) and tasks.velocity_limits:
+            raise InputError(
+                "tasks[0]",
+                "no VelocityLimit at torque level (it bounds the velocity command; bound "
+                "the joint velocities through an Inequality on them instead)",
+                "a VelocityLimit",
+            )
         if isinstance(tasks, PreparedStack) and self.supports_torque:
             n = tasks.n
             A = as_matrix(inertia, "inertia", n, n)
@@ -191,6 +211,16 @@ def _linalg_failures(name: str, levels: list[CompiledLevel]) -> Iterator[None]:
             "Jacobian or reference is the usual cause",
             problem=levels,
         ) from exc
+
+
+def _scale_to_limits(sol: Solution, limits: list[VelocityLimit]) -> None:
+    """Scale a projection law's command into its velocity limits (see
+    :class:`~contopt.stack.VelocityLimit`); the factor goes to ``info``."""
+    assert sol.dq is not None
+    s = min(lim.scale(sol.dq) for lim in limits)
+    if s < 1.0:
+        sol.dq = sol.dq * s
+    sol.info["velocity_scale"] = s
 
 
 def _check_finite(sol: Solution, name: str) -> None:

@@ -42,10 +42,14 @@ from contopt.compile import (
 )
 from contopt.exceptions import InputError
 from contopt.flatrows import FlatRows
-from contopt.stack import Inequality, Level, StackEntry, Task
+from contopt.stack import Inequality, Level, StackEntry, Task, VelocityLimit, top_velocity_limits
 
 #: The numbers an :meth:`PreparedStack.update` may change, per kind of entry.
-UPDATABLE = {Task: ("J", "ref", "activation"), Inequality: ("J", "value", "velocity", "drift")}
+UPDATABLE = {
+    Task: ("J", "ref", "activation"),
+    Inequality: ("J", "value", "velocity", "drift"),
+    VelocityLimit: ("J",),
+}
 
 
 class _FastInequality:
@@ -97,6 +101,8 @@ class PreparedStack:
             list(g) if isinstance(g, list | tuple) else [g] for g in tasks
         ]
         self.n = int(self.groups[0][0].n)
+        #: The stack's :class:`~contopt.stack.VelocityLimit` entries (top level only).
+        self.velocity_limits = top_velocity_limits(self.groups)
         self._fast: list[_FastInequality | _FastTask | None] = []
         for g in self.groups:
             t = g[0]

@@ -23,9 +23,17 @@ from __future__ import annotations
 
 from typing import Literal
 
+import numpy as np
 from numpy.typing import ArrayLike
 
-from contopt._validate import FloatArray, as_activation, as_matrix, as_positive, as_vector
+from contopt._validate import (
+    FloatArray,
+    as_activation,
+    as_broadcast,
+    as_matrix,
+    as_positive,
+    as_vector,
+)
 from contopt.activation import check_bounds, side_activations
 from contopt.exceptions import InputError
 
@@ -172,6 +180,98 @@ class Inequality:
 
     def __repr__(self) -> str:
         return f"Inequality(name={self.name!r}, rows={self.J.shape[0]}, n={self.n})"
+
+
+class VelocityLimit(Inequality):
+    r"""Hard bounds on the velocity command, ``lower <= J dq <= upper`` (velocity level).
+
+    Every law honours it, each by its own mechanism:
+
+    * the QP laws (``hqp-*``, ``wqp-*``) as the constraint itself: it is an
+      :class:`Inequality` of value 0 and gain 1, whose velocity damper
+      :math:`\lambda(	ext{lower} - e) \le J\dot q \le \lambda(	ext{upper} - e)` is
+      exactly these bounds;
+    * the projection laws (``continuous``, ``pinv``), whose activated rows cannot hold
+      a bound on the command (the rows' value does not move), by **scaling** their
+      command: :math:`\dot q \leftarrow s\,\dot q` with the largest
+      :math:`s \in (0, 1]` for which the bounds hold (:meth:`scale`). The direction of
+      the command, hence the priority between its levels, is kept, every level's rate
+      shrinks by the same factor, and :math:`s` is continuous in :math:`\dot q`, so the
+      continuous law stays continuous. The factor is reported in
+      ``Solution.info["velocity_scale"]``.
+
+    It bounds the whole command: it belongs in the top level (``tasks[0]``, alone or
+    beside other entries) and at velocity level only (``solve_torque`` refuses it).
+
+    Parameters
+    ----------
+    J : array_like, shape (m, n)
+        The bounded rates ``J dq`` (the identity: the joint velocities, see
+        :meth:`joints`).
+    lower, upper : array_like, shape (m,) or scalar
+        ``lower < 0 < upper`` (a zero command must be allowed); ``-inf`` / ``inf`` for no
+        bound on that side, not both.
+    name : str
+    """
+
+    __slots__ = ()
+
+    def __init__(
+        self, J: ArrayLike, lower: ArrayLike, upper: ArrayLike, *, name: str = "velocity limit"
+    ) -> None:
+        Jm = as_matrix(J, "J")
+        m = Jm.shape[0]
+        hint = " (use +/-inf for no bound)"
+        lo = as_broadcast(lower, "lower", m, hint)
+        up = as_broadcast(upper, "upper", m, hint)
+        if not (lo < 0.0).all() or not (up > 0.0).all():
+            raise InputError(
+                "lower/upper",
+                "lower < 0 < upper on every row (the zero command must be allowed)",
+                f"lower max {lo.max(initial=-np.inf):g}, upper min {up.min(initial=np.inf):g}",
+            )
+        half = 0.5 * np.minimum(-lo, up)
+        if not np.isfinite(half).all():
+            raise InputError("lower/upper", "a finite bound on one side of every row", "none")
+        # the band keeps the activated rows of the projection laws at 0 (value 0 is at
+        # least two bands from each bound): those laws scale their command instead
+        super().__init__(Jm, np.zeros(m), lo, up, buffer=half, gain=1.0, name=name)
+
+    @classmethod
+    def joints(cls, vmax: ArrayLike, *, name: str = "joint velocity limit") -> VelocityLimit:
+        """``-vmax <= dq <= vmax``, ``vmax`` of shape (n,), > 0 [rad/s]."""
+        v = as_vector(vmax, "vmax")
+        if not (v > 0.0).all():
+            raise InputError("vmax", "joint velocity limits > 0", repr(v))
+        return cls(np.eye(v.size), -v, v, name=name)
+
+    def scale(self, dq: FloatArray) -> float:
+        r"""The largest :math:`s \in (0, 1]` with ``lower <= J (s dq) <= upper``."""
+        r = self.J @ dq
+        s = 1.0
+        over = r > self.upper
+        if over.any():
+            s = min(s, float((self.upper[over] / r[over]).min()))
+        under = r < self.lower
+        if under.any():
+            s = min(s, float((self.lower[under] / r[under]).min()))
+        return s
+
+    def __repr__(self) -> str:
+        return f"VelocityLimit(name={self.name!r}, rows={self.J.shape[0]}, n={self.n})"
+
+
+def top_velocity_limits(tasks: object) -> list[VelocityLimit]:
+    """The :class:`VelocityLimit` entries of a stack's top level (none elsewhere: the
+    stack's check refuses them below the top)."""
+    if not isinstance(tasks, list | tuple) or not tasks:
+        return []
+    top = tasks[0]
+    if isinstance(top, VelocityLimit):
+        return [top]
+    if isinstance(top, list | tuple):
+        return [t for t in top if isinstance(t, VelocityLimit)]
+    return []
 
 
 StackEntry = Task | Inequality

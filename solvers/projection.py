@@ -44,6 +44,7 @@ class ProjectionSolver(StackSolver):
 
     #: Whether the law runs on the compiled kernel (:mod:`~contopt.solvers.compiled`).
     compiled: bool = False
+    scales_velocity = True
 
     def __init__(self, options: InverseOptions = DEFAULT, keep_projectors: bool = True) -> None:
         self.options = inverse_options(options)

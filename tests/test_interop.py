@@ -381,6 +381,27 @@ def test_the_limits_hold(peer, solver, robots):
         assert viol <= 1e-6 * (1.0 + float(np.abs(h).max())), (solver, viol)
 
 
+@pytest.mark.parametrize("peer", ["pink", "mink"])
+@pytest.mark.parametrize("solver", ["continuous", "pinv"])
+def test_a_peers_velocity_limit_holds_for_the_projection_laws(peer, solver, robots):
+    """A peer's VelocityLimit becomes contopt's VelocityLimit: the projection laws scale
+    their command into it (an activated row on its constant slack would never act)."""
+    law = contopt.make_solver(solver)
+    robot = robots["pa10"]
+    rng = np.random.default_rng(6)
+    adapter = cpink if peer == "pink" else cmink
+    scaled = 0
+    for _ in range(30):
+        case = PinkCase(robot, rng, 0.0) if peer == "pink" else MinkCase(robot, rng, 0.0)
+        limits = case.limits("explicit", rng)[1:]  # the velocity limit alone
+        dt = case.p["dt"]
+        sol = adapter.solve(case.conf, [case.frame, case.posture], dt, law, limits=limits)
+        G, h = _inequalities(limits, case.conf, dt)
+        assert float((G @ (sol.dq * dt) - h).max()) <= 1e-9 * float(np.abs(h).max())
+        scaled += sol.info["velocity_scale"] < 1.0
+    assert scaled > 5
+
+
 def test_limit_rows_pair_a_row_with_its_opposite():
     from contopt.interop import limit_rows
 

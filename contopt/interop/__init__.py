@@ -60,8 +60,11 @@ levels in strict priority; ``continuous`` and ``pinv`` read each limit row as an
 activated task on its slack :math:`h` (the activation rises over a band of width
 ``limit_band`` in the units of :math:`h`, clipped at half of the row's range
 ``upper - lower``): on a ``ConfigurationLimit`` of gain :math:`g` this is contopt's joint
-limit ``Inequality(I, q, q_min, q_max, buffer=limit_band / g, gain=g / dt)``; a
-velocity limit, whose slack does not move, stays inactive for those two laws.
+limit ``Inequality(I, q, q_min, q_max, buffer=limit_band / g, gain=g / dt)``. A peer's
+``VelocityLimit``, whose slack does not move with :math:`q` (an activated row on it
+would never activate), becomes a :class:`~contopt.stack.VelocityLimit`
+``(a, -h_j/dt, h_i/dt)``: the same hard rows for the QP laws, and for ``continuous`` and
+``pinv`` a scaling of their command into the bounds (``Solution.info["velocity_scale"]``).
 
 Not taken over: pink's barriers and both peers' ``constraints`` (hard equalities: put
 such a task in the top level of an ``hqp-*`` solver instead), tasks whose objective is
@@ -86,7 +89,7 @@ from contopt.exceptions import ContoptError, InputError, MissingDependency
 from contopt.interface import StackSolver
 from contopt.solution import Solution
 from contopt.solvers import make_solver
-from contopt.stack import Inequality, StackEntry, Task
+from contopt.stack import Inequality, StackEntry, Task, VelocityLimit
 
 #: The extra of contopt that installs the peers.
 EXTRA = "interop"
@@ -447,6 +450,10 @@ def convert_limit(
     if (lo > up).any():
         i = int(np.flatnonzero(lo > up)[0])
         raise InputError(where, "rows with lower <= upper", f"[{lo[i]:g}, {up[i]:g}] at row {i}")
+    if any(c.__name__ == "VelocityLimit" for c in type(limit).__mro__) and (
+        (lo < 0.0).all() and (up > 0.0).all()
+    ):
+        return VelocityLimit(A, lo / dt, up / dt, name=f"{where} {got}")
     span = up - lo
     if (span == 0).any():
         raise InputError(where, "rows with lower < upper (an Inequality has a band)", "equal")
