@@ -39,6 +39,7 @@ from contopt.interop import LIMIT_BAND  # noqa: E402
 from contopt.interop import mink as cmink  # noqa: E402
 from contopt.interop import pink as cpink  # noqa: E402
 from contopt.robot import RobotModel, load_robot  # noqa: E402
+from contopt.robot.tasks import FramePose, Posture  # noqa: E402
 
 CASES = 100
 TOL = 1e-9
@@ -263,6 +264,67 @@ def test_each_adapter_keeps_its_peers_frame_jacobian(robots):
     v = cmink.solve_ik(mconf, [mtasks], 0.01, limits=mlimits)
     np.testing.assert_allclose(v, mref, 0, TOL)
     assert np.abs(ref - mref).max() > 1e-3
+
+
+@pytest.mark.parametrize("name", ["pa10", "puma560"])
+def test_contopts_own_tasks_in_pinks_convention_match_pink_solve_ik(name, robots):
+    """Without the adapter: contopt's FramePose(convention="local") with pink's costs and
+    LM term, a Posture, a joint-limit Inequality and a VelocityLimit, solved by
+    wqp-daqp, give pink.solve_ik's velocity (the error and Jacobian equal pink's up to
+    the sign convention of the Jacobian), over 100 configurations."""
+    robot = robots[name]
+    model = robot.pin_model
+    law = contopt.make_solver("wqp-daqp", damping=1e-12)
+    rng = np.random.default_rng([9, robot.n])
+    worst, at_vmax = 0.0, 0
+    for _ in range(CASES):
+        case = PinkCase(robot, rng)
+        p, q, dt = case.p, case.q, case.p["dt"]
+        case.posture.set_target(robot.neutral())
+        vmax = rng.uniform(0.5, 3.0, robot.n)
+        limits = [
+            pink.limits.ConfigurationLimit(model, config_limit_gain=p["limit_gain"]),
+            pink.limits.VelocityLimit(model, velocity_limit=vmax),
+        ]
+        ref = pink.solve_ik(
+            case.conf, [case.frame, case.posture], dt, solver="daqp", damping=1e-12, limits=limits
+        )
+        pose = FramePose(
+            robot,
+            robot.end_effector,
+            case.frame.transform_target_to_world,
+            gain=p["gain"] / dt,
+            convention="local",
+            position_cost=p["pos"],
+            orientation_cost=p["ori"],
+            lm_damping=p["lm"] * dt * dt,
+        )
+        posture = Posture(robot, robot.neutral(), gain=1.0 / dt, weight=p["posture"])
+        joint_limits = contopt.Inequality(
+            np.eye(robot.n),
+            q,
+            model.lowerPositionLimit,
+            model.upperPositionLimit,
+            buffer=1e-3,
+            gain=p["limit_gain"] / dt,
+        )
+        stack = [
+            [joint_limits, contopt.VelocityLimit.joints(vmax)],
+            [pose.velocity(q), posture.velocity(q)],
+        ]
+        v = law.solve_velocity(stack).dq
+        worst = max(worst, float(np.abs(v - ref).max()))
+        at_vmax += bool((np.abs(ref) >= vmax * (1 - 1e-9)).any())
+        bare = FramePose(
+            robot, robot.end_effector, case.frame.transform_target_to_world, convention="local"
+        )
+        np.testing.assert_allclose(bare.error(q), case.frame.compute_error(case.conf), 0, 1e-12)
+        np.testing.assert_allclose(
+            bare.jacobian(q), -case.frame.compute_jacobian(case.conf), 0, 1e-12
+        )
+    print(f"contopt tasks vs pink {name}: max |v - v_pink| = {worst:.2e}, {at_vmax} at vmax")
+    assert worst < TOL
+    assert at_vmax > CASES // 4
 
 
 def test_tasks_sharing_a_level_and_one_sided_limit_rows_match_pink(robots):

@@ -173,6 +173,81 @@ def test_frame_pose_error_and_references(pa10: RobotModel, states: list) -> None
     np.testing.assert_allclose(task.torque(q, dq).ref, 9.0 * e - 6.0 * J @ dq - drift, atol=1e-12)
 
 
+def _far_target(pa10: RobotModel) -> pin.SE3:
+    """A target far from the states' poses (rotation errors of about a radian)."""
+    R, p = pa10.frame_placement(np.full(7, 0.4), "ee")
+    return pin.SE3(pin.exp3(np.array([0.6, -0.5, 0.4])) @ R, p + [0.1, -0.2, 0.05])
+
+
+def test_frame_pose_local_convention_is_pinks_log_error_and_its_exact_jacobian(
+    pa10: RobotModel, states: list
+) -> None:
+    """e = log6(T^-1 T*) and de/dt = -J dq at any distance from the target (the Jlog6
+    factor: without it the difference is of the order of the rotation error); the
+    torque-level drift is d/dt(J) dq."""
+    target = _far_target(pa10)
+    task = FramePose(pa10, "ee", target, gain=2.0, convention="local")
+    for q, dq in states[:5]:
+        R, p = pa10.frame_placement(q, "ee")
+        np.testing.assert_allclose(
+            task.error(q), pin.log6(pin.SE3(R, p).actInv(target)).vector, atol=1e-12
+        )
+        J = task.velocity(q).J
+        fd = (task.error(q + H * dq) - task.error(q - H * dq)) / (2 * H)
+        np.testing.assert_allclose(-J @ dq, fd, rtol=0, atol=TOL["fd_first"])
+        bare = pa10.frame_jacobian(q, "ee", "local")
+        assert np.abs(bare @ dq + fd).max() > 1e-2  # the correction matters this far out
+        fd_drift = (task.jacobian(q + H * dq) @ dq - task.jacobian(q - H * dq) @ dq) / (2 * H)
+        np.testing.assert_allclose(task.drift(q, dq), fd_drift, rtol=0, atol=TOL["fd_first"])
+        e = task.error(q)
+        ref = task.torque(q, dq).ref
+        np.testing.assert_allclose(ref, 4.0 * e - 4.0 * J @ dq - task.drift(q, dq), atol=1e-12)
+
+
+def test_frame_pose_targets_costs_and_lm_rows(pa10: RobotModel, states: list) -> None:
+    q = states[1][0]
+    target = _far_target(pa10)
+    by_se3 = FramePose(pa10, "ee", target, gain=2.0)
+    by_matrix = FramePose(pa10, "ee", target.homogeneous, gain=2.0)
+    by_parts = FramePose(pa10, "ee", target.rotation, target.translation, gain=2.0)
+    for other in (by_matrix, by_parts):
+        np.testing.assert_array_equal(other.velocity(q).ref, by_se3.velocity(q).ref)
+    by_parts.target = pin.SE3.Identity()
+    np.testing.assert_array_equal(by_parts.target_R, np.eye(3))
+    cost = np.array([1.0, 2.0, 3.0, 0.5, 0.5, 0.0])
+    costly = FramePose(
+        pa10, "ee", target, gain=2.0, position_cost=cost[:3], orientation_cost=[0.5, 0.5, 0.0]
+    )
+    t, t0 = costly.velocity(q), by_se3.velocity(q)
+    np.testing.assert_allclose(t.J, cost[:, None] * t0.J, rtol=1e-15)
+    np.testing.assert_allclose(t.ref, cost * t0.ref, rtol=1e-15)
+    np.testing.assert_array_equal(costly.error(q), by_se3.error(q))  # the error is unweighted
+    lm = FramePose(pa10, "ee", target, gain=2.0, lm_damping=0.3)
+    t = lm.velocity(q)
+    mu = 0.3 * float(t0.ref @ t0.ref)
+    np.testing.assert_allclose(t.J, np.vstack((t0.J, np.sqrt(mu) * np.eye(7))), rtol=1e-15)
+    np.testing.assert_allclose(t.ref, np.concatenate((t0.ref, np.zeros(7))), rtol=1e-15)
+    # the LM level is the damped least squares (J^T J + mu I)^-1 J^T r, for every law
+    expected = np.linalg.solve(t0.J.T @ t0.J + mu * np.eye(7), t0.J.T @ t0.ref)
+    for name in ("continuous", "pinv", "hqp-daqp", "wqp-daqp"):
+        dq = contopt.make_solver(name).solve_velocity([t]).dq
+        np.testing.assert_allclose(dq, expected, rtol=1e-7, atol=1e-9, err_msg=name)
+    for bad, match in [
+        (dict(convention="body"), "convention"),
+        (dict(position_cost=-1.0), "cost"),
+        (dict(position_cost=0.0, orientation_cost=0.0), "cost"),
+        (dict(lm_damping=-1.0), "lm_damping"),
+    ]:
+        with pytest.raises(InputError, match=match):
+            FramePose(pa10, "ee", target, **bad)
+    with pytest.raises(InputError, match="target_p"):
+        FramePose(pa10, "ee", target, [0.0, 0.0, 0.0])
+    with pytest.raises(InputError, match="target_p"):
+        FramePose(pa10, "ee", np.eye(3))
+    with pytest.raises(InputError, match="target_R"):
+        FramePose(pa10, "ee", "identity")
+
+
 def test_frame_position_task(pa10: RobotModel, states: list) -> None:
     q, dq = states[3]
     task = FramePosition(pa10, "camera", [0.5, 0.0, 0.6], gain=2.0, kp=5.0, kd=1.0)

@@ -372,6 +372,17 @@ class RobotModel:
         )
         return np.array(a.vector)
 
+    def frame_local_acceleration_at_zero_qdd(
+        self, q: ArrayLike, dq: ArrayLike, frame: str
+    ) -> FloatArray:
+        r""":math:`\dot J_{\text{local}}\dot q`, shape (6,): the derivative of the body
+        twist :math:`J_{\text{local}}\dot q` at zero joint acceleration (Pinocchio's
+        spatial acceleration in the LOCAL frame)."""
+        fid = self.frame_id(frame)
+        data = self._accelerations(q, dq)
+        a = pin.getFrameAcceleration(self.pin_model, data, fid, pin.ReferenceFrame.LOCAL)
+        return np.array(a.vector)
+
     def _accelerations(self, q: ArrayLike, dq: ArrayLike) -> pin.Data:
         q, dq = self._vec(q), self._vec(dq, "dq")
         key = q.tobytes() + dq.tobytes()

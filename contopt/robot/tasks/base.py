@@ -110,19 +110,34 @@ class Builder(ABC):
 
 
 class TaskBuilder(Builder):
-    """A bilateral task: define :meth:`error`, :meth:`jacobian` and :meth:`drift`.
+    r"""A bilateral task: define :meth:`error`, :meth:`jacobian` and :meth:`drift`.
 
     Parameters
     ----------
     model : RobotModel
     gain : float
-        :math:`\\lambda` [1/s].
+        :math:`\lambda` [1/s].
     kp, kd : float, optional
-        Torque-level gains (default :math:`\\lambda^2`, :math:`2\\lambda`).
+        Torque-level gains (default :math:`\lambda^2`, :math:`2\lambda`).
     weight : float
         Weight of the task in the weighted-QP baseline (``wqp-*``).
+    lm_damping : float
+        Levenberg-Marquardt term (pink's ``lm_damping``), >= 0: the entry gains the rows
+        :math:`\sqrt{\mu}\,I` (reference 0) with :math:`\mu = \text{lm\_damping}
+        \,\|r\|^2` for its reference :math:`r` (the weighted rows), so that its level
+        minimises :math:`\|WJ\dot q - r\|^2 + \mu\|\dot q\|^2`: a damping that grows
+        with the error and vanishes at the target. Every law reads it as rows of the
+        level (a full-rank level: lower levels then move only ``wqp``'s answer). pink's
+        term is on the displacement :math:`\Delta q = \dot q\,dt`: its ``lm_damping``
+        is this one divided by :math:`dt^2`.
     name : str
+
+    A subclass may set ``cost`` ((m,) row multipliers :math:`W`, or None): the entry
+    is then ``Task(W J, W r)``.
     """
+
+    #: Row multipliers W of the entry (None: all 1).
+    cost: FloatArray | None = None
 
     def __init__(
         self,
@@ -132,6 +147,7 @@ class TaskBuilder(Builder):
         kp: float | None = None,
         kd: float | None = None,
         weight: float = 1.0,
+        lm_damping: float = 0.0,
         name: str,
     ) -> None:
         super().__init__(model, name)
@@ -139,6 +155,9 @@ class TaskBuilder(Builder):
         self.kp = self.gain * self.gain if kp is None else as_positive(kp, "kp", allow_zero=True)
         self.kd = 2.0 * self.gain if kd is None else as_positive(kd, "kd", allow_zero=True)
         self.weight = as_positive(weight, "weight")
+        self.lm_damping = as_positive(lm_damping, "lm_damping", allow_zero=True)
+        self._eye = frozen(np.eye(model.n))
+        self._zeros = frozen(np.zeros(model.n))
 
     @abstractmethod
     def error(self, q: ArrayLike) -> FloatArray:
@@ -157,16 +176,27 @@ class TaskBuilder(Builder):
         return self.error(q), self.jacobian(q)
 
     def velocity_trusted(self, q: FloatArray) -> Task:
-        """``Task(J, gain e)``."""
+        """``Task(J, gain e)`` (with its ``cost`` and LM rows)."""
         e, J = self.error_and_jacobian(q)
         self._entry_error = (q, e)
-        return Task.trusted(J, self.gain * e, None, self.weight, self.name)
+        return self._entry(J, self.gain * e)
 
     def torque_trusted(self, q: FloatArray, dq: FloatArray) -> Task:
-        """``Task(J, kp e - kd J dq - dJ dq)``."""
+        """``Task(J, kp e - kd J dq - dJ dq)`` (with its ``cost`` and LM rows)."""
         e, J = self.error_and_jacobian(q)
         self._entry_error = (q, e)
         ref = self.kp * e - self.kd * (J @ dq) - self.drift(q, dq)
+        return self._entry(J, ref)
+
+    def _entry(self, J: FloatArray, ref: FloatArray) -> Task:
+        """``Task(W J, W ref)``, and below it ``sqrt(mu) I, 0`` with ``lm_damping``."""
+        if self.cost is not None:
+            J = self.cost[:, None] * J
+            ref = self.cost * ref
+        if self.lm_damping > 0.0:
+            mu = self.lm_damping * float(ref @ ref)
+            J = np.vstack((J, np.sqrt(mu) * self._eye))
+            ref = np.concatenate((ref, self._zeros))
         return Task.trusted(J, ref, None, self.weight, self.name)
 
     def current_error(self, q: FloatArray) -> FloatArray:

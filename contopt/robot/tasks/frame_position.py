@@ -31,6 +31,8 @@ class FramePosition(TaskBuilder):
     kp, kd : float, optional
         Torque-level gains (default :math:`\\lambda^2`, :math:`2\\lambda`).
     weight : float
+    lm_damping : float
+        Levenberg-Marquardt term (:class:`~contopt.robot.tasks.base.TaskBuilder`).
     name : str
     """
 
@@ -46,6 +48,7 @@ class FramePosition(TaskBuilder):
         kp: float | None = None,
         kd: float | None = None,
         weight: float = 1.0,
+        lm_damping: float = 0.0,
         name: str | None = None,
     ) -> None:
         super().__init__(
@@ -54,6 +57,7 @@ class FramePosition(TaskBuilder):
             kp=kp,
             kd=kd,
             weight=weight,
+            lm_damping=lm_damping,
             name=f"position:{frame}" if name is None else name,
         )
         model.frame_id(frame)

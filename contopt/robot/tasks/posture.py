@@ -27,6 +27,8 @@ class Posture(TaskBuilder):
         Torque-level gains (default :math:`\\lambda^2`, :math:`2\\lambda`).
     weight : float
         Weight in the weighted-QP baseline.
+    lm_damping : float
+        Levenberg-Marquardt term (:class:`~contopt.robot.tasks.base.TaskBuilder`).
     name : str
     """
 
@@ -39,9 +41,10 @@ class Posture(TaskBuilder):
         kp: float | None = None,
         kd: float | None = None,
         weight: float = 1.0,
+        lm_damping: float = 0.0,
         name: str = "posture",
     ) -> None:
-        super().__init__(model, gain, kp=kp, kd=kd, weight=weight, name=name)
+        super().__init__(model, gain, kp=kp, kd=kd, weight=weight, lm_damping=lm_damping, name=name)
         self.J = frozen(np.eye(model.n))  # (n, n)
         self._zero = frozen(np.zeros(model.n))
         self.q_ref = q_ref
