@@ -112,6 +112,9 @@ class Builder(ABC):
 class TaskBuilder(Builder):
     r"""A bilateral task: define :meth:`error`, :meth:`jacobian` and :meth:`drift`.
 
+    A subclass may set ``cost`` ((m,) row multipliers :math:`W`, or None): the entry
+    is then ``Task(W J, W r)``.
+
     Parameters
     ----------
     model : RobotModel
@@ -131,9 +134,6 @@ class TaskBuilder(Builder):
         term is on the displacement :math:`\Delta q = \dot q\,dt`: its ``lm_damping``
         is this one divided by :math:`dt^2`.
     name : str
-
-    A subclass may set ``cost`` ((m,) row multipliers :math:`W`, or None): the entry
-    is then ``Task(W J, W r)``.
     """
 
     #: Row multipliers W of the entry (None: all 1).
