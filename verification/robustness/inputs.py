@@ -260,6 +260,16 @@ def _entries() -> dict[str, Entry]:
                 "drift": "optional_sized_vector",
             },
         ),
+        "VelocityLimit": (
+            lambda r: {"J": r.standard_normal((M, N)), "lower": -np.ones(M), "upper": 2.0},
+            contopt.VelocityLimit,
+            {"J": "matrix", "lower": "broadcast", "upper": "broadcast"},
+        ),
+        "VelocityLimit.joints": (
+            lambda r: {"vmax": r.uniform(0.5, 2.0, N)},
+            contopt.VelocityLimit.joints,
+            {"vmax": "vector"},
+        ),
     }
 
 
