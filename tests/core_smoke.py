@@ -70,6 +70,11 @@ OPTIONAL: dict[str, str] = {
 #: Distributions a core install may import.
 CORE = frozenset({"numpy", "scipy", "contopt"})
 
+#: Packages that numpy or scipy themselves import when they are installed (not contopt):
+#: scipy's array_api_compat imports numpy.f2py, whose crackfortran imports
+#: charset_normalizer if present (the docs extra's requests brings it).
+INDIRECT = frozenset({"charset-normalizer"})
+
 #: Each command, a command line for it and the extra its error must name.
 COMMANDS: dict[str, tuple[list[str], str]] = {
     "run": (["run", "joint-limits", "--duration", "0.01"], "sim"),
@@ -223,7 +228,7 @@ def check_imports(before: set[str], blocker: Blocker | None) -> str:
     owners = packages_distributions()
     foreign = {}
     for name in sorted({m.partition(".")[0] for m in sys.modules} - before):
-        dists = set(owners.get(name, ())) - CORE
+        dists = set(owners.get(name, ())) - CORE - INDIRECT
         if dists:
             foreign[name] = sorted(dists)
     _check(not foreign, f"the core imported {foreign}")

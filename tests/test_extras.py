@@ -107,7 +107,9 @@ def test_extras_are_known_and_all_is_everything():
             name, sub = _requirement(req)
             if name == SELF:
                 assert set(sub) <= set(EXTRAS), f"{extra}: {req} names an unknown extra"
-    every = set().union(*(distributions(e) for e in EXTRAS if e not in ("all", "dev")))
+    # dev and docs are the developers' tools (docs: the documentation site), not contopt's
+    tools = ("all", "dev", "docs")
+    every = set().union(*(distributions(e) for e in EXTRAS if e not in tools))
     assert distributions("all") == every
     assert not distributions("dev") & every
 
