@@ -19,7 +19,14 @@ import numpy as np
 from contopt._validate import FloatArray
 from contopt.activation import _unit_transition
 from contopt.exceptions import InputError
-from contopt.stack import Inequality, Level, StackEntry, Task, VelocityLimit
+from contopt.stack import (
+    TORQUE_REFUSAL,
+    Inequality,
+    Level,
+    StackEntry,
+    Task,
+    VelocityLimit,
+)
 
 
 @dataclass
@@ -271,12 +278,7 @@ def compile_stack(
                         f"one at level {i}",
                     )
                 if level != "velocity":
-                    raise InputError(
-                        f"tasks[{i}]",
-                        "no VelocityLimit at torque level (it bounds the velocity command; "
-                        "bound the joint velocities through an Inequality on them instead)",
-                        "a VelocityLimit",
-                    )
+                    raise InputError(f"tasks[{i}]", TORQUE_REFUSAL, "a VelocityLimit")
             if n is None:
                 n = t.n
             elif t.n != n:

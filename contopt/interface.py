@@ -26,7 +26,7 @@ from contopt.compile import CompiledLevel, compile_stack
 from contopt.exceptions import InputError, SolverError
 from contopt.prepared import PreparedStack
 from contopt.solution import Solution
-from contopt.stack import StackEntry, VelocityLimit, top_velocity_limits
+from contopt.stack import TORQUE_REFUSAL, StackEntry, VelocityLimit, top_velocity_limits
 
 
 class StackSolver:
@@ -87,31 +87,22 @@ class StackSolver:
     def solve_velocity(self, tasks: list[StackEntry] | PreparedStack) -> Solution:
         t0 = time.perf_counter()
         if isinstance(tasks, PreparedStack):
-            fast = self.prepared_velocity(tasks)
-            if fast is not None:
-                if self.scales_velocity and tasks.velocity_limits:
-                    _scale_to_limits(fast, tasks.velocity_limits)
-                fast.time_s = time.perf_counter() - t0
-                _check_finite(fast, self.name)
-                return fast
-        levels = (
-            tasks.levels("velocity")
-            if isinstance(tasks, PreparedStack)
-            else compile_stack(tasks, "velocity")
-        )
-        with _linalg_failures(self.name, levels):
-            sol = self.velocity(levels)
-        if self.scales_velocity:
-            limits = (
-                tasks.velocity_limits
-                if isinstance(tasks, PreparedStack)
-                else top_velocity_limits(tasks)
-            )
-            if limits:
-                _scale_to_limits(sol, limits)
+            limits = tasks.velocity_limits
+            sol = self.prepared_velocity(tasks)
+            if sol is None:
+                sol = self._velocity_of(tasks.levels("velocity"))
+        else:
+            sol = self._velocity_of(compile_stack(tasks, "velocity"))
+            limits = top_velocity_limits(tasks)
+        if limits and self.scales_velocity:
+            _scale_to_limits(sol, limits)
         sol.time_s = time.perf_counter() - t0
         _check_finite(sol, self.name)
         return sol
+
+    def _velocity_of(self, levels: list[CompiledLevel]) -> Solution:
+        with _linalg_failures(self.name, levels):
+            return self.velocity(levels)
 
     def solve_torque(
         self,
@@ -123,12 +114,7 @@ class StackSolver:
         """Torque ``tau = A qdd + bias`` realising the stack (``bias`` keyword-only)."""
         t0 = time.perf_counter()
         if isinstance(tasks, PreparedStack) and tasks.velocity_limits:
-            raise InputError(
-                "tasks[0]",
-                "no VelocityLimit at torque level (it bounds the velocity command; bound "
-                "the joint velocities through an Inequality on them instead)",
-                "a VelocityLimit",
-            )
+            raise InputError("tasks[0]", TORQUE_REFUSAL, "a VelocityLimit")
         if isinstance(tasks, PreparedStack) and self.supports_torque:
             n = tasks.n
             A = as_matrix(inertia, "inertia", n, n)

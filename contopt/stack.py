@@ -261,6 +261,13 @@ class VelocityLimit(Inequality):
         return f"VelocityLimit(name={self.name!r}, rows={self.J.shape[0]}, n={self.n})"
 
 
+#: What a torque-level solve says of a VelocityLimit in its stack.
+TORQUE_REFUSAL = (
+    "no VelocityLimit at torque level (it bounds the velocity command; bound the joint "
+    "velocities through an Inequality on them instead)"
+)
+
+
 def top_velocity_limits(tasks: object) -> list[VelocityLimit]:
     """The :class:`VelocityLimit` entries of a stack's top level (none elsewhere: the
     stack's check refuses them below the top)."""

@@ -47,14 +47,12 @@ def test_every_departure_of_the_suite_is_in_the_derivations_page():
     from contopt.verification.runner import DEPARTURES
 
     text = (DOCS / "derivations.md").read_text()
-    table = [line for line in text.splitlines() if line.startswith("| (") or line.startswith("| d")]
     for eq, _, pair in DEPARTURES:
         check = pair[0] if isinstance(pair, tuple) else pair
         rows = [line for line in text.splitlines() if line.startswith(f"| {eq} |")]
         assert rows, f"departure {eq} is not in docs/derivations.md"
         if check != "typesetting":
             assert any(f"`{check}`" in r for r in rows), f"{eq}: its check {check} is not named"
-    assert table
 
 
 @pytest.mark.skipif(

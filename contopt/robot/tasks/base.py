@@ -156,8 +156,6 @@ class TaskBuilder(Builder):
         self.kd = 2.0 * self.gain if kd is None else as_positive(kd, "kd", allow_zero=True)
         self.weight = as_positive(weight, "weight")
         self.lm_damping = as_positive(lm_damping, "lm_damping", allow_zero=True)
-        self._eye = frozen(np.eye(model.n))
-        self._zeros = frozen(np.zeros(model.n))
 
     @abstractmethod
     def error(self, q: ArrayLike) -> FloatArray:
@@ -195,8 +193,9 @@ class TaskBuilder(Builder):
             ref = self.cost * ref
         if self.lm_damping > 0.0:
             mu = self.lm_damping * float(ref @ ref)
-            J = np.vstack((J, np.sqrt(mu) * self._eye))
-            ref = np.concatenate((ref, self._zeros))
+            n = J.shape[1]
+            J = np.vstack((J, np.sqrt(mu) * np.eye(n)))
+            ref = np.concatenate((ref, np.zeros(n)))
         return Task.trusted(J, ref, None, self.weight, self.name)
 
     def current_error(self, q: FloatArray) -> FloatArray:

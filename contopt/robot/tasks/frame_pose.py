@@ -186,24 +186,23 @@ class FramePose(TaskBuilder):
     def jacobian(self, q: ArrayLike) -> FloatArray:
         """LOCAL_WORLD_ALIGNED frame Jacobian (world) or ``Jlog6(M) J_local`` (local)."""
         if self.convention == "local":
-            Jl = self.model.frame_jacobian(q, self.frame, "local")
-            return np.asarray(pin.Jlog6(self._relative(q)) @ Jl)
+            return self.error_and_jacobian(q)[1]
         return self.model.frame_jacobian(q, self.frame)
 
-    def error_and_jacobian(self, q: FloatArray) -> tuple[FloatArray, FloatArray]:
-        if self.convention == "local":
-            M = self._relative(q)
-            Jl = self.model.frame_jacobian(q, self.frame, "local")
-            return -np.array(pin.log6(M).vector), np.asarray(pin.Jlog6(M) @ Jl)
-        return self.error(q), self.jacobian(q)
+    def error_and_jacobian(self, q: ArrayLike) -> tuple[FloatArray, FloatArray]:
+        """``(e, J)``; in the local convention from one :math:`M`."""
+        if self.convention == "world":
+            return self.error(q), self.jacobian(q)
+        M = self._relative(q)
+        Jl = self.model.frame_jacobian(q, self.frame, "local")
+        return -np.array(pin.log6(M).vector), np.asarray(pin.Jlog6(M) @ Jl)
 
     def drift(self, q: ArrayLike, dq: ArrayLike) -> FloatArray:
         """:math:`\\dot J\\dot q` (6,) of the convention's Jacobian."""
         if self.convention == "world":
             return self.model.jacobian_time_variation_times_dq(q, dq, self.frame)
         M = self._relative(q)
-        Jl = self.model.frame_jacobian(q, self.frame, "local")
-        nu = Jl @ np.asarray(dq, dtype=float)
+        nu = self.model.frame_jacobian(q, self.frame, "local") @ np.asarray(dq, dtype=float)
         acc = self.model.frame_local_acceleration_at_zero_qdd(q, dq, self.frame)
         out = np.asarray(pin.Jlog6(M) @ acc)
         size = float(np.linalg.norm(nu))
