@@ -234,7 +234,24 @@ class HqpSolver(QPStackSolver):
                 f"its optimum {optimum[i] * unit[i]:.6g}: a lower level degraded it",
                 result={"x": x, "optimum": optimum * unit, "status": status},
             )
-        info = {
+        info = self._info(rho, eq, vi, optimum, unit, scales, iters, status, final, solved)
+        return x, info, acts
+
+    def _info(
+        self,
+        rho: FloatArray,
+        eq: FloatArray,
+        vi: FloatArray,
+        optimum: FloatArray,
+        unit: FloatArray,
+        scales: FloatArray,
+        iterations: list[Any],
+        status: list[str],
+        final: Any,
+        qp_solves: int,
+    ) -> dict[str, Any]:
+        """``Solution.info`` of a cascade, per level in the units of the tasks."""
+        return {
             "backend": self.backend.name,
             "residuals": (rho * unit).tolist(),
             "task_residuals": (eq * unit).tolist(),
@@ -243,12 +260,11 @@ class HqpSolver(QPStackSolver):
             # levels above left no room), so that no caller mistakes it for a feasible one
             "relaxed_levels": [int(k) for k in np.flatnonzero(vi > self.tol * scales)],
             "optimum": (optimum * unit).tolist(),
-            "iterations": iters,
+            "iterations": iterations,
             "status": status,
             "final": final,
-            "qp_solves": solved,
+            "qp_solves": qp_solves,
         }
-        return x, info, acts
 
     def _compiled_cascade(
         self, S: StackRows, L: FloatArray | None
@@ -270,18 +286,9 @@ class HqpSolver(QPStackSolver):
         rho = np.hypot(eq, vi)
         unit = 1.0 / S.factors
         status = [_STATUS[int(c)] for c in codes]
-        info = {
-            "backend": self.backend.name,
-            "residuals": (rho * unit).tolist(),
-            "task_residuals": (eq * unit).tolist(),
-            "violations": (vi * unit).tolist(),
-            "relaxed_levels": [int(k) for k in np.flatnonzero(vi > self.tol * scales)],
-            "optimum": (optimum * unit).tolist(),
-            "iterations": [0 if c == hk.LEAST_SQUARES else None for c in codes],
-            "status": status,
-            "final": None,
-            "qp_solves": sum(c == hk.LEAST_SQUARES for c in codes),
-        }
+        iterations = [0 if c == hk.LEAST_SQUARES else None for c in codes]
+        solves = sum(c == hk.LEAST_SQUARES for c in codes)
+        info = self._info(rho, eq, vi, optimum, unit, scales, iterations, status, None, solves)
         return x, info, S.level_activations(act)
 
     def _widen(self, Cx: FloatArray, la: FloatArray, ua: FloatArray) -> None:
