@@ -309,15 +309,13 @@ def test_an_unrepresentable_inverse_is_a_named_error():
     np.testing.assert_allclose(P, contopt.null_space_projector(J0, [0.5, 0.3]), rtol=0, atol=1e-9)
 
 
-def test_null_space_projector_near_singular_is_the_mixture():
-    """A 6 x 3 J of singular values 1, 1e-3 and 1e-9..1e-5 with fractional h: the
-    projector of eq. (10) equals the literal mixture of the subsets' null-space
-    projectors (each from its SVD) to round-off. Computed as I - X J it was off by up to
-    39 (eps * cond^2)."""
+def _near_singular_draws():
+    """40 draws of a 6 x 3 J of singular values 1, 1e-3 and 1e-9..1e-5 with fractional h,
+    each with the literal mixture of its subsets' null-space projectors (each subset's
+    from its SVD)."""
     import itertools
 
     rng = np.random.default_rng(3)
-    worst = 0.0
     for _ in range(40):
         U, _ = np.linalg.qr(rng.normal(size=(6, 6)))
         V, _ = np.linalg.qr(rng.normal(size=(3, 3)))
@@ -330,6 +328,14 @@ def test_null_space_projector_near_singular_is_the_mixture():
             _, s, vt = np.linalg.svd(J * np.array(S)[:, None])
             Vk = vt[: int((s > tol).sum())]
             ref += w * (np.eye(3) - Vk.T @ Vk)
+        yield J, h, ref
+
+
+def test_null_space_projector_near_singular_is_the_mixture():
+    """On the near-singular draws, the projector of eq. (10) equals the literal mixture
+    to round-off. Computed as I - X J it was off by up to 39 (eps * cond^2)."""
+    worst = 0.0
+    for J, h, ref in _near_singular_draws():
         P = contopt.null_space_projector(J, h)
         worst = max(worst, float(np.abs(P - ref).max()))
         ev = np.linalg.eigvalsh(P)
@@ -340,32 +346,18 @@ def test_null_space_projector_near_singular_is_the_mixture():
 @pytest.mark.parametrize("path", ["numpy", "compiled"])
 def test_hierarchy_projector_near_singular_is_the_mixture(path):
     """The continuous law's own projector (eq. (16) as implemented, the mixture Z of
-    activated_inverse and of the compiled kernels) on the near-singular draws of
-    test_null_space_projector_near_singular_is_the_mixture equals the literal mixture of
-    the subsets' null-space projectors. Taken as X B it was 2.8e-4 off on these draws;
-    each SVD subset's projector now comes from its orthonormal basis (the compiled
-    kernels' well-conditioned subsets, cond < 1e4, through their Gram matrix: 1e-12)."""
-    import itertools
-
+    activated_inverse and of the compiled kernels) on the near-singular draws equals the
+    literal mixture of the subsets' null-space projectors. Taken as X B it was 2.8e-4
+    off on these draws; each SVD subset's projector now comes from its orthonormal basis
+    (the compiled kernels' well-conditioned subsets, cond < 1e4, through their Gram
+    matrix: 1e-12)."""
     from contopt.solvers import compiled
     from contopt.solvers.continuous import continuous_hierarchy
 
     if path == "compiled" and not compiled.available():
         pytest.skip("numba not installed")
-    rng = np.random.default_rng(3)
     worst = 0.0
-    for _ in range(40):
-        U, _ = np.linalg.qr(rng.normal(size=(6, 6)))
-        V, _ = np.linalg.qr(rng.normal(size=(3, 3)))
-        J = U[:, :3] @ np.diag([1.0, 1e-3, 10.0 ** rng.uniform(-9, -5)]) @ V.T
-        h = rng.uniform(0.05, 0.95, 6)
-        tol = inv.RCOND * np.linalg.norm(J)
-        ref = np.zeros((3, 3))
-        for S in itertools.product([0, 1], repeat=6):
-            w = np.prod([hi if si else 1 - hi for hi, si in zip(h, S, strict=True)])
-            _, s, vt = np.linalg.svd(J * np.array(S)[:, None])
-            Vk = vt[: int((s > tol).sum())]
-            ref += w * (np.eye(3) - Vk.T @ Vk)
+    for J, h, ref in _near_singular_draws():
         if path == "numpy":
             P = continuous_hierarchy([J], [np.zeros(6)], [h])[1][0]
         else:
