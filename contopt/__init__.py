@@ -7,6 +7,7 @@ verify and compare them.
 
 from contopt.activation import bound_activations, joint_limit_activation, transition
 from contopt.exceptions import (
+    ArgumentError,
     ContoptError,
     EnumerationTooLarge,
     InfeasibleProblem,
@@ -41,6 +42,7 @@ def available_solvers() -> list[str]:
 
 
 __all__ = [
+    "ArgumentError",
     "ContoptError",
     "EnumerationTooLarge",
     "InfeasibleProblem",

@@ -16,10 +16,12 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
+from contopt._signature import checked
 from contopt._validate import FloatArray, as_broadcast, as_float_array, as_positive, as_vector
 from contopt.exceptions import InputError
 
 
+@checked
 def transition(x: ArrayLike, beta: float) -> FloatArray:
     r"""Smooth step :math:`f_\beta(x)` of eq. (34), vectorised, exact 0 / 1 outside (0, beta).
 
@@ -44,6 +46,7 @@ def transition(x: ArrayLike, beta: float) -> FloatArray:
     return out if out.ndim else out.reshape(())
 
 
+@checked
 def bound_activations(
     e: ArrayLike, lower: ArrayLike, upper: ArrayLike, buffer: ArrayLike
 ) -> tuple[FloatArray, FloatArray]:
@@ -125,6 +128,7 @@ def _unit_transition(x: FloatArray) -> FloatArray:
     return out
 
 
+@checked
 def joint_limit_activation(
     q: ArrayLike, q_min: ArrayLike, q_max: ArrayLike, beta: float
 ) -> FloatArray:

@@ -25,6 +25,19 @@ class InputError(ContoptError, ValueError):
         super().__init__(msg)
 
 
+class ArgumentError(InputError, TypeError):
+    """A call does not match a public signature (an argument missing, unknown or in
+    surplus): ``argument`` names the entry point, ``expected`` its signature, ``got``
+    what did not match. Also a ``TypeError``, as Python's own error for such a call."""
+
+    def __init__(self, entry: str, signature: str, why: str) -> None:
+        super().__init__(entry, signature, why)
+        self.args = (f"{entry}: {why}; its signature is {signature}",)
+
+    def __str__(self) -> str:
+        return str(self.args[0])
+
+
 class SolverNotAvailable(ContoptError, LookupError):
     """A solver was asked for that is not registered or not installed."""
 

@@ -21,6 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg.lapack import dpocon, dpotrf
 
+from contopt._signature import checked
 from contopt._validate import FloatArray, as_matrix, as_vector
 from contopt.compile import CompiledLevel, compile_stack
 from contopt.exceptions import InputError, SolverError
@@ -84,6 +85,7 @@ class StackSolver:
         """:meth:`prepared_velocity` at torque level (``A``, ``b`` checked)."""
         return None
 
+    @checked
     def solve_velocity(self, tasks: list[StackEntry] | PreparedStack) -> Solution:
         t0 = time.perf_counter()
         if isinstance(tasks, PreparedStack):
@@ -104,6 +106,7 @@ class StackSolver:
         with _linalg_failures(self.name, levels):
             return self.velocity(levels)
 
+    @checked
     def solve_torque(
         self,
         tasks: list[StackEntry] | PreparedStack,

@@ -61,6 +61,7 @@ from numpy.typing import ArrayLike
 from scipy.linalg.lapack import dgesdd as _dgesdd
 from scipy.linalg.lapack import dsyevd as _dsyevd
 
+from contopt._signature import checked, checked_init
 from contopt._validate import FloatArray, as_activation, as_matrix, as_symmetric_activation
 from contopt.exceptions import EnumerationTooLarge, InputError
 
@@ -78,6 +79,7 @@ MAX_SUBSETS = 1 << 16
 COUPLING_TOL = 1e-12
 
 
+@checked_init
 @dataclass(frozen=True)
 class InverseOptions:
     """Numerical options shared by every continuous inverse.
@@ -741,6 +743,7 @@ def _options(rcond: float | None, damping: float, max_subsets: int | None) -> In
     )
 
 
+@checked
 def continuous_inverse(
     J: ArrayLike,
     h: ArrayLike,
@@ -777,6 +780,7 @@ def continuous_inverse(
     return _unscaled(X, k, "J")
 
 
+@checked
 def continuous_inverse_left(
     Q: ArrayLike,
     W: ArrayLike,
@@ -811,6 +815,7 @@ def continuous_inverse_left(
     return _unscaled(X @ U.T, k, "Q")
 
 
+@checked
 def continuous_inverse_right(
     J: ArrayLike,
     W: ArrayLike,
@@ -850,6 +855,7 @@ def snap(sigma: FloatArray, tol: float = SNAP_TOL) -> FloatArray:
     return np.where(out > 1.0 - tol, 1.0, out)
 
 
+@checked
 def null_space_projector(
     J: ArrayLike, h: ArrayLike, *, rcond: float | None = None, damping: float = 0.0
 ) -> FloatArray:

@@ -32,6 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
+from contopt._signature import checked, checked_init
 from contopt.compile import (
     CompiledLevel,
     InequalityRows,
@@ -84,6 +85,7 @@ class _FastTask:
         return lv
 
 
+@checked_init
 class PreparedStack:
     """A stack whose structure is checked once (see the module docstring).
 
@@ -131,6 +133,7 @@ class PreparedStack:
             raise InputError("index", f"an entry in 0..{len(self.groups[i]) - 1}", repr(index))
         return self.groups[i][k]  # type: ignore[no-any-return]
 
+    @checked
     def update(self, index: int | tuple[int, int], **numbers: ArrayLike) -> None:
         """New numbers for the entry at ``index`` (names as in :data:`UPDATABLE`).
 

@@ -26,6 +26,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike
 
+from contopt._signature import checked, checked_init
 from contopt._validate import (
     FloatArray,
     as_activation,
@@ -40,6 +41,7 @@ from contopt.exceptions import InputError
 Level = Literal["velocity", "torque"]
 
 
+@checked_init
 class Task:
     r"""Bilateral task ``J dq = ref`` (or ``J qdd = ref`` at torque level).
 
@@ -104,6 +106,7 @@ class Task:
         return f"Task(name={self.name!r}, rows={self.J.shape[0]}, n={self.n})"
 
 
+@checked_init
 class Inequality:
     """Unilateral task ``lower <= e <= upper`` with ``J = de/dq``.
 
@@ -182,6 +185,7 @@ class Inequality:
         return f"Inequality(name={self.name!r}, rows={self.J.shape[0]}, n={self.n})"
 
 
+@checked_init
 class VelocityLimit(Inequality):
     r"""Hard bounds on the velocity command, ``lower <= J dq <= upper`` (velocity level).
 
@@ -189,7 +193,7 @@ class VelocityLimit(Inequality):
 
     * the QP laws (``hqp-*``, ``wqp-*``) as the constraint itself: it is an
       :class:`Inequality` of value 0 and gain 1, whose velocity damper
-      :math:`\lambda(	ext{lower} - e) \le J\dot q \le \lambda(	ext{upper} - e)` is
+      :math:`\lambda(\text{lower} - e) \le J\dot q \le \lambda(\text{upper} - e)` is
       exactly these bounds;
     * the projection laws (``continuous``, ``pinv``), whose activated rows cannot hold
       a bound on the command (the rows' value does not move), by **scaling** their
@@ -238,6 +242,7 @@ class VelocityLimit(Inequality):
         super().__init__(Jm, np.zeros(m), lo, up, buffer=half, gain=1.0, name=name)
 
     @classmethod
+    @checked
     def joints(cls, vmax: ArrayLike, *, name: str = "joint velocity limit") -> VelocityLimit:
         """``-vmax <= dq <= vmax``, ``vmax`` of shape (n,), > 0 [rad/s]."""
         v = as_vector(vmax, "vmax")

@@ -31,7 +31,7 @@ from contopt.solution import Solution
 from contopt.solvers.backends import get as backend_spec
 from contopt.solvers.backends import make_backend
 from contopt.solvers.backends.base import Backend
-from contopt.solvers.qp import LevelQP, QPResult, diagnose, kkt_error, primal_error
+from contopt.solvers.qp import LevelQP, QPResult, diagnose, kkt_error, make_qp, primal_error
 
 
 class StackRows:
@@ -207,21 +207,47 @@ class QPStackSolver(StackSolver):
         try:
             self.backend: Backend = make_backend(self.backend_name, **settings)
         except InputError as exc:  # an unknown name: say what the solver itself takes too
-            own = [
-                p
-                for c in type(self).__mro__
-                if "__init__" in vars(c) and c is not object
-                for p in inspect.signature(vars(c)["__init__"]).parameters
-                if p not in ("self", "settings")
-            ]
             raise InputError(
                 f"options of solver {self.name!r}",
-                f"its own ({', '.join(dict.fromkeys(own))}) or {exc.expected}",
+                f"its own ({self._own_options()}) or {exc.expected}",
                 exc.got,
             ) from exc
+        if settings:
+            self._try_settings(settings)
         default = backend_spec(self.backend_name).tolerance
         self.tol = default if tolerance is None else as_positive(tolerance, "tolerance")
         self.check_kkt = as_flag(check_kkt, "check_kkt")
+
+    def _own_options(self) -> str:
+        """The names of the options of the solver itself (not its backend's)."""
+        own = [
+            p
+            for c in type(self).__mro__
+            if "__init__" in vars(c) and c is not object
+            for p in inspect.signature(vars(c)["__init__"]).parameters
+            if p not in ("self", "settings")
+        ]
+        return ", ".join(dict.fromkeys(own))
+
+    def _try_settings(self, settings: dict[str, Any]) -> None:
+        """Solve one 1-variable QP with the backend's settings now, so that a setting the
+        backend refuses is an :class:`InputError` when the solver is built, not a
+        :class:`SolverError` at the first step that calls the backend (most backends
+        check their settings' names only then, and a stack whose levels are all solved
+        without them would never tell)."""
+        one, none = np.ones((1, 1)), np.zeros((0, 1))
+        qp = make_qp(one, np.array([0.5]), none, np.zeros(0), one, -one[0], one[0])
+        try:
+            self.backend.solve(("settings",), qp, False)
+        except Exception as exc:
+            raise InputError(
+                f"options of solver {self.name!r}",
+                f"its own ({self._own_options()}) or settings that the "
+                f"{self.backend.name} backend accepts",
+                f"{settings}: {type(exc).__name__}: {exc}",
+            ) from exc
+        finally:
+            self.backend.forget(("settings",))
 
     def _solve(
         self, levels: list[CompiledLevel], L: FloatArray | None

@@ -12,6 +12,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from contopt._signature import checked
 from contopt.exceptions import InputError, SolverNotAvailable
 from contopt.interface import StackSolver
 
@@ -42,6 +43,7 @@ def missing_solvers() -> dict[str, str]:
     return dict(_MISSING)
 
 
+@checked
 def make_solver(name: str | StackSolver, **options: Any) -> StackSolver:
     """Build the solver registered as ``name`` (an instance is returned as it is).
 

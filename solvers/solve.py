@@ -6,12 +6,14 @@ from typing import Any
 
 from numpy.typing import ArrayLike
 
+from contopt._signature import checked
 from contopt.interface import StackSolver
 from contopt.solution import Solution
 from contopt.solvers.registry import make_solver
 from contopt.stack import StackEntry
 
 
+@checked
 def solve_velocity(
     tasks: list[StackEntry], solver: str | StackSolver = "continuous", **options: Any
 ) -> Solution:
@@ -24,6 +26,7 @@ def solve_velocity(
     return make_solver(solver, **options).solve_velocity(tasks)
 
 
+@checked
 def solve_torque(
     tasks: list[StackEntry],
     inertia: ArrayLike,

@@ -523,3 +523,14 @@ def test_a_small_violation_under_a_large_residual_is_reported(compiled: bool) ->
     eq, vi, _, _ = S.evaluate(x, 1e-12)
     assert abs(eq[0] - (11.0 + 1e-9)) < 1e-12
     assert abs(vi[1] - 1e-9) < 1e-15
+
+
+@pytest.mark.parametrize(
+    "name", [s for s in contopt.available_solvers() if s.startswith(("hqp-", "wqp-"))]
+)
+def test_an_unknown_backend_setting_is_refused_when_the_solver_is_built(name: str) -> None:
+    """Most backends check their settings' names only when they solve: hqp-proxqp with
+    ``foo=1`` answered every stack whose levels need no QP (found by the malformed-input
+    campaign). The settings are now tried on a 1-variable QP when the solver is built."""
+    with pytest.raises(contopt.InputError, match="foo"):
+        contopt.make_solver(name, foo=1)

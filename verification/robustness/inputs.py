@@ -289,6 +289,55 @@ def _argument_probes(name: str, entry: Entry) -> list[Probe]:
     return out
 
 
+def _signature_probes() -> list[Probe]:
+    """Calls that do not match the entry point's signature (issue: Python's own
+    ``TypeError`` came out): an unknown keyword, the first argument left out, one
+    positional argument too many; on the operators, the constructors, ``make_solver``,
+    ``solve_velocity`` / ``solve_torque`` (the functions and the methods) and
+    :class:`~contopt.PreparedStack`."""
+    ents: dict[str, tuple[Callable[[Rng], dict[str, Any]], Callable[..., Any]]] = {
+        k: (v[0], v[1]) for k, v in _entries().items()
+    }
+    solver = "continuous"
+
+    def method(name: str) -> Callable[..., Any]:
+        return lambda *a, **k: getattr(contopt.make_solver(solver), name)(*a, **k)
+
+    ents["make_solver"] = (lambda r: {"name": solver}, contopt.make_solver)
+    ents["solve_velocity"] = (lambda r: {"tasks": _stack(r)}, contopt.solve_velocity)
+    ents["solve_torque"] = (lambda r: {"tasks": _stack(r), "A": _spd(r)}, contopt.solve_torque)
+    ents["StackSolver.solve_velocity"] = (lambda r: {"tasks": _stack(r)}, method("solve_velocity"))
+    ents["StackSolver.solve_torque"] = (
+        lambda r: {"tasks": _stack(r), "A": _spd(r)},
+        method("solve_torque"),
+    )
+    ents["PreparedStack"] = (lambda r: {"tasks": _stack(r)}, contopt.PreparedStack)
+    out: list[Probe] = []
+    for name, (valid, fn) in ents.items():
+
+        def unknown(r: Rng, valid: Any = valid, fn: Any = fn) -> Thunk:
+            return _call(fn, {**valid(r), "tol": 1e-3})
+
+        def missing(r: Rng, valid: Any = valid, fn: Any = fn) -> Thunk:
+            kw = valid(r)
+            kw.pop(next(iter(kw)))
+            return _call(fn, kw)
+
+        def surplus(r: Rng, valid: Any = valid, fn: Any = fn) -> Thunk:
+            args = list(valid(r).values())
+            return lambda: fn(*args, *([None] * 8))
+
+        for defect, build in (
+            ("unknown keyword 'tol'", unknown),
+            ("first argument missing", missing),
+            ("surplus positional arguments", surplus),
+        ):
+            if name == "InverseOptions" and build is missing:
+                continue  # every argument has a default
+            out.append(Probe(name, "(signature)", defect, build))
+    return out
+
+
 def _semantic_probes() -> list[Probe]:
     """Bad values that are well-typed: the checks of meaning, entry by entry."""
     ents = _entries()
@@ -584,6 +633,7 @@ def catalogue(solvers: tuple[str, ...] | None = None) -> tuple[Probe, ...]:
     for name, entry in _entries().items():
         out += _argument_probes(name, entry)
     out += _semantic_probes()
+    out += _signature_probes()
     out += _solver_probes(names)
     return tuple(out)
 
