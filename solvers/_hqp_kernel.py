@@ -74,12 +74,13 @@ def evaluate(W, lo, up, e_off, c_off, me, x, tol):  # type: ignore[no-untyped-de
 
 @njit(cache=True)
 def cascade(W, lo, up, e_off, c_off, me, factors, rcond, tol, margin, damping, M):  # type: ignore[no-untyped-def]
-    """``(status, x, level_status, optimum, eq, vi, scale, act)``.
+    """``(status, x, level_status, optimum, eq, vi, scale, act, cond)``.
 
     ``W, lo, up, e_off, c_off, me, factors``: the StackRows (normalised); ``rcond``,
     ``tol``, ``margin``, ``damping``: the solver's; ``M``: the damping metric (I, or
     ``L^T`` at torque level). ``act``: the active-row indicators of ``W``'s inequality
-    rows (``StackRows.evaluate``)."""
+    rows (``StackRows.evaluate``); ``cond``: each task level's condition number at the
+    lock's rank (0: none)."""
     n = W.shape[1]
     nlev = factors.size
     x = np.zeros(n)
@@ -94,6 +95,7 @@ def cascade(W, lo, up, e_off, c_off, me, factors, rcond, tol, margin, damping, M
     vi = np.zeros(nlev)
     scale = np.zeros(nlev)
     act = np.zeros(mc)
+    cond = np.zeros(nlev)
     solved = 0
     for i in range(nlev):
         e0, e1 = e_off[i], e_off[i + 1]
@@ -112,9 +114,9 @@ def cascade(W, lo, up, e_off, c_off, me, factors, rcond, tol, margin, damping, M
                 status[i] = SATISFIED
                 _widen(Cx, la[c0:c1], ua[c0:c1], margin)
                 continue
-            return NEEDS_BACKEND, x, status, optimum, eq, vi, scale, act
+            return NEEDS_BACKEND, x, status, optimum, eq, vi, scale, act, cond
         if nmo != 0:
-            return NEEDS_BACKEND, x, status, optimum, eq, vi, scale, act
+            return NEEDS_BACKEND, x, status, optimum, eq, vi, scale, act, cond
         E = np.ascontiguousarray(W[e0:e1])
         e = lo[e0:e1]
         EN = E @ N
@@ -124,6 +126,8 @@ def cascade(W, lo, up, e_off, c_off, me, factors, rcond, tol, margin, damping, M
         for j in range(s.size):
             if s[j] > lock_tol:
                 k += 1
+        if k > 0:
+            cond[i] = s[0] / s[k - 1]
         b = e - E @ x
         if damping == 0.0:
             coef = (np.ascontiguousarray(u[:, :k].T) @ b) / s[:k]
@@ -142,7 +146,7 @@ def cascade(W, lo, up, e_off, c_off, me, factors, rcond, tol, margin, damping, M
         if c0 > 0:
             Cx = W[me : me + c0] @ x_new
             if not _within(Cx, la[:c0], ua[:c0]):
-                return NEEDS_BACKEND, x, status, optimum, eq, vi, scale, act
+                return NEEDS_BACKEND, x, status, optimum, eq, vi, scale, act, cond
         # the level's costs at x and x_new, and their tolerance scale (_level_cost)
         r0 = E @ x - e
         r1 = E @ x_new - e
@@ -155,7 +159,7 @@ def cascade(W, lo, up, e_off, c_off, me, factors, rcond, tol, margin, damping, M
             dd = D @ (x_new - x)
             cost_new = np.hypot(rho1, np.sqrt(np.sum(dd * dd)))
         if not cost_new <= rho0 + tol * lscale:
-            return NEEDS_BACKEND, x, status, optimum, eq, vi, scale, act
+            return NEEDS_BACKEND, x, status, optimum, eq, vi, scale, act, cond
         x = x_new
         optimum[i] = rho1
         status[i] = LEAST_SQUARES
@@ -169,11 +173,11 @@ def cascade(W, lo, up, e_off, c_off, me, factors, rcond, tol, margin, damping, M
             V = Vn
             N = N @ np.ascontiguousarray(vt[k:].T)
     if solved > 0 and N.shape[1] > 0:  # the final least-norm level needs the backend
-        return NEEDS_BACKEND, x, status, optimum, eq, vi, scale, act
+        return NEEDS_BACKEND, x, status, optimum, eq, vi, scale, act, cond
     eq, vi, scale, act = evaluate(W, lo, up, e_off, c_off, me, x, tol)
     for i in range(nlev):
         if status[i] == DETERMINED:
             optimum[i] = np.hypot(eq[i], vi[i])
         if not np.hypot(eq[i], vi[i]) <= optimum[i] + tol * scale[i]:
-            return NEEDS_BACKEND, x, status, optimum, eq, vi, scale, act
-    return OK, x, status, optimum, eq, vi, scale, act
+            return NEEDS_BACKEND, x, status, optimum, eq, vi, scale, act, cond
+    return OK, x, status, optimum, eq, vi, scale, act, cond

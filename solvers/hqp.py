@@ -61,8 +61,30 @@ singular value :math:`\sigma` the answer is determined only to about tolerance /
 :math:`\sigma_{min} = 10^{-7}` over a posture came out 40-65 % from the lexicographic
 optimum, and DAQP stopped at its iteration limit (``exitflag -4``) at
 :math:`10^{-6}`; such levels are now solved exactly while their kept rows hold (3e-10
-from the optimum at :math:`10^{-7}`, every backend), and by the backend, with that
-accuracy, where a constraint is active.
+from the optimum at :math:`10^{-7}`, every backend). Where a constraint is active the
+backend solves the level, and its answer is then *refined* (``refine="auto"``, the
+default) when the level is ill conditioned, :math:`\kappa >` :data:`REFINE_KAPPA`
+(:math:`10^3`, :math:`\kappa` the condition number of the level's free rows
+:math:`E_iN`; the backend's answer is then determined only to tolerance
+:math:`\times\,\kappa`): :func:`~.qp.polish` solves the level exactly on the backend's active
+set and keeps that point only if it is feasible and a KKT point (the QP's optimum).
+Without it, a near-singular level under an active constraint came out 16-58 % from the
+lexicographic optimum with DAQP, quadprog, PIQP and HiGHS at
+:math:`\sigma_{min} = 10^{-6}`-:math:`10^{-8}`, every check passed.
+
+What each answer guarantees is in ``Solution.info``: ``conditioning`` (per level,
+:math:`\kappa` at the lock's rank; None for a level without task rows),
+``accuracy`` (the bound on the level's relative error: :math:`\epsilon\kappa` where
+the level was solved exactly, by least squares or refined, ``tolerance`` :math:`\kappa`
+where the backend's answer stands) and ``inaccurate_levels`` (the ill-conditioned levels
+whose refinement failed or was turned off: the answer is what the backend could give,
+named, not silent). So the guarantee of ``hqp-*`` is: every level within the backend's
+tolerance :math:`\times\,\kappa` of the lexicographic optimum, and within
+:math:`\epsilon\kappa` on every level of :math:`\kappa > 10^3` not listed in
+``inaccurate_levels``. Refinement costs about 0.15 ms per refined level (two SVDs and
+an NNLS); a well-conditioned level does not pay it.
+A singular value below ``rcond * ||E_i||_F`` is a rank decision, not an accuracy
+loss: that direction is treated as singular, as by ``pinv``.
 
 Checks (never trusting a backend's status): each QP's point must be finite, meet its
 constraints within the backend's declared tolerance and cost no more than the previous level's
@@ -79,11 +101,16 @@ from scipy.linalg.lapack import dgesdd
 
 from contopt._validate import FloatArray, as_positive
 from contopt.compile import CompiledLevel
-from contopt.exceptions import SolverError
+from contopt.exceptions import InputError, SolverError
 from contopt.inverse import DEFAULT
 from contopt.solvers import compiled
-from contopt.solvers.qp import LevelQP, make_qp
+from contopt.solvers.qp import LevelQP, make_qp, polish
 from contopt.solvers.qpstack import QPStackSolver, StackRows
+
+#: Condition number of a task level's free rows above which a backend's answer to it is
+#: refined (``refine="auto"``), or else listed in ``info["inaccurate_levels"]``: the
+#: backend's tolerance then leaves the answer three digits less accurate than it.
+REFINE_KAPPA = 1e3
 
 
 class HqpSolver(QPStackSolver):
@@ -106,6 +133,10 @@ class HqpSolver(QPStackSolver):
         (:class:`~contopt.inverse.InverseOptions`), whose answer it equals on task
         stacks; the rows kept for the levels below are the exact ones, as their
         projectors are.
+    refine : {"auto", True, False}
+        Refine a backend's answer to a task level on its active set (:func:`.qp.polish`):
+        where the level's condition number exceeds :data:`REFINE_KAPPA` (``"auto"``),
+        always, or never (see the module docstring).
     path : {"auto", "numpy", "compiled"}
         The steps in which no level needs the backend (levels met by the current point,
         task levels solved by their least squares, see the module docstring) run on one
@@ -126,9 +157,14 @@ class HqpSolver(QPStackSolver):
         margin: float = 1e-10,
         damping: float = 0.0,
         path: str = "auto",
+        refine: bool | str = "auto",
         **settings: Any,
     ) -> None:
         super().__init__(tolerance, **settings)
+        if not (isinstance(refine, bool) or refine == "auto"):  # 1 == True: not a flag
+            raise InputError("refine", '"auto", True or False', repr(refine))
+        #: When a backend's answer to a task level is refined (:func:`.qp.polish`).
+        self.refine = refine
         self.damping = as_positive(damping, "damping", allow_zero=True)
         self.rcond = as_positive(rcond, "rcond", allow_zero=True)
         self.margin = as_positive(margin, "margin", allow_zero=True)
@@ -154,6 +190,8 @@ class HqpSolver(QPStackSolver):
         optimum = np.zeros(nlev)
         iters: list[int | None] = [None] * nlev
         status = ["empty"] * nlev
+        kappa: list[float | None] = [None] * nlev
+        exact = [True] * nlev
         solved = 0
         for i in range(nlev):
             E, e, C, lo, up = S.level(i)
@@ -182,6 +220,7 @@ class HqpSolver(QPStackSolver):
                 # the tolerance on ||E|| of the normalised rows (f ||A|| in exact
                 # arithmetic), not f * ||A||: the norm of rows of 1e-200 underflows to 0
                 svd = _svd(E @ N, self.rcond * float(np.linalg.norm(E)))
+                kappa[i] = _condition(svd)
             if mo == 0:  # a task level: its least squares, if the kept rows allow it
                 assert svd is not None
                 x_ls = _free_least_squares(E, e, N, x, D, svd)
@@ -193,8 +232,14 @@ class HqpSolver(QPStackSolver):
                 if D is not None:
                     qp = _damped(qp, D, x)
                 res = self._solve_qp(("level", i), qp, i, f"level {i}")
-                x_new = res.z[:n]
+                z: FloatArray = res.z  # type: ignore[assignment]
                 its, how = res.iterations, res.status
+                exact[i] = False
+                if self._refines(kappa[i]):
+                    z_ref = polish(qp, z, self.tol, self.rcond)
+                    if z_ref is not None:
+                        z, how, exact[i] = z_ref, "refined", True
+                x_new = z[:n]
             X = np.empty((n, 2))
             X[:, 0], X[:, 1] = x, x_new
             rho, scale = _level_cost(E, e, C, lo, up, X)
@@ -235,7 +280,31 @@ class HqpSolver(QPStackSolver):
                 result={"x": x, "optimum": optimum * unit, "status": status},
             )
         info = self._info(rho, eq, vi, optimum, unit, scales, iters, status, final, solved)
+        info.update(self._accuracy(kappa, exact))
         return x, info, acts
+
+    def _refines(self, kappa: float | None) -> bool:
+        """Whether a backend's answer to a level of condition number ``kappa`` is refined:
+        always (``refine=True``), never (False), or (``"auto"``) above
+        :data:`REFINE_KAPPA`."""
+        if kappa is None or self.refine is False:
+            return False
+        return self.refine is True or kappa > REFINE_KAPPA
+
+    def _accuracy(self, kappa: list[float | None], exact: list[bool]) -> dict[str, Any]:
+        """``conditioning``, ``accuracy`` and ``inaccurate_levels`` of ``Solution.info``
+        (see the module docstring)."""
+        eps = float(np.finfo(float).eps)
+        pairs = list(zip(kappa, exact, strict=True))
+        return {
+            "conditioning": kappa,
+            "accuracy": [None if k is None else (eps if ex else self.tol) * k for k, ex in pairs],
+            "inaccurate_levels": [
+                i
+                for i, (k, ex) in enumerate(pairs)
+                if k is not None and not ex and k > REFINE_KAPPA
+            ],
+        }
 
     def _info(
         self,
@@ -277,7 +346,7 @@ class HqpSolver(QPStackSolver):
         if self._eye is None or self._eye.shape[0] != n:
             self._eye = np.eye(n)
         M = self._eye if L is None else np.ascontiguousarray(L.T)
-        st, x, codes, optimum, eq, vi, scales, act = hk.cascade(
+        st, x, codes, optimum, eq, vi, scales, act, cond = hk.cascade(
             S.W, S.lo, S.up, *S.offsets, S.me, S.factors,
             self.rcond, self.tol, self.margin, self.damping, M,
         )  # fmt: skip
@@ -289,6 +358,8 @@ class HqpSolver(QPStackSolver):
         iterations = [0 if c == hk.LEAST_SQUARES else None for c in codes]
         solves = sum(c == hk.LEAST_SQUARES for c in codes)
         info = self._info(rho, eq, vi, optimum, unit, scales, iterations, status, None, solves)
+        kappa = [float(c) if c > 0.0 else None for c in cond]
+        info.update(self._accuracy(kappa, [True] * len(kappa)))  # every level exact
         return x, info, S.level_activations(act)
 
     def _widen(self, Cx: FloatArray, la: FloatArray, ua: FloatArray) -> None:
@@ -352,6 +423,11 @@ class _SVD(NamedTuple):
     s: FloatArray
     vt: FloatArray
     k: int
+
+
+def _condition(svd: _SVD) -> float | None:
+    """Condition number of a level's free rows at the lock's rank (None: no rank)."""
+    return float(svd.s[0] / svd.s[svd.k - 1]) if svd.k else None
 
 
 def _svd(M: FloatArray, tol: float) -> _SVD:

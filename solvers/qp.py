@@ -182,3 +182,77 @@ def kkt_error(qp: LevelQP, z: FloatArray, tol: float) -> float:
         lam, _ = nnls(M, r)
         r = r - M @ lam
     return float(np.abs(r).max()) / (1.0 + float(np.abs(Hz).max()) + float(np.abs(g).max()))
+
+
+def _svd_solve(A: FloatArray, b: FloatArray, rcond: float) -> tuple[FloatArray, FloatArray, int]:
+    """``(A^+ b, V, k)``: the least-norm least-squares solution at the rank ``k`` of the
+    singular values above ``rcond * s_max``, and the right singular vectors ``V`` (the
+    rows ``V[k:]`` span A's null space)."""
+    u, s, vt = np.linalg.svd(A, full_matrices=True)
+    k = int((s > rcond * s[0]).sum()) if s.size and s[0] > 0.0 else 0
+    return vt[:k].T @ ((u[:, :k].T @ b) / s[:k]), vt, k
+
+
+def polish(
+    qp: LevelQP, z: FloatArray, tol: float, rcond: float, max_rounds: int = 4
+) -> FloatArray | None:
+    r"""The exact optimum of ``qp`` on the active set of a backend's point ``z``, or None.
+
+    The rows of ``K`` active at ``z`` (within ``tol``, as :func:`kkt_error` takes them)
+    and the equality rows are held as equalities, ``A z' = b``, and the least squares
+    solved exactly on them by the null-space method, the step kept closest to ``z``:
+    :math:`z_0 = z + A^+(b - Az)`, :math:`z' = z_0 + Z (FZ)^+ (f - Fz_0)` with :math:`Z`
+    an orthonormal basis of A's null space (SVDs, singular values below
+    ``rcond * s_max`` dropped). This is an active-set method's step from the backend's
+    active set: exact to :math:`\epsilon\,\kappa`, where the backend meets the
+    residual to its tolerance only, which leaves the answer undetermined by
+    tolerance / :math:`\sigma` in the directions of small singular values :math:`\sigma`.
+    Rows that the step violates are added to the active set and the step taken again
+    (at most ``max_rounds`` times): a backend's point inside a bound, along a direction
+    of small singular value, may leave it when the residual is met exactly.
+
+    ``z'`` is returned only if it meets every constraint to ``tol``, costs no more than
+    ``z`` (to ``tol``: ``z`` may lie outside by as much) and is a KKT point
+    (:func:`kkt_error` within ``tol``: the multipliers of its active rows have the right
+    signs), so that it is the QP's optimum (the QP is convex); otherwise (a wrong active
+    set) None and the backend's point stands.
+    """
+    F, f, K = qp.F, qp.f, qp.K
+    Kz = K @ z
+    scale = 1.0 + np.abs(Kz).max(initial=0.0)
+    with np.errstate(invalid="ignore"):
+        lo = (Kz - qp.kl) <= tol * scale
+        up = (qp.ku - Kz) <= tol * scale
+    lo[: qp.meq] = True
+    up[: qp.meq] = False
+    for _ in range(max_rounds):
+        A = np.vstack([K[lo], K[up]])
+        b = np.concatenate([qp.kl[lo], qp.ku[up]])
+        if A.shape[0]:
+            dz, vt, k = _svd_solve(A, b - A @ z, rcond)
+            z0 = z + dz
+            Z = vt[k:].T
+        else:
+            z0, Z = z, np.eye(z.size)
+        z1: FloatArray = z0
+        if Z.shape[1]:
+            w, _, _ = _svd_solve(F @ Z, f - F @ z0, rcond)
+            z1 = z0 + Z @ w
+        if not np.isfinite(z1).all():
+            return None
+        K1 = K @ z1
+        t = tol * (1.0 + np.abs(K1).max(initial=0.0))
+        with np.errstate(invalid="ignore"):
+            below, above = qp.kl - K1 > t, K1 - qp.ku > t
+        if not (below.any() or above.any()):
+            break
+        lo |= below
+        up |= above
+    else:
+        return None
+    cost = np.linalg.norm(F @ np.column_stack([z, z1]) - f[:, None], axis=0)
+    if not cost[1] <= cost[0] + tol * (1.0 + cost[0]):  # z may be infeasible by tol
+        return None
+    if not kkt_error(qp, z1, tol) <= tol:
+        return None
+    return z1
