@@ -153,8 +153,8 @@ def svd_mixture(
     r"""``(sum_s w_s M_s^#, sum_s w_s P_s)`` from one batched SVD of a stack ``M`` (S, r, c).
 
     The inverse is :func:`batched_pinv`'s; each projector is taken from the orthonormal
-    singular vectors kept at the rank tolerance, :math:`U_k U_k^	op` (``"cols"``) or
-    :math:`V_k V_k^	op` (``"rows"``), exact to round-off. The products
+    singular vectors kept at the rank tolerance, :math:`U_k U_k^\top` (``"cols"``) or
+    :math:`V_k V_k^\top` (``"rows"``), exact to round-off. The products
     :math:`M M^+` or :math:`M^+ M` carry errors of eps * cond(M) in the directions they
     remove (2.8e-4 in a 6 x 3 mixture of singular values down to 1e-9)."""
     u, sv, vt = np.linalg.svd(M, full_matrices=False)

@@ -12,7 +12,7 @@ from contopt._validate import FloatArray
 
 @dataclass
 class Solution:
-    """One control step's answer.
+    r"""One control step's answer.
 
     Attributes
     ----------
@@ -35,6 +35,29 @@ class Solution:
         Compute time of the control law [s].
     info : dict
         Solver-specific details (QP iterations, residuals, ...).
+
+    Accuracy, law by law (``tests/test_scale.py`` checks each on near-singular stacks,
+    smallest singular values 1e-4 to 1e-10):
+
+    * ``continuous`` and ``pinv``: each level's inverse and projector come from an SVD
+      (or a Cholesky factor accepted only when well conditioned) at the rank tolerance
+      ``rcond * ||J||_F``, the projector from the orthonormal basis of the kept rows; the
+      answer is the law's exact value to about ``eps * kappa`` per level. Near a
+      singularity whose singular value :math:`\sigma` is still above the tolerance,
+      ``pinv``'s command grows as :math:`1/\sigma` (a top task of
+      :math:`\sigma = 10^{-7}` asks for joint rates of order :math:`10^7` times its
+      error): that is the baseline's own defect, which contopt keeps and the reports show,
+      not a numerical error; below the tolerance the direction is dropped (a rank
+      decision). ``damping`` (:class:`~contopt.InverseOptions`) is the remedy the field
+      uses, available to both laws.
+    * ``hqp-*``: ``info["conditioning"]``, ``info["accuracy"]`` and
+      ``info["inaccurate_levels"]`` per level (:mod:`contopt.solvers.hqp`): every level
+      within the backend's tolerance times its condition number of the lexicographic
+      optimum, and to ``eps * kappa`` on the ill-conditioned levels (refined) not listed
+      as inaccurate.
+    * ``wqp-*``: one weighted QP, whose optimum approximates the hierarchy by the ratio of
+      its weights (:mod:`contopt.solvers.wqp`); the backend's answer is checked against
+      its constraints to its tolerance (and with ``check_kkt=True`` its optimality).
     """
 
     solver: str

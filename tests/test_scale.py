@@ -193,3 +193,23 @@ def test_the_unrefined_answers_are_wrong_and_the_refined_ones_right() -> None:
     for (name, refine), (err, lv) in off.items():
         if refine == "auto":
             assert err < 1e-6 or lv, (name, err)
+
+
+@pytest.mark.parametrize("name", ["pinv", "continuous"])
+def test_near_a_singularity_the_undamped_command_grows_as_one_over_sigma(name: str) -> None:
+    """What ``pinv`` (and the undamped continuous law) means near a singularity, as
+    ``Solution``'s docstring states it: the exact pseudo-inverse, whose command along the
+    weak direction is error / sigma (kept: the baseline's own defect), dropped below the
+    rank tolerance, and bounded by 1 / (2 damping) with ``damping``."""
+    rng = np.random.default_rng(2)
+    U, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+    V, _ = np.linalg.qr(rng.normal(size=(7, 7)))
+    for smin in (1e-4, 1e-6, 1e-8):
+        J = U @ np.diag([1.0, 0.5, smin]) @ V[:, :3].T
+        stack = [Task(J, U[:, 2])]  # an error along the weak direction only
+        dq = contopt.make_solver(name).solve_velocity(stack).dq
+        np.testing.assert_allclose(dq, V[:, 2] / smin, rtol=1e3 * np.finfo(float).eps / smin)
+        damped = contopt.make_solver(name, options=contopt.InverseOptions(damping=1e-2))
+        assert np.linalg.norm(damped.solve_velocity(stack).dq) <= 1.0 / (2 * 1e-2)
+    J = U @ np.diag([1.0, 0.5, 1e-11]) @ V[:, :3].T  # below the rank tolerance: dropped
+    assert np.abs(contopt.make_solver(name).solve_velocity([Task(J, U[:, 2])]).dq).max() < 1e-9
