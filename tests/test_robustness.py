@@ -370,7 +370,14 @@ def test_command_line_campaign_reduced() -> None:
     from contopt.verification.robustness.cli import cli_campaign
 
     d = cli_campaign(full=False)
-    assert d["cases"] == 3 and d["ok"], d["rows"]
+    assert d["cases"] == 7 and d["ok"], d["rows"]
+    assert {r["kind"] for r in d["rows"]} == {
+        "usage",
+        "scenario file",
+        "signals",
+        "output paths",
+        "report cache",
+    }
     killed = next(r for r in d["rows"] if r["case"] == "run killed half-way")
     assert killed["status"] == 143 and "terminated" in killed["message"]
     typed = next(r for r in d["rows"] if r["case"] == "field of the wrong type")

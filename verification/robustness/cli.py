@@ -1,17 +1,28 @@
 """Campaign 6 of the robustness suite: the command line, in real subprocesses.
 
-Each case runs ``python -m contopt.cli ...`` as a user would and checks what the user
-sees: the exit status, that stderr ends with **one** line naming the problem (the
-file, the field and what was expected, for a scenario file), and, for a command
-interrupted half-way by SIGTERM, that no output is left looking complete (a run's
-``metrics.json``, a report's ``index.html``, both written last). A well-formed short
-run is the control. The figure is the number of cases passed, with each case's status,
-message and time.
+Each case runs the ``contopt`` command through its launcher (:mod:`contopt_launch`, as
+the installed entry point does; the arguments are passed as JSON, so that a NUL
+character can be one) and checks what the user sees: the exit status, that stderr ends
+with **one** line naming the problem (the file, the field and what was expected, for a
+scenario file), and, for a command interrupted half-way, that no output is left looking
+complete (a run's ``metrics.json``, a report's ``index.html``, both written last). A
+well-formed short run is the control. The figure is the number of cases passed, with
+each case's status, message and time.
+
+The classes covered (:attr:`CliCase.kind`): usage errors, scenario files (missing,
+malformed, not UTF-8, fields of the wrong type or value, overrides that the file's
+checks refuse), names (unknown, 10,000 characters, a NUL), values (``--duration-scale``
+0 or NaN), output paths (a file, a path under a file, ``/dev/null``, a read-only file
+system), a report's cache (a stored run corrupted in five ways: made again, not
+reused), and signals at every phase (SIGINT and SIGTERM while starting, during the run,
+during a report and after the command ended; the first and last are hit
+deterministically by a hook in the launched process).
 """
 
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import re
 import signal
@@ -44,10 +55,52 @@ class CliCase:
     argv: tuple[str, ...]
     status: int
     expect: tuple[str, ...] = ()
-    files: dict[str, str] = field(default_factory=dict)
+    files: dict[str, str | bytes] = field(default_factory=dict)
     kill_after: str | None = None
     absent: tuple[str, ...] = ()
     present: tuple[str, ...] = ()
+    #: the class of input the case belongs to (the report groups by it)
+    kind: str = "usage"
+    #: the signal sent by ``kill_after`` or ``phase``
+    signal_name: str = "SIGTERM"
+    #: ``"starting"``: the signal is sent when ``contopt.cli`` is imported; ``"ended"``:
+    #: once the command has returned (a hook in the launched process)
+    phase: str | None = None
+    #: commands run first, each of which must exit 0 (a report whose cache is corrupted)
+    prepare: tuple[tuple[str, ...], ...] = ()
+    #: files (globs in the case's folder) overwritten after ``prepare``
+    corrupt: dict[str, str | bytes] = field(default_factory=dict)
+    #: substrings that stdout or stderr must hold (in any case, also a successful one)
+    output_has: tuple[str, ...] = ()
+
+
+#: What the launched process runs: the launcher, with the arguments from JSON and the
+#: optional hooks of :attr:`CliCase.phase`.
+_RUNNER = r"""
+import importlib.abc, json, os, signal, sys, time
+spec = json.loads(sys.argv[1])
+sig = getattr(signal, spec["signal"])
+if spec["phase"] == "starting":
+    class Hook(importlib.abc.MetaPathFinder):
+        def find_spec(self, name, path=None, target=None):
+            if name == "contopt.cli":
+                sys.meta_path.remove(self)
+                os.kill(os.getpid(), sig)
+            return None
+    sys.meta_path.insert(0, Hook())
+sys.argv = ["contopt", *spec["argv"]]
+import contopt_launch
+if spec["phase"] == "ended":  # in the launcher's last step, after the command returned
+    end, calls = contopt_launch._end, []
+    def _end(status, line=None):
+        if not calls:
+            calls.append(status)
+            os.kill(os.getpid(), sig)
+            time.sleep(10)
+        end(status, line)
+    contopt_launch._end = _end
+contopt_launch.main()
+"""
 
 
 def _scenario_text(edit: Callable[[str], str]) -> str:
@@ -72,14 +125,16 @@ def cases(full: bool = True) -> list[CliCase]:
             ("run", "{dir}/nowhere.toml"),
             2,
             ("nowhere.toml", "not found"),
+            kind="scenario file",
         ),
-        CliCase("unknown scenario name", ("run", "exp9"), 2, ("exp9", "built-in")),
+        CliCase("unknown scenario name", ("run", "exp9"), 2, ("exp9", "built-in"), kind="names"),
         CliCase(
             "malformed TOML",
             ("run", "{dir}/broken.toml"),
             2,
             ("broken.toml", "TOML"),
             files={"broken.toml": 'level = "velocity"\nduration = [\n'},
+            kind="scenario file",
         ),
         CliCase(
             "field of the wrong type",
@@ -87,6 +142,7 @@ def cases(full: bool = True) -> list[CliCase]:
             2,
             ("typed.toml", "duration", "expected a finite number", "long"),
             files={"typed.toml": bad_type},
+            kind="scenario file",
         ),
         CliCase(
             "unknown task kind",
@@ -94,6 +150,7 @@ def cases(full: bool = True) -> list[CliCase]:
             2,
             ("kind.toml", "stack[1].kind", "expected one of", "visul"),
             files={"kind.toml": bad_kind},
+            kind="scenario file",
         ),
         CliCase(
             "unknown field",
@@ -101,6 +158,7 @@ def cases(full: bool = True) -> list[CliCase]:
             2,
             ("field.toml", "colour", "unknown field"),
             files={"field.toml": bad_field},
+            kind="scenario file",
         ),
         CliCase(
             "out-of-range value",
@@ -108,6 +166,7 @@ def cases(full: bool = True) -> list[CliCase]:
             2,
             ("gain.toml", "stack[1].gain", "> 0"),
             files={"gain.toml": bad_gain},
+            kind="scenario file",
         ),
         CliCase(
             "unknown solver",
@@ -123,6 +182,7 @@ def cases(full: bool = True) -> list[CliCase]:
             files={"run/metrics.json": "{}\n"},  # a stale one from an earlier run
             kill_after="t = 1.00 /",
             absent=("run/metrics.json",),
+            kind="signals",
         ),
         CliCase(
             "report killed half-way",
@@ -145,18 +205,195 @@ def cases(full: bool = True) -> list[CliCase]:
             ("terminated",),
             kill_after="exp1 velocity",
             absent=("rep/index.html", "rep/report.md"),
+            kind="signals",
         ),
         CliCase(
             "control: a short run",
             ("run", "exp1", "--duration", "0.05", "--out", "{dir}/ok"),
             0,
             present=("ok/metrics.json", "ok/trace.npz"),
+            kind="control",
         ),
     ]
+    out += _path_cases() + _cache_cases() + _signal_cases()
     if full:
         return out
-    keep = {"unknown flag", "field of the wrong type", "run killed half-way"}
+    keep = {
+        "unknown flag",
+        "field of the wrong type",
+        "run killed half-way",
+        "scenario file not UTF-8",
+        "--out is /dev/null",
+        "cache: truncated trace.npz",
+        "SIGINT after the command ended",
+    }
     return [c for c in out if c.name in keep]
+
+
+_SHORT = ("--duration", "0.01")
+
+
+def _path_cases() -> list[CliCase]:
+    """Encodings, names, values, overrides and output paths (issue: a traceback came out
+    of each)."""
+    return [
+        CliCase(
+            "scenario file not UTF-8",
+            ("run", "{dir}/latin.toml", *_SHORT),
+            2,
+            ("latin.toml", "UTF-8"),
+            files={"latin.toml": b'description = "\xff\xfe"\n'},
+            kind="scenario file",
+        ),
+        CliCase(
+            "override the file refuses",
+            ("run", "exp1:servo_gain=1e9", *_SHORT),
+            2,
+            ("gain",),
+            kind="scenario file",
+        ),
+        CliCase(
+            "scenario name of 10,000 characters", ("run", "x" * 10_000), 2, ("4096",), kind="names"
+        ),
+        CliCase("scenario name with a NUL", ("run", "exp\x001"), 2, ("NUL",), kind="names"),
+        CliCase(
+            "duration scale 0",
+            ("report", "--quick", "--no-verify", "--duration-scale", "0", "--out", "{dir}/r"),
+            2,
+            ("duration_scale",),
+            kind="values",
+        ),
+        CliCase(
+            "duration scale NaN",
+            ("report", "--quick", "--no-verify", "--duration-scale", "nan", "--out", "{dir}/r"),
+            2,
+            ("duration_scale",),
+            kind="values",
+        ),
+        CliCase(
+            "--out is a file",
+            ("run", "exp1", *_SHORT, "--out", "{dir}/afile"),
+            2,
+            ("Not a directory",),
+            files={"afile": ""},
+            kind="output paths",
+        ),
+        CliCase(
+            "--out under a file",
+            ("run", "exp1", *_SHORT, "--out", "{dir}/afile/sub"),
+            2,
+            ("Not a directory",),
+            files={"afile": ""},
+            kind="output paths",
+        ),
+        CliCase(
+            "--out is /dev/null",
+            ("run", "exp1", *_SHORT, "--out", "/dev/null"),
+            2,
+            ("/dev/null",),
+            kind="output paths",
+        ),
+        CliCase(
+            "--out on a read-only file system",
+            ("run", "exp1", *_SHORT, "--out", "/proc/contopt-run"),
+            2,
+            ("/proc/contopt-run",),
+            kind="output paths",
+        ),
+        CliCase(
+            "report --out is a file",
+            ("report", "--quick", "--no-verify", "--out", "{dir}/afile"),
+            2,
+            ("afile", "check --out"),
+            files={"afile": ""},
+            kind="output paths",
+        ),
+    ]
+
+
+_REPORT = (
+    "report",
+    "--no-verify",
+    "--scenarios",
+    "exp1",
+    "--solvers",
+    "pinv",
+    "--level",
+    "velocity",
+    "--duration-scale",
+    "0.05",
+    "--out",
+    "{dir}/rep",
+)
+
+#: A stored run spoilt in each of the ways the issue found reused or fatal.
+_CORRUPTIONS: dict[str, tuple[str, str | bytes]] = {
+    "metrics.json holding []": ("metrics.json", "[]"),
+    "metrics.json holding {}": ("metrics.json", "{}"),
+    "truncated trace.npz": ("trace.npz", b"PK\x03\x04truncated"),
+    "empty trace.npz": ("trace.npz", b""),
+    "truncated trace_meta.json": ("trace_meta.json", '{"trunc'),
+}
+
+
+def _cache_cases() -> list[CliCase]:
+    """A report made, one stored run corrupted, the report made again: exit 0 and the
+    run made again (``0 reused``), not reused nor a traceback."""
+    return [
+        CliCase(
+            f"cache: {name}",
+            _REPORT,
+            0,
+            prepare=(_REPORT,),
+            corrupt={f"rep/runs/*/{file}": data},
+            present=("rep/index.html",),
+            output_has=("(1 runs, 0 reused",),
+            kind="report cache",
+        )
+        for name, (file, data) in _CORRUPTIONS.items()
+    ]
+
+
+def _signal_cases() -> list[CliCase]:
+    """SIGINT and SIGTERM at each phase: one line and status 130 / 143."""
+    words = {"SIGINT": (130, "interrupted"), "SIGTERM": (143, "terminated")}
+    out = []
+    for sig, (status, word) in words.items():
+        out += [
+            CliCase(
+                f"{sig} while starting",
+                ("run", "exp1", "--out", "{dir}/run"),
+                status,
+                (word, "while starting"),
+                phase="starting",
+                signal_name=sig,
+                absent=("run/metrics.json",),
+                kind="signals",
+            ),
+            CliCase(
+                f"{sig} after the command ended",
+                ("run", "exp1", *_SHORT, "--out", "{dir}/run"),
+                status,
+                (word, "after the command ended"),
+                phase="ended",
+                signal_name=sig,
+                present=("run/metrics.json",),
+                kind="signals",
+            ),
+        ]
+    out.append(
+        CliCase(
+            "SIGINT during the run",
+            ("run", "exp1", "--out", "{dir}/run"),
+            130,
+            ("interrupted", "outputs left incomplete"),
+            kill_after="t = 1.00 /",
+            signal_name="SIGINT",
+            absent=("run/metrics.json",),
+            kind="signals",
+        )
+    )
+    return out
 
 
 def _messages(stderr: str) -> list[str]:
@@ -169,29 +406,45 @@ def run_cli_case(case: CliCase, timeout_s: float = 120.0) -> dict[str, Any]:
     """Run one case in a fresh folder; return what happened and whether it is right."""
     with tempfile.TemporaryDirectory(prefix="contopt-cli-") as tmp:
         folder = Path(tmp)
-        for rel, text in case.files.items():
-            p = folder / rel
-            p.parent.mkdir(parents=True, exist_ok=True)
-            p.write_text(text)
-        argv = [a.replace("{dir}", tmp) for a in case.argv]
-        env = {**os.environ, "PYTHONUNBUFFERED": "1", "MUJOCO_GL": "disable"}
+        _write(folder, case.files)
+        problems = []
         t0 = time.perf_counter()
+        for argv in case.prepare:
+            prep = subprocess.run(
+                _command(case, argv, tmp, phase=None),
+                cwd=tmp,
+                env=_ENV,
+                capture_output=True,
+                timeout=timeout_s,
+            )
+            if prep.returncode != 0:
+                problems.append(f"preparation {' '.join(argv)} ended with {prep.returncode}")
+        for pattern, data in case.corrupt.items():
+            hits = sorted(folder.glob(pattern))
+            if not hits:
+                problems.append(f"nothing to corrupt at {pattern}")
+            _write(folder, {str(h.relative_to(folder)): data for h in hits})
         out_path = folder / ".stdout"
         with out_path.open("wb") as out_fh:
             proc = subprocess.Popen(
-                [sys.executable, "-m", "contopt.cli", *argv],
+                _command(case, case.argv, tmp, case.phase),
                 cwd=tmp,
-                env=env,
+                env=_ENV,
                 stdout=out_fh,
                 stderr=subprocess.PIPE,
                 start_new_session=True,  # a timed-out case is killed with its workers
             )
-            stderr, killed = _collect(proc, case.kill_after, timeout_s)
+            sig = getattr(signal, case.signal_name)
+            stderr, killed = _collect(proc, case.kill_after, timeout_s, sig)
         stdout = out_path.read_text(errors="replace")
         seconds = time.perf_counter() - t0
         msgs = _messages(stderr)
         last = msgs[-1] if msgs else ""
-        problems = []
+        for text in case.output_has:
+            if text not in stdout + stderr:
+                problems.append(f"the output lacks {text!r}")
+        if "Traceback" in stderr:
+            problems.append("a traceback on stderr")
         if proc.returncode != case.status:
             problems.append(f"exit status {proc.returncode}, expected {case.status}")
         if case.status != 0:
@@ -210,7 +463,8 @@ def run_cli_case(case: CliCase, timeout_s: float = 120.0) -> dict[str, Any]:
                 problems.append(f"{rel} missing")
         return {
             "case": case.name,
-            "command": "contopt " + " ".join(case.argv),
+            "kind": case.kind,
+            "command": "contopt " + " ".join(_shown(a) for a in case.argv),
             "status": proc.returncode,
             "expected_status": case.status,
             "message": last,
@@ -222,10 +476,42 @@ def run_cli_case(case: CliCase, timeout_s: float = 120.0) -> dict[str, Any]:
         }
 
 
+_ENV = {**os.environ, "PYTHONUNBUFFERED": "1", "MUJOCO_GL": "disable"}
+
+
+def _write(folder: Path, files: dict[str, str | bytes]) -> None:
+    for rel, data in files.items():
+        p = folder / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        if isinstance(data, bytes):
+            p.write_bytes(data)
+        else:
+            p.write_text(data)
+
+
+def _command(case: CliCase, argv: tuple[str, ...], tmp: str, phase: str | None) -> list[str]:
+    """The launched process: :data:`_RUNNER` with the case's arguments as JSON."""
+    spec = {
+        "argv": [a.replace("{dir}", tmp) for a in argv],
+        "signal": case.signal_name,
+        "phase": phase,
+    }
+    return [sys.executable, "-c", _RUNNER, json.dumps(spec)]
+
+
+def _shown(arg: str) -> str:
+    """An argument as the report shows it (a NUL escaped, a long one cut)."""
+    arg = arg.replace("\x00", "\\x00")
+    return arg if len(arg) <= 40 else f"{arg[:12]}...({len(arg)} characters)"
+
+
 def _collect(
-    proc: subprocess.Popen[bytes], kill_after: str | None, timeout_s: float
+    proc: subprocess.Popen[bytes],
+    kill_after: str | None,
+    timeout_s: float,
+    sig: int = signal.SIGTERM,
 ) -> tuple[str, bool]:
-    """Read stderr to the end, sending SIGTERM once ``kill_after`` shows in it."""
+    """Read stderr to the end, sending ``sig`` once ``kill_after`` shows in it."""
     assert proc.stderr is not None
     fd = proc.stderr.fileno()
     os.set_blocking(fd, False)
@@ -239,7 +525,7 @@ def _collect(
             chunk = b""
         buf += chunk
         if kill_after is not None and not killed and kill_after.encode() in buf:
-            proc.send_signal(signal.SIGTERM)
+            proc.send_signal(sig)
             killed = True
         if not chunk and proc.poll() is not None:
             try:

@@ -175,14 +175,21 @@ def _command_line(d: dict[str, Any], h: str) -> list[str]:
     out = [
         f"{h} 6. The command line: {_verdict(d['ok'])}",
         "",
-        f"{d['cases']} commands, each in its own `python -m contopt.cli` subprocess "
+        f"{d['cases']} commands, each in its own subprocess through the `contopt` launcher "
         f"({d['seconds']:.0f} s): {d['passed']} gave the expected exit status with one line "
         "on stderr naming the problem (for a scenario file: the file, the field and what "
-        "was expected); the two killed by SIGTERM half-way left no `metrics.json` / "
-        "`index.html` behind.",
+        "was expected) and no traceback; the commands interrupted half-way left no "
+        "`metrics.json` / `index.html` behind; a report whose stored run was corrupted "
+        "made that run again. By class: "
+        + ", ".join(
+            f"{k} {sum(r['ok'] for r in d['rows'] if r.get('kind') == k)}/"
+            f"{sum(r.get('kind') == k for r in d['rows'])}"
+            for k in dict.fromkeys(r.get("kind", "usage") for r in d["rows"])
+        )
+        + ".",
         "",
-        "| case | command | status | message | ok |",
-        "|---|---|---|---|---|",
+        "| class | case | command | status | message | ok |",
+        "|---|---|---|---|---|---|",
     ]
     for r in d["rows"]:
         msg = r["message"].replace("|", "\\|")
@@ -190,7 +197,8 @@ def _command_line(d: dict[str, Any], h: str) -> list[str]:
             msg = msg[:107] + "..."
         ok = "yes" if r["ok"] else "NO: " + "; ".join(r["problems"])
         cmd = r["command"].replace("|", "\\|")
-        out.append(f"| {r['case']} | `{cmd}` | {r['status']} | {msg} | {ok} |")
+        kind = r.get("kind", "usage")
+        out.append(f"| {kind} | {r['case']} | `{cmd}` | {r['status']} | {msg} | {ok} |")
     return out + [""]
 
 
