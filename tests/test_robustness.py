@@ -395,3 +395,38 @@ def test_cli_checks_can_fail() -> None:
     r = run_cli_case(CliCase("wrong", ("run", "exp1", "--bogus"), 0, ("no such word",)))
     assert not r["ok"]
     assert any("exit status 2" in p for p in r["problems"])
+
+
+# ------------------------------------------------------------------ 8. scales, near-singular
+
+
+def test_conditioning_campaign() -> None:
+    d = rb.conditioning_campaign(QUICK)
+    assert d["ok"], d["scale"]["non_ok"] + d["singular"]["non_ok"]
+    laws = set(QUICK.solver_names())
+    assert {r["law"] for r in d["scale"]["rows"]} == laws
+    refused = [r for r in d["scale"]["rows"] if r["scale"] > 1e50]
+    assert refused and all(r["outcome"] == "refused" for r in refused)
+    assert d["singular"]["outcomes"].get("accurate", 0) >= 20
+
+
+def test_conditioning_checks_can_fail(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Negative controls: pinv without its scaling into range differs at small scales
+    (a ZeroDivisionError and lost rank decisions before it existed), and an hqp whose
+    near-singular answers are neither refined nor listed is counted wrong."""
+    from contopt.solvers import hqp
+    from contopt.solvers.projection import ProjectionSolver
+    from contopt.verification.robustness import conditioning as rc
+
+    monkeypatch.setattr(ProjectionSolver, "_in_range", lambda self, Js, refs: (Js, refs))
+    rows = rc.law_rows(("pinv", 0))["scale"]
+    assert any(r["outcome"] in ("differs", "error") for r in rows if r["scale"] < 1e-150)
+    if "hqp-quadprog" in contopt.available_solvers():
+        monkeypatch.setattr(hqp.HqpSolver, "_refines", lambda self, kappa: False)
+        monkeypatch.setattr(
+            hqp.HqpSolver,
+            "_accuracy",
+            lambda self, kappa, exact: {"accuracy": [], "inaccurate_levels": []},
+        )
+        out = rc.summarise([rc.law_rows(("hqp-quadprog", 0))], 0.0)
+        assert not out["ok"] and out["singular"]["non_ok"]

@@ -5,13 +5,12 @@ numbers is solved, not reported infeasible."""
 
 from __future__ import annotations
 
-from typing import Any
-
 import numpy as np
 import pytest
 
 import contopt
 from contopt import Inequality, Task
+from contopt.verification.robustness.conditioning import constrained_near_singular
 
 # a task level that scales, over a posture that does not; duplicate rows test the rank
 # decisions (whose norm underflowed below about 1e-154)
@@ -113,38 +112,6 @@ def test_near_singular_top_task(name: str, smin: float) -> None:
     assert np.linalg.norm(J @ dq - r) <= bound * np.linalg.norm(r)
 
 
-def _constrained_near_singular(smin: float, variant: str, seed: int = 1) -> tuple[list, Any]:
-    """A consistent 4 x 7 task of smallest singular value ``smin`` under a top inequality
-    ``c dq <= u`` and over a posture, and its lexicographic optimum. ``variant``:
-    ``"task"``, the task's least-norm solution violates ``c`` (the near-singular level is
-    solved by the backend, the constraint active); ``"posture"``, only the posture does.
-    Singular values at or below the rank tolerance (``rcond * ||J||_F``) are the rank
-    decision of every law: the reference drops them too."""
-    rng = np.random.default_rng(seed)
-    U, _ = np.linalg.qr(rng.normal(size=(4, 4)))
-    V, _ = np.linalg.qr(rng.normal(size=(7, 7)))
-    s = np.array([1.0, 0.5, 0.1, smin])
-    J = U @ np.diag(s) @ V[:, :4].T
-    r = J @ rng.normal(size=7)
-    p = rng.normal(size=7)
-    k = int((s > contopt.InverseOptions().rcond * np.linalg.norm(J)).sum())
-    x1 = V[:, :k] @ ((U[:, :k].T @ r) / s[:k])  # the task's least-norm solution
-    N = V[:, k:]
-    c = N[:, 0] + 0.3 * V[:, 3] + 0.2 * V[:, 0]
-    c /= np.linalg.norm(c)
-    y0 = N.T @ (p - x1)
-    xp = x1 + N @ y0  # the posture's optimum without the constraint
-    u = c @ x1 - 0.5 if variant == "task" else 0.5 * (c @ x1 + c @ xp)
-    Nc = N.T @ c
-    ref = x1 + N @ (y0 - max(0.0, c @ xp - u) / (Nc @ Nc) * Nc)
-    stack = [
-        Inequality(c[None], [0.0], -np.inf, [u], buffer=0.1, gain=1.0),
-        Task(J, r),
-        Task(np.eye(7), p),
-    ]
-    return stack, ref
-
-
 _HQP = [s for s in _laws() if s.startswith("hqp-")]
 
 
@@ -158,7 +125,7 @@ def test_near_singular_level_under_an_active_constraint(name: str, variant: str)
     every check passed (DAQP's iteration limit at 1e-6 is its named error)."""
     solver = contopt.make_solver(name)
     for smin in (1e-4, 1e-6, 1e-8, 1e-9, 1e-10):
-        stack, ref = _constrained_near_singular(smin, variant)
+        stack, ref = constrained_near_singular(smin, variant)
         try:
             sol = solver.solve_velocity(stack)
         except contopt.SolverError:
@@ -177,7 +144,7 @@ def test_the_unrefined_answers_are_wrong_and_the_refined_ones_right() -> None:
     """The negative control: without the refinement, some backends' answers are more
     than 1 % off the optimum (and then list the level in ``inaccurate_levels``); with it,
     every answer is within 1e-6 or lists the level."""
-    stack, ref = _constrained_near_singular(1e-8, "task")
+    stack, ref = constrained_near_singular(1e-8, "task")
     off = {}
     for name in _HQP:
         for refine in (False, "auto"):

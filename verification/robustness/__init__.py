@@ -1,6 +1,6 @@
 """``contopt verify --robustness``: the hardening campaigns, their figures and report.
 
-Seven campaigns, each a function of a :class:`RobustnessConfig` returning its figures
+Eight campaigns, each a function of a :class:`RobustnessConfig` returning its figures
 (counts, rates, times) as a JSON-ready dict; every case runs in a worker process of
 :func:`~contopt.runtime.processes.run_isolated`, so that a crash or a hang in a backend is counted
 against that case only.
@@ -23,6 +23,9 @@ against that case only.
 7. :func:`soak_campaign`: one solver instance per law driven for 10^6 control steps
    (memory, re-checked answers) and a 10-minute simulation per law (no drift of its
    cycles' metrics), in this process (:mod:`.soak`).
+8. :func:`conditioning_campaign`: every law at scales from 1e-300 to 1e45 (and refused
+   at 1e100) and on near-singular stacks (smallest singular values 1e-4 to 1e-10, free
+   and under active constraints) against the exact answers (:mod:`.conditioning`).
 
 :func:`run_robustness` runs them all and writes ``robustness.json``, ``robustness.md``
 and two PNG figures in ``<out>/robustness``.
@@ -334,6 +337,31 @@ def soak_campaign(cfg: RobustnessConfig = FULL) -> dict[str, Any]:
     return soak.soak_campaign(cfg.soak_steps, cfg.soak_seconds, seed=cfg.seed)
 
 
+def conditioning_campaign(cfg: RobustnessConfig = FULL) -> dict[str, Any]:
+    """Every law at any scale and on near-singular stacks (:mod:`.conditioning`), one
+    worker case per law."""
+    from contopt.verification.robustness import conditioning as rc
+
+    names = cfg.solver_names()
+    warm_up(names)
+    outcomes, stats = _pool(rc.law_rows, [(n, cfg.seed) for n in names], cfg)
+    per_law = []
+    for name, o in zip(names, outcomes, strict=True):
+        if o.status == "done":
+            per_law.append(o.value)
+        else:  # a crash or a timeout of a law is a failing row of each part
+            why = {"law": name, "message": _failed(o)["error"]}
+            per_law.append(
+                {
+                    "scale": [{**why, "outcome": "differs"}],
+                    "singular": [{**why, "outcome": "wrong"}],
+                }
+            )
+    out = rc.summarise(per_law, stats.seconds)
+    out.update(_pool_figures(stats, cfg.workers))
+    return out
+
+
 CAMPAIGNS = {
     "malformed_inputs": malformed_campaign,
     "agreement": agreement_campaign,
@@ -342,6 +370,7 @@ CAMPAIGNS = {
     "outside_limits": outside_campaign,
     "command_line": command_line_campaign,
     "soak": soak_campaign,
+    "conditioning": conditioning_campaign,
 }
 
 

@@ -222,9 +222,54 @@ def markdown_section(d: dict[str, Any], level: int = 2) -> str:
         lines += _command_line(d["command_line"], hh)
     if "soak" in d:
         lines += _soak(d["soak"], hh)
+    if "conditioning" in d:
+        lines += _conditioning(d["conditioning"], hh)
     for fig in d.get("figures", []):
         lines += [f"![{Path(fig).stem}]({fig})", ""]
     return "\n".join(lines) + "\n"
+
+
+def _conditioning(d: dict[str, Any], hh: str) -> list[str]:
+    """Campaign 8: scales and near-singular stacks, counts per law and outcome."""
+    lines = [
+        f"{hh} 8. Scales and near-singular stacks ({_verdict(d['ok'])})",
+        "",
+        "Scales: a level's rows and target times c (the posture too for the weighted QPs, "
+        "whose levels are weighted by their scale), c from 1e-300 to 1e45 (entries below "
+        "the accepted 1e50) and 1e100 (must be refused); `equal` to 10x the law's "
+        "tolerance, `refused` a named error beyond the accepted range, `damped` the "
+        "weighted QPs' absolute damping below c = 1 (their definition). Near-singular: a "
+        "consistent 4 x 7 task of smallest singular value 1e-4 to 1e-10 over a posture "
+        "(free) and, for hqp-*, under a top inequality active at the task's level or the "
+        "posture's; `accurate` within 1e3 eps / sigma plus 10x the accuracy the answer "
+        "states (`info['accuracy']`), `listed` named in `info['inaccurate_levels']`, "
+        "`error` a named error, `wrong` silent; the weighted QPs are not lexicographic "
+        f"(`weighted`, recorded). {d['seconds']:.1f} s.",
+        "",
+        "| law | scale cases: outcomes | near-singular cases: outcomes | worst near-singular "
+        "error / its bound |",
+        "|---|---|---|---|",
+    ]
+    laws = list(dict.fromkeys(r["law"] for r in d["scale"]["rows"]))
+    for law in laws:
+        cells = []
+        for part in ("scale", "singular"):
+            rows = [r for r in d[part]["rows"] if r["law"] == law]
+            counts: dict[str, int] = {}
+            for r in rows:
+                counts[r["outcome"]] = counts.get(r["outcome"], 0) + 1
+            cells.append(", ".join(f"{k} {v}" for k, v in sorted(counts.items())))
+        ratios = [
+            r["error"] / r["bound"]
+            for r in d["singular"]["rows"]
+            if r["law"] == law and r.get("bound") and r["outcome"] != "weighted"
+        ]
+        worst = f"{max(ratios):.2g}" if ratios else "-"
+        lines.append(f"| {law} | {cells[0]} | {cells[1]} | {worst} |")
+    bad = d["scale"]["non_ok"] + d["singular"]["non_ok"]
+    for r in bad[:40]:
+        lines.append(f"- failing: {r}")
+    return lines + [""]
 
 
 def _soak(d: dict[str, Any], hh: str) -> list[str]:
