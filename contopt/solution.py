@@ -14,28 +14,6 @@ from contopt._validate import FloatArray
 class Solution:
     r"""One control step's answer.
 
-    Attributes
-    ----------
-    solver : str
-        Registered name of the solver.
-    level : str
-        ``"velocity"`` or ``"torque"``.
-    dq : ndarray (n,) or None
-        Joint velocity command (velocity level).
-    tau : ndarray (n,) or None
-        Joint torque command (torque level), ``A qdd + bias``.
-    qdd : ndarray (n,) or None
-        Joint acceleration realised by ``tau`` (torque level).
-    projectors : list of ndarray (n, n)
-        Null-space projector after each level, where the method has one (continuous,
-        pinv); at torque level they live in the mass-normalised coordinates.
-    activations : list of ndarray
-        Activations of the rows of each level as the method used them.
-    time_s : float
-        Compute time of the control law [s].
-    info : dict
-        Solver-specific details (QP iterations, residuals, ...).
-
     Accuracy, law by law (``tests/test_scale.py`` checks each on near-singular stacks,
     smallest singular values 1e-4 to 1e-10):
 
@@ -58,6 +36,29 @@ class Solution:
     * ``wqp-*``: one weighted QP, whose optimum approximates the hierarchy by the ratio of
       its weights (:mod:`contopt.solvers.wqp`); the backend's answer is checked against
       its constraints to its tolerance (and with ``check_kkt=True`` its optimality).
+
+    Attributes
+    ----------
+    solver : str
+        Registered name of the solver.
+    level : str
+        ``"velocity"`` or ``"torque"``.
+    dq : ndarray (n,) or None
+        Joint velocity command (velocity level).
+    tau : ndarray (n,) or None
+        Joint torque command (torque level), ``A qdd + bias``.
+    qdd : ndarray (n,) or None
+        Joint acceleration realised by ``tau`` (torque level).
+    projectors : list of ndarray (n, n)
+        Null-space projector after each level, where the method has one (continuous,
+        pinv); at torque level they live in the mass-normalised coordinates.
+    activations : list of ndarray
+        Activations of the rows of each level as the method used them.
+    time_s : float
+        Compute time of the control law [s].
+    info : dict
+        Solver-specific details (QP iterations, residuals, ...).
+
     """
 
     solver: str
