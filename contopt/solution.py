@@ -27,7 +27,11 @@ class Solution:
       error): that is the baseline's own defect, which contopt keeps and the reports show,
       not a numerical error; below the tolerance the direction is dropped (a rank
       decision). ``damping`` (:class:`~contopt.InverseOptions`) is the remedy the field
-      uses, available to both laws.
+      uses, available to both laws. With ``check=True`` every answer is re-checked against
+      each level's optimality condition within that accuracy
+      (:func:`~contopt.solvers.projection.optimality_ratios`, ``info["optimality"]``; a
+      failure is a :class:`~contopt.SolverError`); ``pinv`` has it at every level,
+      ``continuous`` at the levels whose activations (and those above) are binary.
     * ``hqp-*``: ``info["conditioning"]``, ``info["accuracy"]`` and
       ``info["inaccurate_levels"]`` per level (:mod:`contopt.solvers.hqp`): every level
       within the backend's tolerance times its condition number of the lexicographic

@@ -196,9 +196,13 @@ class ContinuousSolver(ProjectionSolver):
     family = "continuous"
 
     def __init__(
-        self, options: InverseOptions = DEFAULT, keep_projectors: bool = True, path: str = "auto"
+        self,
+        options: InverseOptions = DEFAULT,
+        keep_projectors: bool = True,
+        path: str = "auto",
+        check: bool = False,
     ) -> None:
-        super().__init__(options, keep_projectors)
+        super().__init__(options, keep_projectors, check)
         self.compiled = compiled.use_compiled(path, "the compiled path of the continuous law")
         self.path = path
         if self.compiled:

@@ -94,10 +94,16 @@ class PinvSolver(ProjectionSolver):
     name = "pinv"
     family = "pinv"
 
+    fractional_optimum = True  # (HJP)^+ H minimises ||H (r - J x)|| at any h
+
     def __init__(
-        self, options: InverseOptions = DEFAULT, keep_projectors: bool = True, path: str = "auto"
+        self,
+        options: InverseOptions = DEFAULT,
+        keep_projectors: bool = True,
+        path: str = "auto",
+        check: bool = False,
     ) -> None:
-        super().__init__(options, keep_projectors)
+        super().__init__(options, keep_projectors, check)
         self.compiled = compiled.use_compiled(path, "the compiled path of pinv")
         self.path = path
         if self.compiled:

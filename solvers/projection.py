@@ -19,7 +19,7 @@ from scipy.linalg.lapack import dtrtrs
 
 from contopt._validate import FloatArray, as_flag
 from contopt.compile import CompiledLevel
-from contopt.exceptions import InputError
+from contopt.exceptions import InputError, SolverError
 from contopt.flatrows import FlatRows
 from contopt.interface import StackSolver, inertia_factor
 from contopt.inverse import DEFAULT, InverseOptions, unit_exponent
@@ -46,9 +46,21 @@ class ProjectionSolver(StackSolver):
     compiled: bool = False
     scales_velocity = True
 
-    def __init__(self, options: InverseOptions = DEFAULT, keep_projectors: bool = True) -> None:
+    #: Whether the law minimises each level's activated residual (``pinv``: at any
+    #: activation; ``continuous``: only where the level's activations are binary).
+    fractional_optimum = False
+
+    def __init__(
+        self,
+        options: InverseOptions = DEFAULT,
+        keep_projectors: bool = True,
+        check: bool = False,
+    ) -> None:
         self.options = inverse_options(options)
-        self.keep_projectors = as_flag(keep_projectors, "keep_projectors")
+        #: Re-check every answer against the levels' optimality conditions
+        #: (:func:`optimality_ratios`; the general path, projectors kept).
+        self.check = as_flag(check, "check")
+        self.keep_projectors = as_flag(keep_projectors, "keep_projectors") or self.check
 
     def flat_activations(self, flat: FlatRows) -> FloatArray | None:
         """The activations the kernel takes for the rows of ``flat`` (all levels in one
@@ -60,7 +72,7 @@ class ProjectionSolver(StackSolver):
         (:class:`~contopt.flatrows.FlatRows`) and passed to the kernel in one call, with
         no compiled level built; None (the general path) without the compiled path, or
         when the kernel declines the step (see :func:`~.compiled.flat_hierarchy`)."""
-        if not self.compiled:
+        if not self.compiled or self.check:
             return None
         flat = prepared.flat_rows(compiled.rows_kernel())
         flat.fill("velocity")
@@ -84,7 +96,7 @@ class ProjectionSolver(StackSolver):
     ) -> Solution | None:
         """:meth:`prepared_velocity` at torque level: the block of rows is normalised by
         one triangular solve, ``J L^-T`` (:func:`normalise`)."""
-        if not self.compiled:
+        if not self.compiled or self.check:
             return None
         L = inertia_factor(A)
         flat = prepared.flat_rows(compiled.rows_kernel())
@@ -114,14 +126,17 @@ class ProjectionSolver(StackSolver):
         hs = self.row_activations(levels)
         Js, refs = self._in_range([lv.J for lv in levels], [lv.ref for lv in levels])
         dq, projs = self.hierarchy(Js, refs, hs)
-        return Solution(solver=self.name, level="velocity", dq=dq, projectors=projs, activations=hs)
+        sol = Solution(solver=self.name, level="velocity", dq=dq, projectors=projs, activations=hs)
+        if self.check:
+            self._recheck(sol, Js, refs, hs, dq)
+        return sol
 
     def torque(self, levels: list[CompiledLevel], L: FloatArray, bias: FloatArray) -> Solution:
         hs = self.row_activations(levels)
         Jn = normalise_all([lv.J for lv in levels], L)
         Jt, refs = self._in_range(Jn, [lv.ref for lv in levels])
         u, projs = self.hierarchy(Jt, refs, hs)
-        return Solution(
+        sol = Solution(
             solver=self.name,
             level="torque",
             tau=L @ u + bias,
@@ -129,6 +144,33 @@ class ProjectionSolver(StackSolver):
             projectors=projs,
             activations=hs,
         )
+        if self.check:
+            self._recheck(sol, Jt, refs, hs, u)
+        return sol
+
+    def _recheck(
+        self,
+        sol: Solution,
+        Js: list[FloatArray],
+        refs: list[FloatArray],
+        hs: list[FloatArray | None],
+        x: FloatArray,
+    ) -> None:
+        """``info["optimality"]`` of :func:`optimality_ratios`; a ratio above 1 is a
+        :class:`~contopt.SolverError` (the answer is not the law's)."""
+        ratios = optimality_ratios(
+            Js, refs, hs, x, sol.projectors, self.options, self.fractional_optimum
+        )
+        sol.info["optimality"] = ratios
+        bad = [i for i, r in enumerate(ratios) if r is not None and not r <= 1.0]
+        if bad:
+            i = bad[0]
+            raise SolverError(
+                f"{self.name}: level {i}: the normal-equation residual of its activated rows "
+                f"in the freedom the levels above leave is {ratios[i]:.3g} times its bound: "
+                "not the law's answer (a numerical failure)",
+                result={"x": x, "optimality": ratios},
+            )
 
     def _in_range(
         self, Js: list[FloatArray], refs: list[FloatArray]
@@ -160,6 +202,85 @@ class ProjectionSolver(StackSolver):
 
 # squared Frobenius norms inside which a level is left as it is (norms of 2^-64 to 2^64)
 _LOW2, _HIGH2 = 2.0**-128, 2.0**128
+
+
+#: Factor of the round-off term of :func:`optimality_ratios`' bound.
+RECHECK_FACTOR = 1e3
+
+
+def optimality_ratios(
+    Js: list[FloatArray],
+    refs: list[FloatArray],
+    hs: list[FloatArray | None],
+    x: FloatArray,
+    projectors: list[FloatArray],
+    options: InverseOptions,
+    fractional: bool,
+) -> list[float | None]:
+    r"""Each level's optimality condition at the answer ``x``, as a ratio to its bound.
+
+    Level :math:`i` of the recursion (eq. (6)) minimises its activated residual
+    :math:`\|H_i(J_i x - r_i)\|` over the freedom :math:`P_{i-1}` the levels above leave,
+    and the levels below move :math:`x` only within :math:`P_i`; so at the answer
+
+    .. math::
+
+        g_i = P_{i-1} J_i^\top H_i^2 (J_i x - r_i) = 0
+
+    up to round-off and to the directions dropped by the rank decisions (singular values
+    below ``rcond * ||J_i||_F``, in which the levels below may still move). The bound is
+    the accuracy the laws state, :math:`\epsilon\kappa_i` per level
+    (:class:`~contopt.Solution`):
+    :math:`\|J_i\|_F\,(c\,\epsilon\,\kappa_i(\|J_i\|_F\|x\| + \|r_i\|) +
+    \text{rcond}\,\|J_i\|_F\|x\|)` with :math:`c` = :data:`RECHECK_FACTOR` and
+    :math:`\kappa_i` the condition number of :math:`H_iJ_iP_{i-1}` at the law's rank (an
+    SVD per level: the check is an option). The laws apply each level's inverse as one
+    matrix (the continuous law's is a mixture of them), whose product with the error
+    carries round-off of :math:`\epsilon\|r\|/\sigma_{min}` in every direction, hence
+    the :math:`\kappa_i`: a top task of :math:`\sigma_{min} = 10^{-8}` is met to a
+    residual of 1e-9. A wrong answer, such as the top-task residual of 1.6e9 that
+    ``pinv`` once left at a singular value of 1e-7, exceeds the bound by orders of
+    magnitude.
+
+    None for a level that has no such condition: with ``fractional=False`` (the
+    continuous law), a level with a fractional activation and every level below it (its
+    answer is the mixture of eq. (11), not a least squares, and the projector it passes
+    down is a mixture, not the orthogonal one of the condition); a damped law (its
+    increments trade the residual for :math:`\lambda^2\|\Delta\|^2`).
+    """
+    eps = float(np.finfo(float).eps)
+    nx = float(np.linalg.norm(x))
+    out: list[float | None] = []
+    P_prev: FloatArray | None = None
+    mixed = False  # a level above had a fractional activation (continuous law)
+    for i, (J, r, h) in enumerate(zip(Js, refs, hs, strict=True)):
+        P = projectors[i] if i < len(projectors) else None
+        binary = h is None or bool(np.all((h == 0.0) | (h == 1.0)))
+        mixed = mixed or not (binary or fractional)
+        if options.damping > 0.0 or mixed or J.shape[0] == 0:
+            out.append(None)
+        else:
+            res = J @ x - r
+            if h is not None:
+                res = h * (h * res)
+            g = J.T @ res
+            if P_prev is not None:
+                g = P_prev @ g
+            nJ = float(np.linalg.norm(J))
+            M = J if h is None else h[:, None] * J
+            if P_prev is not None:
+                M = M @ P_prev
+            sv = np.linalg.svd(M, compute_uv=False)
+            kept = sv[sv > options.rcond * nJ]
+            kappa = float(kept[0] / kept[-1]) if kept.size else 1.0
+            bound = nJ * (
+                RECHECK_FACTOR * eps * kappa * (nJ * nx + float(np.linalg.norm(r)))
+                + options.rcond * nJ * nx
+            )
+            ng = float(np.linalg.norm(g))
+            out.append(ng / bound if bound > 0.0 else (0.0 if ng == 0.0 else np.inf))
+        P_prev = P
+    return out
 
 
 def inverse_options(options: Any) -> InverseOptions:

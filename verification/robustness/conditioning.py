@@ -24,6 +24,8 @@ lexicographic optimum (rank decisions at ``rcond * ||J||_F`` included). Outcomes
 ``accurate`` (within ``1e3 eps / sigma`` plus ten times the accuracy the answer states,
 ``Solution.info["accuracy"]``), ``listed`` (wider, but the level is named in
 ``info["inaccurate_levels"]``), ``error`` (a named contopt error), ``wrong`` (silent).
+The projection laws run with their re-check on (``check=True``: each level's
+optimality condition within ``eps * kappa``).
 The weighted QPs are not lexicographic: their answers are recorded, not judged.
 """
 
@@ -126,8 +128,16 @@ def constrained_near_singular(sigma: float, variant: str, seed: int = 1) -> tupl
     return stack, ref
 
 
+def _solver(name: str) -> Any:
+    """The law with its re-checks on (``check=True`` for the projection laws; the QP
+    laws check every answer anyway)."""
+    if name in ("continuous", "pinv"):
+        return contopt.make_solver(name, check=True)
+    return contopt.make_solver(name)
+
+
 def _scale_rows(name: str, seed: int) -> list[dict[str, Any]]:
-    solver = contopt.make_solver(name)
+    solver = _solver(name)
     tol = max(1e-12, 10.0 * getattr(solver, "tol", 0.0))
     rows = []
     for case, make in _scale_stacks(seed, whole=name.startswith("wqp-")).items():
@@ -154,7 +164,7 @@ def _scale_rows(name: str, seed: int) -> list[dict[str, Any]]:
 
 
 def _singular_rows(name: str, seed: int) -> list[dict[str, Any]]:
-    solver = contopt.make_solver(name)
+    solver = _solver(name)
     variants = ["free"] + (["task", "posture"] if name.startswith("hqp-") else [])
     rows = []
     for variant in variants:

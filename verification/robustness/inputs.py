@@ -531,6 +531,9 @@ def _option_probes(name: str) -> list[Probe]:
     if not _qp(name):
         for opt in ("fast", None, {"rcond": 1e-10}):
             p("options", f"options={opt!r}", options=opt)
+        for flag in ("yes", 1, None):  # flags are bools, not truthy values
+            p("check", f"check={flag!r}", check=flag)
+            p("keep_projectors", f"keep_projectors={flag!r}", keep_projectors=flag)
         return out
     for tol in (float("nan"), -1.0, 0.0, float("inf"), "1e-6"):
         p("tolerance", f"tolerance {tol!r}", tolerance=tol)
@@ -539,6 +542,8 @@ def _option_probes(name: str) -> list[Probe]:
     if name.startswith("hqp-"):
         p("rcond", "rcond NaN", rcond=float("nan"))
         p("margin", "margin -1", margin=-1.0)
+        for flag in ("yes", 1, None):
+            p("refine", f"refine={flag!r}", refine=flag)
     else:
         for lr in (0.0, float("nan"), -1e-4):
             p("level_ratio", f"level_ratio {lr!r}", level_ratio=lr)
