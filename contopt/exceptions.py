@@ -24,6 +24,11 @@ class InputError(ContoptError, ValueError):
             msg += f", got {got}"
         super().__init__(msg)
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        # rebuilt from the constructor's arguments (``args`` holds the message only), so
+        # that the error crosses a process pool's pipe
+        return (type(self), (self.argument, self.expected, self.got))
+
 
 class ArgumentError(InputError, TypeError):
     """A call does not match a public signature (an argument missing, unknown or in
@@ -81,6 +86,10 @@ class MissingDependency(ContoptError, ImportError):
     extra of contopt that installs it."""
 
     def __init__(self, what: str, module: str, extra: str) -> None:
+        self.what = what
         self.module = module
         self.extra = extra
         super().__init__(f"{what} needs {module}: pip install contopt[{extra}]")
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.what, self.module, self.extra))

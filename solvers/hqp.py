@@ -79,10 +79,13 @@ the level was solved exactly, by least squares or refined, ``tolerance`` :math:`
 where the backend's answer stands) and ``inaccurate_levels`` (the ill-conditioned levels
 whose refinement failed or was turned off: the answer is what the backend could give,
 named, not silent). So the guarantee of ``hqp-*`` is: every level within the backend's
-tolerance :math:`\times\,\kappa` of the lexicographic optimum, and within
+tolerance :math:`\times\,\kappa` of the lexicographic optimum, and within about
 :math:`\epsilon\kappa` on every level of :math:`\kappa > 10^3` not listed in
-``inaccurate_levels``. Refinement costs about 0.15 ms per refined level (two SVDs and
-an NNLS); a well-conditioned level does not pay it.
+``inaccurate_levels`` (``accuracy`` states that figure; a refined level also carries
+the rank decisions of its active set, singular values below ``rcond`` relative, and a
+constraint within the backend's tolerance of its bound is taken as active).
+Refinement costs about 0.15 ms per refined level (two SVDs and an NNLS); a
+well-conditioned level does not pay it.
 A singular value below ``rcond * ||E_i||_F`` is a rank decision, not an accuracy
 loss: that direction is treated as singular, as by ``pinv``.
 
@@ -161,7 +164,7 @@ class HqpSolver(QPStackSolver):
         **settings: Any,
     ) -> None:
         super().__init__(tolerance, **settings)
-        if not (isinstance(refine, bool) or refine == "auto"):  # 1 == True: not a flag
+        if not (isinstance(refine, bool) or (isinstance(refine, str) and refine == "auto")):
             raise InputError("refine", '"auto", True or False', repr(refine))
         #: When a backend's answer to a task level is refined (:func:`.qp.polish`).
         self.refine = refine

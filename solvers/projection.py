@@ -231,8 +231,10 @@ def optimality_ratios(
     below ``rcond * ||J_i||_F``, in which the levels below may still move). The bound is
     the accuracy the laws state, :math:`\epsilon\kappa_i` per level
     (:class:`~contopt.Solution`):
-    :math:`\|J_i\|_F\,(c\,\epsilon\,\kappa_i(\|J_i\|_F\|x\| + \|r_i\|) +
-    \text{rcond}\,\|J_i\|_F\|x\|)` with :math:`c` = :data:`RECHECK_FACTOR` and
+    :math:`\|J_i\|_F\,(c\,\epsilon\,\kappa_i + \text{rcond})(\|J_i\|_F\|x\| +
+    \|r_i\|)` with :math:`c` = :data:`RECHECK_FACTOR` (the rank term: along a dropped
+    direction of singular value below ``rcond * ||J_i||_F`` the gradient is that singular
+    value times the residual, bounded by :math:`\|J_i\|\|x\| + \|r_i\|`) and
     :math:`\kappa_i` the condition number of :math:`H_iJ_iP_{i-1}` at the law's rank (an
     SVD per level: the check is an option). The laws apply each level's inverse as one
     matrix (the continuous law's is a mixture of them), whose product with the error
@@ -273,10 +275,8 @@ def optimality_ratios(
             sv = np.linalg.svd(M, compute_uv=False)
             kept = sv[sv > options.rcond * nJ]
             kappa = float(kept[0] / kept[-1]) if kept.size else 1.0
-            bound = nJ * (
-                RECHECK_FACTOR * eps * kappa * (nJ * nx + float(np.linalg.norm(r)))
-                + options.rcond * nJ * nx
-            )
+            scale = nJ * nx + float(np.linalg.norm(r))
+            bound = nJ * (RECHECK_FACTOR * eps * kappa + options.rcond) * scale
             ng = float(np.linalg.norm(g))
             out.append(ng / bound if bound > 0.0 else (0.0 if ng == 0.0 else np.inf))
         P_prev = P

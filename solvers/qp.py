@@ -157,6 +157,18 @@ def diagnose(what: str, level: int | None, qp: LevelQP, result: Any, reason: str
     return SolverError(f"{what}: {reason}", problem=problem, result=result)
 
 
+def active_rows(qp: LevelQP, z: FloatArray, tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """Masks of the inequality rows of ``K`` at their lower / upper bound at ``z``
+    (within ``tol`` relative to ``1 + |K z|_inf``); the equality rows are in neither."""
+    Kz = qp.K @ z
+    scale = 1.0 + np.abs(Kz).max(initial=0.0)
+    with np.errstate(invalid="ignore"):
+        lo = (Kz - qp.kl) <= tol * scale
+        up = (qp.ku - Kz) <= tol * scale
+    lo[: qp.meq] = up[: qp.meq] = False
+    return lo, up
+
+
 def kkt_error(qp: LevelQP, z: FloatArray, tol: float) -> float:
     r"""Stationarity error of ``z``, relative to ``1 + |H z|_inf + |g|_inf``.
 
@@ -170,12 +182,7 @@ def kkt_error(qp: LevelQP, z: FloatArray, tol: float) -> float:
     H, g = quadratic(qp)
     Hz = H @ z
     r = Hz + g
-    Kz = qp.K @ z
-    scale = 1.0 + np.abs(Kz).max(initial=0.0)
-    with np.errstate(invalid="ignore"):
-        lo = (Kz - qp.kl) <= tol * scale
-        up = (qp.ku - Kz) <= tol * scale
-    lo[: qp.meq] = up[: qp.meq] = False
+    lo, up = active_rows(qp, z, tol)
     eq = qp.K[: qp.meq]
     M = np.vstack([eq, -eq, qp.K[lo], -qp.K[up]]).T
     if M.shape[1]:
@@ -218,13 +225,8 @@ def polish(
     set) None and the backend's point stands.
     """
     F, f, K = qp.F, qp.f, qp.K
-    Kz = K @ z
-    scale = 1.0 + np.abs(Kz).max(initial=0.0)
-    with np.errstate(invalid="ignore"):
-        lo = (Kz - qp.kl) <= tol * scale
-        up = (qp.ku - Kz) <= tol * scale
-    lo[: qp.meq] = True
-    up[: qp.meq] = False
+    lo, up = active_rows(qp, z, tol)
+    lo[: qp.meq] = True  # the equality rows, held with their (equal) lower bounds
     for _ in range(max_rounds):
         A = np.vstack([K[lo], K[up]])
         b = np.concatenate([qp.kl[lo], qp.ku[up]])

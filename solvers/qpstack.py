@@ -234,9 +234,13 @@ class QPStackSolver(StackSolver):
         backend refuses is an :class:`InputError` when the solver is built, not a
         :class:`SolverError` at the first step that calls the backend (most backends
         check their settings' names only then, and a stack whose levels are all solved
-        without them would never tell)."""
+        without them would never tell). It costs about a millisecond (cvxpy: ten) when
+        settings are given, once per solver built; ``contopt.solve_velocity(...,
+        **options)`` builds one per call, a loop should build its solver once."""
+        # min (z - 2)^2 on [-1, 1]: the bound active at the optimum (a QP with nothing
+        # to polish makes OSQP print "Polishing not needed" with polish=True)
         one, none = np.ones((1, 1)), np.zeros((0, 1))
-        qp = make_qp(one, np.array([0.5]), none, np.zeros(0), one, -one[0], one[0])
+        qp = make_qp(one, np.array([2.0]), none, np.zeros(0), one, -one[0], one[0])
         try:
             self.backend.solve(("settings",), qp, False)
         except Exception as exc:

@@ -99,3 +99,21 @@ def test_a_checked_prepared_stack_gives_the_compiled_answer(name: str) -> None:
 def test_check_is_a_flag() -> None:
     with pytest.raises(contopt.InputError, match="check"):
         contopt.make_solver("pinv", check="yes")
+
+
+@pytest.mark.parametrize("name", LAWS)
+def test_a_rank_decision_is_not_a_failure(name: str) -> None:
+    """A direction dropped by the rank decision keeps a gradient of its singular value
+    times the residual, which grows with the residual (not only with the answer): such
+    answers are the law's and pass (they raised before the rank term held ||r||)."""
+    solver = contopt.make_solver(name, check=True)
+    tiny = [Task(np.diag([1.0, 5e-11]), [0.0, 1.0])]
+    a = np.r_[1.0, 2.0, 0.5, np.zeros(4)]
+    d = np.r_[0.0, 0.3, -1.0, 1.0, np.zeros(3)]
+    close = [
+        Task(np.vstack([a, a + 1e-11 * d]), [1.0, -1.0]),
+        Task(np.eye(7), 1e-3 * np.ones(7)),
+    ]
+    for stack in (tiny, close):
+        ratios = solver.solve_velocity(stack).info["optimality"]
+        assert all(r is not None and r <= 1.0 for r in ratios), ratios

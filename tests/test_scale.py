@@ -140,6 +140,24 @@ def test_near_singular_level_under_an_active_constraint(name: str, variant: str)
         assert kappa == pytest.approx(1.0 / smin if smin > 1e-10 else 10.0, rel=1e-6)
 
 
+@pytest.mark.parametrize("name", _HQP)
+def test_the_refinement_makes_the_near_singular_level_exact(name: str) -> None:
+    """Where the near-singular level needs the backend (its least-norm solution violates
+    the constraint above), the answer is refined, no level is listed as inaccurate, and
+    it is the optimum to 1e3 eps / sigma (plus ten times the posture level's stated
+    accuracy: that level is the backend's, well conditioned). Fails if the refinement
+    does not take place or does not work."""
+    solver = contopt.make_solver(name)
+    for smin in (1e-4, 1e-6, 1e-8, 1e-9):
+        stack, ref = constrained_near_singular(smin, "task")
+        sol = solver.solve_velocity(stack)
+        assert sol.info["status"][1] == "refined", (smin, sol.info["status"])
+        assert sol.info["inaccurate_levels"] == []
+        err = float(np.linalg.norm(sol.dq - ref) / np.linalg.norm(ref))
+        bound = 1e3 * np.finfo(float).eps / smin + 10.0 * (sol.info["accuracy"][2] or 0.0)
+        assert err <= bound, (smin, err, bound)
+
+
 def test_the_unrefined_answers_are_wrong_and_the_refined_ones_right() -> None:
     """The negative control: without the refinement, some backends' answers are more
     than 1 % off the optimum (and then list the level in ``inaccurate_levels``); with it,

@@ -70,3 +70,24 @@ def test_every_signature_probe_of_the_campaign_is_a_contopt_error() -> None:
     for i, p in enumerate(probes):
         out = ri.classify(p.build(np.random.default_rng(i)))
         assert out["outcome"] == "contopt", (p.entry, p.defect, out)
+
+
+def test_every_error_crosses_a_process_pipe() -> None:
+    """contopt's errors pickle and unpickle (a process pool sends them back to its
+    parent); those with constructor arguments of their own rebuild from them."""
+    import pickle
+
+    from contopt.exceptions import InfeasibleProblem, MissingDependency, SolverError
+
+    with pytest.raises(ArgumentError) as info:
+        Task(J)
+    errors = [
+        info.value,
+        InputError("J", "a matrix", "3"),
+        SolverError("failed", problem={"a": 1}),
+        InfeasibleProblem("no point", level=2),
+        MissingDependency("the report", "matplotlib", "report"),
+    ]
+    for err in errors:
+        back = pickle.loads(pickle.dumps(err))
+        assert type(back) is type(err) and str(back) == str(err)

@@ -32,7 +32,7 @@ The weighted QPs are not lexicographic: their answers are recorded, not judged.
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -73,10 +73,20 @@ def _scale_stacks(seed: int, whole: bool) -> dict[str, Any]:
     }
 
 
-def free_near_singular(sigma: float, seed: int = 1) -> tuple[list[Any], Any]:
-    """A consistent 4 x 7 top task of smallest singular value ``sigma`` over a posture,
-    and the lexicographic optimum (the task's least-norm solution, then the posture in
-    its null space; singular values at the rank tolerance dropped)."""
+class _NearSingular(NamedTuple):
+    """A consistent 4 x 7 task ``J x = r`` of smallest singular value ``sigma``, a posture
+    target ``p``, the task's least-norm solution ``x1`` at the laws' rank, the orthonormal
+    basis ``N`` of the freedom it leaves and the right singular vectors ``V``."""
+
+    J: Any
+    r: Any
+    p: Any
+    x1: Any
+    N: Any
+    V: Any
+
+
+def _near_singular(sigma: float, seed: int) -> _NearSingular:
     rng = np.random.default_rng(seed)
     U, _ = np.linalg.qr(rng.normal(size=(4, 4)))
     V, _ = np.linalg.qr(rng.normal(size=(7, 7)))
@@ -84,38 +94,34 @@ def free_near_singular(sigma: float, seed: int = 1) -> tuple[list[Any], Any]:
     J = U @ np.diag(s) @ V[:, :4].T
     r = J @ rng.normal(size=7)
     p = rng.normal(size=7)
+    # singular values at or below the rank tolerance are every law's rank decision
     k = int((s > contopt.InverseOptions().rcond * np.linalg.norm(J)).sum())
     x1 = V[:, :k] @ ((U[:, :k].T @ r) / s[:k])
-    N = V[:, k:]
-    return [Task(J, r), Task(np.eye(7), p)], x1 + N @ (N.T @ (p - x1))
+    return _NearSingular(J, r, p, x1, V[:, k:], V)
+
+
+def free_near_singular(sigma: float, seed: int = 1) -> tuple[list[Any], Any]:
+    """The task of :func:`_near_singular` on top of a posture, and the lexicographic
+    optimum (the task's least-norm solution, then the posture in its null space)."""
+    t = _near_singular(sigma, seed)
+    return [Task(t.J, t.r), Task(np.eye(7), t.p)], t.x1 + t.N @ (t.N.T @ (t.p - t.x1))
 
 
 def constrained_near_singular(sigma: float, variant: str, seed: int = 1) -> tuple[list, Any]:
-    """A consistent 4 x 7 task of smallest singular value ``sigma`` under a top inequality
-    ``c dq <= u`` and over a posture, and its lexicographic optimum. ``variant``:
-    ``"task"``, ``dq = 0`` meets ``c`` and the task's least-norm solution does not (the
-    near-singular level is solved by a QP backend, the constraint active there);
-    ``"posture"``, the task's solution meets it and the posture's does not.
-    Singular values at or below the rank tolerance (``rcond * ||J||_F``) are the rank
-    decision of every law: the reference drops them too."""
-    rng = np.random.default_rng(seed)
-    U, _ = np.linalg.qr(rng.normal(size=(4, 4)))
-    V, _ = np.linalg.qr(rng.normal(size=(7, 7)))
-    s = np.array([1.0, 0.5, 0.1, sigma])
-    J = U @ np.diag(s) @ V[:, :4].T
-    r = J @ rng.normal(size=7)
-    p = rng.normal(size=7)
-    k = int((s > contopt.InverseOptions().rcond * np.linalg.norm(J)).sum())
-    x1 = V[:, :k] @ ((U[:, :k].T @ r) / s[:k])  # the task's least-norm solution
-    N = V[:, k:]
+    """The task of :func:`_near_singular` under a top inequality ``c dq <= u`` and over a
+    posture, and its lexicographic optimum. ``variant``: ``"task"``, ``dq = 0`` meets
+    ``c`` and the task's least-norm solution does not (the near-singular level is solved
+    by a QP backend, the constraint active there); ``"posture"``, the task's solution
+    meets it and the posture's does not."""
+    J, r, p, x1, N, V = _near_singular(sigma, seed)
     c = N[:, 0] + 0.3 * V[:, 3] + 0.2 * V[:, 0]
     c /= np.linalg.norm(c)
     y0 = N.T @ (p - x1)
     xp = x1 + N @ y0  # the posture's optimum without the constraint
-    if variant == "task":  # dq = 0 meets c (the top level is met), x1 does not
+    if variant == "task":
         c = c * np.sign(c @ x1)
         u = 0.5 * (c @ x1)
-    else:  # x1 meets c, the posture's optimum does not
+    else:
         c = c * np.sign(c @ (xp - x1))
         u = c @ x1 + 0.5 * (c @ (xp - x1))
     Nc = N.T @ c
@@ -187,10 +193,10 @@ def _singular_rows(name: str, seed: int) -> list[dict[str, Any]]:
             row["error"], row["bound"] = err, bound
             if name.startswith("wqp-"):
                 row["outcome"] = "weighted"
+            elif sol.info.get("inaccurate_levels"):  # named, whatever its error
+                row["outcome"] = "listed"
             elif err <= bound:
                 row["outcome"] = "accurate"
-            elif sol.info.get("inaccurate_levels"):
-                row["outcome"] = "listed"
             else:
                 row["outcome"] = "wrong"
             rows.append(row)
