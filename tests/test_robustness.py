@@ -197,6 +197,7 @@ def test_verify_report_has_a_robustness_section(
         backends=("proxqp",),
         soak_steps=1000,
         soak_seconds=0.0,
+        cli_full=False,
     )
     full = rb.run_robustness
     monkeypatch.setattr(runner, "cases", lambda: [])

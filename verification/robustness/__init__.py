@@ -65,6 +65,8 @@ class RobustnessConfig:
     #: law (0: no simulation).
     soak_steps: int = 1_000_000
     soak_seconds: float = 600.0
+    #: The command-line campaign's whole catalogue (False: one case of each class).
+    cli_full: bool = True
 
     def solver_names(self) -> list[str]:
         return list(self.solvers) if self.solvers is not None else contopt.available_solvers()
@@ -326,7 +328,7 @@ def command_line_campaign(cfg: RobustnessConfig = FULL) -> dict[str, Any]:
     """The command line in real subprocesses (:mod:`.cli`)."""
     from contopt.verification.robustness.cli import cli_campaign
 
-    return cli_campaign(full=True, timeout_s=max(cfg.timeout_s, 120.0))
+    return cli_campaign(full=cfg.cli_full, timeout_s=max(cfg.timeout_s, 120.0))
 
 
 def soak_campaign(cfg: RobustnessConfig = FULL) -> dict[str, Any]:
