@@ -11,10 +11,14 @@ from contopt.exceptions import InputError
 
 FloatArray = NDArray[np.float64]
 
-#: Largest magnitude accepted for the entries of a matrix or vector argument. The
-#: operators form Gram matrices and products of their diagonals (fourth powers of the
-#: entries), which overflow past about 1e76 and then give wrong answers without a
-#: warning; 1e50 leaves room for any physical unit.
+#: Largest magnitude accepted for the entries of a matrix or vector argument (a named
+#: InputError above). The undamped operators and laws bring each level into range by a
+#: power of two before factorising and are homogeneous far beyond it (measured with the
+#: limit lifted: to 1e300 for the operators, continuous, pinv and hqp-*, plain, prepared
+#: and at torque level); the damped inverses form products of squared entries, which
+#: overflow past about 1e150, and the weighted QPs' costs are sums of squares (past
+#: about 1e154 their residuals are not finite, a named error). 1e50 leaves room for any
+#: physical unit and keeps every path exact.
 MAX_MAGNITUDE = 1e50
 
 
