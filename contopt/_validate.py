@@ -12,14 +12,13 @@ from contopt.exceptions import InputError
 FloatArray = NDArray[np.float64]
 
 #: Largest magnitude accepted for the entries of a matrix or vector argument (a named
-#: InputError above). The undamped operators and laws bring each level into range by a
-#: power of two before factorising and are homogeneous far beyond it (measured with the
-#: limit lifted: to 1e300 for the operators, continuous, pinv and hqp-*, plain, prepared
-#: and at torque level); the damped inverses form products of squared entries, which
-#: overflow past about 1e150, and the weighted QPs' costs are sums of squares (past
-#: about 1e154 their residuals are not finite, a named error). 1e50 leaves room for any
-#: physical unit and keeps every path exact.
-MAX_MAGNITUDE = 1e50
+#: InputError above). Every operator and law brings each level into range by a power of
+#: two before it factorises (the damped ones with the damping scaled alike, the weighted
+#: QPs' residuals evaluated on normalised rows) and is homogeneous up to it
+#: (``tests/test_scale.py``, ``tests/test_operators.py``, robustness campaign 8); 1e300
+#: leaves a margin below the largest double (1.8e308) for the sums and differences of
+#: entries (a bound minus a value, a sum of a few entries) that are formed unscaled.
+MAX_MAGNITUDE = 1e300
 
 
 def _describe(a: np.ndarray) -> str:

@@ -51,6 +51,7 @@ least-squares) inverse; at binary h it equals :math:`(HJ)^\top(HJJ^\top H +
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import numbers
 from dataclasses import dataclass
@@ -136,7 +137,8 @@ def _filtered(s: FloatArray, tol: float, damping: float) -> FloatArray:
     """The inverse's singular values: ``1/s`` (or ``s / (s^2 + damping^2)``), 0 at or
     below ``tol``."""
     if damping > 0.0:
-        return np.where(s > tol, s / (s * s + damping * damping), 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):  # 0 / 0 where s = 0: masked
+            return np.where(s > tol, s / (s * s + damping * damping), 0.0)
     with np.errstate(divide="ignore"):
         return np.where(s > tol, 1.0 / np.where(s > tol, s, 1.0), 0.0)
 
@@ -704,20 +706,33 @@ def unit_exponent(top: float) -> int:
     return -int(np.frexp(top)[1])
 
 
-def _scaled(M: FloatArray, damping: float) -> tuple[FloatArray, int]:
-    r"""``(2^k M, k)`` with the power of two ``k`` that brings ``max |M|`` into [0.5, 1)
-    (``k = 0`` for a zero matrix or with damping).
+def _scaled(M: FloatArray, opts: InverseOptions) -> tuple[FloatArray, int, InverseOptions]:
+    r"""``(2^k M, k, opts')`` with the power of two ``k`` that brings ``max |M|`` into
+    [0.5, 1) (``k = 0`` for a zero matrix).
 
     The undamped inverses are homogeneous, :math:`(cJ)^{H\oplus} = J^{H\oplus}/c`, and the
     projectors invariant; factorising ``2^k M`` and scaling the inverse back by ``2^k``
     is exact (powers of two) and keeps every intermediate away from overflow and
     underflow, so the operators hold over the whole double range (without it the
     squared norms underflow below about 1e-154). The damped inverse is not homogeneous
-    (``damping`` has the units of ``J``): it is computed as given."""
-    if damping > 0.0 or M.size == 0:
-        return M, 0
-    k = unit_exponent(float(np.abs(M).max()))
-    return (np.ldexp(M, k) if k else M), k
+    (``damping`` has the units of ``J``), but
+    :math:`X_\lambda(J) = c\,X_{c\lambda}(cJ)` (each singular value's filter
+    :math:`s / (s^2 + \lambda^2)`), so it is computed on ``2^k M`` with the damping
+    ``2^k lambda`` (``opts'``; the damped projector likewise): its squares overflowed
+    past entries of about 1e150, and entries of 1e-200 under a damping of 1e-10 gave 0
+    for an inverse of 1e-180. With damping, ``k`` brings the larger of ``max |M|`` and
+    ``lambda`` to about 1."""
+    if M.size == 0:
+        return M, 0, opts
+    # the larger of the rows and the damping brought to about 1: the smaller one's
+    # squares may underflow, negligibly beside the larger's
+    k = unit_exponent(max(float(np.abs(M).max()), opts.damping))
+    if k == 0:
+        return M, 0, opts
+    if opts.damping > 0.0:
+        lam = math.ldexp(opts.damping, max(k, -1074 - math.frexp(opts.damping)[1]))
+        opts = dataclasses.replace(opts, damping=max(lam, 5e-324))  # never 0 (undamped)
+    return np.ldexp(M, k), k, opts
 
 
 def _unscaled(X: FloatArray, k: int, argument: str) -> FloatArray:
@@ -775,7 +790,7 @@ def continuous_inverse(
     Jm = as_matrix(J, "J")
     hv = as_activation(h, "h", Jm.shape[0])
     opts = _options(rcond, damping, max_subsets)  # checks damping before its use
-    Js, k = _scaled(Jm, opts.damping)
+    Js, k, opts = _scaled(Jm, opts)
     X, _ = activated_inverse(Js, hv, None, opts, want_proj=False)
     return _unscaled(X, k, "J")
 
@@ -805,7 +820,7 @@ def continuous_inverse_left(
     Qm = as_matrix(Q, "Q")
     _, U, sigma = as_symmetric_activation(W, "W", Qm.shape[0], sym_tol, eig_tol)
     opts = _options(rcond, damping, max_subsets)
-    Qm, k = _scaled(Qm, opts.damping)
+    Qm, k, opts = _scaled(Qm, opts)
     scale = float(np.linalg.norm(Qm))
     if U is None:
         X, _ = activated_inverse(Qm, sigma, None, opts, scale=scale, want_proj=False)
@@ -839,7 +854,7 @@ def continuous_inverse_right(
     Jm = as_matrix(J, "J")
     _, U, sigma = as_symmetric_activation(W, "W", Jm.shape[1], sym_tol, eig_tol)
     opts = _options(rcond, damping, max_subsets)
-    Jm, k = _scaled(Jm, opts.damping)
+    Jm, k, opts = _scaled(Jm, opts)
     scale = float(np.linalg.norm(Jm))
     if U is None:
         X, _ = activated_inverse(Jm, None, sigma, opts, scale=scale, want_proj=False)
@@ -867,7 +882,7 @@ def null_space_projector(
     Jm = as_matrix(J, "J")
     hv = as_activation(h, "h", Jm.shape[0])
     opts = _options(rcond, damping, None)
-    Jm, _ = _scaled(Jm, opts.damping)  # the projector is scale-invariant: on 2^k J
+    Jm, _, opts = _scaled(Jm, opts)  # the projector is scale-invariant: on 2^k J
     if opts.damping == 0.0:
         return _projector_mixture(Jm, hv, opts)
     X, _ = activated_inverse(Jm, hv, None, opts, want_proj=False)

@@ -148,10 +148,11 @@ def flat_hierarchy(
     """The kernel on the rows of a prepared stack in one block (``J``: ``flat.J``, or
     its mass-normalised form; ``h``: ``flat.h``, or the law's activations of those rows):
     ``(dq, projectors)``, or None when the step needs the
-    general path -- more than ``max_subsets`` subsets, a LAPACK failure, or (undamped)
-    a level whose squared norm lies outside [2^-128, 2^128], which
-    ``ProjectionSolver._in_range`` scales."""
-    key = (opts.max_subsets, bool(keep_projectors), opts.damping == 0.0)
+    general path -- more than ``max_subsets`` subsets, a LAPACK failure, or a level whose
+    squared norm lies outside [2^-128, 2^128], which ``ProjectionSolver._in_range``
+    scales (damped levels too: the kernel took them as they were, and a damped prepared
+    stack of rows of 1e200 came out wrong by 0.9 without an error)."""
+    key = (opts.max_subsets, bool(keep_projectors), True)
     layout = flat.layouts.get(key)
     if layout is None:
         layout = flat.layouts[key] = np.array(

@@ -109,21 +109,24 @@ def continuous_hierarchy(
     hs: list[FloatArray | None],
     opts: InverseOptions = DEFAULT,
     keep_projectors: bool = True,
+    level_opts: list[InverseOptions] | None = None,
 ) -> tuple[FloatArray, list[FloatArray]]:
     r"""Kinematic continuous hierarchy: returns ``dq`` and the projector after each level.
 
     While the projector is diagonal (joint limits on top: it is ``diag(1 - h)``) the
     columns are activated directly; once it is not, by its eigen-decomposition
-    :math:`P = U\Sigma U^\top` (eq. (14)).
+    :math:`P = U\Sigma U^\top` (eq. (14)). ``level_opts``: each level's options (the
+    damping of a level scaled into range), default ``opts`` for all.
     """
     n = Js[0].shape[1]
     exact = opts if opts.damping == 0.0 else dataclasses.replace(opts, damping=0.0)
-    shrink = 1.0 / (1.0 + opts.damping * opts.damping)
     dq = np.zeros(n)
     diag: FloatArray | None = np.ones(n)  # P as a diagonal while it is one
     P: FloatArray | None = None
     projectors: list[FloatArray] = []
-    for J, ref, h in zip(Js, refs, hs, strict=True):
+    each = level_opts if level_opts is not None else [opts] * len(Js)
+    for J, ref, h, opts in zip(Js, refs, hs, each, strict=True):
+        shrink = 1.0 / (1.0 + opts.damping * opts.damping)
         resid = ref - J @ dq
         scale = frobenius(J)
         if diag is not None:
@@ -209,8 +212,16 @@ class ContinuousSolver(ProjectionSolver):
             compiled.warm_up()  # compiles (or loads) the kernels now, not in the loop
 
     def hierarchy(
-        self, Js: list[FloatArray], refs: list[FloatArray], hs: list[FloatArray | None]
+        self,
+        Js: list[FloatArray],
+        refs: list[FloatArray],
+        hs: list[FloatArray | None],
+        level_opts: list[InverseOptions] | None = None,
     ) -> tuple[FloatArray, list[FloatArray]]:
+        if level_opts is not None:  # damped levels scaled into range: options per level
+            return continuous_hierarchy(
+                Js, refs, hs, self.options, self.keep_projectors, level_opts
+            )
         if self.compiled:
             try:
                 out = compiled.continuous_hierarchy_compiled(

@@ -44,13 +44,16 @@ def pinv_hierarchy(
     hs: list[FloatArray | None],
     opts: InverseOptions = DEFAULT,
     keep_projectors: bool = True,
+    level_opts: list[InverseOptions] | None = None,
 ) -> tuple[FloatArray, list[FloatArray]]:
-    """Recursive pseudo-inverse hierarchy (eq. (6)) with row activations (eq. (3))."""
+    """Recursive pseudo-inverse hierarchy (eq. (6)) with row activations (eq. (3));
+    ``level_opts``: each level's options (default ``opts`` for all)."""
     n = Js[0].shape[1]
     dq = np.zeros(n)
     P = np.eye(n)
     projectors = []
-    for J, ref, h in zip(Js, refs, hs, strict=True):
+    each = level_opts if level_opts is not None else [opts] * len(Js)
+    for J, ref, h, opts in zip(Js, refs, hs, each, strict=True):
         tol = opts.rcond * frobenius(J)
         HJ = J if h is None else h[:, None] * J
         M = HJ @ P
@@ -118,9 +121,13 @@ class PinvSolver(ProjectionSolver):
         return h
 
     def hierarchy(
-        self, Js: list[FloatArray], refs: list[FloatArray], hs: list[FloatArray | None]
+        self,
+        Js: list[FloatArray],
+        refs: list[FloatArray],
+        hs: list[FloatArray | None],
+        level_opts: list[InverseOptions] | None = None,
     ) -> tuple[FloatArray, list[FloatArray]]:
-        return pinv_hierarchy(Js, refs, hs, self.options, self.keep_projectors)
+        return pinv_hierarchy(Js, refs, hs, self.options, self.keep_projectors, level_opts)
 
     def row_activations(self, levels: list[CompiledLevel]) -> list[FloatArray | None]:
         return [binary_activation(lv) for lv in levels]

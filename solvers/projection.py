@@ -12,6 +12,8 @@ in place of :math:`\sqrt A`: both give the same torque). Then
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from typing import Any
 
 import numpy as np
@@ -37,9 +39,15 @@ class ProjectionSolver(StackSolver):
     """
 
     def hierarchy(
-        self, Js: list[FloatArray], refs: list[FloatArray], hs: list[FloatArray | None]
+        self,
+        Js: list[FloatArray],
+        refs: list[FloatArray],
+        hs: list[FloatArray | None],
+        level_opts: list[InverseOptions] | None = None,
     ) -> tuple[FloatArray, list[FloatArray]]:
-        """Command and per-level projectors of the recursion."""
+        """Command and per-level projectors of the recursion (``level_opts``: each
+        level's options, where a damped level was scaled into range; see
+        :meth:`_in_range`)."""
         raise NotImplementedError
 
     #: Whether the law runs on the compiled kernel (:mod:`~contopt.solvers.compiled`).
@@ -124,8 +132,8 @@ class ProjectionSolver(StackSolver):
 
     def velocity(self, levels: list[CompiledLevel]) -> Solution:
         hs = self.row_activations(levels)
-        Js, refs = self._in_range([lv.J for lv in levels], [lv.ref for lv in levels])
-        dq, projs = self.hierarchy(Js, refs, hs)
+        Js, refs, lopts = self._in_range([lv.J for lv in levels], [lv.ref for lv in levels])
+        dq, projs = self.hierarchy(Js, refs, hs, lopts)
         sol = Solution(solver=self.name, level="velocity", dq=dq, projectors=projs, activations=hs)
         if self.check:
             self._recheck(sol, Js, refs, hs, dq)
@@ -134,8 +142,8 @@ class ProjectionSolver(StackSolver):
     def torque(self, levels: list[CompiledLevel], L: FloatArray, bias: FloatArray) -> Solution:
         hs = self.row_activations(levels)
         Jn = normalise_all([lv.J for lv in levels], L)
-        Jt, refs = self._in_range(Jn, [lv.ref for lv in levels])
-        u, projs = self.hierarchy(Jt, refs, hs)
+        Jt, refs, lopts = self._in_range(Jn, [lv.ref for lv in levels])
+        u, projs = self.hierarchy(Jt, refs, hs, lopts)
         sol = Solution(
             solver=self.name,
             level="torque",
@@ -174,30 +182,39 @@ class ProjectionSolver(StackSolver):
 
     def _in_range(
         self, Js: list[FloatArray], refs: list[FloatArray]
-    ) -> tuple[list[FloatArray], list[FloatArray]]:
+    ) -> tuple[list[FloatArray], list[FloatArray], list[InverseOptions] | None]:
         r"""The levels, each with its rows and reference scaled by a power of two when its
-        largest entry lies outside [2^-64, 2^64] (undamped laws only).
+        largest entry lies outside [2^-64, 2^64], and (damped laws) each level's options.
 
         A level's contribution :math:`J^{H\oplus}(r - J\dot q)` and its projector do not
         change when its rows and reference are multiplied by one factor, and a power of
         two does so exactly; outside that range the rank tolerance's norm and the Gram
         matrices underflow or overflow (tasks of 1e-200 lost their rank decisions). The
-        damped inverse is not homogeneous (``damping`` has the units of the rows): a
-        damped law takes its levels as they are."""
-        if self.options.damping > 0.0:
-            return Js, refs
+        damped inverse is not homogeneous (``damping`` has the units of the rows), but
+        :math:`X_\lambda(J)(r - J\dot q) = X_{c\lambda}(cJ)(cr - cJ\dot q)`: a damped
+        level is scaled with the damping :math:`c\lambda`, ``c`` bringing the larger of
+        its entries and the damping to about 1 (its squares overflowed past entries of
+        about 1e150), and then runs on the NumPy recursion, which takes options per level
+        (the third value; None when no damped level was scaled)."""
+        lam = self.options.damping
         out_J: list[FloatArray] | None = None
+        lopts: list[InverseOptions] | None = None
         for i, J in enumerate(Js):
             sq = float(np.vdot(J, J))  # one reduction, no copy: the common case
             if _LOW2 <= sq <= _HIGH2 or (sq == 0.0 and not J.any()) or sq != sq:
                 continue
-            k = unit_exponent(float(np.abs(J).max()))
+            k = unit_exponent(max(float(np.abs(J).max()), lam))
             if k == 0:
                 continue
             if out_J is None:
                 out_J, out_r = list(Js), list(refs)
             out_J[i], out_r[i] = np.ldexp(J, k), np.ldexp(refs[i], k)
-        return (Js, refs) if out_J is None else (out_J, out_r)
+            if lam > 0.0:
+                if lopts is None:
+                    lopts = [self.options] * len(Js)
+                scaled = math.ldexp(lam, max(k, -1074 - math.frexp(lam)[1]))
+                lopts[i] = dataclasses.replace(self.options, damping=max(scaled, 5e-324))
+        return (Js, refs, None) if out_J is None else (out_J, out_r, lopts)
 
 
 # squared Frobenius norms inside which a level is left as it is (norms of 2^-64 to 2^64)

@@ -135,6 +135,12 @@ class WqpSolver(QPStackSolver):
             raise
         x: FloatArray = res.z  # type: ignore[assignment]
         eq, vi, _, acts = S.evaluate(x, self.tol)
+        if not (np.isfinite(eq).all() and np.isfinite(vi).all()) and np.isfinite(x).all():
+            # the squares of rows beyond about 1e154 overflow: the residuals on the
+            # levels' normalised rows, brought back to the tasks' units (no square)
+            Sn = StackRows(levels, normalise=True, compiled=self.compiled)
+            eq, vi, _, acts = Sn.evaluate(x, self.tol)
+            eq, vi = eq / Sn.factors, vi / Sn.factors
         if not (np.isfinite(eq).all() and np.isfinite(vi).all()):
             raise SolverError(
                 f"{self.name}: the residuals of the backend's point are not finite",

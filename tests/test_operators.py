@@ -271,8 +271,9 @@ _HOMOGENEOUS_CASES = [
     (np.random.default_rng(3).normal(size=(4, 7)), np.array([1.0, 0.6, 0.0, 0.25])),
 ]
 # from far below the square root of the smallest normal double (where squared norms
-# underflow) to the largest accepted entry (MAX_MAGNITUDE = 1e50)
-_SCALES = [10.0**e for e in (-300, -250, -200, -170, -160, -155, -100, -50, -8, 8, 30, 45)]
+# underflow) to the largest accepted entry (MAX_MAGNITUDE = 1e300)
+_EXPONENTS = (-300, -250, -200, -170, -160, -155, -100, -50, -8, 8, 30, 45, 100, 160, 200, 299)
+_SCALES = [10.0**e for e in _EXPONENTS]
 
 
 @pytest.mark.parametrize("case", range(len(_HOMOGENEOUS_CASES)))

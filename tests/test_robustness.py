@@ -238,11 +238,14 @@ def test_numeric_strings_are_refused() -> None:
 def test_entries_beyond_the_magnitude_limit_are_refused() -> None:
     rng = np.random.default_rng(0)
     J = rng.standard_normal((3, N))
-    # 1e100 used to overflow the coupling test of the continuous inverse: a silent 15 % error
+    # entries beyond 1e300 (the sums and differences formed unscaled need the margin);
+    # 1e100 once overflowed the coupling test of the continuous inverse (a silent 15 %
+    # error), before every level was brought into range by a power of two
     with pytest.raises(contopt.InputError, match="magnitude"):
-        contopt.continuous_inverse(1e100 * J, np.full(3, 0.5))
-    X = contopt.continuous_inverse(1e40 * J, np.full(3, 0.5)) * 1e40
-    np.testing.assert_allclose(X, contopt.continuous_inverse(J, np.full(3, 0.5)), rtol=1e-9)
+        contopt.continuous_inverse(1e301 * J, np.full(3, 0.5))
+    for c in (1e40, 1e100, 1e250):
+        X = contopt.continuous_inverse(c * J, np.full(3, 0.5)) * c
+        np.testing.assert_allclose(X, contopt.continuous_inverse(J, np.full(3, 0.5)), rtol=1e-9)
 
 
 @pytest.mark.parametrize(
@@ -406,7 +409,7 @@ def test_conditioning_campaign() -> None:
     assert d["ok"], d["scale"]["non_ok"] + d["singular"]["non_ok"]
     laws = set(QUICK.solver_names())
     assert {r["law"] for r in d["scale"]["rows"]} == laws
-    refused = [r for r in d["scale"]["rows"] if r["scale"] > 1e50]
+    refused = [r for r in d["scale"]["rows"] if r["scale"] > 1e300]
     assert refused and all(r["outcome"] == "refused" for r in refused)
     assert d["singular"]["outcomes"].get("accurate", 0) >= 20
 
@@ -419,7 +422,7 @@ def test_conditioning_checks_can_fail(monkeypatch: pytest.MonkeyPatch) -> None:
     from contopt.solvers.projection import ProjectionSolver
     from contopt.verification.robustness import conditioning as rc
 
-    monkeypatch.setattr(ProjectionSolver, "_in_range", lambda self, Js, refs: (Js, refs))
+    monkeypatch.setattr(ProjectionSolver, "_in_range", lambda self, Js, refs: (Js, refs, None))
     rows = rc.law_rows(("pinv", 0))["scale"]
     assert any(r["outcome"] in ("differs", "error") for r in rows if r["scale"] < 1e-150)
     if "hqp-quadprog" in contopt.available_solvers():

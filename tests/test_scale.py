@@ -23,7 +23,7 @@ _CASES = {
 }
 _POSTURE = Task(np.eye(7), 0.1 * _RNG.normal(size=7))
 _Q = np.r_[0.95, -0.93, _RNG.uniform(-0.5, 0.5, 5)]  # two joints in their bands (h 0.25, 0.5)
-_SCALES = (1e-300, 1e-200, 1e-100, 1e-20, 1e20, 1e45)
+_SCALES = (1e-300, 1e-200, 1e-100, 1e-20, 1e20, 1e45, 1e100, 1e200, 1e299)
 
 
 def _laws() -> list[str]:
@@ -79,7 +79,7 @@ def test_weighted_qp_of_large_numbers_is_solved(name: str) -> None:
         return [Task(c * _J, c * _R), Task(c * np.eye(7), c * 0.1 * _Q)]
 
     ref = solver.solve_velocity(stack(1.0)).dq  # damping 1e-12 of costs of order 1
-    for c in (1e20, 1e45):
+    for c in (1e20, 1e45, 1e100, 1e200, 1e299):
         dq = solver.solve_velocity(stack(c)).dq
         err = float(np.abs(dq - ref).max())
         assert err < 1e-6 * max(1.0, float(np.abs(ref).max())), f"c = {c:g}: {err:.3g}"

@@ -591,7 +591,7 @@ def _cases() -> list[Case]:
     # where that happens, so that its failure does not depend on the search's luck
     deficient = st.tuples(sg.instances(jac_kind="rank_deficient"), st.integers(-300, -170))
     for name, op, exp, strategy in (
-        ("continuous_inverse", _lib, "pass", st.tuples(mixed, st.integers(-300, 45))),
+        ("continuous_inverse", _lib, "pass", st.tuples(mixed, st.integers(-300, 297))),
         ("continuous_inverse, rank-deficient J", _lib, "pass", deficient),
         ("pinv(HJ)H, rank-deficient J", _bad, "fail", deficient),
     ):
@@ -603,8 +603,8 @@ def _cases() -> list[Case]:
                 strategy,
                 lambda x, op=op: pr.check_homogeneity(op, x[0].J, x[0].h, x[1]),
                 "(7)",
-                "c J^{H(+)}(cJ) = J^{H(+)}(J) for c = 10^k, k in [-300, 45] (entries are "
-                "refused above 1e50)",
+                "c J^{H(+)}(cJ) = J^{H(+)}(J) for c = 10^k, k in [-300, 297] (entries are "
+                "refused above 1e300)",
             )
         )
     for name, op in OPERATORS.items():

@@ -23,8 +23,8 @@ against that case only.
 7. :func:`soak_campaign`: one solver instance per law driven for 10^6 control steps
    (memory, re-checked answers) and a 10-minute simulation per law (no drift of its
    cycles' metrics), in this process (:mod:`.soak`).
-8. :func:`conditioning_campaign`: every law at scales from 1e-300 to 1e45 (and refused
-   at 1e100) and on near-singular stacks (smallest singular values 1e-4 to 1e-10, free
+8. :func:`conditioning_campaign`: every law at scales from 1e-300 to 1e299 (and refused
+   at 1e305) and on near-singular stacks (smallest singular values 1e-4 to 1e-10, free
    and under active constraints) against the exact answers (:mod:`.conditioning`).
 
 :func:`run_robustness` runs them all and writes ``robustness.json``, ``robustness.md``

@@ -5,8 +5,8 @@ every law unchanged (the operators are homogeneous; contopt scales each level in
 before factorising and undoes it). Three stacks (a full-rank task over a posture,
 the same with duplicate rows, and joint limits with two joints in their bands, whose
 activations are fractional, over a task and a posture; every level scaled) at ``c`` from
-1e-300 to 1e45 (entries below 1e50, the largest magnitude contopt accepts,
-:data:`~contopt._validate.MAX_MAGNITUDE`), and at 1e100, which must be refused with a
+1e-300 to 1e299 (entries below 1e300, the largest magnitude contopt accepts,
+:data:`~contopt._validate.MAX_MAGNITUDE`), and at 1e305, which must be refused with a
 named error. For the weighted QPs the posture is scaled too: their levels are weighted
 by their scale (the weighted sum is their definition), so only a whole stack's answer is
 invariant. Outcomes:
@@ -40,7 +40,7 @@ import contopt
 from contopt import Inequality, Task
 from contopt._validate import MAX_MAGNITUDE
 
-SCALES = (1e-300, 1e-200, 1e-100, 1e-20, 1.0e20, 1e45, 1e100)
+SCALES = (1e-300, 1e-200, 1e-100, 1e-20, 1.0e20, 1e45, 1e100, 1e200, 1e299, 1e305)
 SIGMAS = (1e-4, 1e-6, 1e-8, 1e-9, 1e-10)
 EPS = float(np.finfo(float).eps)
 

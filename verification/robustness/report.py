@@ -235,8 +235,8 @@ def _conditioning(d: dict[str, Any], hh: str) -> list[str]:
         f"{hh} 8. Scales and near-singular stacks ({_verdict(d['ok'])})",
         "",
         "Scales: a level's rows and target times c (the posture too for the weighted QPs, "
-        "whose levels are weighted by their scale), c from 1e-300 to 1e45 (entries below "
-        "the accepted 1e50) and 1e100 (must be refused); `equal` to 10x the law's "
+        "whose levels are weighted by their scale), c from 1e-300 to 1e299 (entries below "
+        "the accepted 1e300) and 1e305 (must be refused); `equal` to 10x the law's "
         "tolerance, `refused` a named error beyond the accepted range, `damped` the "
         "weighted QPs' absolute damping below c = 1 (their definition). Near-singular: a "
         "consistent 4 x 7 task of smallest singular value 1e-4 to 1e-10 over a posture "
