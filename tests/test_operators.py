@@ -367,3 +367,27 @@ def test_hierarchy_projector_near_singular_is_the_mixture(path):
             P = out[1][0]
         worst = max(worst, float(np.abs(P - ref).max()))
     assert worst < 1e-11, worst
+
+
+@pytest.mark.parametrize("case", range(len(_HOMOGENEOUS_CASES)))
+def test_damped_operators_over_the_double_range(case):
+    """``X_lam(cJ) = X_{lam/c}(J) / c`` and ``P_lam(cJ) = P_{lam/c}(J)``: the damped
+    operators computed on 2^k J with the damping 2^k lam, whatever the two magnitudes
+    (the squares overflowed past entries of about 1e150; entries of 1e-200 under a
+    damping of 1e-10 gave 0 for an inverse of about 1e-180)."""
+    J, h = _HOMOGENEOUS_CASES[case]
+    W = np.diag(h)
+    for c in (1e-300, 1e-200, 1e-100, 1.0, 1e100, 1e200, 1e299):
+        for lam in (1e-300, 1e-10, 0.1, 1e10, 1e300):
+            r = lam / c
+            if not 1e-250 < r < 1e250:
+                continue
+            ref = contopt.continuous_inverse(J, h, damping=r)
+            X = contopt.continuous_inverse(c * J, h, damping=lam)
+            if np.abs(ref).max() / c > 1e-290:  # the answer is a normal double
+                err = np.abs(c * X - ref).max() / np.abs(ref).max()
+                assert err < 1e-12, (c, lam, err)
+            P = contopt.null_space_projector(c * J, h, damping=lam)
+            assert np.abs(P - contopt.null_space_projector(J, h, damping=r)).max() < 1e-12
+            L = contopt.continuous_inverse_left(c * J, W, damping=lam)
+            assert np.isfinite(L).all()

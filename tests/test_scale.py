@@ -198,3 +198,31 @@ def test_near_a_singularity_the_undamped_command_grows_as_one_over_sigma(name: s
         assert np.linalg.norm(damped.solve_velocity(stack).dq) <= 1.0 / (2 * 1e-2)
     J = U @ np.diag([1.0, 0.5, 1e-11]) @ V[:, :3].T  # below the rank tolerance: dropped
     assert np.abs(contopt.make_solver(name).solve_velocity([Task(J, U[:, 2])]).dq).max() < 1e-9
+
+
+@pytest.mark.parametrize("name", ["continuous", "pinv"])
+@pytest.mark.parametrize("damping", [1e-3, 0.1])
+def test_a_damped_law_at_any_scale(name: str, damping: float) -> None:
+    """The damped inverse is not homogeneous, but X_lam(cJ) = X_{lam/c}(J) / c: the stack
+    scaled by c under the damping lam answers as the unit stack under lam / c, on the
+    plain, prepared (compiled) and torque paths, from 1e-300 to 1e299. A damped prepared
+    stack of rows of 1e200 was 0.9 off (the kernel took damped levels as they were) and
+    the damped operators overflowed past about 1e150."""
+    A = np.diag(np.linspace(0.5, 2.0, 7))
+    solver = contopt.make_solver(name, options=contopt.InverseOptions(damping=damping))
+    for c in (1e-300, 1e-100, 1e-20, 1e20, 1e100, 1e200, 1e299):
+        unit = contopt.make_solver(name, options=contopt.InverseOptions(damping=damping / c))
+        pairs = [
+            (solver.solve_velocity(_limit_stack(c)).dq, unit.solve_velocity(_limit_stack(1.0)).dq),
+            (
+                solver.solve_velocity(contopt.PreparedStack(_limit_stack(c))).dq,
+                unit.solve_velocity(_limit_stack(1.0)).dq,
+            ),
+            (
+                solver.solve_torque(_limit_stack(c), A).qdd,
+                unit.solve_torque(_limit_stack(1.0), A).qdd,
+            ),
+        ]
+        for got, ref in pairs:
+            err = float(np.abs(got - ref).max()) / max(1.0, float(np.abs(ref).max()))
+            assert err < 1e-12, f"c = {c:g}: {err:.3g}"
