@@ -89,7 +89,11 @@ well-conditioned level does not pay it.
 A singular value below ``rcond * ||E_i||_F`` is a rank decision, not an accuracy
 loss: that direction is treated as singular, as by ``pinv``.
 
-Checks (never trusting a backend's status): each QP's point must be finite, meet its
+Checks (never trusting a backend's status): a backend call that fails (an iteration
+limit, a point the checks refuse) is retried cold, then *rescued* when :func:`~.qp.polish`
+certifies the optimum from the point it left (status ``"..., refined"``; in the quick
+report, hqp-daqp's push at torque level and hqp-proxqp's exp2 stopped on DAQP's exitflag
+-4 and ProxQP's MAX_ITER_REACHED, and now complete); each QP's point must be finite, meet its
 constraints within the backend's declared tolerance and cost no more than the previous level's
 point (which is feasible for it); at the end each level's cost must be within tolerance
 of its optimum.

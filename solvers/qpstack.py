@@ -26,12 +26,20 @@ from contopt._validate import FloatArray, as_flag, as_positive
 from contopt.compile import CompiledLevel
 from contopt.exceptions import ContoptError, InputError, SolverError
 from contopt.interface import StackSolver
-from contopt.inverse import unit_exponent
+from contopt.inverse import DEFAULT, unit_exponent
 from contopt.solution import Solution
 from contopt.solvers.backends import get as backend_spec
 from contopt.solvers.backends import make_backend
 from contopt.solvers.backends.base import Backend
-from contopt.solvers.qp import LevelQP, QPResult, diagnose, kkt_error, make_qp, primal_error
+from contopt.solvers.qp import (
+    LevelQP,
+    QPResult,
+    diagnose,
+    kkt_error,
+    make_qp,
+    polish,
+    primal_error,
+)
 
 
 class StackRows:
@@ -287,8 +295,24 @@ class QPStackSolver(StackSolver):
             self.backend.forget(slot)
             res, reason = self._attempt(slot, qp, what, True)
         if reason is not None:
+            rescued = self._rescue(qp, res)
+            if rescued is not None:
+                return rescued
             raise diagnose(f"{self.name}: {what}", level, qp, res, reason)
         return res
+
+    def _rescue(self, qp: LevelQP, res: QPResult) -> QPResult | None:
+        """The QP's optimum from the point a failed backend call left (an iteration limit,
+        a status the checks refused), when :func:`.qp.polish` certifies it: the exact
+        least squares on that point's active set, feasible and a KKT point, is the convex
+        QP's optimum whatever the backend's status said. None: the failure stands."""
+        z = res.z
+        if z is None or not np.isfinite(z).all():
+            return None
+        z1 = polish(qp, z, self.tol, getattr(self, "rcond", DEFAULT.rcond))
+        if z1 is None:
+            return None
+        return res._replace(z=z1, ok=True, status=f"{res.status}, refined")
 
     def _attempt(
         self, slot: Any, qp: LevelQP, what: str, retry: bool

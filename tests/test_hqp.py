@@ -534,3 +534,42 @@ def test_an_unknown_backend_setting_is_refused_when_the_solver_is_built(name: st
     campaign). The settings are now tried on a 1-variable QP when the solver is built."""
     with pytest.raises(contopt.InputError, match="foo"):
         contopt.make_solver(name, foo=1)
+
+
+@pytest.mark.parametrize("name", ["hqp-daqp", "wqp-daqp"])
+def test_a_failed_backend_call_is_rescued_only_when_certified(
+    name: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A backend that stops at its iteration limit near the optimum (DAQP's exitflag -4,
+    ProxQP's MAX_ITER_REACHED: two runs of the quick report failed so) is rescued by the
+    exact least squares on its point's active set (rows it violates added) when the result
+    is feasible and a KKT point; a point nothing can be made of (NaN) still ends in the
+    SolverError."""
+    if name not in contopt.available_solvers():
+        pytest.skip(f"{name} not installed")
+    stack = [
+        Inequality(np.eye(3), np.zeros(3), -1.0, 1.0, buffer=0.1, gain=1.0),
+        Task(np.eye(3), 3.0 * np.ones(3)),
+    ]
+    ref = contopt.make_solver(name).solve_velocity(stack)
+    solver = contopt.make_solver(name)
+    real = solver.backend.solve
+
+    def stalled(slot: Any, qp: Any, retry: bool = False) -> Any:
+        res = real(slot, qp, retry)
+        z = res.z + 1e-9 * np.sign(res.z)  # near the optimum, the status a failure
+        return res._replace(z=z, ok=False, status="exitflag -4")
+
+    monkeypatch.setattr(solver.backend, "solve", stalled)
+    sol = solver.solve_velocity(stack)
+    np.testing.assert_allclose(sol.dq, ref.dq, atol=1e-9)
+    status = sol.info["status"]
+    assert "refined" in (status if isinstance(status, str) else " ".join(map(str, status)))
+
+    def lost(slot: Any, qp: Any, retry: bool = False) -> Any:
+        res = real(slot, qp, retry)
+        return res._replace(z=np.full_like(res.z, np.nan), ok=False, status="exitflag -4")
+
+    monkeypatch.setattr(solver.backend, "solve", lost)
+    with pytest.raises(contopt.SolverError, match="exitflag -4"):
+        solver.solve_velocity(stack)
