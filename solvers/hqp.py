@@ -90,10 +90,13 @@ A singular value below ``rcond * ||E_i||_F`` is a rank decision, not an accuracy
 loss: that direction is treated as singular, as by ``pinv``.
 
 Checks (never trusting a backend's status): a backend call that fails (an iteration
-limit, a point the checks refuse) is retried cold, then *rescued* when :func:`~.qp.polish`
-certifies the optimum from the point it left (status ``"..., refined"``; in the quick
-report, hqp-daqp's push at torque level and hqp-proxqp's exp2 stopped on DAQP's exitflag
--4 and ProxQP's MAX_ITER_REACHED, and now complete); each QP's point must be finite, meet its
+limit, a point the checks refuse) is retried cold and, with ``rescue=True``, rescued when
+its optimum can be certified from the point it left or from the level above's point
+(status ``"..., certified"`` / ``"..., refined"``; off by default, see
+:class:`~.qpstack.QPStackSolver`); a backend's point that costs more than the level
+above's is replaced by :func:`~.qp.polish`'s certified optimum when there is one
+(status ``"..., refined"``: quadprog's and ProxQP's points on exp2 and the obstacle);
+each QP's point must be finite, meet its
 constraints within the backend's declared tolerance and cost no more than the previous level's
 point (which is feasible for it); at the end each level's cost must be within tolerance
 of its optimum.
@@ -238,7 +241,8 @@ class HqpSolver(QPStackSolver):
                 qp = _level_qp(E, e, C, lo, up, V, x, S.C[:c0], la[:c0], ua[:c0])
                 if D is not None:
                     qp = _damped(qp, D, x)
-                res = self._solve_qp(("level", i), qp, i, f"level {i}")
+                start = _feasible_start(x, C, lo, up, qp.F.shape[1])
+                res = self._solve_qp(("level", i), qp, i, f"level {i}", start)
                 z: FloatArray = res.z  # type: ignore[assignment]
                 its, how = res.iterations, res.status
                 exact[i] = False
@@ -247,20 +251,26 @@ class HqpSolver(QPStackSolver):
                     if z_ref is not None:
                         z, how, exact[i] = z_ref, "refined", True
                 x_new = z[:n]
-            X = np.empty((n, 2))
-            X[:, 0], X[:, 1] = x, x_new
-            rho, scale = _level_cost(E, e, C, lo, up, X)
-            cost_new = (
-                rho[1] if D is None else float(np.hypot(rho[1], np.linalg.norm(D @ (x_new - x))))
-            )
-            if not cost_new <= rho[0] + self.tol * scale:  # NaN fails too
-                u = 1.0 / S.factors[i]
-                raise SolverError(
-                    f"{self.name}: level {i}: the backend's point costs {cost_new * u:.6g}, "
-                    f"more than the feasible point of the level above ({rho[0] * u:.6g})",
-                    problem=None if qp is None else qp.as_dict(),
-                    result=res,
-                )
+            while True:
+                X = np.empty((n, 2))
+                X[:, 0], X[:, 1] = x, x_new
+                rho, scale = _level_cost(E, e, C, lo, up, X)
+                dx = x_new - x
+                cost_new = rho[1] if D is None else float(np.hypot(rho[1], np.linalg.norm(D @ dx)))
+                if cost_new <= rho[0] + self.tol * scale:  # NaN fails too
+                    break
+                # a backend's point worse than the feasible one: its optimum, if polish
+                # certifies one from that point (once), else the named error
+                z_ref = None if qp is None or exact[i] else polish(qp, z, self.tol, self.rcond)
+                if z_ref is None:
+                    u = 1.0 / S.factors[i]
+                    raise SolverError(
+                        f"{self.name}: level {i}: the backend's point costs {cost_new * u:.6g}, "
+                        f"more than the feasible point of the level above ({rho[0] * u:.6g})",
+                        problem=None if qp is None else qp.as_dict(),
+                        result=res,
+                    )
+                z, x_new, how, exact[i] = z_ref, z_ref[:n], f"{how}, refined", True
             x = x_new
             optimum[i], iters[i], status[i] = rho[1], its, how
             solved += 1
@@ -540,6 +550,20 @@ def _level_qp(
     kl = np.concatenate([beq, lo[il], np.full(nu, -np.inf), la])
     ku = np.concatenate([beq, np.full(nl, np.inf), up[iu], ua])
     return LevelQP(F, f, K, kl, ku, r)
+
+
+def _feasible_start(
+    x: FloatArray, C: FloatArray, lo: FloatArray, up: FloatArray, nz: int
+) -> FloatArray:
+    """A feasible point of a level's QP (:func:`_level_qp`): the point of the level above
+    (it meets the rows kept from the levels above, by construction) with the slacks that
+    make the level's own inequality rows hold, ``max(0, lo - C x, C x - up)``."""
+    if nz == x.size:
+        return x
+    Cx = C @ x
+    with np.errstate(invalid="ignore"):  # infinite bounds
+        s = np.maximum(0.0, np.fmax(lo - Cx, Cx - up))
+    return np.concatenate([x, s])
 
 
 def _damped(qp: LevelQP, D: FloatArray, x: FloatArray) -> LevelQP:

@@ -202,6 +202,14 @@ class QPStackSolver(StackSolver):
     check_kkt : bool
         Also check each QP's KKT conditions (:func:`~.qp.kkt_error`, an NNLS per QP):
         off by default for speed, on in the tests.
+    rescue : bool
+        Rescue a backend call that fails (after its cold retry) when its optimum can be
+        certified (:meth:`_rescue`) instead of raising. Off by default: a backend that
+        fails at one step of a run usually fails at the next ones too, each time after its
+        whole iteration limit, so a rescued run can take minutes (hqp-proxqp on exp2
+        undamped at torque level: 254 s for 7000 steps, where the unrescued run stopped
+        at t = 1.6 s); with it, such runs complete with certified answers (the quick
+        report's two failed runs among them).
     **settings
         Passed to the backend (e.g. ``eps_abs`` for ProxQP or OSQP).
     """
@@ -209,7 +217,11 @@ class QPStackSolver(StackSolver):
     backend_name: ClassVar[str] = ""
 
     def __init__(
-        self, tolerance: float | None = None, check_kkt: bool = False, **settings: Any
+        self,
+        tolerance: float | None = None,
+        check_kkt: bool = False,
+        rescue: bool = False,
+        **settings: Any,
     ) -> None:
         check_settings(settings, f"{self.backend_name} backend")
         try:
@@ -225,6 +237,7 @@ class QPStackSolver(StackSolver):
         default = backend_spec(self.backend_name).tolerance
         self.tol = default if tolerance is None else as_positive(tolerance, "tolerance")
         self.check_kkt = as_flag(check_kkt, "check_kkt")
+        self.rescue = as_flag(rescue, "rescue")
 
     def _own_options(self) -> str:
         """The names of the options of the solver itself (not its backend's)."""
@@ -282,37 +295,58 @@ class QPStackSolver(StackSolver):
             info=info,
         )
 
-    def _solve_qp(self, slot: Any, qp: LevelQP, level: int | None, what: str) -> QPResult:
+    def _solve_qp(
+        self,
+        slot: Any,
+        qp: LevelQP,
+        level: int | None,
+        what: str,
+        start: FloatArray | None = None,
+    ) -> QPResult:
         """Solve one QP and check its answer; raise a contopt error on any failure.
 
         A failed attempt is retried once from a cold start, with the backend's robust
         settings (``retry=True``): a warm start from another stack's point can make
         ProxQP report a feasible QP infeasible; OSQP stops "inaccurate" at its iteration
         limit on degenerate levels; quadprog calls some feasible sets "inconsistent".
+        A call that still fails is rescued when its optimum can be certified
+        (:meth:`_rescue`; ``start``: a feasible point of the QP to polish from as well).
         """
         res, reason = self._attempt(slot, qp, what, False)
         if reason is not None:
             self.backend.forget(slot)
             res, reason = self._attempt(slot, qp, what, True)
         if reason is not None:
-            rescued = self._rescue(qp, res)
+            rescued = self._rescue(qp, res, start) if self.rescue else None
             if rescued is not None:
                 return rescued
             raise diagnose(f"{self.name}: {what}", level, qp, res, reason)
         return res
 
-    def _rescue(self, qp: LevelQP, res: QPResult) -> QPResult | None:
+    def _rescue(
+        self, qp: LevelQP, res: QPResult, start: FloatArray | None = None
+    ) -> QPResult | None:
         """The QP's optimum from the point a failed backend call left (an iteration limit,
-        a status the checks refused), when :func:`.qp.polish` certifies it: the exact
-        least squares on that point's active set, feasible and a KKT point, is the convex
-        QP's optimum whatever the backend's status said. None: the failure stands."""
+        a status the checks refused): the point itself when it is feasible and a KKT point
+        (:func:`.qp.kkt_error`), else the exact least squares on its active set when
+        :func:`.qp.polish` certifies it; either is the convex QP's optimum whatever the
+        backend's status said; failing that, the same from ``start``. None: the failure
+        stands."""
+        rcond = getattr(self, "rcond", DEFAULT.rcond)
         z = res.z
-        if z is None or not np.isfinite(z).all():
-            return None
-        z1 = polish(qp, z, self.tol, getattr(self, "rcond", DEFAULT.rcond))
-        if z1 is None:
-            return None
-        return res._replace(z=z1, ok=True, status=f"{res.status}, refined")
+        if z is not None and np.isfinite(z).all():
+            if primal_error(qp, z) <= self.tol and kkt_error(qp, z, self.tol) <= self.tol:
+                # the point itself is a KKT point (DAQP's iteration limit, cycling at the
+                # optimum): certified as it is
+                return res._replace(ok=True, status=f"{res.status}, certified")
+            z1 = polish(qp, z, self.tol, rcond)
+            if z1 is not None:
+                return res._replace(z=z1, ok=True, status=f"{res.status}, refined")
+        if start is not None:
+            z1 = polish(qp, start, self.tol, rcond)
+            if z1 is not None:
+                return res._replace(z=z1, ok=True, status=f"{res.status}, refined")
+        return None
 
     def _attempt(
         self, slot: Any, qp: LevelQP, what: str, retry: bool

@@ -540,11 +540,12 @@ def test_an_unknown_backend_setting_is_refused_when_the_solver_is_built(name: st
 def test_a_failed_backend_call_is_rescued_only_when_certified(
     name: str, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    """A backend that stops at its iteration limit near the optimum (DAQP's exitflag -4,
-    ProxQP's MAX_ITER_REACHED: two runs of the quick report failed so) is rescued by the
-    exact least squares on its point's active set (rows it violates added) when the result
-    is feasible and a KKT point; a point nothing can be made of (NaN) still ends in the
-    SolverError."""
+    """With ``rescue=True``, a backend that stops at its iteration limit near the optimum
+    (DAQP's exitflag -4, ProxQP's MAX_ITER_REACHED: two runs of the quick report fail so)
+    is rescued by the exact least squares on its point's active set (rows it violates
+    added) when the result is feasible and a KKT point; from a point nothing can be made
+    of (NaN), hqp polishes from the level above's point and wqp raises; without
+    ``rescue`` the failure is the SolverError."""
     if name not in contopt.available_solvers():
         pytest.skip(f"{name} not installed")
     stack = [
@@ -552,7 +553,7 @@ def test_a_failed_backend_call_is_rescued_only_when_certified(
         Task(np.eye(3), 3.0 * np.ones(3)),
     ]
     ref = contopt.make_solver(name).solve_velocity(stack)
-    solver = contopt.make_solver(name)
+    solver = contopt.make_solver(name, rescue=True)
     real = solver.backend.solve
 
     def stalled(slot: Any, qp: Any, retry: bool = False) -> Any:
@@ -564,12 +565,20 @@ def test_a_failed_backend_call_is_rescued_only_when_certified(
     sol = solver.solve_velocity(stack)
     np.testing.assert_allclose(sol.dq, ref.dq, atol=1e-9)
     status = sol.info["status"]
-    assert "refined" in (status if isinstance(status, str) else " ".join(map(str, status)))
+    shown = status if isinstance(status, str) else " ".join(map(str, status))
+    assert "certified" in shown or "refined" in shown
 
     def lost(slot: Any, qp: Any, retry: bool = False) -> Any:
         res = real(slot, qp, retry)
         return res._replace(z=np.full_like(res.z, np.nan), ok=False, status="exitflag -4")
 
     monkeypatch.setattr(solver.backend, "solve", lost)
+    if name.startswith("hqp-"):  # polished from the level above's point, feasible
+        np.testing.assert_allclose(solver.solve_velocity(stack).dq, ref.dq, atol=1e-9)
+    else:  # the weighted QP has no such point: the failure stands
+        with pytest.raises(contopt.SolverError, match="exitflag -4"):
+            solver.solve_velocity(stack)
+    plain = contopt.make_solver(name)  # off by default: the stalled call is an error
+    monkeypatch.setattr(plain.backend, "solve", stalled)
     with pytest.raises(contopt.SolverError, match="exitflag -4"):
-        solver.solve_velocity(stack)
+        plain.solve_velocity(stack)
