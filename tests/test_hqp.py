@@ -582,3 +582,31 @@ def test_a_failed_backend_call_is_rescued_only_when_certified(
     monkeypatch.setattr(plain.backend, "solve", stalled)
     with pytest.raises(contopt.SolverError, match="exitflag -4"):
         plain.solve_velocity(stack)
+
+
+@pytest.mark.parametrize(
+    "name", [s for s in contopt.available_solvers() if s.startswith(("hqp-", "wqp-"))]
+)
+def test_disjoint_inequalities_end_within_a_safety_net(name: str) -> None:
+    """Issue 17 item 7: two disjoint inequalities on one row over a posture took
+    wqp-proxqp 86 s to raise InfeasibleProblem. Every backend's iterations are capped
+    (ProxQP's inner iterations at 100: 0.19 s here now; DAQP 0.006 s): the weighted QPs
+    name the conflicting level, the hierarchies answer with the least violation. The
+    10 s below is a safety net against a cap lost again, not a figure of speed."""
+    import time
+
+    row = np.r_[1.0, np.zeros(6)][None]
+    stack = [
+        Inequality(row, [0.0], [1.0], [2.0], buffer=0.1, gain=1.0),
+        Inequality(row, [0.0], [-2.0], [-1.0], buffer=0.1, gain=1.0),
+        Task(np.eye(7), np.ones(7)),
+    ]
+    t0 = time.perf_counter()
+    if name.startswith("wqp-"):
+        with pytest.raises(InfeasibleProblem) as info:
+            contopt.make_solver(name).solve_velocity(stack)
+        assert info.value.level == 1
+    else:
+        sol = contopt.make_solver(name).solve_velocity(stack)
+        assert sol.info["relaxed_levels"] == [1]
+    assert time.perf_counter() - t0 < 10.0
