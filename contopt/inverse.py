@@ -729,10 +729,17 @@ def _scaled(M: FloatArray, opts: InverseOptions) -> tuple[FloatArray, int, Inver
     k = unit_exponent(max(float(np.abs(M).max()), opts.damping))
     if k == 0:
         return M, 0, opts
-    if opts.damping > 0.0:
-        lam = math.ldexp(opts.damping, max(k, -1074 - math.frexp(opts.damping)[1]))
-        opts = dataclasses.replace(opts, damping=max(lam, 5e-324))  # never 0 (undamped)
-    return np.ldexp(M, k), k, opts
+    return np.ldexp(M, k), k, scaled_damping(opts, k)
+
+
+def scaled_damping(opts: InverseOptions, k: int) -> InverseOptions:
+    r"""``opts`` with its damping times ``2^k`` (unchanged when undamped), for rows scaled
+    by ``2^k``: :math:`X_\lambda(J) = c\,X_{c\lambda}(cJ)`. The scaled damping never
+    underflows to 0, which would select the undamped path."""
+    if opts.damping == 0.0 or k == 0:
+        return opts
+    lam = math.ldexp(opts.damping, max(k, -1074 - math.frexp(opts.damping)[1]))
+    return dataclasses.replace(opts, damping=max(lam, 5e-324))
 
 
 def _unscaled(X: FloatArray, k: int, argument: str) -> FloatArray:

@@ -152,11 +152,11 @@ def flat_hierarchy(
     squared norm lies outside [2^-128, 2^128], which ``ProjectionSolver._in_range``
     scales (damped levels too: the kernel took them as they were, and a damped prepared
     stack of rows of 1e200 came out wrong by 0.9 without an error)."""
-    key = (opts.max_subsets, bool(keep_projectors), True)
+    key = (opts.max_subsets, bool(keep_projectors))
     layout = flat.layouts.get(key)
-    if layout is None:
+    if layout is None:  # the last entry: check the levels' range
         layout = flat.layouts[key] = np.array(
-            [*flat.sizes, *flat.has_h, key[0], key[1], flat.n, key[2]], dtype=np.int64
+            [*flat.sizes, *flat.has_h, key[0], key[1], flat.n, True], dtype=np.int64
         )
     try:
         dq, projs, status = _run(J, flat.ref, h, layout, _floats(opts))

@@ -241,7 +241,8 @@ class HqpSolver(QPStackSolver):
                 qp = _level_qp(E, e, C, lo, up, V, x, S.C[:c0], la[:c0], ua[:c0])
                 if D is not None:
                     qp = _damped(qp, D, x)
-                start = _feasible_start(x, C, lo, up, qp.F.shape[1])
+                # a feasible point to rescue from, only where a rescue may be asked for
+                start = _feasible_start(x, C, lo, up, qp.F.shape[1]) if self.rescue else None
                 res = self._solve_qp(("level", i), qp, i, f"level {i}", start)
                 z: FloatArray = res.z  # type: ignore[assignment]
                 its, how = res.iterations, res.status

@@ -12,8 +12,6 @@ in place of :math:`\sqrt A`: both give the same torque). Then
 
 from __future__ import annotations
 
-import dataclasses
-import math
 from typing import Any
 
 import numpy as np
@@ -24,7 +22,7 @@ from contopt.compile import CompiledLevel
 from contopt.exceptions import InputError, SolverError
 from contopt.flatrows import FlatRows
 from contopt.interface import StackSolver, inertia_factor
-from contopt.inverse import DEFAULT, InverseOptions, unit_exponent
+from contopt.inverse import DEFAULT, InverseOptions, scaled_damping, unit_exponent
 from contopt.prepared import PreparedStack
 from contopt.solution import Solution
 from contopt.solvers import compiled
@@ -212,8 +210,7 @@ class ProjectionSolver(StackSolver):
             if lam > 0.0:
                 if lopts is None:
                     lopts = [self.options] * len(Js)
-                scaled = math.ldexp(lam, max(k, -1074 - math.frexp(lam)[1]))
-                lopts[i] = dataclasses.replace(self.options, damping=max(scaled, 5e-324))
+                lopts[i] = scaled_damping(self.options, k)
         return (Js, refs, None) if out_J is None else (out_J, out_r, lopts)
 
 
