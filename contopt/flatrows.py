@@ -90,6 +90,13 @@ class FlatRows:
         self.ref = np.zeros(off)
         self.h = np.ones(off)
 
+    def rebind(self) -> None:
+        """Point the kept inequality rows at the groups' current entries (after
+        :meth:`~contopt.prepared.PreparedStack.adopt` replaced them)."""
+        for g, (kind, _, _, rows) in zip(self.groups, self.slots, strict=True):
+            if kind == _BOUNDED:
+                rows.t = g[0]
+
     def fill(self, level: Level) -> None:
         """Refresh :attr:`J`, :attr:`ref`, :attr:`h` from the entries' current numbers."""
         J, ref, h = self.J, self.ref, self.h

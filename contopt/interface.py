@@ -85,9 +85,32 @@ class StackSolver:
         """:meth:`prepared_velocity` at torque level (``A``, ``b`` checked)."""
         return None
 
+    def _fast_on_prepared(self) -> bool:
+        """Whether :meth:`prepared_velocity` / :meth:`prepared_torque` are a fast path
+        that a plain list of entries should also take (:meth:`_shadow_of`)."""
+        return False
+
+    _shadow: PreparedStack | None = None
+
+    def _shadow_of(self, tasks: list[StackEntry]) -> PreparedStack | None:
+        """The solver's kept prepared stack holding ``tasks`` (their structure checked
+        once: :meth:`PreparedStack.adopt`), prepared anew when the structure changes;
+        None for a law without a prepared fast path."""
+        if not isinstance(tasks, list | tuple) or not self._fast_on_prepared():
+            return None
+        shadow = self._shadow
+        if shadow is not None and shadow.adopt(tasks):
+            return shadow
+        self._shadow = shadow = PreparedStack(tasks)  # every check, named errors
+        return shadow
+
     @checked
     def solve_velocity(self, tasks: list[StackEntry] | PreparedStack) -> Solution:
         t0 = time.perf_counter()
+        if not isinstance(tasks, PreparedStack):
+            shadow = self._shadow_of(tasks)
+            if shadow is not None:
+                tasks = shadow
         if isinstance(tasks, PreparedStack):
             limits = tasks.velocity_limits
             sol = self.prepared_velocity(tasks)
@@ -116,6 +139,10 @@ class StackSolver:
     ) -> Solution:
         """Torque ``tau = A qdd + bias`` realising the stack (``bias`` keyword-only)."""
         t0 = time.perf_counter()
+        if not isinstance(tasks, PreparedStack) and self.supports_torque:
+            shadow = self._shadow_of(tasks)
+            if shadow is not None:
+                tasks = shadow
         if isinstance(tasks, PreparedStack) and tasks.velocity_limits:
             raise InputError("tasks[0]", TORQUE_REFUSAL, "a VelocityLimit")
         if isinstance(tasks, PreparedStack) and self.supports_torque:

@@ -85,6 +85,52 @@ class _FastTask:
         return lv
 
 
+def _same_array(a: np.ndarray, b: np.ndarray) -> bool:
+    """Equal shapes and bytes (``np.array_equal`` costs ten times as much at these
+    sizes; ``-0.0`` against ``0.0`` is a difference, which only prepares again)."""
+    return a is b or (a.shape == b.shape and a.tobytes() == b.tobytes())
+
+
+def _same_structure(t: object, old: Task | Inequality) -> bool:
+    """Whether entry ``t`` has the structure of ``old`` (see :meth:`PreparedStack.adopt`)."""
+    if type(t) is not type(old):
+        return False
+    if t.J.shape != old.J.shape or t.name != old.name:  # type: ignore[attr-defined]
+        return False
+    if isinstance(old, Task):
+        return (
+            t.ref.shape == old.ref.shape  # type: ignore[attr-defined]
+            and t.weight == old.weight  # type: ignore[attr-defined]
+            and (t.activation is None) == (old.activation is None)  # type: ignore[attr-defined]
+        )
+    u: Inequality = t  # type: ignore[assignment]
+    return (
+        u.value.shape == old.value.shape
+        and u.gain == old.gain
+        and (u.velocity is None) == (old.velocity is None)
+        and (u.drift is None) == (old.drift is None)
+        and _same_array(u.lower, old.lower)
+        and _same_array(u.upper, old.upper)
+        and _same_array(u.buffer, old.buffer)
+    )
+
+
+def _sum_of_numbers(t: Task | Inequality) -> float:
+    """The sum of an entry's changing numbers (non-finite if any of them is)."""
+    s = float(np.add.reduce(t.J, axis=None))
+    if isinstance(t, Task):
+        s += float(np.add.reduce(t.ref))
+        if t.activation is not None:
+            s += float(np.add.reduce(t.activation))
+        return s
+    s += float(np.add.reduce(t.value))
+    if t.velocity is not None:
+        s += float(np.add.reduce(t.velocity))
+    if t.drift is not None:
+        s += float(np.add.reduce(t.drift))
+    return s
+
+
 @checked_init
 class PreparedStack:
     """A stack whose structure is checked once (see the module docstring).
@@ -113,6 +159,49 @@ class PreparedStack:
                 fast = _FastTask(t) if isinstance(t, Task) else _FastInequality(t)
             self._fast.append(fast)
         self._flat: FlatRows | None = None
+        #: What a law keeps per prepared stack (its own block of rows), by key.
+        self.kept: dict[str, Any] = {}
+
+    def adopt(self, tasks: object) -> bool:
+        """Take the entries of ``tasks`` in place of the kept ones, if ``tasks`` has this
+        stack's structure; False (nothing changed) otherwise.
+
+        The structure is what :meth:`update` may not change: the levels and their
+        entries' kinds, the shapes, which optional numbers an entry has (activation,
+        velocity, drift), the bounds, bands, gains, weights and names. The new entries'
+        numbers are checked as :meth:`update` checks them, cheaply: one sum per array
+        (a NaN or inf refuses the whole stack: False, and the caller's full check names
+        it). A solver given a plain list of entries (not a prepared stack) keeps one
+        prepared stack and adopts each step's entries into it, so that a control loop
+        which builds its tasks anew at every step pays the structure check once, not at
+        every step (:meth:`~contopt.interface.StackSolver.solve_velocity`).
+        """
+        if not isinstance(tasks, list | tuple) or len(tasks) != len(self.groups):
+            return False
+        new: list[list[Any]] = []
+        total = 0.0
+        for entry, g in zip(tasks, self.groups, strict=True):
+            group = list(entry) if isinstance(entry, list | tuple) else [entry]
+            if len(group) != len(g):
+                return False
+            for t, old in zip(group, g, strict=True):
+                if t is not old and not _same_structure(t, old):
+                    return False
+                total += _sum_of_numbers(t)
+            new.append(group)
+        if not math.isfinite(total):
+            return False
+        for g, group, fast in zip(self.groups, new, self._fast, strict=True):
+            g[:] = group
+            if fast is not None:
+                fast.t = group[0]
+                if isinstance(fast, _FastInequality):
+                    fast.rows.t = group[0]
+        if self._flat is not None:
+            self._flat.rebind()
+        if self.velocity_limits:
+            self.velocity_limits = top_velocity_limits(self.groups)
+        return True
 
     def flat_rows(self, rows_kernel: Callable[..., None] | None = None) -> FlatRows:
         """The stack's activated rows in one block (:class:`~contopt.flatrows.FlatRows`),

@@ -112,10 +112,15 @@ from scipy.linalg.lapack import dgesdd
 from contopt._validate import FloatArray, as_positive
 from contopt.compile import CompiledLevel
 from contopt.exceptions import InputError, SolverError
+from contopt.interface import inertia_factor
 from contopt.inverse import DEFAULT
+from contopt.prepared import PreparedStack
+from contopt.solution import Solution
 from contopt.solvers import compiled
 from contopt.solvers.qp import LevelQP, make_qp, polish
+from contopt.solvers.qprows import QPRows
 from contopt.solvers.qpstack import QPStackSolver, StackRows
+from contopt.stack import Level
 
 #: Condition number of a task level's free rows above which a backend's answer to it is
 #: refined (``refine="auto"``), or else listed in ``info["inaccurate_levels"]``: the
@@ -184,6 +189,50 @@ class HqpSolver(QPStackSolver):
         self._eye: FloatArray | None = None
         if self.compiled:
             _warm_up()  # compiles (or loads) the kernel now, not in the first step
+
+    def _fast_on_prepared(self) -> bool:
+        return self.compiled
+
+    def _prepared_cascade(
+        self, prepared: PreparedStack, level: Level, L: FloatArray | None
+    ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]] | None:
+        """The compiled cascade on the prepared stack's kept block of QP rows
+        (:class:`~contopt.solvers.qprows.QPRows`, no compiled level built); None when
+        a level needs the backend (the general path then solves the step)."""
+        if not self.compiled:
+            return None
+        rows = prepared.kept.get("qp")
+        if rows is None:
+            rows = prepared.kept["qp"] = QPRows(prepared.groups, prepared.n)
+        if not rows.fill(level):
+            return None
+        return self._compiled_cascade(rows, L)
+
+    def prepared_velocity(self, prepared: PreparedStack) -> Solution | None:
+        fast = self._prepared_cascade(prepared, "velocity", None)
+        if fast is None:
+            return None
+        x, info, act = fast
+        return Solution(solver=self.name, level="velocity", dq=x, activations=act, info=info)
+
+    def prepared_torque(
+        self, prepared: PreparedStack, A: FloatArray, b: FloatArray
+    ) -> Solution | None:
+        if not self.compiled:
+            return None
+        L = inertia_factor(A)
+        fast = self._prepared_cascade(prepared, "torque", L)
+        if fast is None:
+            return None
+        qdd, info, act = fast
+        return Solution(
+            solver=self.name,
+            level="torque",
+            tau=L @ (L.T @ qdd) + b,
+            qdd=qdd,
+            activations=act,
+            info=info,
+        )
 
     def _solve(
         self, levels: list[CompiledLevel], L: FloatArray | None
@@ -354,7 +403,7 @@ class HqpSolver(QPStackSolver):
         }
 
     def _compiled_cascade(
-        self, S: StackRows, L: FloatArray | None
+        self, S: StackRows | QPRows, L: FloatArray | None
     ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]] | None:
         """The step by the compiled kernel (:mod:`._hqp_kernel`) when no level needs the
         backend; None otherwise (the Python cascade then computes it)."""

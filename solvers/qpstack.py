@@ -42,6 +42,20 @@ from contopt.solvers.qp import (
 )
 
 
+def level_rows(
+    lv: CompiledLevel,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, np.ndarray | None]:
+    """``(E, e, C, lo, up, keep)`` of one level: the activated equality rows and the
+    inequality rows with a finite bound (``keep``: their mask, None when all are)."""
+    E, e = (lv.A, lv.b) if lv.w is None else (lv.w[:, None] * lv.A, lv.w * lv.b)
+    C, lo, up, keep = lv.C, lv.lo, lv.up, None
+    if C.shape[0]:
+        fin = np.isfinite(lo) | np.isfinite(up)
+        if not fin.all():
+            keep, C, lo, up = fin, C[fin], lo[fin], up[fin]
+    return E, e, C, lo, up, keep
+
+
 class StackRows:
     """The QP rows of every level of a stack, stacked.
 
@@ -96,12 +110,7 @@ class StackRows:
         self.keep: list[np.ndarray | None] = []
         e_off, c_off = [0], [0]
         for k, lv in enumerate(levels):
-            E, e = (lv.A, lv.b) if lv.w is None else (lv.w[:, None] * lv.A, lv.w * lv.b)
-            C, lo, up, keep = lv.C, lv.lo, lv.up, None
-            if C.shape[0]:
-                fin = np.isfinite(lo) | np.isfinite(up)
-                if not fin.all():
-                    keep, C, lo, up = fin, C[fin], lo[fin], up[fin]
+            E, e, C, lo, up, keep = level_rows(lv)
             if normalise:
                 f = _rms_factor(E, C)
                 if f != 1.0:

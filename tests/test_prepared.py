@@ -9,6 +9,7 @@ import contopt
 from contopt import Inequality, PreparedStack, Task
 from contopt.compile import compile_stack
 from contopt.exceptions import InputError
+from contopt.interface import inertia_factor
 
 
 def _entries(rng: np.random.Generator, n: int = 7) -> tuple[Inequality, Task, Task, Task]:
@@ -190,7 +191,8 @@ def test_fast_path_equals_the_general_path(law: str, damping: float) -> None:
                 _assert_close(x, y, "activation")
         kept = (got, got.activations[0].copy())
         tq = fast.solve_torque(prepared, A, bias=b)
-        tw = ref.solve_torque(stack, A, bias=b)
+        # the general path itself: a plain list would take the fast path too (adopted)
+        tw = ref.torque(compile_stack(stack, "torque"), inertia_factor(A), b)
         assert tq.qdd is not None and tw.qdd is not None
         cond = max(1.0, float(np.abs(tw.qdd).max()))
         _assert_close(tq.tau, tw.tau, "tau", cond)
@@ -222,3 +224,98 @@ def test_pinv_fast_path_declines_fractional_task_activations() -> None:
     assert contopt.make_solver("pinv").prepared_velocity(prepared) is None
     prepared.update(2, activation=[0.0, 1.0])
     assert contopt.make_solver("pinv").prepared_velocity(prepared) is not None
+
+
+def _fresh_stack(stack: list, rng: np.random.Generator) -> list:
+    """New entries of the same structure as ``stack``'s (what a loop that builds its
+    tasks anew at each step passes): new numbers, the same bounds, gains and shapes."""
+    out: list = []
+    for e in stack:
+        group = e if isinstance(e, list) else [e]
+        new = []
+        for t in group:
+            if isinstance(t, Task):
+                act = None if t.activation is None else rng.uniform(0, 1, t.ref.size)
+                new.append(Task(rng.standard_normal(t.J.shape), rng.standard_normal(t.ref.size),
+                                act, weight=t.weight, name=t.name))  # fmt: skip
+            else:
+                value = np.clip(t.value + rng.uniform(-0.1, 0.1, t.value.size), -3.0, 3.0)
+                new.append(Inequality(t.J, value, t.lower, t.upper, buffer=t.buffer,
+                                      gain=t.gain, velocity=t.velocity, name=t.name))  # fmt: skip
+        out.append(new if isinstance(e, list) else new[0])
+    return out
+
+
+@pytest.mark.parametrize("law", ["continuous", "pinv"])
+def test_a_plain_list_is_adopted_into_one_kept_prepared_stack(law: str) -> None:
+    """A loop that passes a new list of new entries at every step gets the general
+    path's answers, with the stack prepared once (its structure checked once) and each
+    step's entries adopted; a changed structure is prepared again."""
+    pytest.importorskip("numba")
+    rng = np.random.default_rng(7)
+    solver = contopt.make_solver(law)
+    ref = contopt.make_solver(law, path="numpy")
+    stack = _mixed_stack(rng)
+    if law == "pinv":  # pinv's fast path takes binary task activations only
+        stack[2] = Task(stack[2].J, stack[2].ref)
+    M = rng.standard_normal((7, 7))
+    A = M @ M.T / 7 + 0.5 * np.eye(7)
+    shadow = None
+    for k in range(8):
+        stack = _fresh_stack(stack, rng)
+        got = solver.solve_velocity(stack)
+        want = ref.velocity(compile_stack(stack, "velocity"))
+        cond = max(1.0, float(np.abs(want.dq).max()))
+        _assert_close(got.dq, want.dq, "dq", cond)
+        tq = solver.solve_torque(stack, A)
+        tw = ref.torque(compile_stack(stack, "torque"), inertia_factor(A), np.zeros(7))
+        _assert_close(tq.tau, tw.tau, "tau", max(1.0, float(np.abs(tw.qdd).max())))
+        if k == 0:
+            shadow = solver._shadow
+            assert shadow is not None
+        assert solver._shadow is shadow, "the structure was checked again"
+        assert shadow.groups[0][0] is stack[0], "the step's entries were not adopted"
+    # new bounds are a new structure: prepared again, the new bounds used
+    ineq = stack[0]
+    moved = Inequality(ineq.J, ineq.value, ineq.lower - 0.3, ineq.upper, buffer=ineq.buffer,
+                       gain=ineq.gain, velocity=ineq.velocity)  # fmt: skip
+    stack = [moved, *stack[1:]]
+    got = solver.solve_velocity(stack)
+    assert solver._shadow is not shadow
+    want = ref.velocity(compile_stack(stack, "velocity"))
+    _assert_close(got.dq, want.dq, "dq", max(1.0, float(np.abs(want.dq).max())))
+    # and one level fewer
+    got = solver.solve_velocity(stack[:3])
+    want = ref.velocity(compile_stack(stack[:3], "velocity"))
+    _assert_close(got.dq, want.dq, "dq", max(1.0, float(np.abs(want.dq).max())))
+
+
+def test_adopt_refuses_another_structure_and_non_finite_numbers() -> None:
+    """adopt() changes nothing unless the whole stack fits; a NaN in an adopted entry
+    (built unchecked) is still named by the solver's full check."""
+    rng = np.random.default_rng(8)
+    stack = _mixed_stack(rng)
+    prepared = PreparedStack(stack)
+    kept = [list(g) for g in prepared.groups]
+    task = stack[2]
+    others = [
+        [stack[0]],  # fewer levels
+        [*stack[:2], Task(task.J, task.ref), *stack[3:]],  # no activation now
+        [*stack[:2], Task(task.J, task.ref, task.activation, weight=2.0), *stack[3:]],
+        [*stack[:2], Task(task.J, task.ref, task.activation, name="x"), *stack[3:]],
+        [*stack[:3], stack[3][:1], stack[4]],  # a shared level with one entry fewer
+        [*stack[:4], Task(np.eye(7)[:6], np.zeros(6))],  # another shape
+        [stack[1], stack[0], *stack[2:]],  # kinds swapped
+        [*stack[:2], Task.trusted(task.J, np.full(2, np.nan), task.activation), *stack[3:]],
+    ]
+    for other in others:
+        assert not prepared.adopt(other)
+        assert [list(g) for g in prepared.groups] == kept
+    same = _fresh_stack(stack, rng)
+    assert prepared.adopt(same)
+    assert prepared.groups[2][0] is same[2]
+    bad = [*same[:2], Task.trusted(task.J, np.full(2, np.nan), task.activation), *same[3:]]
+    solver = contopt.make_solver("continuous")
+    solver.solve_velocity(same)
+    with pytest.raises(InputError, match=r"tasks\[2\].*NaN or inf in the reference"):
+        solver.solve_velocity(bad)

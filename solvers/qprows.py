@@ -1,0 +1,169 @@
+r"""The QP rows of a prepared stack in one block, refreshed in place (the QP laws' fast path).
+
+:class:`~contopt.solvers.qpstack.StackRows` stacks the rows of compiled levels,
+:math:`W = [E_0; \dots; E_K; C_0; \dots; C_K]` with the bounds ``lo``, ``up`` (``e`` for
+the equality rows), each level scaled by its root-mean-square factor. Built at every
+step, it costs the compilation of the levels -- including the activations of eq. (33),
+which no QP uses -- and a dozen allocations. :class:`QPRows` keeps the same block for a
+:class:`~contopt.prepared.PreparedStack`, allocated once, and refreshes it from the
+entries' current numbers:
+
+- a task alone on its level: :math:`E = \mathrm{diag}(w)J`, :math:`e = \mathrm{diag}(w)r`
+  (``w`` its activation, none when it is all ones);
+- an inequality alone on its level, bounded on both sides: :math:`C = J`,
+  :math:`lo = k(l - e) - v`, :math:`up = k(u - e) - v` with :math:`k = \lambda`, :math:`v = 0`
+  at velocity level and :math:`k = \lambda^2`, :math:`v = 2\lambda\dot e + \text{drift}` at
+  torque level (the velocity damper and its PD form, as
+  :meth:`~contopt.compile.InequalityRows.rows` computes them, in the same order);
+- any other level: the rows of :func:`~contopt.compile.compile_level`, as
+  :class:`~contopt.solvers.qpstack.StackRows` takes them (:func:`level_rows`).
+
+The block is the one ``StackRows(compile_stack(stack), normalise=True)`` builds, bit for
+bit (``tests/test_hqp.py``); it has the attributes the compiled cascade reads (``W``,
+``lo``, ``up``, ``offsets``, ``me``, ``factors``, :meth:`level_activations`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from contopt._validate import FloatArray
+from contopt.compile import InequalityRows, compile_level
+from contopt.stack import Inequality, Level, Task
+
+_TASK, _BOUNDED, _GENERIC = 0, 1, 2
+
+
+class QPRows:
+    """The normalised QP rows of ``groups`` (a prepared stack's levels) in one block.
+
+    Attributes
+    ----------
+    W, lo, up : ndarray
+        As :class:`~contopt.solvers.qpstack.StackRows`' (refreshed by :meth:`fill`).
+    factors : ndarray
+        Each level's normalisation factor.
+    me : int
+        Number of equality rows (the first rows of ``W``).
+    """
+
+    def __init__(self, groups: list[list[Any]], n: int) -> None:
+        from contopt.solvers.qpstack import level_rows
+
+        self.groups = groups
+        self.n = n
+        kinds: list[int] = []
+        me_k: list[int] = []
+        mc_k: list[int] = []
+        #: Per level: the rows of its CompiledLevel.C (for the activations) and the mask
+        #: of those kept (None: all).
+        self.c_rows: list[int] = []
+        self.keep: list[np.ndarray | None] = []
+        for g in groups:
+            t = g[0]
+            if len(g) == 1 and isinstance(t, Task):
+                kinds.append(_TASK)
+                me_k.append(t.J.shape[0])
+                mc_k.append(0)
+                self.c_rows.append(0)
+                self.keep.append(None)
+            elif len(g) == 1 and isinstance(t, Inequality) and InequalityRows(t).finite:
+                kinds.append(_BOUNDED)
+                me_k.append(0)
+                mc_k.append(t.J.shape[0])
+                self.c_rows.append(t.J.shape[0])
+                self.keep.append(None)
+            else:
+                lv = compile_level(g, n, "velocity")
+                E, _, C, _, _, keep = level_rows(lv)
+                kinds.append(_GENERIC)
+                me_k.append(E.shape[0])
+                mc_k.append(C.shape[0])
+                self.c_rows.append(lv.C.shape[0])
+                self.keep.append(keep)
+        self.kinds = kinds
+        self.e_off = np.concatenate(([0], np.cumsum(me_k))).astype(np.int64)
+        self.c_off = np.concatenate(([0], np.cumsum(mc_k))).astype(np.int64)
+        self.me = me = int(self.e_off[-1])
+        mc = int(self.c_off[-1])
+        self.W = np.zeros((me + mc, n))
+        self.lo = np.zeros(me + mc)
+        self.up = np.zeros(me + mc)
+        self.factors = np.ones(len(groups))
+
+    @property
+    def offsets(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(e_off, c_off)`` as integer arrays (what the kernels take)."""
+        return self.e_off, self.c_off
+
+    def fill(self, level: Level) -> bool:
+        """Refresh the block from the entries' current numbers; False when a level's
+        rows no longer fit the block (a generic level whose bounds became infinite:
+        the caller then takes the general path)."""
+        from contopt.solvers.qpstack import _rms_factor, level_rows
+
+        W, lo, up, me = self.W, self.lo, self.up, self.me
+        torque = level != "velocity"
+        for k, (g, kind) in enumerate(zip(self.groups, self.kinds, strict=True)):
+            e0, e1 = int(self.e_off[k]), int(self.e_off[k + 1])
+            c0, c1 = me + int(self.c_off[k]), me + int(self.c_off[k + 1])
+            E, e = W[e0:e1], lo[e0:e1]
+            C, cl, cu = W[c0:c1], lo[c0:c1], up[c0:c1]
+            if kind == _TASK:
+                t = g[0]
+                w = t.activation
+                if w is None or (w == 1.0).all():
+                    E[:] = t.J
+                    e[:] = t.ref
+                else:
+                    np.multiply(w[:, None], t.J, out=E)
+                    np.multiply(w, t.ref, out=e)
+            elif kind == _BOUNDED:
+                t = g[0]
+                lam = t.gain
+                kk = lam * lam if torque else lam
+                C[:] = t.J
+                np.subtract(t.lower, t.value, out=cl)
+                np.subtract(t.upper, t.value, out=cu)
+                cl *= kk
+                cu *= kk
+                if torque:
+                    for v in (None if t.velocity is None else (2.0 * lam) * t.velocity, t.drift):
+                        if v is not None:
+                            cl -= v
+                            cu -= v
+            else:
+                lv = compile_level(g, self.n, level)
+                Eg, eg, Cg, lg, ug, keep = level_rows(lv)
+                if Eg.shape[0] != e1 - e0 or Cg.shape[0] != c1 - c0:
+                    return False
+                self.keep[k] = keep
+                E[:], e[:], C[:], cl[:], cu[:] = Eg, eg, Cg, lg, ug
+            up[e0:e1] = e
+            f = _rms_factor(E, C)
+            self.factors[k] = f
+            if f != 1.0:
+                E *= f
+                e *= f
+                up[e0:e1] = e
+                C *= f
+                cl *= f
+                cu *= f
+        return True
+
+    def level_activations(self, act: FloatArray) -> list[FloatArray | None]:
+        """The indicators ``act`` of the rows of ``C`` split by level, as
+        :meth:`~contopt.solvers.qpstack.StackRows.level_activations` splits them."""
+        acts: list[FloatArray | None] = [None] * len(self.groups)
+        for k, rows in enumerate(self.c_rows):
+            if rows == 0:
+                continue
+            a = act[int(self.c_off[k]) : int(self.c_off[k + 1])]
+            keep = self.keep[k]
+            if keep is not None:
+                a, full = np.zeros(rows), a
+                a[keep] = full
+            acts[k] = a
+        return acts

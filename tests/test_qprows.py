@@ -1,0 +1,118 @@
+"""QPRows (the QP laws' block on a prepared stack) and the hqp fast path it feeds."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import contopt
+from contopt import Inequality, PreparedStack, Task
+from contopt.compile import compile_stack
+from contopt.interface import inertia_factor
+from contopt.solvers.qprows import QPRows
+from contopt.solvers.qpstack import StackRows
+
+N = 7
+
+
+def _stack(rng: np.random.Generator) -> list:
+    """Every kind of level: a bounded inequality, a one-sided one with a row bounded on
+    neither side dropped, a task with activations, a shared level, a posture."""
+    q = rng.uniform(-1.0, 1.0, N)
+    lo, up = q - rng.uniform(0.12, 1.0, N), q + rng.uniform(0.12, 1.0, N)
+    limits = Inequality(np.eye(N), q, lo, up, buffer=0.1, gain=10.0, velocity=np.zeros(N))
+    one_sided = Inequality(
+        rng.standard_normal((3, N)), rng.standard_normal(3), [-2.0, -np.inf, -1.0],
+        [np.inf, 2.0, 1.0], buffer=0.5, gain=5.0, velocity=np.zeros(3), drift=np.ones(3),
+    )  # fmt: skip
+    part = Task(rng.standard_normal((2, N)), rng.standard_normal(2), rng.uniform(0, 1, 2))
+    task = Task(rng.standard_normal((3, N)), rng.standard_normal(3))
+    return [limits, one_sided, part, [task, Task(np.eye(N)[:2], -q[:2])], Task(np.eye(N), -q)]
+
+
+def _move(
+    prepared: PreparedStack,
+    rng: np.random.Generator,
+    scale: float,
+    where: tuple[float, float] = (-0.05, 1.0),
+    rate: float = 1.0,
+) -> None:
+    """New numbers: the joints at ``where`` of the way from their lower bounds to their
+    upper ones, the references of size ``rate``."""
+    limits = prepared.entry(0)
+    q = limits.lower + rng.uniform(*where, N) * (limits.upper - limits.lower)
+    prepared.update(0, value=q, velocity=rng.standard_normal(N))
+    k = 1
+    if len(prepared) == 5:
+        prepared.update(1, value=rng.uniform(-2.5, 2.5, 3), velocity=rng.standard_normal(3))
+        k = 2
+    prepared.update(k, J=scale * rng.standard_normal((2, N)), activation=rng.uniform(0, 1, 2))
+    prepared.update((k + 1, 0), J=rng.standard_normal((3, N)), ref=rate * rng.standard_normal(3))
+    prepared.update(k + 2, ref=-q)
+
+
+@pytest.mark.parametrize("level", ["velocity", "torque"])
+def test_the_block_is_stack_rows_bit_for_bit(level: str) -> None:
+    """The block refreshed in place holds what StackRows builds from compile_stack's
+    levels, normalised: W, lo, up, factors, offsets, and the activations' split."""
+    rng = np.random.default_rng(11)
+    stack = _stack(rng)
+    prepared = PreparedStack(stack)
+    rows = QPRows(prepared.groups, N)
+    for k in range(12):
+        # a level of 1e-200 and one of 1e200: their factors take the guarded branch
+        _move(prepared, rng, [1.0, 1e-200, 1e200][k % 3])
+        assert rows.fill(level)
+        want = StackRows(compile_stack(stack, level), normalise=True)
+        for name in ("W", "lo", "up", "factors"):
+            np.testing.assert_array_equal(getattr(rows, name), getattr(want, name), name)
+        for a, b in zip(rows.offsets, want.offsets, strict=True):
+            np.testing.assert_array_equal(a, b)
+        assert rows.me == want.me
+        act = rng.integers(0, 2, want.C.shape[0]).astype(float)
+        for x, y in zip(rows.level_activations(act), want.level_activations(act), strict=True):
+            assert (x is None) == (y is None)
+            if x is not None:
+                np.testing.assert_array_equal(x, y)
+
+
+def test_hqp_fast_path_is_the_general_path() -> None:
+    """hqp on a prepared stack (the kept block, one kernel call) answers what it answers
+    on the compiled levels, at both levels, with the same info; a step that needs the
+    backend goes to the general path."""
+    pytest.importorskip("numba")
+    if "hqp-daqp" not in contopt.available_solvers():
+        pytest.skip("daqp not installed")
+    rng = np.random.default_rng(12)
+    stack = _stack(rng)
+    del stack[1]  # the one-sided level binds at almost every step
+    prepared = PreparedStack(stack)
+    fast, ref = contopt.make_solver("hqp-daqp"), contopt.make_solver("hqp-daqp")
+    M = rng.standard_normal((N, N))
+    A = M @ M.T / N + 0.5 * np.eye(N)
+    b = rng.standard_normal(N)
+    took = declined = 0
+    for k in range(30):
+        # mostly well inside the limits (the least squares of each level stands), at
+        # every fifth step across one (a damper binds: the backend is needed)
+        _move(prepared, rng, 1.0, (-0.1, 0.1) if k % 5 == 4 else (0.4, 0.6), rate=0.1)
+        prepared.update(len(stack) - 1, ref=np.zeros(N))
+        got = fast.prepared_velocity(prepared)
+        want = ref.velocity(compile_stack(stack, "velocity"))
+        if got is None:
+            declined += 1
+            assert want.info["qp_solves"] > sum(s == "least squares" for s in want.info["status"])
+            continue
+        took += 1
+        np.testing.assert_array_equal(got.dq, want.dq)
+        assert got.info == want.info
+        for x, y in zip(got.activations, want.activations, strict=True):
+            assert (x is None) == (y is None)
+            if x is not None:
+                np.testing.assert_array_equal(x, y)
+        gt = fast.prepared_torque(prepared, A, b)
+        wt = ref.torque(compile_stack(stack, "torque"), inertia_factor(A), b)
+        if gt is not None:
+            np.testing.assert_array_equal(gt.tau, wt.tau)
+            np.testing.assert_array_equal(gt.qdd, wt.qdd)
+    assert took >= 5 and declined >= 5, (took, declined)
