@@ -85,22 +85,33 @@ class StackSolver:
         """:meth:`prepared_velocity` at torque level (``A``, ``b`` checked)."""
         return None
 
-    def _fast_on_prepared(self) -> bool:
-        """Whether :meth:`prepared_velocity` / :meth:`prepared_torque` are a fast path
-        that a plain list of entries should also take (:meth:`_shadow_of`)."""
-        return False
-
     _shadow: PreparedStack | None = None
+    _missed = False
 
     def _shadow_of(self, tasks: list[StackEntry]) -> PreparedStack | None:
-        """The solver's kept prepared stack holding ``tasks`` (their structure checked
-        once: :meth:`PreparedStack.adopt`), prepared anew when the structure changes;
-        None for a law without a prepared fast path."""
-        if not isinstance(tasks, list | tuple) or not self._fast_on_prepared():
+        """The solver's kept prepared stack holding ``tasks``, or None (then the stack is
+        compiled as given).
+
+        A control loop that builds its entries anew at every step would otherwise pay
+        the whole stack's checks and compilation at every step; here the structure is
+        checked once and each step's entries are adopted into the kept stack
+        (:meth:`PreparedStack.adopt`: their structure compared, their numbers checked
+        by one sum per array), which every law then solves as it solves a prepared
+        stack (its fast path where it has one: ``continuous``, ``pinv``, ``hqp-*``).
+        A new structure is prepared again (every check, with the named errors of
+        :func:`~contopt.compile.compile_stack`), except right after another change
+        (that step is compiled as given): a stack whose structure changes at every
+        step costs at most one preparation every other step."""
+        if not isinstance(tasks, list | tuple):
             return None
         shadow = self._shadow
         if shadow is not None and shadow.adopt(tasks):
+            self._missed = False
             return shadow
+        if self._missed:  # the step before changed the structure too: this one as given
+            self._missed = False
+            return None
+        self._missed = True
         self._shadow = shadow = PreparedStack(tasks)  # every check, named errors
         return shadow
 

@@ -190,9 +190,6 @@ class HqpSolver(QPStackSolver):
         if self.compiled:
             _warm_up()  # compiles (or loads) the kernel now, not in the first step
 
-    def _fast_on_prepared(self) -> bool:
-        return self.compiled
-
     def _prepared_cascade(
         self, prepared: PreparedStack, level: Level, L: FloatArray | None
     ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]] | None:
@@ -394,7 +391,7 @@ class HqpSolver(QPStackSolver):
             "violations": (vi * unit).tolist(),
             # the levels whose inequalities the answer violates (least violation: the
             # levels above left no room), so that no caller mistakes it for a feasible one
-            "relaxed_levels": [int(k) for k in np.flatnonzero(vi > self.tol * scales)],
+            "relaxed_levels": np.flatnonzero(vi > self.tol * scales).tolist(),
             "optimum": (optimum * unit).tolist(),
             "iterations": iterations,
             "status": status,
@@ -421,11 +418,14 @@ class HqpSolver(QPStackSolver):
             return None
         rho = np.hypot(eq, vi)
         unit = 1.0 / S.factors
-        status = [_STATUS[int(c)] for c in codes]
-        iterations = [0 if c == hk.LEAST_SQUARES else None for c in codes]
-        solves = sum(c == hk.LEAST_SQUARES for c in codes)
-        info = self._info(rho, eq, vi, optimum, unit, scales, iterations, status, None, solves)
-        kappa = [float(c) if c > 0.0 else None for c in cond]
+        ls = hk.LEAST_SQUARES
+        codes_ = codes.tolist()  # Python ints: a loop over NumPy scalars costs more
+        status = [_STATUS[c] for c in codes_]
+        iterations = [0 if c == ls else None for c in codes_]
+        info = self._info(
+            rho, eq, vi, optimum, unit, scales, iterations, status, None, codes_.count(ls)
+        )
+        kappa = [c if c > 0.0 else None for c in cond.tolist()]
         info.update(self._accuracy(kappa, [True] * len(kappa)))  # every level exact
         return x, info, S.level_activations(act)
 

@@ -68,9 +68,6 @@ class ProjectionSolver(StackSolver):
         self.check = as_flag(check, "check")
         self.keep_projectors = as_flag(keep_projectors, "keep_projectors") or self.check
 
-    def _fast_on_prepared(self) -> bool:
-        return self.compiled and not self.check
-
     def flat_activations(self, flat: FlatRows) -> FloatArray | None:
         """The activations the kernel takes for the rows of ``flat`` (all levels in one
         block), or None when the law cannot run on it this step (the general path)."""

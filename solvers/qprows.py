@@ -34,6 +34,7 @@ from contopt.compile import InequalityRows, compile_level
 from contopt.stack import Inequality, Level, Task
 
 _TASK, _BOUNDED, _GENERIC = 0, 1, 2
+_NO_ROWS = np.zeros((0, 1))
 
 
 class QPRows:
@@ -92,6 +93,10 @@ class QPRows:
         self.lo = np.zeros(me + mc)
         self.up = np.zeros(me + mc)
         self.factors = np.ones(len(groups))
+        self._e_off = [int(i) for i in self.e_off]
+        self._c_off = [int(i) for i in self.c_off]
+        #: Per level, the bytes of the Jacobian whose scaled rows the block holds.
+        self._raw: list[bytes | None] = [None] * len(groups)
 
     @property
     def offsets(self) -> tuple[np.ndarray, np.ndarray]:
@@ -101,30 +106,49 @@ class QPRows:
     def fill(self, level: Level) -> bool:
         """Refresh the block from the entries' current numbers; False when a level's
         rows no longer fit the block (a generic level whose bounds became infinite:
-        the caller then takes the general path)."""
+        the caller then takes the general path).
+
+        A level whose Jacobian has the bytes it had at the last fill (a constant
+        Jacobian: joint limits, a posture) keeps its scaled rows and its factor, and
+        only its references or bounds are written (compared by content, not identity:
+        an array changed in place is seen)."""
         from contopt.solvers.qpstack import _rms_factor, level_rows
 
-        W, lo, up, me = self.W, self.lo, self.up, self.me
+        W, lo, up, me, raw = self.W, self.lo, self.up, self.me, self._raw
+        e_off, c_off, factors = self._e_off, self._c_off, self.factors
         torque = level != "velocity"
         for k, (g, kind) in enumerate(zip(self.groups, self.kinds, strict=True)):
-            e0, e1 = int(self.e_off[k]), int(self.e_off[k + 1])
-            c0, c1 = me + int(self.c_off[k]), me + int(self.c_off[k + 1])
-            E, e = W[e0:e1], lo[e0:e1]
-            C, cl, cu = W[c0:c1], lo[c0:c1], up[c0:c1]
+            e0, e1 = e_off[k], e_off[k + 1]
+            c0, c1 = me + c_off[k], me + c_off[k + 1]
             if kind == _TASK:
                 t = g[0]
                 w = t.activation
+                e = lo[e0:e1]
                 if w is None or (w == 1.0).all():
+                    key = t.J.tobytes() if w is None else None
+                    if key is not None and key == raw[k]:
+                        np.multiply(t.ref, factors[k], out=e)
+                        up[e0:e1] = e
+                        continue
+                    raw[k] = key
+                    E = W[e0:e1]
                     E[:] = t.J
                     e[:] = t.ref
                 else:
+                    raw[k] = None
+                    E = W[e0:e1]
                     np.multiply(w[:, None], t.J, out=E)
                     np.multiply(w, t.ref, out=e)
+                f = factors[k] = _rms_factor(E, _NO_ROWS)
+                if f != 1.0:
+                    E *= f
+                    e *= f
+                up[e0:e1] = e
             elif kind == _BOUNDED:
                 t = g[0]
                 lam = t.gain
                 kk = lam * lam if torque else lam
-                C[:] = t.J
+                cl, cu = lo[c0:c1], up[c0:c1]
                 np.subtract(t.lower, t.value, out=cl)
                 np.subtract(t.upper, t.value, out=cu)
                 cl *= kk
@@ -134,23 +158,35 @@ class QPRows:
                         if v is not None:
                             cl -= v
                             cu -= v
+                key = t.J.tobytes()
+                if key != raw[k]:
+                    raw[k] = key
+                    C = W[c0:c1]
+                    C[:] = t.J
+                    f = factors[k] = _rms_factor(_NO_ROWS, C)
+                    if f != 1.0:
+                        C *= f
+                f = factors[k]
+                if f != 1.0:
+                    cl *= f
+                    cu *= f
             else:
                 lv = compile_level(g, self.n, level)
                 Eg, eg, Cg, lg, ug, keep = level_rows(lv)
                 if Eg.shape[0] != e1 - e0 or Cg.shape[0] != c1 - c0:
                     return False
                 self.keep[k] = keep
+                E, e, C = W[e0:e1], lo[e0:e1], W[c0:c1]
+                cl, cu = lo[c0:c1], up[c0:c1]
                 E[:], e[:], C[:], cl[:], cu[:] = Eg, eg, Cg, lg, ug
-            up[e0:e1] = e
-            f = _rms_factor(E, C)
-            self.factors[k] = f
-            if f != 1.0:
-                E *= f
-                e *= f
+                f = factors[k] = _rms_factor(E, C)
+                if f != 1.0:
+                    E *= f
+                    e *= f
+                    C *= f
+                    cl *= f
+                    cu *= f
                 up[e0:e1] = e
-                C *= f
-                cl *= f
-                cu *= f
         return True
 
     def level_activations(self, act: FloatArray) -> list[FloatArray | None]:

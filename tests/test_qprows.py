@@ -62,6 +62,11 @@ def test_the_block_is_stack_rows_bit_for_bit(level: str) -> None:
     for k in range(12):
         # a level of 1e-200 and one of 1e200: their factors take the guarded branch
         _move(prepared, rng, [1.0, 1e-200, 1e200][k % 3])
+        if k % 4 == 1:  # a new posture Jacobian; the limits' changed in place
+            prepared.update(len(stack) - 1, J=rng.uniform(0.5, 2.0) * np.eye(N))
+            J = prepared.entry(0).J
+            if J.flags.writeable:
+                J[k % N, k % N] = rng.uniform(0.5, 2.0)
         assert rows.fill(level)
         want = StackRows(compile_stack(stack, level), normalise=True)
         for name in ("W", "lo", "up", "factors"):

@@ -111,24 +111,14 @@ class Controller:
     # ---------------------------------------------------------------- per step
     def prepared(self, stack: list[list[StackEntry]]) -> PreparedStack:
         """The solver's input for ``stack`` (from :meth:`stack`): a
-        :class:`~contopt.PreparedStack` checked completely at the first step, whose
-        numbers are updated from the builders' entries at the next ones (the builders'
-        bounds, bands and gains are fixed, so the structure does not change)."""
-        if self._prepared is None:
-            self._prepared = PreparedStack(stack)  # type: ignore[arg-type]
-            return self._prepared
+        :class:`~contopt.PreparedStack` checked completely at the first step, which
+        adopts the builders' entries at the next ones (:meth:`PreparedStack.adopt`: the
+        builders' bounds, bands and gains are fixed, so the structure does not change;
+        the numbers are checked by one sum per array)."""
         p = self._prepared
-        for i, entries in enumerate(stack):
-            for k, e in enumerate(entries):
-                if isinstance(e, Inequality):
-                    numbers = {"J": e.J, "value": e.value}
-                    if e.velocity is not None:
-                        numbers["velocity"] = e.velocity
-                    if e.drift is not None:
-                        numbers["drift"] = e.drift
-                    p.update((i, k), **numbers)
-                else:
-                    p.update((i, k), J=e.J, ref=e.ref)
+        if p is None or not p.adopt(stack):
+            # the first step, or numbers that adopt() refuses: every check, named errors
+            p = self._prepared = PreparedStack(stack)  # type: ignore[arg-type]
         return p
 
     def stack(self, q: FloatArray, dq: FloatArray) -> list[list[StackEntry]]:

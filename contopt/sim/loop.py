@@ -171,7 +171,18 @@ def run_loop(
     kinematic = level == "velocity" and scenario.servo_kind == "kinematic"
     report_every = max(1, T // 10)
     done = 0
-    t_wall0 = time.perf_counter()
+    # MuJoCo's arrays as live views, fetched once (each attribute access costs a view)
+    qpos, qvel, xfrc = d.qpos, d.qvel, d.xfrc_applied
+    health = _Health(d, warn0, scenario.max_joint_speed, messages, robot.joint_names)
+    t_buf, q_buf, dq_buf, cmd_buf = buf["t"], buf["q"], buf["dq"], buf["command"]
+    step_buf, solve_buf, err_buf = buf["step_time"], buf["solve_time"], buf["task_error"]
+    act_buf, dist_buf = buf["activations"], buf["obstacle_distance"]
+    forces = list(zip(scenario.forces, body_ids, strict=True))
+    pushed = False  # whether xfrc_applied holds a force from the last step
+    velocity = level == "velocity"
+    solver = controller.solver
+    perf = time.perf_counter
+    t_wall0 = perf()
     ctrl_total = 0.0
     clock = budget.start(T) if budget is not None else None
     try:
@@ -179,60 +190,63 @@ def run_loop(
             t = k * dt
             while moves and moves[0].at <= t + 1e-9:
                 controller.move_target(moves.pop(0).offset)
-            q = d.qpos.copy()
-            dq = d.qvel.copy()
-            c0 = time.perf_counter()
+            q = qpos.copy()
+            dq = qvel.copy()
+            c0 = perf()
             try:
                 stack = controller.stack(q, dq)
                 if clock is not None:
                     clock.check(k)
                 prepared = controller.prepared(stack)
-                if level == "velocity":
-                    sol = controller.solver.solve_velocity(prepared)
+                if velocity:
+                    sol = solver.solve_velocity(prepared)
                 else:
                     M = robot.mass_matrix(q)
                     b = robot.bias(q, dq)
-                    sol = controller.solver.solve_torque(prepared, M, bias=b)
+                    sol = solver.solve_torque(prepared, M, bias=b)
                 cmd = sol.command
             except (ContoptError, np.linalg.LinAlgError) as exc:  # the law failed this step
                 out.failed = f"{type(exc).__name__} at t = {t:.3f} s: {_one_line(exc)}"
                 out.failed_time = t
                 break
-            c1 = time.perf_counter()
+            c1 = perf()
             ctrl_total += c1 - c0
-            buf["t"][k] = t
-            buf["q"][k] = q
-            buf["dq"][k] = dq
-            buf["command"][k] = cmd
-            buf["step_time"][k] = c1 - c0
-            buf["solve_time"][k] = sol.time_s
-            buf["task_error"][k] = controller.errors(q, stack)
-            buf["activations"][k] = controller.row_activations(sol.activations, stack)
+            t_buf[k] = t
+            q_buf[k] = q
+            dq_buf[k] = dq
+            cmd_buf[k] = cmd
+            step_buf[k] = c1 - c0
+            solve_buf[k] = sol.time_s
+            err_buf[k] = controller.errors(q, stack)
+            act_buf[k] = controller.row_activations(sol.activations, stack)
             if n_pairs:
-                buf["obstacle_distance"][k] = controller.obstacle_distances(q, stack)
+                dist_buf[k] = controller.obstacle_distances(q, stack)
             done = k + 1
 
-            d.xfrc_applied[:] = 0.0
-            for f, bid in zip(scenario.forces, body_ids, strict=True):
+            if pushed:
+                xfrc[:] = 0.0
+                pushed = False
+            for f, bid in forces:
                 if f.start <= t < f.stop:
-                    d.xfrc_applied[bid, :3] = f.force
-                    d.xfrc_applied[bid, 3:] = f.torque
+                    xfrc[bid, :3] = f.force
+                    xfrc[bid, 3:] = f.torque
+                    pushed = True
             if kinematic:
-                d.qpos[:] = q + dt * cmd
-                d.qvel[:] = cmd
+                qpos[:] = q + dt * cmd
+                qvel[:] = cmd
                 mujoco.mj_forward(m, d)
             else:
                 for _ in range(n_sub):
-                    if level == "velocity":
+                    if velocity:
                         # M(q) kv (cmd - dq) + b(q, dq) in one RNEA (armature included)
-                        dqs = d.qvel.copy()
-                        torque_in[:] = pin.rnea(pm, pdata, d.qpos.copy(), dqs, kv * (cmd - dqs))
+                        dqs = qvel.copy()
+                        torque_in[:] = pin.rnea(pm, pdata, qpos.copy(), dqs, kv * (cmd - dqs))
                     else:
                         torque_in[:] = cmd
                     mujoco.mj_step(m, d)
             if d.ncon:
                 out.contact_steps += 1
-            cause = _divergence(d, warn0, scenario.max_joint_speed, messages, robot.joint_names)
+            cause = health.check()
             if cause is not None:
                 out.diverged, out.diverged_time, out.diverged_cause = True, t + dt, cause
                 break
@@ -247,28 +261,45 @@ def run_loop(
     return out
 
 
-def _divergence(
-    d: mujoco.MjData, warn0: np.ndarray, max_speed: float, msgs: list[str], names: list[str]
-) -> str | None:
-    """The cause of a divergence after a step, or None (a few microseconds when healthy)."""
-    total = float(d.qpos.sum() + d.qvel.sum() + d.qacc.sum())
-    if not math.isfinite(total):
-        for name, arr in (("qpos", d.qpos), ("qvel", d.qvel), ("qacc", d.qacc)):
-            if not np.isfinite(arr).all():
-                return f"non-finite {name}"
-        return "overflow in qpos / qvel / qacc"
-    new = d.warning.number[_WARNINGS] > warn0
-    if new.any():
-        w = mujoco.mjtWarning(_WARNINGS[int(np.flatnonzero(new)[0])])
-        extra = f" ({msgs[-1]})" if msgs else ""
-        return f"MuJoCo warning {w.name}{extra}"
-    speed = float(np.abs(d.qvel).max())
-    if speed > max_speed:
-        j = int(np.abs(d.qvel).argmax())
-        return (
-            f"joint {names[j]} speed {speed:.3g} rad/s beyond the sanity bound {max_speed:g} rad/s"
-        )
-    return None
+class _Health:
+    """The divergence check after a step (:meth:`check`: the cause, or None; about a
+    microsecond when healthy): non-finite ``qpos``/``qvel``/``qacc``, a new MuJoCo
+    warning of :data:`_WARNINGS`, a joint speed beyond the sanity bound."""
+
+    def __init__(
+        self, d: mujoco.MjData, warn0: np.ndarray, max_speed: float, msgs: list[str],
+        names: list[str],
+    ) -> None:  # fmt: skip
+        self.d = d
+        self.qpos, self.qvel, self.qacc = d.qpos, d.qvel, d.qacc
+        self.number = d.warning.number  # a live view of MuJoCo's warning counters
+        self.total = int(self.number.sum())  # unchanged: no new warning of any kind
+        self.warn0, self.max_speed, self.msgs, self.names = warn0, max_speed, msgs, names
+
+    def check(self) -> str | None:
+        qvel = self.qvel
+        total = float(self.qpos.sum() + qvel.sum() + self.qacc.sum())
+        if not math.isfinite(total):
+            for name, arr in (("qpos", self.qpos), ("qvel", qvel), ("qacc", self.qacc)):
+                if not np.isfinite(arr).all():
+                    return f"non-finite {name}"
+            return "overflow in qpos / qvel / qacc"
+        count = int(self.number.sum())
+        if count != self.total:
+            self.total = count
+            new = self.number[_WARNINGS] > self.warn0
+            if new.any():
+                w = mujoco.mjtWarning(_WARNINGS[int(np.flatnonzero(new)[0])])
+                extra = f" ({self.msgs[-1]})" if self.msgs else ""
+                return f"MuJoCo warning {w.name}{extra}"
+        speed = max(float(qvel.max()), -float(qvel.min()))
+        if speed > self.max_speed:
+            j = int(np.abs(qvel).argmax())
+            return (
+                f"joint {self.names[j]} speed {speed:.3g} rad/s beyond the sanity bound "
+                f"{self.max_speed:g} rad/s"
+            )
+        return None
 
 
 def _one_line(exc: BaseException) -> str:
