@@ -93,7 +93,8 @@ def _same_array(a: np.ndarray, b: np.ndarray) -> bool:
 
 def _same_structure(t: object, old: Task | Inequality) -> bool:
     """Whether entry ``t`` has the structure of ``old`` (see :meth:`PreparedStack.adopt`)."""
-    if type(t) is not type(old):
+    kind = type(old)
+    if type(t) is not kind:
         return False
     if t.J.shape != old.J.shape or t.name != old.name:  # type: ignore[attr-defined]
         return False
@@ -117,18 +118,21 @@ def _same_structure(t: object, old: Task | Inequality) -> bool:
 
 def _sum_of_numbers(t: Task | Inequality) -> float:
     """The sum of an entry's changing numbers (non-finite if any of them is)."""
-    s = float(np.add.reduce(t.J, axis=None))
+    s = float(_reduce(t.J, axis=None))
     if isinstance(t, Task):
-        s += float(np.add.reduce(t.ref))
+        s += float(_reduce(t.ref))
         if t.activation is not None:
-            s += float(np.add.reduce(t.activation))
+            s += float(_reduce(t.activation))
         return s
-    s += float(np.add.reduce(t.value))
+    s += float(_reduce(t.value))
     if t.velocity is not None:
-        s += float(np.add.reduce(t.velocity))
+        s += float(_reduce(t.velocity))
     if t.drift is not None:
-        s += float(np.add.reduce(t.drift))
+        s += float(_reduce(t.drift))
     return s
+
+
+_reduce = np.add.reduce
 
 
 @checked_init
@@ -176,31 +180,40 @@ class PreparedStack:
         which builds its tasks anew at every step pays the structure check once, not at
         every step (:meth:`~contopt.interface.StackSolver.solve_velocity`).
         """
-        if not isinstance(tasks, list | tuple) or len(tasks) != len(self.groups):
+        groups = self.groups
+        if not isinstance(tasks, list | tuple) or len(tasks) != len(groups):
             return False
-        new: list[list[Any]] = []
+        new: list[Any] = []
         total = 0.0
-        for entry, g in zip(tasks, self.groups, strict=True):
-            group = list(entry) if isinstance(entry, list | tuple) else [entry]
-            if len(group) != len(g):
-                return False
-            for t, old in zip(group, g, strict=True):
-                if t is not old and not _same_structure(t, old):
+        for entry, g in zip(tasks, groups, strict=True):
+            if isinstance(entry, list | tuple):
+                if len(entry) != len(g):
                     return False
-                total += _sum_of_numbers(t)
-            new.append(group)
+                for t, old in zip(entry, g, strict=True):
+                    if t is not old and not _same_structure(t, old):
+                        return False
+                    total += _sum_of_numbers(t)
+                new.append(list(entry))
+            else:
+                if len(g) != 1 or (entry is not g[0] and not _same_structure(entry, g[0])):
+                    return False
+                total += _sum_of_numbers(entry)
+                new.append(entry)
         if not math.isfinite(total):
             return False
-        for g, group, fast in zip(self.groups, new, self._fast, strict=True):
-            g[:] = group
+        for g, entry, fast in zip(groups, new, self._fast, strict=True):
+            if isinstance(entry, list):
+                g[:] = entry
+                continue
+            g[0] = entry
             if fast is not None:
-                fast.t = group[0]
+                fast.t = entry
                 if isinstance(fast, _FastInequality):
-                    fast.rows.t = group[0]
+                    fast.rows.t = entry
         if self._flat is not None:
             self._flat.rebind()
         if self.velocity_limits:
-            self.velocity_limits = top_velocity_limits(self.groups)
+            self.velocity_limits = top_velocity_limits(groups)
         return True
 
     def flat_rows(self, rows_kernel: Callable[..., None] | None = None) -> FlatRows:

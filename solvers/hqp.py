@@ -126,6 +126,7 @@ from contopt.stack import Level
 #: refined (``refine="auto"``), or else listed in ``info["inaccurate_levels"]``: the
 #: backend's tolerance then leaves the answer three digits less accurate than it.
 REFINE_KAPPA = 1e3
+_EPS = float(np.finfo(float).eps)
 
 
 class HqpSolver(QPStackSolver):
@@ -358,7 +359,7 @@ class HqpSolver(QPStackSolver):
     def _accuracy(self, kappa: list[float | None], exact: list[bool]) -> dict[str, Any]:
         """``conditioning``, ``accuracy`` and ``inaccurate_levels`` of ``Solution.info``
         (see the module docstring)."""
-        eps = float(np.finfo(float).eps)
+        eps = _EPS
         pairs = list(zip(kappa, exact, strict=True))
         return {
             "conditioning": kappa,
@@ -384,6 +385,7 @@ class HqpSolver(QPStackSolver):
         qp_solves: int,
     ) -> dict[str, Any]:
         """``Solution.info`` of a cascade, per level in the units of the tasks."""
+        tol = self.tol
         return {
             "backend": self.backend.name,
             "residuals": (rho * unit).tolist(),
@@ -391,7 +393,11 @@ class HqpSolver(QPStackSolver):
             "violations": (vi * unit).tolist(),
             # the levels whose inequalities the answer violates (least violation: the
             # levels above left no room), so that no caller mistakes it for a feasible one
-            "relaxed_levels": np.flatnonzero(vi > self.tol * scales).tolist(),
+            "relaxed_levels": [
+                k
+                for k, (v, sc) in enumerate(zip(vi.tolist(), scales.tolist(), strict=True))
+                if v > tol * sc
+            ],
             "optimum": (optimum * unit).tolist(),
             "iterations": iterations,
             "status": status,
@@ -425,8 +431,11 @@ class HqpSolver(QPStackSolver):
         info = self._info(
             rho, eq, vi, optimum, unit, scales, iterations, status, None, codes_.count(ls)
         )
+        # _accuracy with every level exact (no backend answer stands), written out
         kappa = [c if c > 0.0 else None for c in cond.tolist()]
-        info.update(self._accuracy(kappa, [True] * len(kappa)))  # every level exact
+        info["conditioning"] = kappa
+        info["accuracy"] = [None if k is None else _EPS * k for k in kappa]
+        info["inaccurate_levels"] = []
         return x, info, S.level_activations(act)
 
     def _widen(self, Cx: FloatArray, la: FloatArray, ua: FloatArray) -> None:
