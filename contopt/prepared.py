@@ -164,7 +164,7 @@ class PreparedStack:
             self._fast.append(fast)
         self._flat: FlatRows | None = None
         #: What a law keeps per prepared stack (its own block of rows), by key.
-        self.kept: dict[str, Any] = {}
+        self.kept: dict[Any, Any] = {}
 
     def adopt(self, tasks: object) -> bool:
         """Take the entries of ``tasks`` in place of the kept ones, if ``tasks`` has this

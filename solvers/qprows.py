@@ -18,9 +18,10 @@ entries' current numbers:
 - any other level: the rows of :func:`~contopt.compile.compile_level`, as
   :class:`~contopt.solvers.qpstack.StackRows` takes them (:func:`level_rows`).
 
-The block is the one ``StackRows(compile_stack(stack), normalise=True)`` builds, bit for
-bit (``tests/test_hqp.py``); it has the attributes the compiled cascade reads (``W``,
-``lo``, ``up``, ``offsets``, ``me``, ``factors``, :meth:`level_activations`).
+The block is the one ``StackRows(compile_stack(stack), normalise=...)`` builds, bit for
+bit (``tests/test_qprows.py``): normalised for the ``hqp-*`` cascade, as defined for the
+``wqp-*`` QP. It has the attributes the laws read (``W``, ``E``, ``C``, ``lo``, ``up``,
+``offsets``, ``me``, ``factors``, :meth:`evaluate`, :meth:`level_activations`).
 """
 
 from __future__ import annotations
@@ -50,11 +51,14 @@ class QPRows:
         Number of equality rows (the first rows of ``W``).
     """
 
-    def __init__(self, groups: list[list[Any]], n: int) -> None:
+    def __init__(self, groups: list[list[Any]], n: int, normalise: bool = True) -> None:
         from contopt.solvers.qpstack import level_rows
 
         self.groups = groups
         self.n = n
+        #: Whether each level is scaled by its factor (the cascade's rows) or left as
+        #: defined (the weighted QP's: ``StackRows(levels)``).
+        self.normalise = normalise
         kinds: list[int] = []
         me_k: list[int] = []
         mc_k: list[int] = []
@@ -93,6 +97,8 @@ class QPRows:
         self.lo = np.zeros(me + mc)
         self.up = np.zeros(me + mc)
         self.factors = np.ones(len(groups))
+        #: The equality rows and the inequality rows (views of ``W``).
+        self.E, self.C = self.W[:me], self.W[me:]
         self._e_off = [int(i) for i in self.e_off]
         self._c_off = [int(i) for i in self.c_off]
         #: Per level, the bytes of the Jacobian whose scaled rows the block holds.
@@ -117,6 +123,7 @@ class QPRows:
         W, lo, up, me, raw = self.W, self.lo, self.up, self.me, self._raw
         e_off, c_off, factors = self._e_off, self._c_off, self.factors
         torque = level != "velocity"
+        norm = self.normalise
         for k, (g, kind) in enumerate(zip(self.groups, self.kinds, strict=True)):
             e0, e1 = e_off[k], e_off[k + 1]
             c0, c1 = me + c_off[k], me + c_off[k + 1]
@@ -139,7 +146,7 @@ class QPRows:
                     E = W[e0:e1]
                     np.multiply(w[:, None], t.J, out=E)
                     np.multiply(w, t.ref, out=e)
-                f = factors[k] = _rms_factor(E, _NO_ROWS)
+                f = factors[k] = _rms_factor(E, _NO_ROWS) if norm else 1.0
                 if f != 1.0:
                     E *= f
                     e *= f
@@ -163,7 +170,7 @@ class QPRows:
                     raw[k] = key
                     C = W[c0:c1]
                     C[:] = t.J
-                    f = factors[k] = _rms_factor(_NO_ROWS, C)
+                    f = factors[k] = _rms_factor(_NO_ROWS, C) if norm else 1.0
                     if f != 1.0:
                         C *= f
                 f = factors[k]
@@ -179,7 +186,7 @@ class QPRows:
                 E, e, C = W[e0:e1], lo[e0:e1], W[c0:c1]
                 cl, cu = lo[c0:c1], up[c0:c1]
                 E[:], e[:], C[:], cl[:], cu[:] = Eg, eg, Cg, lg, ug
-                f = factors[k] = _rms_factor(E, C)
+                f = factors[k] = _rms_factor(E, C) if norm else 1.0
                 if f != 1.0:
                     E *= f
                     e *= f
@@ -188,6 +195,18 @@ class QPRows:
                     cu *= f
                 up[e0:e1] = e
         return True
+
+    def evaluate(
+        self, x: FloatArray, tol: float
+    ) -> tuple[FloatArray, FloatArray, FloatArray, list[FloatArray | None]]:
+        """:meth:`~contopt.solvers.qpstack.StackRows.evaluate` by its compiled kernel
+        (the laws take this block only on their compiled path)."""
+        from contopt.solvers import _hqp_kernel
+
+        eq, vi, scale, act = _hqp_kernel.evaluate(
+            self.W, self.lo, self.up, self.e_off, self.c_off, self.me, x, tol
+        )
+        return eq, vi, scale, self.level_activations(act)
 
     def level_activations(self, act: FloatArray) -> list[FloatArray | None]:
         """The indicators ``act`` of the rows of ``C`` split by level, as

@@ -41,6 +41,8 @@ order 1, or set ``damping`` accordingly.
 
 from __future__ import annotations
 
+import math
+from collections.abc import Callable
 from typing import Any, ClassVar
 
 import numpy as np
@@ -48,9 +50,14 @@ import numpy as np
 from contopt._validate import FloatArray, as_positive
 from contopt.compile import CompiledLevel
 from contopt.exceptions import InfeasibleProblem, SolverError
+from contopt.interface import inertia_factor
+from contopt.prepared import PreparedStack
+from contopt.solution import Solution
 from contopt.solvers import compiled
 from contopt.solvers.qp import LevelQP, is_feasible
+from contopt.solvers.qprows import QPRows
 from contopt.solvers.qpstack import QPStackSolver, StackRows
+from contopt.stack import Level
 
 
 class WqpSolver(QPStackSolver):
@@ -92,10 +99,12 @@ class WqpSolver(QPStackSolver):
         )
         self.level_ratio = as_positive(level_ratio, "level_ratio")
         self.damping = as_positive(damping, "damping", allow_zero=True)
+        self._sqrt_damping = float(np.sqrt(self.damping))
         #: Whether the answer's residuals and activations are evaluated by the compiled
         #: kernel (:func:`._hqp_kernel.evaluate`).
         self.compiled = compiled.use_compiled(path, "the compiled path of wqp")
         self.path = path
+        self._eye: FloatArray | None = None
 
     def factors(self, levels: list[CompiledLevel]) -> list[float]:
         """Cost factors :math:`c_k` of the levels, divided by the largest among the levels
@@ -105,13 +114,10 @@ class WqpSolver(QPStackSolver):
         top = max((ck for ck, lv in zip(c, levels, strict=True) if lv.A.shape[0]), default=1.0)
         return [ck / top for ck in c]
 
-    def _solve(
-        self, levels: list[CompiledLevel], L: FloatArray | None
-    ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]]:
-        S = StackRows(levels, compiled=self.compiled)
-        n = S.n
-        c = self.factors(levels)
-        sq = np.repeat(np.sqrt(c), np.diff(S.e_off))
+    def _row_weights(self, levels: list[CompiledLevel], c: list[float]) -> FloatArray:
+        """``sqrt(c_k)`` on each equality row of level k, times its task's relative
+        weight where tasks of different weights share a level."""
+        sq = np.repeat(np.sqrt(c), [lv.A.shape[0] for lv in levels])
         if any(lv.task_weights is not None for lv in levels):
             # tasks of different weights in one level: each row its task's weight
             sq = sq * np.concatenate(
@@ -120,9 +126,101 @@ class WqpSolver(QPStackSolver):
                     for lv in levels
                 ]
             )
-        M = np.eye(n) if L is None else L.T
-        F = np.vstack([sq[:, None] * S.E, np.sqrt(self.damping) * M])
-        f = np.concatenate([sq * S.lo[: S.me], np.zeros(n)])
+        return sq
+
+    def _solve(
+        self, levels: list[CompiledLevel], L: FloatArray | None
+    ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]]:
+        c = self.factors(levels)
+        return self._solve_rows(
+            StackRows(levels, compiled=self.compiled), c, self._row_weights(levels, c), L,
+            lambda: levels,
+        )  # fmt: skip
+
+    def _fast_rows(self, prepared: PreparedStack) -> tuple[QPRows, list[float], FloatArray]:
+        """The prepared stack's kept block of raw QP rows (:class:`~.qprows.QPRows`,
+        not normalised: the weighted QP is solved as defined) and this solver's factors
+        and row weights for it (they depend on the structure only)."""
+        rows = prepared.kept.get("qp-raw")
+        if rows is None:
+            rows = prepared.kept["qp-raw"] = QPRows(prepared.groups, prepared.n, normalise=False)
+        key = ("wqp", self.level_ratio)
+        weights = prepared.kept.get(key)
+        if weights is None:
+            levels = prepared.levels("velocity")
+            c = self.factors(levels)
+            weights = prepared.kept[key] = (c, self._row_weights(levels, c))
+        return rows, weights[0], weights[1]
+
+    def _least_squares_rows(
+        self, S: StackRows | QPRows, sq: FloatArray, M: FloatArray
+    ) -> tuple[FloatArray, FloatArray]:
+        """``F = [diag(sq) E; sqrt(damping) M]``, ``f = [diag(sq) e; 0]``: the weighted
+        least squares of every level and the damping rows."""
+        n, me = S.n, S.me
+        F = np.empty((me + n, n))
+        f = np.zeros(me + n)
+        np.multiply(sq[:, None], S.E, out=F[:me])
+        np.multiply(self._sqrt_damping, M, out=F[me:])
+        np.multiply(sq, S.lo[:me], out=f[:me])
+        return F, f
+
+    def _prepared_solve(
+        self, prepared: PreparedStack, level: Level, L: FloatArray | None
+    ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]] | None:
+        """The weighted QP on the prepared stack's kept rows (no compiled level built);
+        None without the compiled evaluation (the general path then solves it)."""
+        if not self.compiled:
+            return None
+        rows, c, sq = self._fast_rows(prepared)
+        if not rows.fill(level):
+            return None
+        return self._solve_rows(rows, c, sq, L, lambda: prepared.levels(level))
+
+    def prepared_velocity(self, prepared: PreparedStack) -> Solution | None:
+        fast = self._prepared_solve(prepared, "velocity", None)
+        if fast is None:
+            return None
+        x, info, act = fast
+        return Solution(solver=self.name, level="velocity", dq=x, activations=act, info=info)
+
+    def prepared_torque(
+        self, prepared: PreparedStack, A: FloatArray, b: FloatArray
+    ) -> Solution | None:
+        if not self.compiled:
+            return None
+        L = inertia_factor(A)
+        fast = self._prepared_solve(prepared, "torque", L)
+        if fast is None:
+            return None
+        qdd, info, act = fast
+        return Solution(
+            solver=self.name,
+            level="torque",
+            tau=L @ (L.T @ qdd) + b,
+            qdd=qdd,
+            activations=act,
+            info=info,
+        )
+
+    def _solve_rows(
+        self,
+        S: StackRows | QPRows,
+        c: list[float],
+        sq: FloatArray,
+        L: FloatArray | None,
+        levels: Callable[[], list[CompiledLevel]],
+    ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]]:
+        """The weighted QP of the rows ``S`` (``levels``: the compiled levels, asked for
+        only where rows of 1e154 overflow the residuals' squares)."""
+        n = S.n
+        if L is None:
+            if self._eye is None or self._eye.shape[0] != n:
+                self._eye = np.eye(n)
+            M = self._eye
+        else:
+            M = L.T
+        F, f = self._least_squares_rows(S, sq, M)
         qp = LevelQP(*_in_range(F, f, S.C, S.lo[S.me :], S.up[S.me :]), 0)
         try:
             res = self._solve_qp(("wqp",), qp, None, "weighted QP")
@@ -135,13 +233,17 @@ class WqpSolver(QPStackSolver):
             raise
         x: FloatArray = res.z  # type: ignore[assignment]
         eq, vi, _, acts = S.evaluate(x, self.tol)
-        if not (np.isfinite(eq).all() and np.isfinite(vi).all()) and np.isfinite(x).all():
+        # norms: their sum is finite when each is (an overflowing sum only takes the
+        # guarded branch, which gives the same residuals)
+        finite = math.isfinite(float(eq.sum() + vi.sum()))
+        if not finite and np.isfinite(x).all():
             # the squares of rows beyond about 1e154 overflow: the residuals on the
             # levels' normalised rows, brought back to the tasks' units (no square)
-            Sn = StackRows(levels, normalise=True, compiled=self.compiled)
+            Sn = StackRows(levels(), normalise=True, compiled=self.compiled)
             eq, vi, _, acts = Sn.evaluate(x, self.tol)
             eq, vi = eq / Sn.factors, vi / Sn.factors
-        if not (np.isfinite(eq).all() and np.isfinite(vi).all()):
+            finite = bool(np.isfinite(eq).all() and np.isfinite(vi).all())
+        if not finite:
             raise SolverError(
                 f"{self.name}: the residuals of the backend's point are not finite",
                 problem=qp.as_dict(),
@@ -160,10 +262,10 @@ class WqpSolver(QPStackSolver):
         return x, info, acts
 
 
-def _first_infeasible(S: StackRows) -> int | None:
+def _first_infeasible(S: StackRows | QPRows) -> int | None:
     """Index of the first level whose inequalities, with those above, are infeasible."""
     none = np.zeros((0, S.n))
-    for k in range(len(S.levels)):
+    for k in range(len(S.c_off) - 1):
         c = S.c_off[k + 1]
         if c and not is_feasible(
             none, np.zeros(0), S.C[:c], S.lo[S.me : S.me + c], S.up[S.me : S.me + c]

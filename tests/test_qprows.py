@@ -51,14 +51,16 @@ def _move(
     prepared.update(k + 2, ref=-q)
 
 
+@pytest.mark.parametrize("normalise", [True, False])
 @pytest.mark.parametrize("level", ["velocity", "torque"])
-def test_the_block_is_stack_rows_bit_for_bit(level: str) -> None:
+def test_the_block_is_stack_rows_bit_for_bit(level: str, normalise: bool) -> None:
     """The block refreshed in place holds what StackRows builds from compile_stack's
-    levels, normalised: W, lo, up, factors, offsets, and the activations' split."""
+    levels, normalised (hqp) or not (wqp): W, lo, up, factors, offsets, and the
+    activations' split."""
     rng = np.random.default_rng(11)
     stack = _stack(rng)
     prepared = PreparedStack(stack)
-    rows = QPRows(prepared.groups, N)
+    rows = QPRows(prepared.groups, N, normalise=normalise)
     for k in range(12):
         # a level of 1e-200 and one of 1e200: their factors take the guarded branch
         _move(prepared, rng, [1.0, 1e-200, 1e200][k % 3])
@@ -68,7 +70,7 @@ def test_the_block_is_stack_rows_bit_for_bit(level: str) -> None:
             if J.flags.writeable:
                 J[k % N, k % N] = rng.uniform(0.5, 2.0)
         assert rows.fill(level)
-        want = StackRows(compile_stack(stack, level), normalise=True)
+        want = StackRows(compile_stack(stack, level), normalise=normalise)
         for name in ("W", "lo", "up", "factors"):
             np.testing.assert_array_equal(getattr(rows, name), getattr(want, name), name)
         for a, b in zip(rows.offsets, want.offsets, strict=True):
@@ -121,3 +123,40 @@ def test_hqp_fast_path_is_the_general_path() -> None:
             np.testing.assert_array_equal(gt.tau, wt.tau)
             np.testing.assert_array_equal(gt.qdd, wt.qdd)
     assert took >= 5 and declined >= 5, (took, declined)
+
+
+@pytest.mark.parametrize("backend", ["daqp", "quadprog"])
+def test_wqp_fast_path_is_the_general_path(backend: str) -> None:
+    """wqp on a prepared stack (the kept raw block) builds the QP the general path
+    builds, so the backend gives the same answer, bit for bit, at both levels; tasks of
+    different weights sharing a level keep their weights."""
+    pytest.importorskip("numba")
+    name = f"wqp-{backend}"
+    if name not in contopt.available_solvers():
+        pytest.skip(f"{backend} not installed")
+    rng = np.random.default_rng(13)
+    stack = _stack(rng)
+    del stack[1]
+    task = stack[2][0]
+    stack[2][0] = Task(task.J, task.ref, weight=3.0)
+    prepared = PreparedStack(stack)
+    # one instance per path and level: a backend warm-starts from its last answer
+    fast, ref, listed = (contopt.make_solver(name) for _ in range(3))
+    fast_t, ref_t = contopt.make_solver(name), contopt.make_solver(name)
+    M = rng.standard_normal((N, N))
+    A = M @ M.T / N + 0.5 * np.eye(N)
+    b = rng.standard_normal(N)
+    for _ in range(10):
+        _move(prepared, rng, 1.0, (0.0, 1.0), rate=0.1)
+        got = fast.prepared_velocity(prepared)
+        assert got is not None
+        want = ref.velocity(compile_stack(stack, "velocity"))
+        np.testing.assert_array_equal(got.dq, want.dq)
+        assert got.info == want.info
+        gt = fast_t.prepared_torque(prepared, A, b)
+        assert gt is not None
+        wt = ref_t.torque(compile_stack(stack, "torque"), inertia_factor(A), b)
+        np.testing.assert_array_equal(gt.tau, wt.tau)
+        assert gt.info == wt.info
+        # and a plain list takes the same path (adopted into the solver's kept stack)
+        np.testing.assert_array_equal(listed.solve_velocity(list(stack)).dq, want.dq)
