@@ -204,12 +204,12 @@ class PreparedStack:
         for g, entry, fast in zip(groups, new, self._fast, strict=True):
             if isinstance(entry, list):
                 g[:] = entry
-                continue
-            g[0] = entry
-            if fast is not None:
-                fast.t = entry
+            else:
+                g[0] = entry
+            if fast is not None:  # an entry alone on its level: its kept compiled level
+                fast.t = g[0]
                 if isinstance(fast, _FastInequality):
-                    fast.rows.t = entry
+                    fast.rows.t = g[0]
         if self._flat is not None:
             self._flat.rebind()
         if self.velocity_limits:

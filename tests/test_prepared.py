@@ -319,3 +319,33 @@ def test_adopt_refuses_another_structure_and_non_finite_numbers() -> None:
     solver.solve_velocity(same)
     with pytest.raises(InputError, match=r"tasks\[2\].*NaN or inf in the reference"):
         solver.solve_velocity(bad)
+
+
+@pytest.mark.parametrize("level", ["velocity", "torque"])
+def test_adopted_entries_reach_every_path(level: str) -> None:
+    """After adopt(), the compiled levels (the general path's input), the projection
+    laws' block and the QP laws' block all hold the adopted numbers, whether each level
+    is given as an entry or as a list of one entry (as the simulation gives them)."""
+    from contopt.flatrows import FlatRows
+    from contopt.solvers.qprows import QPRows
+    from contopt.solvers.qpstack import StackRows
+
+    rng = np.random.default_rng(9)
+    stack = _mixed_stack(rng)
+    for wrap in (False, True):
+        given = [e if isinstance(e, list) or not wrap else [e] for e in stack]
+        prepared = PreparedStack(given)
+        flat = FlatRows(prepared.groups, 7)
+        qp = QPRows(prepared.groups, 7)
+        for _ in range(3):
+            new = _fresh_stack(stack, rng)
+            given = [e if isinstance(e, list) or not wrap else [e] for e in new]
+            assert prepared.adopt(given)
+            want = compile_stack(new, level)
+            for a, b in zip(prepared.levels(level), want, strict=True):
+                np.testing.assert_array_equal(a.J, b.J)
+                np.testing.assert_array_equal(a.ref, b.ref)
+            flat.fill(level)
+            np.testing.assert_array_equal(flat.J, np.vstack([lv.J for lv in want]))
+            assert qp.fill(level)
+            np.testing.assert_array_equal(qp.W, StackRows(want, normalise=True).W)

@@ -467,3 +467,43 @@ def test_an_override_gets_the_checks_of_the_file() -> None:
     with pytest.raises(ScenarioError, match="servo.gain"):
         load_scenario("exp1:servo_gain=1e9")
     assert load_scenario("exp1:servo_gain=100").servo_gain == 100.0
+
+
+@pytest.mark.parametrize("level", ["velocity", "torque"])
+def test_the_loops_fast_paths_answer_as_the_general_path(level: str) -> None:
+    """Along exp1's first steps, the answer of each law on the controller's prepared
+    stack (each step's entries adopted: the fast paths) equals the law's general path on
+    the compiled levels of the same stack."""
+    from contopt.interface import inertia_factor
+    from contopt.sim.control import Controller
+    from contopt.sim.runner import _load_robot
+
+    sc = quick("exp1")
+    robot = _load_robot(sc)
+    laws = [
+        s
+        for s in ("continuous", "pinv", "hqp-daqp", "wqp-daqp")
+        if s in contopt.available_solvers()
+    ]
+    for law in laws:
+        ctl = Controller(sc, robot, law, level)
+        ref = contopt.make_solver(law)
+        q = sc.initial_configuration(robot)
+        dq = np.zeros(q.size)
+        for _ in range(60):
+            prepared = ctl.prepared(ctl.stack(q, dq))
+            if level == "velocity":
+                got = ctl.solver.solve_velocity(prepared).dq
+                want = ref.velocity(prepared.levels("velocity")).dq
+                cmd = got
+            else:
+                M, b = robot.mass_matrix(q), robot.bias(q, dq)
+                sol = ctl.solver.solve_torque(prepared, M, bias=b)
+                got = sol.tau
+                want = ref.torque(prepared.levels("torque"), inertia_factor(M), b).tau
+                assert sol.qdd is not None
+                cmd = sol.qdd
+            scale = 1.0 + float(np.abs(want).max())
+            assert float(np.abs(got - want).max()) <= 1e-9 * scale, law
+            dq = dq + 1e-3 * cmd if level == "torque" else cmd
+            q = q + 1e-3 * dq
