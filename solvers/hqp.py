@@ -194,9 +194,11 @@ class HqpSolver(QPStackSolver):
     def _prepared_cascade(
         self, prepared: PreparedStack, level: Level, L: FloatArray | None
     ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]] | None:
-        """The compiled cascade on the prepared stack's kept block of QP rows
-        (:class:`~contopt.solvers.qprows.QPRows`, no compiled level built); None when
-        a level needs the backend (the general path then solves the step)."""
+        """The cascade on the prepared stack's kept block of QP rows
+        (:class:`~contopt.solvers.qprows.QPRows`, no compiled level built): the compiled
+        kernel, or the Python cascade from the first level that needs the backend; None
+        without the compiled path, or when a level's rows no longer fit the block (the
+        general path then solves the step)."""
         if not self.compiled:
             return None
         rows = prepared.kept.get("qp")
@@ -204,7 +206,7 @@ class HqpSolver(QPStackSolver):
             rows = prepared.kept["qp"] = QPRows(prepared.groups, prepared.n)
         if not rows.fill(level):
             return None
-        return self._compiled_cascade(rows, L)
+        return self._cascade(rows, L)
 
     def prepared_velocity(self, prepared: PreparedStack) -> Solution | None:
         fast = self._prepared_cascade(prepared, "velocity", None)
@@ -235,12 +237,18 @@ class HqpSolver(QPStackSolver):
     def _solve(
         self, levels: list[CompiledLevel], L: FloatArray | None
     ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]]:
-        S = StackRows(levels, normalise=True, compiled=self.compiled)
+        return self._cascade(StackRows(levels, normalise=True, compiled=self.compiled), L)
+
+    def _cascade(
+        self, S: StackRows | QPRows, L: FloatArray | None
+    ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]]:
+        """The cascade on the normalised rows ``S``: the compiled kernel when no level
+        needs the backend, else the Python cascade, level by level."""
         if self.compiled:
             fast = self._compiled_cascade(S, L)
             if fast is not None:
                 return fast
-        n, nlev = S.n, len(levels)
+        n, nlev = S.n, len(S.factors)
         x = np.zeros(n)
         V, N = np.zeros((0, n)), np.eye(n)  # locked row space (r, n), its complement (n, n - r)
         la, ua = S.lo[S.me :].copy(), S.up[S.me :].copy()  # bounds of C, widened level by level

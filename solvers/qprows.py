@@ -32,13 +32,14 @@ import numpy as np
 
 from contopt._validate import FloatArray
 from contopt.compile import InequalityRows, compile_level
+from contopt.solvers.qpstack import LevelViews
 from contopt.stack import Inequality, Level, Task
 
 _TASK, _BOUNDED, _GENERIC = 0, 1, 2
 _NO_ROWS = np.zeros((0, 1))
 
 
-class QPRows:
+class QPRows(LevelViews):
     """The normalised QP rows of ``groups`` (a prepared stack's levels) in one block.
 
     Attributes

@@ -56,7 +56,28 @@ def level_rows(
     return E, e, C, lo, up, keep
 
 
-class StackRows:
+class LevelViews:
+    """What the cascade reads of a block of rows level by level (:class:`StackRows` and
+    :class:`~contopt.solvers.qprows.QPRows`: ``W``, ``E``, ``lo``, ``up``, ``me``,
+    ``e_off``, ``c_off``)."""
+
+    __slots__ = ()
+    W: FloatArray
+    E: FloatArray
+    lo: FloatArray
+    up: FloatArray
+    me: int
+    e_off: Any
+    c_off: Any
+
+    def level(self, k: int) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+        """``(E_k, e_k, C_k, lo_k, up_k)`` (views)."""
+        e0, e1 = int(self.e_off[k]), int(self.e_off[k + 1])
+        c0, c1 = self.me + int(self.c_off[k]), self.me + int(self.c_off[k + 1])
+        return self.E[e0:e1], self.lo[e0:e1], self.W[c0:c1], self.lo[c0:c1], self.up[c0:c1]
+
+
+class StackRows(LevelViews):
     """The QP rows of every level of a stack, stacked.
 
     Attributes
@@ -142,12 +163,6 @@ class StackRows:
     def offsets(self) -> tuple[np.ndarray, np.ndarray]:
         """``(e_off, c_off)`` as integer arrays (what the kernels take)."""
         return np.asarray(self.e_off), np.asarray(self.c_off)
-
-    def level(self, k: int) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
-        """``(E_k, e_k, C_k, lo_k, up_k)`` (views)."""
-        e0, e1 = self.e_off[k], self.e_off[k + 1]
-        c0, c1 = self.me + self.c_off[k], self.me + self.c_off[k + 1]
-        return self.E[e0:e1], self.lo[e0:e1], self.W[c0:c1], self.lo[c0:c1], self.up[c0:c1]
 
     def evaluate(
         self, x: FloatArray, tol: float

@@ -84,9 +84,9 @@ def test_the_block_is_stack_rows_bit_for_bit(level: str, normalise: bool) -> Non
 
 
 def test_hqp_fast_path_is_the_general_path() -> None:
-    """hqp on a prepared stack (the kept block, one kernel call) answers what it answers
-    on the compiled levels, at both levels, with the same info; a step that needs the
-    backend goes to the general path."""
+    """hqp on a prepared stack (the kept block: one kernel call, or the Python cascade
+    from the level that needs the backend) answers what it answers on the compiled
+    levels, bit for bit, at both levels, with the same info."""
     pytest.importorskip("numba")
     if "hqp-daqp" not in contopt.available_solvers():
         pytest.skip("daqp not installed")
@@ -98,19 +98,19 @@ def test_hqp_fast_path_is_the_general_path() -> None:
     M = rng.standard_normal((N, N))
     A = M @ M.T / N + 0.5 * np.eye(N)
     b = rng.standard_normal(N)
-    took = declined = 0
+    kernel = backend = 0
     for k in range(30):
         # mostly well inside the limits (the least squares of each level stands), at
         # every fifth step across one (a damper binds: the backend is needed)
         _move(prepared, rng, 1.0, (-0.1, 0.1) if k % 5 == 4 else (0.4, 0.6), rate=0.1)
         prepared.update(len(stack) - 1, ref=np.zeros(N))
         got = fast.prepared_velocity(prepared)
+        assert got is not None
         want = ref.velocity(compile_stack(stack, "velocity"))
-        if got is None:
-            declined += 1
-            assert want.info["qp_solves"] > sum(s == "least squares" for s in want.info["status"])
-            continue
-        took += 1
+        if want.info["qp_solves"] > sum(s == "least squares" for s in want.info["status"]):
+            backend += 1
+        else:
+            kernel += 1
         np.testing.assert_array_equal(got.dq, want.dq)
         assert got.info == want.info
         for x, y in zip(got.activations, want.activations, strict=True):
@@ -119,10 +119,11 @@ def test_hqp_fast_path_is_the_general_path() -> None:
                 np.testing.assert_array_equal(x, y)
         gt = fast.prepared_torque(prepared, A, b)
         wt = ref.torque(compile_stack(stack, "torque"), inertia_factor(A), b)
-        if gt is not None:
-            np.testing.assert_array_equal(gt.tau, wt.tau)
-            np.testing.assert_array_equal(gt.qdd, wt.qdd)
-    assert took >= 5 and declined >= 5, (took, declined)
+        assert gt is not None and gt.qdd is not None
+        np.testing.assert_array_equal(gt.tau, wt.tau)
+        np.testing.assert_array_equal(gt.qdd, wt.qdd)
+        assert gt.info == wt.info
+    assert kernel >= 5 and backend >= 5, (kernel, backend)
 
 
 @pytest.mark.parametrize("backend", ["daqp", "quadprog"])
