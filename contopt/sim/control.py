@@ -140,8 +140,12 @@ class Controller:
             sq = 0.0
             for b, e in zip(bs, entries, strict=True):
                 if isinstance(e, Inequality):
-                    v = np.maximum(e.lower - e.value, 0.0) + np.maximum(e.value - e.upper, 0.0)
-                    sq += float(v @ v)
+                    # the distance inside the bounds (< 0: violated by as much); one pass
+                    # when every row is inside, as at nearly every step
+                    inside = np.minimum(e.value - e.lower, e.upper - e.value)
+                    if not float(inside.min()) >= 0.0:
+                        v = np.maximum(e.lower - e.value, 0.0) + np.maximum(e.value - e.upper, 0.0)
+                        sq += float(v @ v)
                 elif isinstance(b, TaskBuilder):
                     err = b.current_error(q)
                     sq += float(err @ err)
