@@ -21,6 +21,16 @@ Bounds, bands, gains, weights and names are the structure: prepare again to chan
 The compiled levels are rebuilt from the entries at each solve, by the code of
 :func:`~contopt.compile.compile_stack`; an entry alone on its level keeps what does not
 change between steps (its :class:`~contopt.compile.InequalityRows`, its compiled task).
+
+:meth:`PreparedStack.adopt` takes a whole new list of entries of the same structure
+(what a loop that builds its ``Task`` objects anew at every step has): the entries'
+structure is compared with the kept one and their numbers are checked by one sum per
+array. Every solver keeps a prepared stack for the plain lists it is given and adopts
+each step's entries into it (:meth:`~contopt.interface.StackSolver.solve_velocity`), and
+the simulation's controller does the same. The laws' fast paths keep their own blocks of
+rows on the prepared stack (:attr:`PreparedStack.kept`: ``continuous`` and ``pinv``
+:class:`~contopt.flatrows.FlatRows`, ``hqp-*`` and ``wqp-*``
+:class:`~contopt.solvers.qprows.QPRows`).
 """
 
 from __future__ import annotations
