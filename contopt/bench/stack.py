@@ -425,13 +425,31 @@ def run_scaling(config: BenchConfig, repeat: int | None = None) -> BenchResult:
         f"seed {config.seed} (default_rng([seed, 3, n]))",
     ]
     foot = Footnotes()
-    table = _table(ns, cells, names, "n=", foot)
-    notes = agreement + _ratio_notes("velocity", ns, cells, names) + foot.notes()
+    tables = [("### median time per step [us]", _table(ns, cells, names, "n=", foot))]
+    notes = agreement + _ratio_notes("velocity", ns, cells, names)
+    # as in run_stack: the ratios' solvers alone, timed in turn (one law's caches)
+    trio = [n for n in dict.fromkeys(x for pair in RATIO_PAIRS for x in pair) if n in names]
+    if len(names) > len(trio) >= 2:
+        label3 = f"bench scaling ({', '.join(trio)})"
+        timed3 = run_cases(cases, trio, config.warmup, label3, config.stall_timeout)
+        cells3: dict[int, dict[str, Cell]] = dict(zip(ns, timed3, strict=True))
+        tables.append(
+            (
+                f"### only {', '.join(trio)} timed in turn: median [us]",
+                _table(ns, cells3, trio, "n=", foot),
+            )
+        )
+        notes += _ratio_notes(f"velocity (only {len(trio)} solvers)", ns, cells3, trio)
+        setup.append(
+            "then the same steps again with only the solvers of the ratios timed in turn "
+            "(each solver's data and code stay in the caches): the last table"
+        )
+    notes += foot.notes()
     return BenchResult(
         name="scaling",
         title="Scaling: velocity step against the number of joints",
         setup=setup,
-        tables=[("### median time per step [us]", table)],
+        tables=tables,
         notes=notes,
         records=_records("scaling", "n", cells),
         figure=fig,
