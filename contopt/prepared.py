@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -103,20 +103,22 @@ def _same_array(a: np.ndarray, b: np.ndarray) -> bool:
 
 def _same_structure(t: object, old: Task | Inequality) -> bool:
     """Whether entry ``t`` has the structure of ``old`` (see :meth:`PreparedStack.adopt`)."""
-    kind = type(old)
-    if type(t) is not kind:
-        return False
-    if t.J.shape != old.J.shape or t.name != old.name:  # type: ignore[attr-defined]
+    if type(t) is not type(old):
         return False
     if isinstance(old, Task):
+        k = cast(Task, t)
         return (
-            t.ref.shape == old.ref.shape  # type: ignore[attr-defined]
-            and t.weight == old.weight  # type: ignore[attr-defined]
-            and (t.activation is None) == (old.activation is None)  # type: ignore[attr-defined]
+            k.J.shape == old.J.shape
+            and k.name == old.name
+            and k.ref.shape == old.ref.shape
+            and k.weight == old.weight
+            and (k.activation is None) == (old.activation is None)
         )
-    u: Inequality = t  # type: ignore[assignment]
+    u = cast(Inequality, t)
     return (
-        u.value.shape == old.value.shape
+        u.J.shape == old.J.shape
+        and u.name == old.name
+        and u.value.shape == old.value.shape
         and u.gain == old.gain
         and (u.velocity is None) == (old.velocity is None)
         and (u.drift is None) == (old.drift is None)
