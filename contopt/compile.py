@@ -85,6 +85,11 @@ class InequalityRows:
         self._J: FloatArray | None = None
         self._JJ = _no_rows(t.n)
 
+    def forget_jacobian(self) -> None:
+        """Drop the stacked Jacobian kept for the entry's ``J`` (it is kept while ``J`` is
+        the same array; call this when that array may have changed in place)."""
+        self._J = None
+
     def rows(
         self, level: Level
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:

@@ -96,6 +96,7 @@ class FlatRows:
         for g, (kind, _, _, rows) in zip(self.groups, self.slots, strict=True):
             if kind == _BOUNDED:
                 rows.t = g[0]
+                rows.forget_jacobian()
 
     def fill(self, level: Level) -> None:
         """Refresh :attr:`J`, :attr:`ref`, :attr:`h` from the entries' current numbers."""

@@ -95,36 +95,49 @@ class _FastTask:
         return lv
 
 
-def _same_array(a: np.ndarray, b: np.ndarray) -> bool:
-    """Equal shapes and bytes (``np.array_equal`` costs ten times as much at these
-    sizes; ``-0.0`` against ``0.0`` is a difference, which only prepares again)."""
-    return a is b or (a.shape == b.shape and a.tobytes() == b.tobytes())
+class _Structure:
+    """What :meth:`PreparedStack.adopt` compares of an entry: its kind, shapes, name,
+    options and which optional numbers it has, and the bytes of its bounds and bands."""
+
+    __slots__ = ("kind", "shapes", "name", "options", "bounds")
+
+    def __init__(self, t: Task | Inequality) -> None:
+        self.kind = type(t)
+        self.name = t.name
+        if isinstance(t, Task):
+            self.shapes = (t.J.shape, t.ref.shape)
+            self.options: tuple[Any, ...] = (t.weight, t.activation is None)
+            self.bounds: tuple[bytes, ...] = ()
+        else:
+            self.shapes = (t.J.shape, t.value.shape)
+            self.options = (t.gain, t.velocity is None, t.drift is None)
+            self.bounds = (t.lower.tobytes(), t.upper.tobytes(), t.buffer.tobytes())
 
 
-def _same_structure(t: object, old: Task | Inequality) -> bool:
-    """Whether entry ``t`` has the structure of ``old`` (see :meth:`PreparedStack.adopt`)."""
-    if type(t) is not type(old):
+def _structure(t: Task | Inequality) -> _Structure:
+    return _Structure(t)
+
+
+def _same_structure(t: object, st: _Structure) -> bool:
+    """Whether entry ``t`` has the structure ``st`` (see :meth:`PreparedStack.adopt`;
+    bounds compared by their bytes: ``-0.0`` against ``0.0`` only prepares again)."""
+    if type(t) is not st.kind:
         return False
-    if isinstance(old, Task):
-        k = cast(Task, t)
+    if isinstance(t, Task):
         return (
-            k.J.shape == old.J.shape
-            and k.name == old.name
-            and k.ref.shape == old.ref.shape
-            and k.weight == old.weight
-            and (k.activation is None) == (old.activation is None)
+            (t.J.shape, t.ref.shape) == st.shapes
+            and t.name == st.name
+            and (t.weight, t.activation is None) == st.options
         )
     u = cast(Inequality, t)
+    lo, up, buf = st.bounds
     return (
-        u.J.shape == old.J.shape
-        and u.name == old.name
-        and u.value.shape == old.value.shape
-        and u.gain == old.gain
-        and (u.velocity is None) == (old.velocity is None)
-        and (u.drift is None) == (old.drift is None)
-        and _same_array(u.lower, old.lower)
-        and _same_array(u.upper, old.upper)
-        and _same_array(u.buffer, old.buffer)
+        (u.J.shape, u.value.shape) == st.shapes
+        and u.name == st.name
+        and (u.gain, u.velocity is None, u.drift is None) == st.options
+        and u.lower.tobytes() == lo
+        and u.upper.tobytes() == up
+        and u.buffer.tobytes() == buf
     )
 
 
@@ -164,6 +177,12 @@ class PreparedStack:
         self.groups: list[list[Any]] = [
             list(g) if isinstance(g, list | tuple) else [g] for g in tasks
         ]
+        for i, g in enumerate(self.groups):  # what only the torque level reads
+            for t in g:
+                if isinstance(t, Inequality) and not math.isfinite(_sum_of_numbers(t)):
+                    raise InputError(f"tasks[{i}]", "finite velocities and drifts", "NaN or inf")
+        #: Each entry's structure as prepared (:func:`_structure`), what adopt() compares.
+        self._structure = [[_structure(t) for t in g] for g in self.groups]
         self.n = int(self.groups[0][0].n)
         #: The stack's :class:`~contopt.stack.VelocityLimit` entries (top level only).
         self.velocity_limits = top_velocity_limits(self.groups)
@@ -197,17 +216,19 @@ class PreparedStack:
             return False
         new: list[Any] = []
         total = 0.0
-        for entry, g in zip(tasks, groups, strict=True):
+        for entry, sg in zip(tasks, self._structure, strict=True):
+            # against the structure as prepared, also for the same objects (a caller may
+            # have changed an entry's bounds, shapes or options in place)
             if isinstance(entry, list | tuple):
-                if len(entry) != len(g):
+                if len(entry) != len(sg):
                     return False
-                for t, old in zip(entry, g, strict=True):
-                    if t is not old and not _same_structure(t, old):
+                for t, st in zip(entry, sg, strict=True):
+                    if not _same_structure(t, st):
                         return False
                     total += _sum_of_numbers(t)
                 new.append(list(entry))
             else:
-                if len(g) != 1 or (entry is not g[0] and not _same_structure(entry, g[0])):
+                if len(sg) != 1 or not _same_structure(entry, sg[0]):
                     return False
                 total += _sum_of_numbers(entry)
                 new.append(entry)
@@ -222,6 +243,7 @@ class PreparedStack:
                 fast.t = g[0]
                 if isinstance(fast, _FastInequality):
                     fast.rows.t = g[0]
+                    fast.rows.forget_jacobian()  # it may be the same array, changed
         if self._flat is not None:
             self._flat.rebind()
         if self.velocity_limits:

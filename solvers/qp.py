@@ -61,18 +61,19 @@ class LevelQP(NamedTuple):
         return self.ku[self.meq :]
 
     def as_dict(self) -> dict[str, FloatArray]:
-        """The matrices, with the Hessian form, for an exception's ``problem``."""
+        """The matrices, with the Hessian form, for an exception's ``problem`` (copies: a
+        law's kept block of rows, of which these may be views, changes at the next step)."""
         H, g = quadratic(self)
         return {
-            "F": self.F,
-            "f": self.f,
+            "F": self.F.copy(),
+            "f": self.f.copy(),
             "H": H,
             "g": g,
-            "Aeq": self.Aeq,
-            "beq": self.beq,
-            "G": self.G,
-            "l": self.l,
-            "u": self.u,
+            "Aeq": self.Aeq.copy(),
+            "beq": self.beq.copy(),
+            "G": self.G.copy(),
+            "l": self.l.copy(),
+            "u": self.u.copy(),
         }
 
 

@@ -251,7 +251,7 @@ class WqpSolver(QPStackSolver):
             )
         info = {
             "backend": self.backend.name,
-            "factors": c,
+            "factors": list(c),  # not the list kept with the prepared stack
             "residuals": np.hypot(eq, vi).tolist(),
             "task_residuals": eq.tolist(),
             "violations": vi.tolist(),

@@ -226,9 +226,10 @@ def test_pinv_fast_path_declines_fractional_task_activations() -> None:
     assert contopt.make_solver("pinv").prepared_velocity(prepared) is not None
 
 
-def _fresh_stack(stack: list, rng: np.random.Generator) -> list:
+def _fresh_stack(stack: list, rng: np.random.Generator, new_jacobians: bool = False) -> list:
     """New entries of the same structure as ``stack``'s (what a loop that builds its
-    tasks anew at each step passes): new numbers, the same bounds, gains and shapes."""
+    tasks anew at each step passes): new numbers, the same bounds, gains and shapes
+    (``new_jacobians``: the inequalities' Jacobians new too)."""
     out: list = []
     for e in stack:
         group = e if isinstance(e, list) else [e]
@@ -240,8 +241,10 @@ def _fresh_stack(stack: list, rng: np.random.Generator) -> list:
                                 act, weight=t.weight, name=t.name))  # fmt: skip
             else:
                 value = np.clip(t.value + rng.uniform(-0.1, 0.1, t.value.size), -3.0, 3.0)
-                new.append(Inequality(t.J, value, t.lower, t.upper, buffer=t.buffer,
-                                      gain=t.gain, velocity=t.velocity, name=t.name))  # fmt: skip
+                J = rng.standard_normal(t.J.shape) if new_jacobians else t.J
+                velocity = None if t.velocity is None else rng.standard_normal(t.value.size)
+                new.append(Inequality(J, value, t.lower, t.upper, buffer=t.buffer,
+                                      gain=t.gain, velocity=velocity, name=t.name))  # fmt: skip
         out.append(new if isinstance(e, list) else new[0])
     return out
 
@@ -326,7 +329,6 @@ def test_adopted_entries_reach_every_path(level: str) -> None:
     """After adopt(), the compiled levels (the general path's input), the projection
     laws' block and the QP laws' block all hold the adopted numbers, whether each level
     is given as an entry or as a list of one entry (as the simulation gives them)."""
-    from contopt.flatrows import FlatRows
     from contopt.solvers.qprows import QPRows
     from contopt.solvers.qpstack import StackRows
 
@@ -335,17 +337,86 @@ def test_adopted_entries_reach_every_path(level: str) -> None:
     for wrap in (False, True):
         given = [e if isinstance(e, list) or not wrap else [e] for e in stack]
         prepared = PreparedStack(given)
-        flat = FlatRows(prepared.groups, 7)
+        flat = prepared.flat_rows()  # the kept block, which adopt() rebinds
         qp = QPRows(prepared.groups, 7)
         for _ in range(3):
-            new = _fresh_stack(stack, rng)
+            new = _fresh_stack(stack, rng, new_jacobians=True)
             given = [e if isinstance(e, list) or not wrap else [e] for e in new]
             assert prepared.adopt(given)
             want = compile_stack(new, level)
             for a, b in zip(prepared.levels(level), want, strict=True):
-                np.testing.assert_array_equal(a.J, b.J)
-                np.testing.assert_array_equal(a.ref, b.ref)
+                for name in ("J", "ref", "h", "C", "lo", "up"):
+                    x, y = getattr(a, name), getattr(b, name)
+                    assert (x is None) == (y is None), name
+                    if x is not None:
+                        np.testing.assert_array_equal(x, y, err_msg=name)
             flat.fill(level)
             np.testing.assert_array_equal(flat.J, np.vstack([lv.J for lv in want]))
+            np.testing.assert_allclose(
+                flat.ref, np.concatenate([lv.ref for lv in want]), rtol=1e-15, atol=0
+            )
+            hs = [np.ones(lv.J.shape[0]) if lv.h is None else lv.h for lv in want]
+            np.testing.assert_allclose(flat.h, np.concatenate(hs), rtol=1e-12, atol=1e-15)
             assert qp.fill(level)
-            np.testing.assert_array_equal(qp.W, StackRows(want, normalise=True).W)
+            rows = StackRows(want, normalise=True)
+            for name in ("W", "lo", "up"):
+                np.testing.assert_array_equal(getattr(qp, name), getattr(rows, name))
+
+
+def test_adopt_sees_entries_changed_in_place() -> None:
+    """A loop that passes the same entry objects, changed in place, gets what a fresh
+    stack gives: new bounds, a new shape or a dropped activation are a new structure
+    (prepared again), and a Jacobian array refilled in place is read again."""
+    rng = np.random.default_rng(10)
+    n = 7
+    q = rng.uniform(-0.5, 0.5, n)
+    J = np.eye(n)
+    ineq = Inequality(J, q, q - 0.3, q + 0.3, buffer=0.1, gain=10.0)
+    part = Task(rng.standard_normal((2, n)), rng.standard_normal(2), [0.3, 0.8])
+    task = Task(rng.standard_normal((3, n)), rng.standard_normal(3))
+    posture = Task(np.eye(n), np.zeros(n))
+    stack = [ineq, part, task, posture]
+    for law in ("continuous", "pinv", "hqp-daqp", "wqp-daqp"):
+        if law not in contopt.available_solvers():
+            continue
+        solver = contopt.make_solver(law)
+        ref = contopt.make_solver(law)
+        ineq.lower, ineq.upper = q - 0.3, q + 0.3
+        part.activation = np.array([0.3, 0.8])
+        J[:] = np.eye(n)
+        task.J, task.ref = rng.standard_normal((3, n)), rng.standard_normal(3)
+        solver.solve_velocity(stack)
+        changes = [
+            lambda: setattr(ineq, "lower", q - 0.05),  # a joint now inside its band
+            lambda: J.__setitem__((0, 1), 0.5),  # the same array, refilled
+            lambda: setattr(part, "activation", None),
+            lambda: (
+                setattr(task, "J", rng.standard_normal((4, n))),
+                setattr(task, "ref", rng.standard_normal(4)),
+            ),  # fmt: skip
+        ]
+        solver.solve_velocity(stack)  # the kept stack now holds this structure
+        for change in changes:
+            change()
+            want = ref.velocity(compile_stack(stack, "velocity")).dq
+            scale = 1.0 + float(np.abs(want).max())
+            for _ in range(3):  # the step of the change, and the kept stack's next ones
+                got = solver.solve_velocity(stack).dq
+                assert float(np.abs(got - want).max()) <= 1e-9 * scale, law
+
+
+def test_a_torque_stack_is_checked_at_torque_level_when_first_prepared() -> None:
+    """An inequality's velocity and drift (read at torque level only) are checked when
+    the stack is prepared: a NaN there is a named InputError, at the first step too."""
+    n = 7
+    bad = Inequality.trusted(
+        np.eye(n), np.zeros(n), -np.ones(n), np.ones(n), np.full(n, 0.1), 10.0,
+        velocity=np.zeros(n), drift=np.full(n, np.nan),
+    )  # fmt: skip
+    stack = [bad, Task(np.eye(n), np.zeros(n))]
+    with pytest.raises(InputError, match=r"tasks\[0\]"):
+        PreparedStack(stack)
+    for law in ("continuous", "pinv", "hqp-daqp", "wqp-daqp"):
+        if law in contopt.available_solvers():
+            with pytest.raises(InputError, match=r"tasks\[0\]"):
+                contopt.make_solver(law).solve_torque(stack, np.eye(n))

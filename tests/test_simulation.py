@@ -473,7 +473,8 @@ def test_an_override_gets_the_checks_of_the_file() -> None:
 def test_the_loops_fast_paths_answer_as_the_general_path(level: str) -> None:
     """Along exp1's first steps, the answer of each law on the controller's prepared
     stack (each step's entries adopted: the fast paths) equals the law's general path on
-    the compiled levels of the same stack."""
+    the step's entries compiled afresh (nothing kept)."""
+    from contopt.compile import compile_stack
     from contopt.interface import inertia_factor
     from contopt.sim.control import Controller
     from contopt.sim.runner import _load_robot
@@ -491,16 +492,17 @@ def test_the_loops_fast_paths_answer_as_the_general_path(level: str) -> None:
         q = sc.initial_configuration(robot)
         dq = np.zeros(q.size)
         for _ in range(60):
-            prepared = ctl.prepared(ctl.stack(q, dq))
+            stack = ctl.stack(q, dq)
+            prepared = ctl.prepared(stack)
             if level == "velocity":
                 got = ctl.solver.solve_velocity(prepared).dq
-                want = ref.velocity(prepared.levels("velocity")).dq
+                want = ref.velocity(compile_stack(stack, "velocity")).dq
                 cmd = got
             else:
                 M, b = robot.mass_matrix(q), robot.bias(q, dq)
                 sol = ctl.solver.solve_torque(prepared, M, bias=b)
                 got = sol.tau
-                want = ref.torque(prepared.levels("torque"), inertia_factor(M), b).tau
+                want = ref.torque(compile_stack(stack, "torque"), inertia_factor(M), b).tau
                 assert sol.qdd is not None
                 cmd = sol.qdd
             scale = 1.0 + float(np.abs(want).max())
