@@ -279,7 +279,11 @@ class PreparedStack:
             A name that cannot be updated, an array of another shape, a NaN or inf, an
             activation outside [0, 1].
         """
-        t = self.entry(index)
+        groups = self.groups
+        if type(index) is int and 0 <= index < len(groups):  # the common case, first
+            t = groups[index][0]
+        else:
+            t = self.entry(index)
         allowed = UPDATABLE[type(t)]
         for name, value in numbers.items():
             if name not in allowed:
@@ -291,20 +295,27 @@ class PreparedStack:
             old = getattr(t, name)
             if value is old:  # the same array object as before (a constant Jacobian)
                 continue
-            where = f"update({index!r}).{name}"
             if old is None:
                 if name == "activation":
-                    raise InputError(where, "an activation only where one was given", name)
+                    raise InputError(
+                        f"update({index!r}).{name}", "an activation only where one was given", name
+                    )
                 shape: tuple[int, ...] = (t.value.size,)  # type: ignore[union-attr]
             else:
                 shape = old.shape
             arr = np.asarray(value, dtype=float)
             if arr.shape != shape:
-                raise InputError(where, f"shape {shape}", f"shape {arr.shape}")
-            if not math.isfinite(float(np.add.reduce(arr, axis=None))):
-                raise InputError(where, "finite numbers", "NaN or inf")
+                raise InputError(
+                    f"update({index!r}).{name}", f"shape {shape}", f"shape {arr.shape}"
+                )
+            if not math.isfinite(float(_reduce(arr, axis=None))):
+                raise InputError(f"update({index!r}).{name}", "finite numbers", "NaN or inf")
             if name == "activation" and (arr.min() < 0.0 or arr.max() > 1.0):
-                raise InputError(where, "activations in [0, 1]", f"{arr.min():g}..{arr.max():g}")
+                raise InputError(
+                    f"update({index!r}).{name}",
+                    "activations in [0, 1]",
+                    f"{arr.min():g}..{arr.max():g}",
+                )
             setattr(t, name, arr)
 
     def levels(self, level: Level) -> list[CompiledLevel]:

@@ -104,6 +104,14 @@ class QPRows(LevelViews):
         self._c_off = [int(i) for i in self.c_off]
         #: Per level, the bytes of the Jacobian whose scaled rows the block holds.
         self._raw: list[bytes | None] = [None] * len(groups)
+        #: Per level, its views ``(E, e, e in up, C, lo, up)`` of the block (fixed: the
+        #: arrays are allocated once).
+        self._views = []
+        for k in range(len(groups)):
+            e0, e1 = self._e_off[k], self._e_off[k + 1]
+            c0, c1 = me + self._c_off[k], me + self._c_off[k + 1]
+            W, lo, up = self.W, self.lo, self.up
+            self._views.append((W[e0:e1], lo[e0:e1], up[e0:e1], W[c0:c1], lo[c0:c1], up[c0:c1]))
 
     @property
     def offsets(self) -> tuple[np.ndarray, np.ndarray]:
@@ -121,42 +129,43 @@ class QPRows(LevelViews):
         an array changed in place is seen)."""
         from contopt.solvers.qpstack import _rms_factor, level_rows
 
-        W, lo, up, me, raw = self.W, self.lo, self.up, self.me, self._raw
-        e_off, c_off, factors = self._e_off, self._c_off, self.factors
+        raw = self._raw
+        factors = self.factors
         torque = level != "velocity"
         norm = self.normalise
-        for k, (g, kind) in enumerate(zip(self.groups, self.kinds, strict=True)):
-            e0, e1 = e_off[k], e_off[k + 1]
-            c0, c1 = me + c_off[k], me + c_off[k + 1]
+        for k, (g, kind, views) in enumerate(
+            zip(self.groups, self.kinds, self._views, strict=True)
+        ):
+            E, e, eu, C, cl, cu = views
             if kind == _TASK:
                 t = g[0]
                 w = t.activation
-                e = lo[e0:e1]
                 if w is None or (w == 1.0).all():
                     key = t.J.tobytes() if w is None else None
                     if key is not None and key == raw[k]:
-                        np.multiply(t.ref, factors[k], out=e)
-                        up[e0:e1] = e
+                        f = factors[k]
+                        if f != 1.0:
+                            np.multiply(t.ref, f, out=e)
+                        else:
+                            e[:] = t.ref
+                        eu[:] = e
                         continue
                     raw[k] = key
-                    E = W[e0:e1]
                     E[:] = t.J
                     e[:] = t.ref
                 else:
                     raw[k] = None
-                    E = W[e0:e1]
                     np.multiply(w[:, None], t.J, out=E)
                     np.multiply(w, t.ref, out=e)
                 f = factors[k] = _rms_factor(E, _NO_ROWS) if norm else 1.0
                 if f != 1.0:
                     E *= f
                     e *= f
-                up[e0:e1] = e
+                eu[:] = e
             elif kind == _BOUNDED:
                 t = g[0]
                 lam = t.gain
                 kk = lam * lam if torque else lam
-                cl, cu = lo[c0:c1], up[c0:c1]
                 np.subtract(t.lower, t.value, out=cl)
                 np.subtract(t.upper, t.value, out=cu)
                 cl *= kk
@@ -169,7 +178,6 @@ class QPRows(LevelViews):
                 key = t.J.tobytes()
                 if key != raw[k]:
                     raw[k] = key
-                    C = W[c0:c1]
                     C[:] = t.J
                     f = factors[k] = _rms_factor(_NO_ROWS, C) if norm else 1.0
                     if f != 1.0:
@@ -181,11 +189,9 @@ class QPRows(LevelViews):
             else:
                 lv = compile_level(g, self.n, level)
                 Eg, eg, Cg, lg, ug, keep = level_rows(lv)
-                if Eg.shape[0] != e1 - e0 or Cg.shape[0] != c1 - c0:
+                if Eg.shape[0] != E.shape[0] or Cg.shape[0] != C.shape[0]:
                     return False
                 self.keep[k] = keep
-                E, e, C = W[e0:e1], lo[e0:e1], W[c0:c1]
-                cl, cu = lo[c0:c1], up[c0:c1]
                 E[:], e[:], C[:], cl[:], cu[:] = Eg, eg, Cg, lg, ug
                 f = factors[k] = _rms_factor(E, C) if norm else 1.0
                 if f != 1.0:
@@ -194,7 +200,7 @@ class QPRows(LevelViews):
                     C *= f
                     cl *= f
                     cu *= f
-                up[e0:e1] = e
+                eu[:] = e
         return True
 
     def evaluate(

@@ -296,7 +296,7 @@ def _in_range(
     stack of rows of 1e20 was reported infeasible by DAQP. Only numbers outside
     [2^-64, 2^64] are scaled: the problems of usual units are passed as they are."""
     if F.size:
-        top = float(np.abs(F).max())
+        top = max(float(F.max()), -float(F.min()))  # |F|_max without a temporary
         kF = 0 if _LOW <= top <= _HIGH else int(_power_of_two(np.array([top]))[0])
         if kF:
             F, f = np.ldexp(F, kF), np.ldexp(f, kF)
