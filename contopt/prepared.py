@@ -114,10 +114,6 @@ class _Structure:
             self.bounds = (t.lower.tobytes(), t.upper.tobytes(), t.buffer.tobytes())
 
 
-def _structure(t: Task | Inequality) -> _Structure:
-    return _Structure(t)
-
-
 def _same_structure(t: object, st: _Structure) -> bool:
     """Whether entry ``t`` has the structure ``st`` (see :meth:`PreparedStack.adopt`;
     bounds compared by their bytes: ``-0.0`` against ``0.0`` only prepares again)."""
@@ -181,8 +177,8 @@ class PreparedStack:
             for t in g:
                 if isinstance(t, Inequality) and not math.isfinite(_sum_of_numbers(t)):
                     raise InputError(f"tasks[{i}]", "finite velocities and drifts", "NaN or inf")
-        #: Each entry's structure as prepared (:func:`_structure`), what adopt() compares.
-        self._structure = [[_structure(t) for t in g] for g in self.groups]
+        #: Each entry's structure as prepared (:class:`_Structure`), what adopt() compares.
+        self._structure = [[_Structure(t) for t in g] for g in self.groups]
         self.n = int(self.groups[0][0].n)
         #: The stack's :class:`~contopt.stack.VelocityLimit` entries (top level only).
         self.velocity_limits = top_velocity_limits(self.groups)

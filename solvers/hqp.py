@@ -112,10 +112,8 @@ from scipy.linalg.lapack import dgesdd
 from contopt._validate import FloatArray, as_positive
 from contopt.compile import CompiledLevel
 from contopt.exceptions import InputError, SolverError
-from contopt.interface import inertia_factor
 from contopt.inverse import DEFAULT
 from contopt.prepared import PreparedStack
-from contopt.solution import Solution
 from contopt.solvers import compiled
 from contopt.solvers.qp import LevelQP, make_qp, polish
 from contopt.solvers.qprows import QPRows
@@ -191,7 +189,7 @@ class HqpSolver(QPStackSolver):
         if self.compiled:
             _warm_up()  # compiles (or loads) the kernel now, not in the first step
 
-    def _prepared_cascade(
+    def _prepared_solve(
         self, prepared: PreparedStack, level: Level, L: FloatArray | None
     ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]] | None:
         """The cascade on the prepared stack's kept block of QP rows
@@ -207,32 +205,6 @@ class HqpSolver(QPStackSolver):
         if not rows.fill(level):
             return None
         return self._cascade(rows, L)
-
-    def prepared_velocity(self, prepared: PreparedStack) -> Solution | None:
-        fast = self._prepared_cascade(prepared, "velocity", None)
-        if fast is None:
-            return None
-        x, info, act = fast
-        return Solution(solver=self.name, level="velocity", dq=x, activations=act, info=info)
-
-    def prepared_torque(
-        self, prepared: PreparedStack, A: FloatArray, b: FloatArray
-    ) -> Solution | None:
-        if not self.compiled:
-            return None
-        L = inertia_factor(A)
-        fast = self._prepared_cascade(prepared, "torque", L)
-        if fast is None:
-            return None
-        qdd, info, act = fast
-        return Solution(
-            solver=self.name,
-            level="torque",
-            tau=L @ (L.T @ qdd) + b,
-            qdd=qdd,
-            activations=act,
-            info=info,
-        )
 
     def _solve(
         self, levels: list[CompiledLevel], L: FloatArray | None

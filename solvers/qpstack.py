@@ -25,8 +25,9 @@ import numpy as np
 from contopt._validate import FloatArray, as_flag, as_positive
 from contopt.compile import CompiledLevel
 from contopt.exceptions import ContoptError, InputError, SolverError
-from contopt.interface import StackSolver
+from contopt.interface import StackSolver, inertia_factor
 from contopt.inverse import DEFAULT, unit_exponent
+from contopt.prepared import PreparedStack
 from contopt.solution import Solution
 from contopt.solvers.backends import get as backend_spec
 from contopt.solvers.backends import make_backend
@@ -40,6 +41,7 @@ from contopt.solvers.qp import (
     polish,
     primal_error,
 )
+from contopt.stack import Level
 
 
 def level_rows(
@@ -304,20 +306,54 @@ class QPStackSolver(StackSolver):
         """The answer (dq, or qdd when ``L`` is given), its info and the activations."""
         raise NotImplementedError
 
-    def velocity(self, levels: list[CompiledLevel]) -> Solution:
-        x, info, act = self._solve(levels, None)
-        return Solution(solver=self.name, level="velocity", dq=x, activations=act, info=info)
+    #: Whether the law's compiled path (and so its prepared fast path) is on.
+    compiled: bool = False
 
-    def torque(self, levels: list[CompiledLevel], L: FloatArray, bias: FloatArray) -> Solution:
-        qdd, info, act = self._solve(levels, L)
+    def _prepared_solve(
+        self, prepared: PreparedStack, level: Level, L: FloatArray | None
+    ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]] | None:
+        """:meth:`_solve` on a prepared stack's kept block of rows
+        (:class:`~contopt.solvers.qprows.QPRows`), or None (the general path)."""
+        return None
+
+    def _solution(
+        self,
+        answer: tuple[FloatArray, dict[str, Any], list[FloatArray | None]],
+        L: FloatArray | None,
+        bias: FloatArray | None = None,
+    ) -> Solution:
+        """The Solution of ``(x, info, activations)``: ``dq = x`` at velocity level
+        (``L`` and ``bias`` None), else ``qdd = x`` and ``tau = L L^T qdd + bias``."""
+        x, info, act = answer
+        if L is None or bias is None:
+            return Solution(solver=self.name, level="velocity", dq=x, activations=act, info=info)
         return Solution(
             solver=self.name,
             level="torque",
-            tau=L @ (L.T @ qdd) + bias,
-            qdd=qdd,
+            tau=L @ (L.T @ x) + bias,
+            qdd=x,
             activations=act,
             info=info,
         )
+
+    def velocity(self, levels: list[CompiledLevel]) -> Solution:
+        return self._solution(self._solve(levels, None), None)
+
+    def torque(self, levels: list[CompiledLevel], L: FloatArray, bias: FloatArray) -> Solution:
+        return self._solution(self._solve(levels, L), L, bias)
+
+    def prepared_velocity(self, prepared: PreparedStack) -> Solution | None:
+        fast = self._prepared_solve(prepared, "velocity", None)
+        return None if fast is None else self._solution(fast, None)
+
+    def prepared_torque(
+        self, prepared: PreparedStack, A: FloatArray, b: FloatArray
+    ) -> Solution | None:
+        if not self.compiled:  # no fast path: the inertia is factored by the general one
+            return None
+        L = inertia_factor(A)
+        fast = self._prepared_solve(prepared, "torque", L)
+        return None if fast is None else self._solution(fast, L, b)
 
     def _solve_qp(
         self,

@@ -50,9 +50,7 @@ import numpy as np
 from contopt._validate import FloatArray, as_positive
 from contopt.compile import CompiledLevel
 from contopt.exceptions import InfeasibleProblem, SolverError
-from contopt.interface import inertia_factor
 from contopt.prepared import PreparedStack
-from contopt.solution import Solution
 from contopt.solvers import compiled
 from contopt.solvers.qp import LevelQP, is_feasible
 from contopt.solvers.qprows import QPRows
@@ -176,32 +174,6 @@ class WqpSolver(QPStackSolver):
         if not rows.fill(level):
             return None
         return self._solve_rows(rows, c, sq, L, lambda: prepared.levels(level))
-
-    def prepared_velocity(self, prepared: PreparedStack) -> Solution | None:
-        fast = self._prepared_solve(prepared, "velocity", None)
-        if fast is None:
-            return None
-        x, info, act = fast
-        return Solution(solver=self.name, level="velocity", dq=x, activations=act, info=info)
-
-    def prepared_torque(
-        self, prepared: PreparedStack, A: FloatArray, b: FloatArray
-    ) -> Solution | None:
-        if not self.compiled:
-            return None
-        L = inertia_factor(A)
-        fast = self._prepared_solve(prepared, "torque", L)
-        if fast is None:
-            return None
-        qdd, info, act = fast
-        return Solution(
-            solver=self.name,
-            level="torque",
-            tau=L @ (L.T @ qdd) + b,
-            qdd=qdd,
-            activations=act,
-            info=info,
-        )
 
     def _solve_rows(
         self,
