@@ -23,6 +23,7 @@ from types import FrameType
 from typing import Any, NoReturn
 
 from contopt.exceptions import ContoptError
+from contopt.runtime.signals import raised_within
 
 
 class OneLineParser(argparse.ArgumentParser):
@@ -303,8 +304,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     in_main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
     try:
-        import_needs(args.command)
-        return int(args.func(args) or 0)
+        try:
+            import_needs(args.command)
+            return int(args.func(args) or 0)
+        except SystemError as exc:
+            # a signal that landed inside any compiled kernel (the continuous law's, the
+            # hqp cascade's, the visual task's): handled below as itself
+            inner = raised_within(exc)
+            if isinstance(inner, KeyboardInterrupt | Terminated):
+                raise inner from None
+            raise
     except (ContoptError, MissingExtra) as exc:
         print(f"contopt {args.command}: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2

@@ -39,6 +39,7 @@ from contopt._validate import FloatArray
 from contopt.exceptions import InputError, MissingDependency
 from contopt.flatrows import FlatRows
 from contopt.inverse import COUPLING_TOL, SNAP_TOL, InverseOptions
+from contopt.runtime.signals import raised_within
 
 #: A subset's Gram matrix G is used when ``||G^-1||_F * max(GRAM_COND * tr(G), tol^2)
 #: < 1``: its condition number is then below 1e4 and the Gram route's round-off below
@@ -174,13 +175,8 @@ def _run(
     try:
         return kernel()(J, r, h, layout, floats)  # type: ignore[no-any-return]
     except SystemError as exc:
-        # a signal handler that raised while the kernel ran (SIGTERM, Ctrl-C): CPython
-        # reports "returned a result with an exception set" caused by that exception,
-        # possibly through another such SystemError (numba's own helpers): re-raise the
-        # first cause that is not one
-        inner: BaseException | None = exc
-        while isinstance(inner, SystemError):
-            inner = inner.__cause__ or inner.__context__
+        # a signal handler that raised while the kernel ran (SIGTERM, Ctrl-C)
+        inner = raised_within(exc)
         if inner is not None:
             raise inner from None
         raise

@@ -53,3 +53,46 @@ def test_bad_paths_and_values_end_in_one_line(
     err = capsys.readouterr().err.strip().splitlines()
     assert status == 2
     assert len(err) == 1 and expect in err[0], err
+
+
+@pytest.mark.parametrize(
+    ("signal_exc", "status"), [("Terminated", 143), ("KeyboardInterrupt", 130)]
+)
+def test_a_signal_inside_a_compiled_kernel_ends_as_the_signal(
+    monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+    signal_exc: str,
+    status: int,
+) -> None:
+    """A signal handler's exception raised while a Numba kernel runs reaches Python as a
+    SystemError caused by it (possibly through another one): the command still ends as
+    that signal, with its status and one line, whichever kernel it landed in."""
+    import contopt.cli as cli
+
+    def interrupted(args: object) -> int:
+        exc = cli.Terminated() if signal_exc == "Terminated" else KeyboardInterrupt()
+        try:
+            try:
+                raise exc
+            except BaseException as e:
+                raise SystemError("<function _numba_unpickle> returned a result") from e
+        except SystemError as e:
+            raise SystemError("CPUDispatcher(features_jacobian) returned a result") from e
+
+    monkeypatch.setattr(cli, "_verify", interrupted)  # bound when the parser is built
+    assert cli.main(["verify"]) == status
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("contopt verify: "), err
+
+
+def test_a_genuine_system_error_is_not_taken_for_a_signal(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import contopt.cli as cli
+
+    def broken(args: object) -> int:
+        raise SystemError("a defect")
+
+    monkeypatch.setattr(cli, "_verify", broken)
+    with pytest.raises(SystemError, match="a defect"):
+        cli.main(["verify"])
