@@ -26,10 +26,21 @@ from contopt.inverse import (
     null_space_projector,
 )
 from contopt.prepared import PreparedStack
+from contopt.runtime import proxsuite_build as _proxsuite_build
 from contopt.solution import Solution
 from contopt.solvers import available_solvers as _available_solvers
 from contopt.solvers import make_solver, solve_torque, solve_velocity
 from contopt.stack import Inequality, Task, VelocityLimit
+
+# none of the imports above loads proxsuite: CONTOPT_PROXSUITE_BUILD can still choose
+try:
+    _proxsuite_build.select_build()
+except ValueError:
+    raise InputError(
+        _proxsuite_build.ENV,
+        "'portable' (bit-reproducible ProxQP) or 'native'",
+        repr(_proxsuite_build.os.environ.get(_proxsuite_build.ENV)),
+    ) from None
 
 __version__ = "0.1.0"
 

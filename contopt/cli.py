@@ -23,6 +23,7 @@ from types import FrameType
 from typing import Any, NoReturn
 
 from contopt.exceptions import ContoptError
+from contopt.runtime import proxsuite_build
 from contopt.runtime.signals import raised_within
 
 
@@ -44,6 +45,11 @@ NEEDS: dict[str, tuple[str, tuple[str, ...]]] = {
     "figure": ("report", ("contopt.report.traces", "matplotlib", "contopt.sim")),
     "sweep": ("sweep", ("contopt.sweep.cli", "distributed", "pyarrow", "matplotlib")),
 }
+
+#: The commands that simulate: their ProxQP runs use proxsuite's portable build, whose
+#: answers do not depend on heap addresses (:mod:`contopt.runtime.proxsuite_build`),
+#: unless ``CONTOPT_PROXSUITE_BUILD`` says otherwise. The bench keeps proxsuite's choice.
+REPRODUCIBLE_PROXQP = frozenset({"run", "report", "sweep"})
 
 #: Top-level modules of contopt's optional dependencies (an extra of ``pyproject.toml``).
 OPTIONAL = frozenset(
@@ -305,6 +311,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
     try:
         try:
+            if args.command in REPRODUCIBLE_PROXQP:
+                os.environ.setdefault(proxsuite_build.ENV, "portable")
+                proxsuite_build.select_build()  # and the worker processes, by inheritance
             import_needs(args.command)
             return int(args.func(args) or 0)
         except SystemError as exc:

@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 import contopt
+from contopt.runtime import proxsuite_build
 from contopt.runtime.processes import Outcome, run_isolated
 
 #: Metrics named in the report's contract, first in ``metrics.csv``.
@@ -120,6 +121,8 @@ class RunSpec:
             "duration_scale": round(self.duration_scale, 9),
             "code": code_fingerprint(),
         }
+        if "proxqp" in self.solver:  # its last bits depend on the build (proxsuite_build)
+            ident["proxsuite_build"] = os.environ.get(proxsuite_build.ENV, "native")
         blob = json.dumps(ident, sort_keys=True, default=str).encode()
         return hashlib.sha256(blob).hexdigest()[:16]
 

@@ -17,6 +17,7 @@ from typing import Any
 
 import numpy as np
 
+from contopt.runtime import proxsuite_build
 from contopt.runtime.threads import blas_description
 
 #: Packages beside the QP backends whose versions a report or a benchmark records.
@@ -109,11 +110,17 @@ def load_average() -> str:
 
 
 def machine_info(packages: Sequence[str]) -> dict[str, str]:
-    """Platform, Python, package versions, BLAS and the environment that changes timings."""
+    """Platform, Python, package versions, BLAS, the proxsuite build and the environment
+    that changes timings (or, for ProxQP, the last bits)."""
     found = ", ".join(f"{p} {v}" for p, v in versions(packages).items() if v is not None)
     env = ", ".join(
         f"{k}={os.environ.get(k, '(unset)')}"
-        for k in ("OPENBLAS_CORETYPE", "OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS")
+        for k in (
+            "OPENBLAS_CORETYPE",
+            "OPENBLAS_NUM_THREADS",
+            "OMP_NUM_THREADS",
+            proxsuite_build.ENV,
+        )
     )
     return {
         "platform": platform.platform(),
@@ -125,6 +132,7 @@ def machine_info(packages: Sequence[str]) -> dict[str, str]:
         "BLAS": blas_description(),
         "environment": env,
         "packages": found,
+        "proxsuite build in the writing process": proxsuite_build.loaded_build(),
         "load average (1, 5, 15 min) when written": load_average(),
         "git revision": git_revision(),
     }

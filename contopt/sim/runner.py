@@ -40,6 +40,7 @@ import numpy as np
 from contopt.exceptions import InputError, ScenarioError
 from contopt.robot import RobotModel, load_robot
 from contopt.robot.tasks import task_kinds
+from contopt.runtime import proxsuite_build
 from contopt.runtime.threads import blas_threads
 from contopt.sim.budget import Budget, BudgetExceeded
 from contopt.sim.control import Controller
@@ -295,6 +296,7 @@ def _meta(
         "overrides": sc.overrides,
         "time_scale": sc.time_scale,
         "solver": solver,
+        "proxsuite_build": proxsuite_build.loaded_build() if "proxqp" in solver else None,
         "level": level,
         "seed": sc.seed,
         "duration": duration,
