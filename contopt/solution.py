@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -61,7 +62,9 @@ class Solution:
     time_s : float
         Compute time of the control law [s].
     info : dict
-        Solver-specific details (QP iterations, residuals, ...).
+        Solver-specific details (QP iterations, residuals, ...). A law's fast path may
+        leave it to be built on first read (:meth:`defer_info`): the same dict, paid for
+        only by a caller who reads it.
 
     """
 
@@ -84,3 +87,36 @@ class Solution:
 
     def is_finite(self) -> bool:
         return bool(np.isfinite(self.command).all())
+
+    def defer_info(self, build: Callable[[], dict[str, Any]]) -> None:
+        """Let ``info`` be ``build()``, called at its first read (keys set before that
+        read are kept on top of it). ``build`` must only read numbers this step owns."""
+        self.__dict__["_build_info"] = build
+
+    def __getstate__(self) -> dict[str, Any]:
+        self.info  # noqa: B018 -- builds a deferred info: a builder is not picklable
+        return self.__dict__
+
+
+class _Info:
+    """``Solution.info``: the dict set, or the one a deferred builder gives at its first
+    read (:meth:`Solution.defer_info`)."""
+
+    def __get__(self, obj: Solution | None, owner: type | None = None) -> Any:
+        if obj is None:
+            return self
+        d = obj.__dict__
+        build = d.pop("_build_info", None)
+        if build is not None:
+            info = build()
+            info.update(d["_info"])  # keys set before the first read
+            d["_info"] = info
+        return d["_info"]
+
+    def __set__(self, obj: Solution, value: dict[str, Any]) -> None:
+        obj.__dict__["_info"] = value
+        obj.__dict__.pop("_build_info", None)
+
+
+# after the dataclass is made: its __init__ then sets ``info`` through the descriptor
+Solution.info = _Info()  # type: ignore[assignment]

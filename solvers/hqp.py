@@ -117,7 +117,7 @@ from contopt.prepared import PreparedStack
 from contopt.solvers import compiled
 from contopt.solvers.qp import LevelQP, make_qp, polish
 from contopt.solvers.qprows import QPRows
-from contopt.solvers.qpstack import QPStackSolver, StackRows
+from contopt.solvers.qpstack import Info, QPStackSolver, StackRows
 from contopt.stack import Level
 
 #: Condition number of a task level's free rows above which a backend's answer to it is
@@ -191,7 +191,7 @@ class HqpSolver(QPStackSolver):
 
     def _prepared_solve(
         self, prepared: PreparedStack, level: Level, L: FloatArray | None
-    ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]] | None:
+    ) -> tuple[FloatArray, Info, list[FloatArray | None]] | None:
         """The cascade on the prepared stack's kept block of QP rows
         (:class:`~contopt.solvers.qprows.QPRows`, no compiled level built): the compiled
         kernel, or the Python cascade from the first level that needs the backend; None
@@ -208,12 +208,12 @@ class HqpSolver(QPStackSolver):
 
     def _solve(
         self, levels: list[CompiledLevel], L: FloatArray | None
-    ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]]:
+    ) -> tuple[FloatArray, Info, list[FloatArray | None]]:
         return self._cascade(StackRows(levels, normalise=True, compiled=self.compiled), L)
 
     def _cascade(
         self, S: StackRows | QPRows, L: FloatArray | None
-    ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]]:
+    ) -> tuple[FloatArray, Info, list[FloatArray | None]]:
         """The cascade on the normalised rows ``S``: the compiled kernel when no level
         needs the backend, else the Python cascade, level by level."""
         if self.compiled:
@@ -387,7 +387,7 @@ class HqpSolver(QPStackSolver):
 
     def _compiled_cascade(
         self, S: StackRows | QPRows, L: FloatArray | None
-    ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]] | None:
+    ) -> tuple[FloatArray, Info, list[FloatArray | None]] | None:
         """The step by the compiled kernel (:mod:`._hqp_kernel`) when no level needs the
         backend; None otherwise (the Python cascade then computes it)."""
         from contopt.solvers import _hqp_kernel as hk
@@ -402,20 +402,25 @@ class HqpSolver(QPStackSolver):
         )  # fmt: skip
         if st != hk.OK:
             return None
-        rho = np.hypot(eq, vi)
-        unit = 1.0 / S.factors
-        ls = hk.LEAST_SQUARES
-        codes_ = codes.tolist()  # Python ints: a loop over NumPy scalars costs more
-        status = [_STATUS[c] for c in codes_]
-        iterations = [0 if c == ls else None for c in codes_]
-        info = self._info(
-            rho, eq, vi, optimum, unit, scales, iterations, status, None, codes_.count(ls)
-        )
-        # _accuracy with every level exact (no backend answer stands), written out
-        kappa = [c if c > 0.0 else None for c in cond.tolist()]
-        info["conditioning"] = kappa
-        info["accuracy"] = [None if k is None else _EPS * k for k in kappa]
-        info["inaccurate_levels"] = []
+        unit = 1.0 / S.factors  # now: a prepared stack's block changes at the next step
+
+        def info() -> dict[str, Any]:
+            # built at the first read of Solution.info (the kernel's arrays are this
+            # step's own); _accuracy with every level exact, written out
+            ls = hk.LEAST_SQUARES
+            codes_ = codes.tolist()  # Python ints: a loop over NumPy scalars costs more
+            status = [_STATUS[c] for c in codes_]
+            iterations = [0 if c == ls else None for c in codes_]
+            out = self._info(
+                np.hypot(eq, vi), eq, vi, optimum, unit, scales, iterations, status, None,
+                codes_.count(ls),
+            )  # fmt: skip
+            kappa = [c if c > 0.0 else None for c in cond.tolist()]
+            out["conditioning"] = kappa
+            out["accuracy"] = [None if k is None else _EPS * k for k in kappa]
+            out["inaccurate_levels"] = []
+            return out
+
         return x, info, S.level_activations(act)
 
     def _widen(self, Cx: FloatArray, la: FloatArray, ua: FloatArray) -> None:

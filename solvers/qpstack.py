@@ -18,6 +18,7 @@ call costs microseconds; fewer calls is what makes a step fast).
 from __future__ import annotations
 
 import inspect
+from collections.abc import Callable
 from typing import Any, ClassVar
 
 import numpy as np
@@ -42,6 +43,9 @@ from contopt.solvers.qp import (
     primal_error,
 )
 from contopt.stack import Level
+
+#: A step's ``Solution.info``, or the function that builds it at its first read.
+Info = dict[str, Any] | Callable[[], dict[str, Any]]
 
 
 def level_rows(
@@ -302,7 +306,7 @@ class QPStackSolver(StackSolver):
 
     def _solve(
         self, levels: list[CompiledLevel], L: FloatArray | None
-    ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]]:
+    ) -> tuple[FloatArray, Info, list[FloatArray | None]]:
         """The answer (dq, or qdd when ``L`` is given), its info and the activations."""
         raise NotImplementedError
 
@@ -311,30 +315,32 @@ class QPStackSolver(StackSolver):
 
     def _prepared_solve(
         self, prepared: PreparedStack, level: Level, L: FloatArray | None
-    ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]] | None:
+    ) -> tuple[FloatArray, Info, list[FloatArray | None]] | None:
         """:meth:`_solve` on a prepared stack's kept block of rows
         (:class:`~contopt.solvers.qprows.QPRows`), or None (the general path)."""
         return None
 
     def _solution(
         self,
-        answer: tuple[FloatArray, dict[str, Any], list[FloatArray | None]],
+        answer: tuple[FloatArray, Info, list[FloatArray | None]],
         L: FloatArray | None,
         bias: FloatArray | None = None,
     ) -> Solution:
         """The Solution of ``(x, info, activations)``: ``dq = x`` at velocity level
-        (``L`` and ``bias`` None), else ``qdd = x`` and ``tau = L L^T qdd + bias``."""
+        (``L`` and ``bias`` None), else ``qdd = x`` and ``tau = L L^T qdd + bias``.
+        ``info`` may be the function that builds it (:meth:`Solution.defer_info`)."""
         x, info, act = answer
         if L is None or bias is None:
-            return Solution(solver=self.name, level="velocity", dq=x, activations=act, info=info)
-        return Solution(
-            solver=self.name,
-            level="torque",
-            tau=L @ (L.T @ x) + bias,
-            qdd=x,
-            activations=act,
-            info=info,
-        )
+            sol = Solution(solver=self.name, level="velocity", dq=x, activations=act)
+        else:
+            sol = Solution(
+                solver=self.name, level="torque", tau=L @ (L.T @ x) + bias, qdd=x, activations=act
+            )
+        if callable(info):
+            sol.defer_info(info)
+        else:
+            sol.info = info
+        return sol
 
     def velocity(self, levels: list[CompiledLevel]) -> Solution:
         return self._solution(self._solve(levels, None), None)

@@ -54,7 +54,7 @@ from contopt.prepared import PreparedStack
 from contopt.solvers import compiled
 from contopt.solvers.qp import LevelQP, is_feasible
 from contopt.solvers.qprows import QPRows
-from contopt.solvers.qpstack import QPStackSolver, StackRows
+from contopt.solvers.qpstack import Info, QPStackSolver, StackRows
 from contopt.stack import Level
 
 
@@ -128,7 +128,7 @@ class WqpSolver(QPStackSolver):
 
     def _solve(
         self, levels: list[CompiledLevel], L: FloatArray | None
-    ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]]:
+    ) -> tuple[FloatArray, Info, list[FloatArray | None]]:
         c = self.factors(levels)
         return self._solve_rows(
             StackRows(levels, compiled=self.compiled), c, self._row_weights(levels, c), L,
@@ -165,7 +165,7 @@ class WqpSolver(QPStackSolver):
 
     def _prepared_solve(
         self, prepared: PreparedStack, level: Level, L: FloatArray | None
-    ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]] | None:
+    ) -> tuple[FloatArray, Info, list[FloatArray | None]] | None:
         """The weighted QP on the prepared stack's kept rows (no compiled level built);
         None without the compiled evaluation (the general path then solves it)."""
         if not self.compiled:
@@ -182,7 +182,7 @@ class WqpSolver(QPStackSolver):
         sq: FloatArray,
         L: FloatArray | None,
         levels: Callable[[], list[CompiledLevel]],
-    ) -> tuple[FloatArray, dict[str, Any], list[FloatArray | None]]:
+    ) -> tuple[FloatArray, Info, list[FloatArray | None]]:
         """The weighted QP of the rows ``S`` (``levels``: the compiled levels, asked for
         only where rows of 1e154 overflow the residuals' squares)."""
         n = S.n
@@ -221,16 +221,20 @@ class WqpSolver(QPStackSolver):
                 problem=qp.as_dict(),
                 result=res,
             )
-        info = {
-            "backend": self.backend.name,
-            "factors": list(c),  # not the list kept with the prepared stack
-            "residuals": np.hypot(eq, vi).tolist(),
-            "task_residuals": eq.tolist(),
-            "violations": vi.tolist(),
-            "iterations": res.iterations,
-            "status": res.status,
-            "qp_solves": 1,
-        }
+        backend, iterations, status = self.backend.name, res.iterations, res.status
+
+        def info() -> dict[str, Any]:  # at the first read of Solution.info
+            return {
+                "backend": backend,
+                "factors": list(c),  # not the list kept with the prepared stack
+                "residuals": np.hypot(eq, vi).tolist(),
+                "task_residuals": eq.tolist(),
+                "violations": vi.tolist(),
+                "iterations": iterations,
+                "status": status,
+                "qp_solves": 1,
+            }
+
         return x, info, acts
 
 
