@@ -74,7 +74,9 @@ def evaluate(W, lo, up, e_off, c_off, me, x, tol):  # type: ignore[no-untyped-de
 
 @njit(cache=True)
 def cascade(W, lo, up, e_off, c_off, me, factors, rcond, tol, margin, damping, M):  # type: ignore[no-untyped-def]
-    """``(status, x, level_status, optimum, eq, vi, scale, act, cond)``.
+    """``(status, x, level_status, per_level, act)``; ``per_level`` (5, levels) holds
+    the rows ``optimum, eq, vi, scale, cond`` (one array: each returned array costs a
+    boxing, about 0.4 us, at every step).
 
     ``W, lo, up, e_off, c_off, me, factors``: the StackRows (normalised); ``rcond``,
     ``tol``, ``margin``, ``damping``: the solver's; ``M``: the damping metric (I, or
@@ -89,13 +91,11 @@ def cascade(W, lo, up, e_off, c_off, me, factors, rcond, tol, margin, damping, M
     mc = W.shape[0] - me
     la = lo[me:].copy()
     ua = up[me:].copy()
-    optimum = np.zeros(nlev)
+    per = np.zeros((5, nlev))
+    optimum = per[0]
+    cond = per[4]
     status = np.zeros(nlev, dtype=np.int64)
-    eq = np.zeros(nlev)
-    vi = np.zeros(nlev)
-    scale = np.zeros(nlev)
     act = np.zeros(mc)
-    cond = np.zeros(nlev)
     solved = 0
     for i in range(nlev):
         e0, e1 = e_off[i], e_off[i + 1]
@@ -114,9 +114,9 @@ def cascade(W, lo, up, e_off, c_off, me, factors, rcond, tol, margin, damping, M
                 status[i] = SATISFIED
                 _widen(Cx, la[c0:c1], ua[c0:c1], margin)
                 continue
-            return NEEDS_BACKEND, x, status, optimum, eq, vi, scale, act, cond
+            return NEEDS_BACKEND, x, status, per, act
         if nmo != 0:
-            return NEEDS_BACKEND, x, status, optimum, eq, vi, scale, act, cond
+            return NEEDS_BACKEND, x, status, per, act
         E = np.ascontiguousarray(W[e0:e1])
         e = lo[e0:e1]
         EN = E @ N
@@ -146,7 +146,7 @@ def cascade(W, lo, up, e_off, c_off, me, factors, rcond, tol, margin, damping, M
         if c0 > 0:
             Cx = W[me : me + c0] @ x_new
             if not _within(Cx, la[:c0], ua[:c0]):
-                return NEEDS_BACKEND, x, status, optimum, eq, vi, scale, act, cond
+                return NEEDS_BACKEND, x, status, per, act
         # the level's costs at x and x_new, and their tolerance scale (_level_cost)
         r0 = E @ x - e
         r1 = E @ x_new - e
@@ -159,7 +159,7 @@ def cascade(W, lo, up, e_off, c_off, me, factors, rcond, tol, margin, damping, M
             dd = D @ (x_new - x)
             cost_new = np.hypot(rho1, np.sqrt(np.sum(dd * dd)))
         if not cost_new <= rho0 + tol * lscale:
-            return NEEDS_BACKEND, x, status, optimum, eq, vi, scale, act, cond
+            return NEEDS_BACKEND, x, status, per, act
         x = x_new
         optimum[i] = rho1
         status[i] = LEAST_SQUARES
@@ -173,11 +173,14 @@ def cascade(W, lo, up, e_off, c_off, me, factors, rcond, tol, margin, damping, M
             V = Vn
             N = N @ np.ascontiguousarray(vt[k:].T)
     if solved > 0 and N.shape[1] > 0:  # the final least-norm level needs the backend
-        return NEEDS_BACKEND, x, status, optimum, eq, vi, scale, act, cond
+        return NEEDS_BACKEND, x, status, per, act
     eq, vi, scale, act = evaluate(W, lo, up, e_off, c_off, me, x, tol)
+    per[1] = eq
+    per[2] = vi
+    per[3] = scale
     for i in range(nlev):
         if status[i] == DETERMINED:
             optimum[i] = np.hypot(eq[i], vi[i])
         if not np.hypot(eq[i], vi[i]) <= optimum[i] + tol * scale[i]:
-            return NEEDS_BACKEND, x, status, optimum, eq, vi, scale, act, cond
-    return OK, x, status, optimum, eq, vi, scale, act, cond
+            return NEEDS_BACKEND, x, status, per, act
+    return OK, x, status, per, act

@@ -396,7 +396,7 @@ class HqpSolver(QPStackSolver):
         if self._eye is None or self._eye.shape[0] != n:
             self._eye = np.eye(n)
         M = self._eye if L is None else np.ascontiguousarray(L.T)
-        st, x, codes, optimum, eq, vi, scales, act, cond = hk.cascade(
+        st, x, codes, per_level, act = hk.cascade(
             S.W, S.lo, S.up, *S.offsets, S.me, S.factors,
             self.rcond, self.tol, self.margin, self.damping, M,
         )  # fmt: skip
@@ -407,6 +407,7 @@ class HqpSolver(QPStackSolver):
         def info() -> dict[str, Any]:
             # built at the first read of Solution.info (the kernel's arrays are this
             # step's own); _accuracy with every level exact, written out
+            optimum, eq, vi, scales, cond = per_level
             ls = hk.LEAST_SQUARES
             codes_ = codes.tolist()  # Python ints: a loop over NumPy scalars costs more
             status = [_STATUS[c] for c in codes_]
