@@ -188,6 +188,7 @@ class HqpSolver(QPStackSolver):
         self._eye: FloatArray | None = None
         if self.compiled:
             _warm_up()  # compiles (or loads) the kernel now, not in the first step
+            self._compiled_checks()
 
     def _prepared_solve(
         self, prepared: PreparedStack, level: Level, L: FloatArray | None

@@ -312,6 +312,16 @@ class QPStackSolver(StackSolver):
 
     #: Whether the law's compiled path (and so its prepared fast path) is on.
     compiled: bool = False
+    #: The compiled check of a backend's answer (:func:`._qp_checks.primal_error`) on
+    #: the compiled path (:meth:`_compiled_checks`), else None: :func:`.qp.primal_error`.
+    _primal_kernel: Callable[..., float] | None = None
+
+    def _compiled_checks(self) -> None:
+        """Take the compiled checks (called by a law whose compiled path is on)."""
+        from contopt.solvers import _qp_checks
+
+        _qp_checks.warm_up()
+        self._primal_kernel = _qp_checks.primal_error
 
     def _prepared_solve(
         self, prepared: PreparedStack, level: Level, L: FloatArray | None
@@ -435,7 +445,8 @@ class QPStackSolver(StackSolver):
             return res, f"backend status {res.status!r}" + (
                 "" if finite or z is None else " with a non-finite point"
             )
-        err = primal_error(qp, z)  # type: ignore[arg-type]
+        pk = self._primal_kernel
+        err = primal_error(qp, z) if pk is None else pk(qp.K, qp.kl, qp.ku, z)  # type: ignore[arg-type]
         if not err <= self.tol:  # NaN fails too
             return res, (
                 f"constraint residual {err:.3g} above the tolerance {self.tol:g} "

@@ -103,6 +103,13 @@ class WqpSolver(QPStackSolver):
         self.compiled = compiled.use_compiled(path, "the compiled path of wqp")
         self.path = path
         self._eye: FloatArray | None = None
+        #: The compiled extent of the QP's numbers (:func:`._qp_checks.extent`), or None.
+        self._extent: Callable[..., tuple[float, float, float]] | None = None
+        if self.compiled:
+            self._compiled_checks()
+            from contopt.solvers import _qp_checks
+
+            self._extent = _qp_checks.extent
 
     def factors(self, levels: list[CompiledLevel]) -> list[float]:
         """Cost factors :math:`c_k` of the levels, divided by the largest among the levels
@@ -193,7 +200,7 @@ class WqpSolver(QPStackSolver):
         else:
             M = L.T
         F, f = self._least_squares_rows(S, sq, M)
-        qp = LevelQP(*_in_range(F, f, S.C, S.lo[S.me :], S.up[S.me :]), 0)
+        qp = LevelQP(*_in_range(F, f, S.C, S.lo[S.me :], S.up[S.me :], self._extent), 0)
         try:
             res = self._solve_qp(("wqp",), qp, None, "weighted QP")
         except InfeasibleProblem as exc:
@@ -262,7 +269,12 @@ def _power_of_two(top: FloatArray) -> FloatArray:
 
 
 def _in_range(
-    F: FloatArray, f: FloatArray, C: FloatArray, lo: FloatArray, up: FloatArray
+    F: FloatArray,
+    f: FloatArray,
+    C: FloatArray,
+    lo: FloatArray,
+    up: FloatArray,
+    extent: Callable[..., tuple[float, float, float]] | None = None,
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     """The same QP with its numbers in a range the backends' absolute tolerances suit.
 
@@ -270,7 +282,15 @@ def _in_range(
     squared, and each constraint row (with its bounds) times its own power of two,
     define the same minimiser and feasible set, exactly (powers of two); without it a
     stack of rows of 1e20 was reported infeasible by DAQP. Only numbers outside
-    [2^-64, 2^64] are scaled: the problems of usual units are passed as they are."""
+    [2^-64, 2^64] are scaled: the problems of usual units are passed as they are.
+    ``extent``: :func:`._qp_checks.extent`, which tells in one pass that nothing needs
+    scaling (the common case); the rest is the same either way."""
+    if extent is not None:
+        top, c_min, c_max = extent(F, C)
+        if (F.size == 0 or _LOW <= top <= _HIGH) and (
+            C.shape[0] == 0 or (_LOW <= c_min and c_max <= _HIGH)
+        ):
+            return F, f, C, lo, up
     if F.size:
         top = max(float(F.max()), -float(F.min()))  # |F|_max without a temporary
         kF = 0 if _LOW <= top <= _HIGH else int(_power_of_two(np.array([top]))[0])

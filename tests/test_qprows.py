@@ -161,3 +161,47 @@ def test_wqp_fast_path_is_the_general_path(backend: str) -> None:
         assert gt.info == wt.info
         # and a plain list takes the same path (adopted into the solver's kept stack)
         np.testing.assert_array_equal(listed.solve_velocity(list(stack)).dq, want.dq)
+
+
+# the compiled checks of the QP laws (solvers/_qp_checks.py) against the NumPy reference
+
+
+def _reference_extent(F: np.ndarray, C: np.ndarray) -> tuple[float, float, float]:
+    top = float(np.abs(F).max()) if F.size else 0.0
+    if not C.shape[0]:
+        return top, np.inf, 0.0
+    tops = np.abs(C).max(axis=1)
+    return top, float(tops.min()), float(tops.max())
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_compiled_extent_is_numpys(seed: int) -> None:
+    from contopt.solvers import _qp_checks
+
+    rng = np.random.default_rng(seed)
+    F = rng.standard_normal((5, 4)) * 10.0 ** rng.integers(-30, 30)
+    C = rng.standard_normal((3, 4)) * 10.0 ** rng.integers(-30, 30, size=(3, 1))
+    for f_, c_ in ((F, C), (F[:0], C), (F, C[:0])):
+        assert _qp_checks.extent(f_, c_) == _reference_extent(f_, c_)
+    bad = C.copy()
+    bad[1, 2] = np.nan
+    assert all(np.isnan(v) for v in _qp_checks.extent(F, bad)[1:])
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_compiled_primal_error_is_numpys(seed: int) -> None:
+    from contopt.solvers import _qp_checks
+    from contopt.solvers.qp import LevelQP, primal_error
+
+    rng = np.random.default_rng(seed)
+    K = rng.standard_normal((6, 4))
+    z = rng.standard_normal(4)
+    Kz = K @ z
+    kl = Kz - rng.uniform(-0.1, 1.0, 6)  # some rows violated, one side or the other
+    ku = Kz + rng.uniform(-0.1, 1.0, 6)
+    kl[0], ku[1] = -np.inf, np.inf
+    qp = LevelQP(np.zeros((0, 4)), np.zeros(0), K, kl, ku, 0)
+    want = primal_error(qp, z)
+    assert _qp_checks.primal_error(K, kl, ku, z) == pytest.approx(want, rel=1e-12, abs=1e-15)
+    assert _qp_checks.primal_error(K[:0], kl[:0], ku[:0], z) == 0.0
+    assert _qp_checks.primal_error(K, kl, ku, np.full(4, np.nan)) == np.inf
