@@ -204,6 +204,60 @@ def _is_diagonal(P):  # type: ignore[no-untyped-def]
     return True
 
 
+#: The smallest n for which the hierarchy takes :func:`_eigh_beside` (measured on the
+#: scaling bench's chains with two joints in their bands: at n = 7 it cost 3 us more
+#: than a full ``eigh``, at 14 the same, at 28 it saved 90 us of 174, at 56 265 of
+#: 435). Below it every step is the full ``eigh`` of the NumPy reference, which keeps
+#: the property suite's stacks (at most 6 joints) on the reference decomposition.
+BESIDE_MIN_N = 16
+
+
+@njit(cache=True)
+def _eigh_beside(P, Wc):  # type: ignore[no-untyped-def]
+    """``eigh(P)`` for a symmetric P equal to the identity on the orthogonal complement
+    of ``range(Wc)`` (n, w), w < n: the eigen-pairs of the w x w matrix ``Q^T P Q``,
+    ``Q`` an orthonormal basis of a w-dimensional space containing ``range(Wc)``, and
+    eigenvalue 1 on the rest, ``Q_perp``. ``(sigma, U)``, the zeros first as in
+    ``eigh``; eigenvalues ascending within ``Q``'s block, then the ones.
+
+    A full ``eigh`` of n x n costs O(n^3) (174 us at n = 56 here); the SVD that gives
+    ``[Q, Q_perp]`` costs O(n^2 w) (27 us at n = 56, w = 6). The pieces ignored, P's
+    coupling between ``Q`` and ``Q_perp`` and its departure from I on ``Q_perp``, are
+    rounding errors of the products that formed P (they are exactly zero in exact
+    arithmetic, see :func:`hierarchy`)."""
+    n, w = Wc.shape
+    Uw, _, _ = np.linalg.svd(Wc, full_matrices=True)
+    Q = np.ascontiguousarray(Uw[:, :w])
+    Ps = Q.T @ P @ Q
+    Ps = 0.5 * (Ps + Ps.T)
+    s, V = np.linalg.eigh(Ps)
+    U = np.empty((n, n))
+    U[:, :w] = Q @ V
+    U[:, w:] = Uw[:, w:]
+    sigma = np.ones(n)
+    sigma[:w] = s
+    return sigma, U
+
+
+@njit(cache=True)
+def _span_add(Wb, wcount, J, h, lim):  # type: ignore[no-untyped-def]
+    """Append the rows of J with ``h > 0`` (normalised; zero rows skipped) to the
+    columns of ``Wb`` after the first ``wcount``; the new count, or -1 when it would
+    pass ``lim`` (the span is then no longer tracked)."""
+    for i in range(J.shape[0]):
+        if not h[i] > 0.0:
+            continue
+        nrm = np.sqrt(np.sum(J[i] * J[i]))
+        if nrm == 0.0:
+            continue
+        if wcount >= lim:
+            return -1
+        for j in range(J.shape[1]):
+            Wb[j, wcount] = J[i, j] / nrm
+        wcount += 1
+    return wcount
+
+
 @njit(cache=True)
 def hierarchy(J_all, r_all, h_all, layout, fparams):  # type: ignore[no-untyped-def]
     """The continuous hierarchy (see :mod:`.compiled`): ``(dq, projectors, status)``.
@@ -233,6 +287,14 @@ def hierarchy(J_all, r_all, h_all, layout, fparams):  # type: ignore[no-untyped-
     d = np.ones(n)
     diag_mode = True
     P = np.zeros((n, n))
+    # Outside diag mode, P is the identity on the orthogonal complement of the span W of
+    # the directions the levels so far acted on: e_j where d_j != 1 when diag mode ended,
+    # and the rows of every later level with h > 0 (the range of Z lies in that span,
+    # and a direction orthogonal to it and to a level's active rows keeps eigenvalue 1).
+    # Its first ``wcount`` columns of Wb span W while W is tracked (wcount >= 0); with
+    # n >= BESIDE_MIN_N and dim W <= n / 2, eigh(P) is _eigh_beside's.
+    Wb = np.zeros((n, n))
+    wcount = -1
     shrink = 1.0 / (1.0 + lam * lam)
     off = 0
     for lv in range(L):
@@ -266,12 +328,24 @@ def hierarchy(J_all, r_all, h_all, layout, fparams):  # type: ignore[no-untyped-
                 else:
                     diag_mode = False
                     P = Pn
+                    wcount = 0
+                    for j in range(n):
+                        if d[j] != 1.0:
+                            Wb[j, wcount] = 1.0
+                            wcount += 1
+                    wcount = _span_add(Wb, wcount, J, h, n - 1)
         else:
             if ortho:
                 dq += (P @ (J.T @ resid)) * shrink
                 P = np.zeros((n, n))
+                wcount = -1
             else:
-                sigma, U = np.linalg.eigh(P)
+                if n >= BESIDE_MIN_N and 0 < wcount and 2 * wcount <= n:
+                    sigma, U = _eigh_beside(P, Wb[:, :wcount])
+                else:
+                    sigma, U = np.linalg.eigh(P)
+                if wcount > 0:
+                    wcount = _span_add(Wb, wcount, J, h, n - 1)
                 z = 0
                 for i in range(n):
                     s = sigma[i]
@@ -284,6 +358,7 @@ def hierarchy(J_all, r_all, h_all, layout, fparams):  # type: ignore[no-untyped-
                         z += 1
                 if z == n:
                     P = np.zeros((n, n))
+                    wcount = -1
                 else:
                     sig = sigma[z:].copy()
                     Uz = np.ascontiguousarray(U[:, z:])

@@ -22,6 +22,18 @@ columns (joint limits on top) use the closed form :math:`\sum_i h_i c_i^\top/|c_
 and a level whose Jacobian has orthonormal columns (a posture task) the shortcut
 :math:`P J^\top/(1+\lambda^2)`, as the NumPy path does.
 
+The eigenbasis of :math:`P` once it is not diagonal: :math:`P = I` on the orthogonal
+complement of the span :math:`W` of the directions the levels acted on (the
+:math:`e_j` of the joints already activated, the rows of each later level with
+:math:`h > 0`: the range of every :math:`Z` lies in it). With :math:`n \ge 16` joints
+(``_kernels.BESIDE_MIN_N``) and while :math:`\dim W \le n/2`, the kernel decomposes
+only :math:`Q^\top P Q` (:math:`Q` an orthonormal basis of a space containing
+:math:`W`) and gives the complement eigenvalue 1, instead of a full ``eigh``: a
+departure from the NumPy path, which decomposes :math:`P` whole, in the basis chosen
+inside the eigenspace of 1 only (which eqs. (13)-(14) do not see). Measured at n = 56
+with two joints in their bands: 174 us of ``eigh`` become 27 us of SVD;
+``tests/test_compiled.py`` checks the agreement on chains of 16 to 56 joints.
+
 Where the enumeration would exceed ``max_subsets`` the kernel stops and the NumPy path
 computes the step (it splits coupled rows into independent components); a LAPACK
 failure falls back the same way. The first call compiles the kernels (cached in

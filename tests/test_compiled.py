@@ -79,3 +79,50 @@ def test_too_many_subsets_runs_on_the_reference() -> None:
             fast.solve_velocity(stack)
     else:
         np.testing.assert_allclose(fast.solve_velocity(stack).dq, expected, atol=1e-12)
+
+
+@needs_numba
+def test_eigh_beside_the_span_is_eigh() -> None:
+    """The kernel's eigen-decomposition of a P equal to I off a small span W gives the
+    eigenvalues and the spectral projectors of a full ``eigh`` (the basis inside the
+    eigenspace of 1 is free: compared through the projectors)."""
+    from contopt.solvers._kernels import _eigh_beside
+
+    rng = np.random.default_rng(5)
+    n, w = 30, 6
+    Wc = rng.standard_normal((n, w))
+    Wc[:, 5] = Wc[:, 0] + Wc[:, 1]  # a dependent column: the basis still covers W
+    Q, _ = np.linalg.qr(Wc[:, :5])
+    sig = np.array([0.0, 0.0, 0.3, 0.55, 0.9])
+    P = np.eye(n) - Q @ np.diag(1.0 - sig) @ Q.T
+    s, U = _eigh_beside(P, Wc)
+    want = np.linalg.eigvalsh(P)
+    np.testing.assert_allclose(np.sort(s), want, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(U.T @ U, np.eye(n), rtol=0, atol=1e-13)
+    np.testing.assert_allclose((U * s) @ U.T, P, rtol=0, atol=1e-14)
+    assert (s[:2] == np.sort(s)[:2]).all()  # the zeros first, as the kernel expects
+
+
+@needs_numba
+@pytest.mark.parametrize(("n", "seed"), [(n, s) for n in (16, 28, 56) for s in range(4)])
+def test_compiled_equals_reference_on_long_chains(n: int, seed: int) -> None:
+    """Chains where the compiled hierarchy takes the small eigen-decomposition (n >= 16,
+    the span acted on at most half of n): the same answer and projectors as the NumPy
+    reference, which takes the full one."""
+    rng = np.random.default_rng([n, seed])
+    q = rng.uniform(-1.0, 1.0, n)
+    lo, up = q - 2.0, q + 2.0
+    lo[:2] = q[:2] - rng.uniform(0.02, 0.18, 2)  # two joints in their bands
+    stack = [
+        Inequality(np.eye(n), q, lo, up, buffer=0.2, gain=10.0),
+        Task(rng.standard_normal((3, n)), rng.standard_normal(3)),
+        Task(rng.standard_normal((6, n)), rng.standard_normal(6), rng.uniform(0, 1, 6)),
+        Task(rng.standard_normal((2, n)), rng.standard_normal(2)),
+        Task(np.eye(n), -q),
+    ]
+    a = contopt.make_solver("continuous", path="compiled").solve_velocity(stack)
+    b = contopt.make_solver("continuous", path="numpy").solve_velocity(stack)
+    scale = 1.0 + np.abs(b.dq).max()
+    np.testing.assert_allclose(a.dq, b.dq, rtol=0, atol=1e-12 * scale)
+    for Pa, Pb in zip(a.projectors, b.projectors, strict=True):
+        np.testing.assert_allclose(Pa, Pb, rtol=0, atol=1e-12)
