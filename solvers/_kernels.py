@@ -293,7 +293,8 @@ def hierarchy(J_all, r_all, h_all, layout, fparams):  # type: ignore[no-untyped-
     # and a direction orthogonal to it and to a level's active rows keeps eigenvalue 1).
     # Its first ``wcount`` columns of Wb span W while W is tracked (wcount >= 0); with
     # n >= BESIDE_MIN_N and dim W <= n / 2, eigh(P) is _eigh_beside's.
-    Wb = np.zeros((n, n))
+    track = n >= BESIDE_MIN_N  # below it nothing reads W: no tracking cost
+    Wb = np.zeros((n, n if track else 0))
     wcount = -1
     shrink = 1.0 / (1.0 + lam * lam)
     off = 0
@@ -328,19 +329,20 @@ def hierarchy(J_all, r_all, h_all, layout, fparams):  # type: ignore[no-untyped-
                 else:
                     diag_mode = False
                     P = Pn
-                    wcount = 0
-                    for j in range(n):
-                        if d[j] != 1.0:
-                            Wb[j, wcount] = 1.0
-                            wcount += 1
-                    wcount = _span_add(Wb, wcount, J, h, n - 1)
+                    if track:
+                        wcount = 0
+                        for j in range(n):
+                            if d[j] != 1.0:
+                                Wb[j, wcount] = 1.0
+                                wcount += 1
+                        wcount = _span_add(Wb, wcount, J, h, n - 1)
         else:
             if ortho:
                 dq += (P @ (J.T @ resid)) * shrink
                 P = np.zeros((n, n))
                 wcount = -1
             else:
-                if n >= BESIDE_MIN_N and 0 < wcount and 2 * wcount <= n:
+                if 0 < wcount and 2 * wcount <= n:  # tracked: n >= BESIDE_MIN_N
                     sigma, U = _eigh_beside(P, Wb[:, :wcount])
                 else:
                     sigma, U = np.linalg.eigh(P)
