@@ -105,6 +105,10 @@ def make_config(
 ) -> dict[str, Any]:
     """Everything needed to reproduce the report (written to ``config.json``); ``out``:
     the report's folder (its own files do not make the tree count as modified)."""
+    git = _git(out)
+    machine = machine_info([])
+    if git is not None:  # the same count as "git": the report's own files left out
+        machine["git revision"] = git["commit"][:7] + ("+dirty" if git["modified_files"] else "")
     return {
         "command": command,
         "argv": sys.argv,
@@ -113,12 +117,9 @@ def make_config(
         "quick": quick,
         "jobs": jobs,
         "load_average": load_average() if load is None else load,
-        "machine": {
-            **machine_info([]),
-            "OPENBLAS_CORETYPE": os.environ.get("OPENBLAS_CORETYPE"),
-        },
+        "machine": {**machine, "OPENBLAS_CORETYPE": os.environ.get("OPENBLAS_CORETYPE")},
         "versions": _versions(),
-        "git": _git(out),
+        "git": git,
         "scenarios": {
             p.name: {
                 "source": p.source,
