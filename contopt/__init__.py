@@ -5,6 +5,8 @@ continuous law, the pseudo-inverse hierarchy and hierarchical QPs, and the tools
 verify and compare them.
 """
 
+import os as _os
+
 from contopt.activation import bound_activations, joint_limit_activation, transition
 from contopt.exceptions import (
     ArgumentError,
@@ -39,7 +41,7 @@ except ValueError:
     raise InputError(
         _proxsuite_build.ENV,
         "'portable' (bit-reproducible ProxQP) or 'native'",
-        repr(_proxsuite_build.os.environ.get(_proxsuite_build.ENV)),
+        repr(_os.environ.get(_proxsuite_build.ENV)),
     ) from None
 
 __version__ = "0.1.0"

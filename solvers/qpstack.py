@@ -312,9 +312,11 @@ class QPStackSolver(StackSolver):
 
     #: Whether the law's compiled path (and so its prepared fast path) is on.
     compiled: bool = False
-    #: The compiled check of a backend's answer (:func:`._qp_checks.primal_error`) on
-    #: the compiled path (:meth:`_compiled_checks`), else None: :func:`.qp.primal_error`.
+    #: The compiled checks (:mod:`._qp_checks`) on the compiled path
+    #: (:meth:`_compiled_checks`), else None: the check of a backend's answer
+    #: (:func:`.qp.primal_error`) and the extent of a QP's numbers (wqp's ``_in_range``).
     _primal_kernel: Callable[..., float] | None = None
+    _extent: Callable[..., tuple[float, float, float]] | None = None
 
     def _compiled_checks(self) -> None:
         """Take the compiled checks (called by a law whose compiled path is on)."""
@@ -322,6 +324,7 @@ class QPStackSolver(StackSolver):
 
         _qp_checks.warm_up()
         self._primal_kernel = _qp_checks.primal_error
+        self._extent = _qp_checks.extent
 
     def _prepared_solve(
         self, prepared: PreparedStack, level: Level, L: FloatArray | None

@@ -103,13 +103,8 @@ class WqpSolver(QPStackSolver):
         self.compiled = compiled.use_compiled(path, "the compiled path of wqp")
         self.path = path
         self._eye: FloatArray | None = None
-        #: The compiled extent of the QP's numbers (:func:`._qp_checks.extent`), or None.
-        self._extent: Callable[..., tuple[float, float, float]] | None = None
         if self.compiled:
             self._compiled_checks()
-            from contopt.solvers import _qp_checks
-
-            self._extent = _qp_checks.extent
 
     def factors(self, levels: list[CompiledLevel]) -> list[float]:
         """Cost factors :math:`c_k` of the levels, divided by the largest among the levels

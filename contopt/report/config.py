@@ -106,9 +106,10 @@ def make_config(
     """Everything needed to reproduce the report (written to ``config.json``); ``out``:
     the report's folder (its own files do not make the tree count as modified)."""
     git = _git(out)
-    machine = machine_info([])
-    if git is not None:  # the same count as "git": the report's own files left out
-        machine["git revision"] = git["commit"][:7] + ("+dirty" if git["modified_files"] else "")
+    revision = None  # else the same count as "git": the report's own files left out
+    if git is not None:
+        revision = git["commit"][:7] + ("+dirty" if git["modified_files"] else "")
+    machine = machine_info([], revision)
     return {
         "command": command,
         "argv": sys.argv,

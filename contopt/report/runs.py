@@ -122,7 +122,7 @@ class RunSpec:
             "code": code_fingerprint(),
         }
         if "proxqp" in self.solver:  # its last bits depend on the build (proxsuite_build)
-            ident["proxsuite_build"] = os.environ.get(proxsuite_build.ENV, "native")
+            ident["proxsuite_build"] = proxsuite_build.requested_build() or "native"
         blob = json.dumps(ident, sort_keys=True, default=str).encode()
         return hashlib.sha256(blob).hexdigest()[:16]
 

@@ -109,9 +109,10 @@ def load_average() -> str:
         return "unknown"
 
 
-def machine_info(packages: Sequence[str]) -> dict[str, str]:
+def machine_info(packages: Sequence[str], revision: str | None = None) -> dict[str, str]:
     """Platform, Python, package versions, BLAS, the proxsuite build and the environment
-    that changes timings (or, for ProxQP, the last bits)."""
+    that changes timings (or, for ProxQP, the last bits). ``revision``: the git revision
+    to record (default :func:`git_revision`, which counts every modified file)."""
     found = ", ".join(f"{p} {v}" for p, v in versions(packages).items() if v is not None)
     env = ", ".join(
         f"{k}={os.environ.get(k, '(unset)')}"
@@ -134,5 +135,5 @@ def machine_info(packages: Sequence[str]) -> dict[str, str]:
         "packages": found,
         "proxsuite build in the writing process": proxsuite_build.loaded_build(),
         "load average (1, 5, 15 min) when written": load_average(),
-        "git revision": git_revision(),
+        "git revision": git_revision() if revision is None else revision,
     }
