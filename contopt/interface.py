@@ -35,7 +35,9 @@ class StackSolver:
 
     Subclasses implement :meth:`velocity` (and :meth:`torque` when ``supports_torque``):
     they receive compiled levels and return a :class:`~contopt.solution.Solution`.
-    An instance keeps state between calls (warm starts, solver objects): create it once
+    An instance keeps what speeds a loop up (the kept prepared stack of
+    :meth:`_shadow_of`, compiled kernels), never what changes an answer: every QP starts
+    cold, and the answer to a stack is the answer a fresh instance gives. Create it once
     and call it every control step.
     """
 
@@ -86,11 +88,10 @@ class StackSolver:
         return None
 
     _shadow: PreparedStack | None = None
-    _missed = False
 
     def _shadow_of(self, tasks: list[StackEntry]) -> PreparedStack | None:
-        """The solver's kept prepared stack holding ``tasks``, or None (then the stack is
-        compiled as given).
+        """The solver's kept prepared stack holding ``tasks``, or None (not a list: then
+        the stack is compiled as given and refused with a named error).
 
         A control loop that builds its entries anew at every step would otherwise pay
         the whole stack's checks and compilation at every step; here the structure is
@@ -99,19 +100,17 @@ class StackSolver:
         by one sum per array), which every law then solves as it solves a prepared
         stack (its fast path where it has one: ``continuous``, ``pinv``, ``hqp-*``).
         A new structure is prepared again (every check, with the named errors of
-        :func:`~contopt.compile.compile_stack`), except right after another change
-        (that step is compiled as given): a stack whose structure changes at every
-        step costs at most one preparation every other step."""
+        :func:`~contopt.compile.compile_stack`). Every list goes this one way, adopted
+        or prepared anew, so that a solver's answer to a stack does not depend on the
+        stacks it solved before: a step compiled as given after a change of structure
+        (the earlier rule, to halve the cost of a structure changing at every step)
+        took the general path, whose round-off differs from the fast path's (1e-12
+        relative for ``continuous``), and a fresh solver took the fast one."""
         if not isinstance(tasks, list | tuple):
             return None
         shadow = self._shadow
         if shadow is not None and shadow.adopt(tasks):
-            self._missed = False
             return shadow
-        if self._missed:  # the step before changed the structure too: this one as given
-            self._missed = False
-            return None
-        self._missed = True
         self._shadow = shadow = PreparedStack(tasks)  # every check, named errors
         return shadow
 

@@ -301,8 +301,6 @@ class QPStackSolver(StackSolver):
                 f"{self.backend.name} backend accepts",
                 f"{settings}: {type(exc).__name__}: {exc}",
             ) from exc
-        finally:
-            self.backend.forget(("settings",))
 
     def _solve(
         self, levels: list[CompiledLevel], L: FloatArray | None
@@ -384,16 +382,15 @@ class QPStackSolver(StackSolver):
     ) -> QPResult:
         """Solve one QP and check its answer; raise a contopt error on any failure.
 
-        A failed attempt is retried once from a cold start, with the backend's robust
-        settings (``retry=True``): a warm start from another stack's point can make
-        ProxQP report a feasible QP infeasible; OSQP stops "inaccurate" at its iteration
-        limit on degenerate levels; quadprog calls some feasible sets "inconsistent".
+        A failed attempt is retried once with the backend's robust settings
+        (``retry=True``; every attempt starts cold, see :class:`~.backends.base.Backend`):
+        OSQP stops "inaccurate" at its iteration limit on degenerate levels; quadprog calls
+        some feasible sets "inconsistent".
         A call that still fails is rescued when its optimum can be certified
         (:meth:`_rescue`; ``start``: a feasible point of the QP to polish from as well).
         """
         res, reason = self._attempt(slot, qp, what, False)
         if reason is not None:
-            self.backend.forget(slot)
             res, reason = self._attempt(slot, qp, what, True)
         if reason is not None:
             rescued = self._rescue(qp, res, start) if self.rescue else None

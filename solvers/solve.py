@@ -21,7 +21,8 @@ def solve_velocity(
 
     ``solver`` is a registered name (see :func:`available_solvers`) or a solver
     instance from :func:`contopt.solvers.make_solver`; in a control loop pass an
-    instance, built once, so that QP solvers keep their state and warm starts.
+    instance, built once, so that its kept prepared stack and compiled kernels are
+    reused (the answer is the same either way).
     """
     return make_solver(solver, **options).solve_velocity(tasks)
 

@@ -327,18 +327,6 @@ def test_a_non_string_solver_name_is_an_input_error() -> None:
             contopt.make_solver(bad)  # type: ignore[arg-type]
 
 
-@pytest.mark.skipif("hqp-osqp" not in HQP, reason="osqp not installed")
-def test_osqp_public_api_path_gives_the_same_answer() -> None:
-    tasks = mixed_stack(1)
-    fast = contopt.make_solver("hqp-osqp")
-    ref = fast.solve_velocity(tasks).command
-    slow = contopt.make_solver("hqp-osqp")
-    slow.solve_velocity(tasks)
-    for entry in slow.backend._cache.values():
-        entry.raw = None  # the fallback through OSQP's public update()/solve()
-    np.testing.assert_allclose(slow.solve_velocity(tasks).command, ref, atol=tol("hqp-osqp"))
-
-
 def test_info_reports_residuals_and_iterations() -> None:
     sol = contopt.solve_velocity(equality_stack(0, posture=False), HQP[0])
     for key in ("residuals", "task_residuals", "violations", "optimum", "iterations"):

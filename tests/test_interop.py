@@ -57,7 +57,7 @@ def robots() -> dict[str, RobotModel]:
 
 @pytest.fixture(scope="module")
 def solvers() -> dict:
-    """Built once (their backends keep warm starts between calls, as in a loop)."""
+    """Built once and reused, as in a loop (their answers are a fresh solver's)."""
     return {name: contopt.make_solver(name) for name in ("wqp-daqp", "hqp-daqp", "continuous")}
 
 

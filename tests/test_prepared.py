@@ -50,7 +50,7 @@ def test_every_solver_takes_a_prepared_stack() -> None:
         if name not in contopt.available_solvers():
             continue
 
-        # one fresh instance per call: the QP solvers warm-start from their last answer
+        # one fresh instance per call (the answers must not depend on it: tests/test_reuse.py)
         def fresh(name=name):
             return contopt.make_solver(name)
 

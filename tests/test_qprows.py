@@ -141,7 +141,7 @@ def test_wqp_fast_path_is_the_general_path(backend: str) -> None:
     task = stack[2][0]
     stack[2][0] = Task(task.J, task.ref, weight=3.0)
     prepared = PreparedStack(stack)
-    # one instance per path and level: a backend warm-starts from its last answer
+    # one instance per path and level (the answers must not depend on it: test_reuse.py)
     fast, ref, listed = (contopt.make_solver(name) for _ in range(3))
     fast_t, ref_t = contopt.make_solver(name), contopt.make_solver(name)
     M = rng.standard_normal((N, N))

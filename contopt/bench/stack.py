@@ -3,7 +3,7 @@
 The stack is the standard one: joint limits on top (an :class:`~contopt.stack.Inequality`
 on q, 2n rows), random fixed task Jacobians in the middle, a posture task ``J = I`` at
 the bottom. ``q`` moves a little at every step (a sinusoid of 0.01 rad, period 200
-steps of 1 ms) so that warm-started solvers see a realistic sequence, and the joints
+steps of 1 ms) so that the solvers see a realistic sequence, and the joints
 chosen to be in their bands stay inside them (checked at every step). Each solver is
 built once per level (stack) or per size (scaling) and the solvers are timed in turn at
 each step (:mod:`contopt.bench.guard`, which also survives a solver that never returns).

@@ -1,8 +1,8 @@
 r"""The adapter shared by the backends reached through ``qpsolvers.solve_problem``.
 
-qpsolvers keeps no solver object between calls (it builds one per call); a backend
-with ``warm = True`` gets the previous step's point of the same slot and shape as
-``initvals``. Two-sided rows :math:`l \le Gz \le u` become :math:`Gz \le u`,
+qpsolvers keeps no solver object between calls (it builds one per call), and no
+previous point is passed as ``initvals``: every QP starts cold (see
+:class:`~.base.Backend`). Two-sided rows :math:`l \le Gz \le u` become :math:`Gz \le u`,
 :math:`-Gz \le -l` on their finite sides. A backend with ``needs_pd = True`` gets
 :math:`H + 10^{-12}\max(1, \max_i H_{ii}) I` (the only regularisation of the cascade;
 it leaves the level's optimum unchanged up to that relative amount); on the retry after
@@ -37,19 +37,17 @@ class QpsolversBackend(Backend):
 
     Class attributes: ``defaults`` (settings of the first attempt), ``retry`` (settings
     replaced on the retry), ``needs_pd`` (regularise the Hessian), ``sparse`` (CSC
-    matrices), ``warm`` (previous point as ``initvals``).
+    matrices).
     """
 
     defaults: ClassVar[dict[str, Any]] = {}
     retry: ClassVar[dict[str, Any]] = {}
     needs_pd: ClassVar[bool] = False
     sparse: ClassVar[bool] = False
-    warm: ClassVar[bool] = False
 
     def __init__(self, **settings: Any) -> None:
         import qpsolvers  # imported when the adapter is built
 
-        super().__init__()
         if self.name not in qpsolvers.available_solvers:
             raise ImportError(f"qpsolvers {qpsolvers.__version__} cannot reach {self.name!r}")
         self._qpsolvers = qpsolvers
@@ -82,15 +80,11 @@ class QpsolversBackend(Backend):
             A = None if A is None else sp.csc_matrix(A)
         qps = self._qpsolvers
         problem = qps.Problem(Hm, g, Gm, h if Gm is not None else None, A, b)
-        key = (slot, nz, qp.Aeq.shape[0], G.shape[0])
-        x0 = self._cached(key) if self.warm else None
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             settings = {**self.settings, **self.retry} if retry else self.settings
-            sol = qps.solve_problem(problem, solver=self.name, initvals=x0, **settings)
+            sol = qps.solve_problem(problem, solver=self.name, **settings)
         z = None if sol.x is None else np.array(sol.x, dtype=float)
-        if z is not None and self.warm:
-            self._store(key, z)
         extras = sol.extras or {}
         it = extras.get("iterations", extras.get("iter"))
         if isinstance(it, np.ndarray):

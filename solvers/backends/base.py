@@ -83,42 +83,29 @@ class BackendSpec:
 
 
 class Backend:
-    """A QP backend that keeps one solver object per ``(slot, shape)``.
+    """A QP backend: :meth:`solve` turns one :class:`~contopt.solvers.qp.LevelQP` into
+    the wrapped solver's call.
 
+    Every call starts from the backend's cold state: a new solver object (or the
+    package's one-shot function) per QP, no iterate, working set, penalty parameter or
+    preconditioner kept from an earlier call. A warm start is an optimisation that must
+    never show in the answer, and on these QPs it did: on the weighted QP of a redundant
+    arm (damping 1e-12, Hessian eigenvalues of 1e-12 in the self-motion directions) a
+    warm-started iterative backend stops within its tolerance of the optimum *from where
+    it started*, which leaves the self-motion it had (a reused ``wqp-proxqp`` kept
+    7e-3 rad/s of self-motion after the target was met, and returned up to 36 rad/s
+    where the exact answer is 0 in a random sequence; a fresh one returned 1e-14).
     ``slot`` names the QP's place in a control step (a level of the cascade, its final
-    least-norm level, the weighted QP) so that each keeps its own warm start from one
-    control step to the next; a new shape builds a new object (at most
-    :attr:`max_cached` are kept).
+    least-norm level, the weighted QP); it labels the call, nothing is kept under it.
     """
 
     name: str = ""
-    max_cached: int = 64
 
-    #: ``solve(slot, qp, retry)``: ``retry`` is True on the second, cold attempt after a
+    #: ``solve(slot, qp, retry)``: ``retry`` is True on the second attempt after a
     #: failed one; a backend may then use more robust (slower) settings.
-
-    def __init__(self) -> None:
-        self._cache: dict[Any, Any] = {}
 
     def solve(self, slot: Any, qp: LevelQP, retry: bool = False) -> QPResult:
         raise NotImplementedError
-
-    def _cached(self, key: Any) -> Any:
-        return self._cache.get(key)
-
-    def _store(self, key: Any, obj: Any) -> None:
-        if len(self._cache) >= self.max_cached:
-            self._cache.clear()
-        self._cache[key] = obj
-
-    def forget(self, slot: Any) -> None:
-        """Drop the solver objects of ``slot`` (its next solve starts cold)."""
-        for key in [k for k in self._cache if k[0] == slot]:
-            del self._cache[key]
-
-    def reset(self) -> None:
-        """Forget every solver object (the next step starts cold)."""
-        self._cache.clear()
 
 
 def check_setting_names(

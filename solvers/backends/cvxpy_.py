@@ -4,7 +4,9 @@ The problem :math:`\min_z \|Fz - f\|^2` s.t. :math:`A_{eq}z = b_{eq}`,
 :math:`G_l z \ge l`, :math:`G_u z \le u` (the rows whose bound is finite) is DPP, so
 cvxpy compiles it on the first call and later steps only assign the parameters'
 values and re-solve. It is rebuilt when the shapes or the pattern of finite bounds
-change. The conic solver is chosen by ``solver`` (default Clarabel).
+change. The kept problem is structure only (its compiled canonical form): it is solved
+with ``warm_start=False``, so that no solver state crosses from one QP to the next (see
+:class:`~.base.Backend`). The conic solver is chosen by ``solver`` (default Clarabel).
 """
 
 from __future__ import annotations
@@ -44,8 +46,8 @@ class CvxpyBackend(Backend):
     def __init__(self, solver: str = "CLARABEL", **settings: Any) -> None:
         import cvxpy  # the wrapped package: imported when the adapter is built
 
-        super().__init__()
         self._cp = cvxpy
+        self._models: dict[Any, _Model] = {}
         self.solver = solver
         # see clarabel_: Clarabel's default gap tolerance leaves degenerate bounds 3e-4 inside
         defaults = {"tol_gap_abs": 1e-12, "tol_gap_rel": 1e-12} if solver == "CLARABEL" else {}
@@ -55,10 +57,12 @@ class CvxpyBackend(Backend):
         fl, fu = np.isfinite(qp.l), np.isfinite(qp.u)
         nz, mf, meq = qp.F.shape[1], qp.F.shape[0], qp.Aeq.shape[0]
         key = (slot, nz, mf, meq, fl.tobytes(), fu.tobytes())
-        model: _Model | None = self._cached(key)
+        model = self._models.get(key)
         if model is None:
+            if len(self._models) >= 64:
+                self._models.clear()
             model = _Model(self._cp, nz, mf, meq, int(fl.sum()), int(fu.sum()))
-            self._store(key, model)
+            self._models[key] = model
         values = [qp.F, qp.f]
         if meq:
             values += [qp.Aeq, qp.beq]
@@ -68,7 +72,7 @@ class CvxpyBackend(Backend):
             values += [qp.G[fu], qp.u[fu]]
         for p, v in zip(model.params, values, strict=True):
             p.value = v
-        model.problem.solve(solver=self.solver, warm_start=True, **self.settings)
+        model.problem.solve(solver=self.solver, warm_start=False, **self.settings)
         status = str(model.problem.status)
         x = model.z.value
         z = None if x is None else np.array(x, dtype=float)

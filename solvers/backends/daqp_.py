@@ -1,18 +1,19 @@
-"""DAQP backend: one native ``daqp.Model`` per slot and shape (the qpsolvers wrapper
-rebuilds the problem every call and ignores warm starts).
+r"""DAQP backend: one call of ``daqp.solve`` per QP (a cold start, the fastest form).
 
-A ``Model`` kept between steps restarts from the previous working set. Equality
-rows are marked ``sense = 5`` (active and immutable), infinite bounds become
-``+-1e30`` (DAQP's infinity). The cascade's Hessians are semidefinite: DAQP handles
-them by proximal-point iterations, but with its defaults (``eps_prox = -1e-6``, automatic,
-``eta_prox`` loose) it stops early, e.g. a level residual of 6.8e-6 where the optimum is
-0; regularising :math:`H` instead (``+1e-12`` relative, with ``zero_tol`` lowered so
-that ``setup`` accepts it) makes its LDP transform so ill-conditioned that a fifth of
-the levels come back "infeasible". The defaults here, ``eps_prox = 1e-2`` and
-``eta_prox = 1e-13``, agree with the other backends to 1e-6 on random stacks; on
-degenerate levels (flat directions) the proximal iterations are slow, hence
-``iter_limit = 100000`` (a level took 75000 iterations, cold). Its
-hierarchical mode is not used: the cascade is contopt's, one QP per level.
+``daqp.solve`` sets up, solves and frees its workspace in one call: 12 us on a
+14-variable QP with 14 bounds here, against 48 us for a new ``daqp.Model`` with its
+``setup`` and 15 us for ``update`` + ``solve`` of a kept one, whose working set would
+then carry over from the last QP (see :class:`~.base.Backend`: no state is kept).
+Equality rows are marked ``sense = 5`` (active and immutable), infinite bounds become
+``+-1e30`` (DAQP's infinity).
+
+The cascade's Hessians are semidefinite. DAQP handles them by proximal-point
+iterations, whose defaults (``eps_prox = -1e-6``, automatic, ``eta_prox`` loose) stop
+early, e.g. a level residual of 6.8e-6 where the optimum is 0. ``regularisation``
+:math:`\epsilon` instead adds :math:`\epsilon\max(1, \max_i H_{ii})\,I` to the
+Hessian, as a controller writer does (pink adds 1e-12), and lets DAQP factorise it
+without proximal iterations; the family chooses (``hqp-*`` and ``wqp-*`` pass their
+own defaults, see :class:`~contopt.solvers.hqp.HqpSolver`).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ _INFEASIBLE = -1
 
 
 class DaqpBackend(Backend):
-    """DAQP with warm starts (``primal_tol`` 1e-9, proximal iterations as above)."""
+    """DAQP, cold at every QP (``primal_tol`` 1e-9; ``regularisation`` relative, 0: none)."""
 
     name = "daqp"
 
@@ -39,12 +40,13 @@ class DaqpBackend(Backend):
         eps_prox: float = 1e-2,
         eta_prox: float = 1e-13,
         iter_limit: int = 100_000,
+        regularisation: float = 0.0,
         **settings: Any,
     ) -> None:
         import daqp  # the wrapped package: imported when the adapter is built
 
-        super().__init__()
-        self._model = daqp.Model
+        self._solve = daqp.solve
+        self.regularisation = float(regularisation)
         self.settings = {
             "primal_tol": primal_tol,
             "eps_prox": eps_prox,
@@ -52,32 +54,22 @@ class DaqpBackend(Backend):
             "iter_limit": iter_limit,
             **settings,
         }
-        # daqp 0.11 ignores unknown keys of its settings dict: a misspelt one would be lost
+        # daqp 0.11 ignores unknown keys of a Model's settings dict: a misspelt one would
+        # be lost; the names are those of daqp.solve's keywords
         known = set(daqp.Model().settings)
         check_setting_names("daqp", self.settings, known.__contains__, f"{sorted(known)}")
 
     def solve(self, slot: Any, qp: LevelQP, retry: bool = False) -> QPResult:
         H, g = quadratic(qp)
         nz, neq, nin = H.shape[0], qp.meq, qp.K.shape[0] - qp.meq
-        A = qp.K
+        if self.regularisation > 0.0:
+            H[np.diag_indices(nz)] += self.regularisation * max(1.0, float(H.diagonal().max()))
+        sense = np.zeros(neq + nin, dtype=np.int32)
+        sense[:neq] = 5
+        A = qp.K if neq + nin else np.zeros((0, nz))
         bu = np.minimum(qp.ku, _INF)
         bl = np.maximum(qp.kl, -_INF)
-        key = (slot, nz, neq, nin)
-        model = self._cached(key)
-        if model is None:
-            model = self._model()
-            model.settings = self.settings
-            sense = np.zeros(neq + nin, dtype=np.int32)
-            sense[:neq] = 5
-            flag, _ = model.setup(H, g, A, bu, bl, sense)
-            if flag < 0:
-                return QPResult(None, False, False, None, f"setup exitflag {flag}", flag)
-            self._store(key, model)
-        elif neq + nin:
-            model.update(H=H, f=g, A=A, bupper=bu, blower=bl)
-        else:  # daqp 0.11: update() with a (0, n) A raises IndexError
-            model.update(H=H, f=g)
-        x, _, flag, info = model.solve()
+        x, _, flag, info = self._solve(H, g, A, bu, bl, sense, **self.settings)
         z = None if x is None else np.array(x, dtype=float)
         return QPResult(
             z, flag > 0, flag == _INFEASIBLE, int(info["iterations"]), f"exitflag {flag}", info

@@ -1,7 +1,10 @@
-"""PIQP backend: one ``piqp.DenseSolver`` per slot and shape, ``setup`` once then ``update``.
+"""PIQP backend: a new ``piqp.DenseSolver`` per QP (a cold start, see
+:class:`~.base.Backend`).
 
-PIQP is an interior-point method: reusing the solver saves the allocations and the
-setup, not iterations (it has no warm start). On a degenerate active bound (a task
+PIQP is an interior-point method without warm start; a kept solver, ``setup`` once then
+``update``, saved the allocations and the setup, not iterations, and its answers differed
+from a fresh solver's (``wqp-piqp``: 2 of 300 stacks of a random sequence by more than
+1e-9, up to 8.6e-9). On a degenerate active bound (a task
 asking exactly for the bound) an interior point stops at a distance of about the
 square root of its duality-gap tolerance: 1.5e-4 with PIQP's default 1e-8, 3e-6 with
 the 1e-12 used here. The retry after a failed attempt (PIQP may then end at its 250
@@ -28,7 +31,6 @@ class PiqpBackend(Backend):
     ) -> None:
         import piqp  # the wrapped package: imported when the adapter is built
 
-        super().__init__()
         self._solver = piqp.DenseSolver
         self._solved = piqp.Status.PIQP_SOLVED
         self._infeasible = piqp.Status.PIQP_PRIMAL_INFEASIBLE
@@ -50,20 +52,14 @@ class PiqpBackend(Backend):
 
     def solve(self, slot: Any, qp: LevelQP, retry: bool = False) -> QPResult:
         H, g = quadratic(qp)
-        nz, neq, nin = H.shape[0], qp.meq, qp.K.shape[0] - qp.meq
+        neq, nin = qp.meq, qp.K.shape[0] - qp.meq
         P = np.asfortranarray(H)
         A, b = (np.asfortranarray(qp.Aeq), qp.beq) if neq else (None, None)
         G, l, u = (np.asfortranarray(qp.G), qp.l, qp.u) if nin else (None, None, None)
-        key = (slot, nz, neq, nin)
-        solver = None if retry else self._cached(key)
-        if solver is None:
-            solver = self._solver()
-            for k, v in (self.retry_settings if retry else self.settings).items():
-                setattr(solver.settings, k, v)
-            solver.setup(P, g, A, b, G, l, u)
-            self._store(key, solver)
-        else:
-            solver.update(P=P, c=g, A=A, b=b, G=G, h_l=l, h_u=u)
+        solver = self._solver()
+        for k, v in (self.retry_settings if retry else self.settings).items():
+            setattr(solver.settings, k, v)
+        solver.setup(P, g, A, b, G, l, u)
         st = solver.solve()
         res = solver.result
         return QPResult(

@@ -1,8 +1,8 @@
-"""ProxQP backend: one ``proxsuite.proxqp.dense.QP`` per slot and shape, updated in place.
-
-The QP object is built with ``initial_guess = WARM_START_WITH_PREVIOUS_RESULT`` set
-*before* ``init()`` (setting it afterwards crashes proxsuite 0.8.0); later steps call
-``update()`` then ``solve()``, which starts from the previous primal-dual point.
+"""ProxQP backend: a new ``proxsuite.proxqp.dense.QP`` per QP, from ProxQP's own
+equality-constrained initial guess (a cold start, see :class:`~.base.Backend`: a kept
+object started from the previous primal-dual point, and on the weighted QP of a
+redundant arm it stopped within its tolerance of the optimum from there, keeping a
+self-motion of 7e-3 rad/s after the target was met).
 
 ProxQP's default termination ignores the duality gap: it reports PROXQP_SOLVED at
 points with primal and dual residuals of 1e-10 whose objective is 3e-4 above the
@@ -13,8 +13,7 @@ levels "PROXQP_PRIMAL_INFEASIBLE" (a primal residual of 4e-3 after nine iteratio
 and still at 1e-12): 1e-14 here, and the same for ``eps_dual_inf`` (the weighted QP,
 whose Hessian has eigenvalues of 1e-12, came back "PROXQP_DUAL_INFEASIBLE"); truly
 infeasible QPs then end at ``max_iter`` and contopt's LP decides. The retry after a
-failed attempt starts from ProxQP's own equality-constrained initial guess instead of
-the previous result.
+failed attempt starts from no initial guess (zero) instead.
 
 Iterations are capped: ``max_iter`` outer iterations (10 000) of at most ``max_iter_in``
 inner ones each (100 here; ProxQP's default, 1 500, let one QP of the default report run
@@ -33,7 +32,7 @@ from contopt.solvers.qp import LevelQP, QPResult, quadratic
 
 
 class ProxqpBackend(Backend):
-    """Dense ProxQP with warm starts (``eps_abs`` and ``eps_rel`` default 1e-9)."""
+    """Dense ProxQP, cold at every QP (``eps_abs`` and ``eps_rel`` default 1e-9)."""
 
     name = "proxqp"
 
@@ -47,7 +46,6 @@ class ProxqpBackend(Backend):
     ) -> None:
         from proxsuite import proxqp  # the wrapped package: imported when the adapter is built
 
-        super().__init__()
         self._proxqp = proxqp
         self._solved = proxqp.QPSolverOutput.PROXQP_SOLVED
         self._infeasible = proxqp.QPSolverOutput.PROXQP_PRIMAL_INFEASIBLE
@@ -70,19 +68,13 @@ class ProxqpBackend(Backend):
         nz, neq, nin = H.shape[0], qp.meq, qp.K.shape[0] - qp.meq
         A, b = (qp.Aeq, qp.beq) if neq else (None, None)
         C, l, u = (qp.G, qp.l, qp.u) if nin else (None, None, None)
-        key = (slot, nz, neq, nin)
-        solver = None if retry else self._cached(key)
-        if solver is None:
-            proxqp = self._proxqp
-            solver = proxqp.dense.QP(nz, neq, nin)
-            for k, v in self.settings.items():
-                setattr(solver.settings, k, v)
-            if not retry:  # the retry starts from ProxQP's own equality-constrained guess
-                solver.settings.initial_guess = proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
-                self._store(key, solver)
-            solver.init(H, g, A, b, C, l, u)
-        else:
-            solver.update(H, g, A, b, C, l, u)
+        proxqp = self._proxqp
+        solver = proxqp.dense.QP(nz, neq, nin)
+        for k, v in self.settings.items():
+            setattr(solver.settings, k, v)
+        if retry:  # set before init(): setting it afterwards crashes proxsuite 0.8.0
+            solver.settings.initial_guess = proxqp.InitialGuess.NO_INITIAL_GUESS
+        solver.init(H, g, A, b, C, l, u)
         solver.solve()
         res = solver.results
         st = res.info.status

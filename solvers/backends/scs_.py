@@ -1,7 +1,6 @@
-"""SCS through qpsolvers: a first-order (ADMM) conic solver, sparse, warm-started.
+"""SCS through qpsolvers: a first-order (ADMM) conic solver, sparse, cold at every QP.
 
-It gets the previous step's point of the same slot and shape as ``initvals``; its
-tolerances are tightened to 1e-7 (first-order methods stop early otherwise) with up to
+Its tolerances are tightened to 1e-7 (first-order methods stop early otherwise) with up to
 20000 iterations.
 """
 
@@ -12,12 +11,11 @@ from contopt.solvers.backends.base import BackendSpec
 
 
 class ScsBackend(QpsolversBackend):
-    """SCS (``eps_abs = eps_rel = 1e-7``, warm starts, CSC matrices)."""
+    """SCS (``eps_abs = eps_rel = 1e-7``, CSC matrices)."""
 
     name = "scs"
     defaults = {"eps_abs": 1e-7, "eps_rel": 1e-7, "max_iters": 20_000}
     sparse = True
-    warm = True
 
 
 BACKEND = BackendSpec(

@@ -38,9 +38,9 @@ from contopt import Inequality, PreparedStack, Task
 #: would exceed it in 10^6 steps).
 MAX_GROWTH_MB = 50.0
 #: Largest relative difference of a re-checked answer from the NumPy reference, for the
-#: projection laws; a QP law's is its backend's declared agreement (the soaked instance
-#: warm-starts its backend, the fresh reference does not: both meet the QP only to the
-#: backend's tolerance; hqp-daqp: 2.2e-9 in 10^6 steps, against 1e-7 declared).
+#: projection laws; a QP law's is its backend's declared agreement (the reference is
+#: another law's answer, and a backend meets the QP only to its own tolerance; every QP
+#: starts cold, so the soaked instance answers as a fresh one).
 RECHECK_TOL = 1e-9
 
 
