@@ -4,11 +4,15 @@ qpsolvers keeps no solver object between calls (it builds one per call), and no
 previous point is passed as ``initvals``: every QP starts cold (see
 :class:`~.base.Backend`). Two-sided rows :math:`l \le Gz \le u` become :math:`Gz \le u`,
 :math:`-Gz \le -l` on their finite sides. A backend with ``needs_pd = True`` gets
-:math:`H + 10^{-12}\max(1, \max_i H_{ii}) I` (the only regularisation of the cascade;
-it leaves the level's optimum unchanged up to that relative amount); on the retry after
-a failed attempt every backend here gets :math:`10^{-10}` instead (quadprog calls some
-QPs of inequality-only levels, whose Hessian is zero on :math:`x`, "inconsistent" at
-:math:`10^{-12}`). Sparse backends get CSC matrices (qpsolvers warns otherwise). A QP
+:math:`H` as it is when its Cholesky factorisation succeeds (LAPACK ``dpotrf``, the test
+quadprog applies), else :math:`H + 10^{-12}\max(1, \max_i H_{ii}) I` (the cascade's
+semidefinite levels). Regularising a positive definite :math:`H` too moved the optimum
+by :math:`10^{-12}\max_i H_{ii} / \lambda_{\min}(H)`: ``wqp-quadprog`` on a pose task
+with a posture (:math:`\lambda_{\min} = 10^{-4}`) was 1.3e-8 from the exact weighted
+least squares at its 99th percentile (233 of 450 cases beyond 1e-9), 1e-12 without. On
+the retry after a failed attempt every backend here gets :math:`10^{-10}` (quadprog calls
+some QPs of inequality-only levels, whose Hessian is zero on :math:`x`, "inconsistent"
+at :math:`10^{-12}`). Sparse backends get CSC matrices (qpsolvers warns otherwise). A QP
 without constraints gets one vacuous row so that the backend is really called.
 
 A backend module subclasses :class:`QpsolversBackend`, sets the class attributes and
@@ -22,6 +26,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.linalg.lapack import dpotrf
 
 from contopt.solvers.backends.base import Backend
 from contopt.solvers.qp import LevelQP, QPResult, quadratic
@@ -61,7 +66,7 @@ class QpsolversBackend(Backend):
     def solve(self, slot: Any, qp: LevelQP, retry: bool = False) -> QPResult:
         H, g = quadratic(qp)
         nz = H.shape[0]
-        if self.needs_pd or retry:
+        if retry or (self.needs_pd and dpotrf(H, lower=1)[1] != 0):
             reg = RETRY_REGULARISATION if retry else REGULARISATION
             H = H + reg * max(1.0, float(H.diagonal().max())) * np.eye(nz)
         fu, fl = np.isfinite(qp.u), np.isfinite(qp.l)
