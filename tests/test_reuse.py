@@ -154,3 +154,42 @@ def test_direct_backends_give_the_exact_weighted_least_squares(panda, name: str)
         dq = solver.solve_velocity([task, Task(np.eye(n), p)]).dq
         worst = max(worst, np.linalg.norm(dq - exact) / max(1.0, np.linalg.norm(exact)))
     assert worst < 1e-10, f"{name}: {worst:.3g} from the exact weighted least squares"
+
+
+def _pink_stacks(panda, count: int):
+    """pink's limits, a frame task and a posture on the Panda, as a pink user writes
+    them (targets up to 0.3 rad / 0.3 m away, some joints at a limit)."""
+    pink = pytest.importorskip("pink")
+    from pink.tasks import FrameTask, PostureTask
+
+    model, _, fid = panda
+    frame = model.frames[fid].name
+    rng = np.random.default_rng(7)
+    lo, hi = model.lowerPositionLimit, model.upperPositionLimit
+    for i in range(count):
+        q = lo + (hi - lo) * (0.15 + 0.7 * rng.random(model.nq))
+        if i % 3 == 0:
+            k = rng.integers(model.nq)
+            q[k] = hi[k] if rng.random() < 0.5 else lo[k]
+        conf = pink.Configuration(model, model.createData(), q)
+        task = FrameTask(frame, position_cost=1.0, orientation_cost=1.0)
+        T = conf.get_transform_frame_to_world(frame)
+        task.set_target(T * pin.exp6(pin.Motion(0.3 * rng.standard_normal(6))))
+        posture = PostureTask(cost=1e-3)
+        posture.set_target(pin.neutral(model) + 0.2 * rng.standard_normal(model.nq))
+        yield conf, [[task], [posture]], [0.005, 0.01, 0.05][i % 3]
+
+
+@pytest.mark.parametrize("name", ["hqp-quadprog", "hqp-daqp", "hqp-piqp", "hqp-proxqp"])
+def test_strict_priorities_of_pink_tasks_are_solved(panda, name: str) -> None:
+    """v = 0 satisfies pink's limits: every stack is feasible, and every backend must
+    solve it (quadprog refused 31 of 300 such stacks, "matrix P is not positive
+    definite", while its Hessian was regularised only when LAPACK's Cholesky failed)."""
+    if name not in contopt.available_solvers():
+        pytest.skip(f"{name} not installed")
+    from contopt.interop import pink as cpink
+
+    solver = contopt.make_solver(name)
+    for conf, levels, dt in _pink_stacks(panda, 45):
+        v = cpink.solve_ik(conf, levels, dt, solver)
+        assert np.isfinite(v).all()

@@ -4,8 +4,9 @@ qpsolvers keeps no solver object between calls (it builds one per call), and no
 previous point is passed as ``initvals``: every QP starts cold (see
 :class:`~.base.Backend`). Two-sided rows :math:`l \le Gz \le u` become :math:`Gz \le u`,
 :math:`-Gz \le -l` on their finite sides. A backend with ``needs_pd = True`` gets
-:math:`H` as it is when its Cholesky factorisation succeeds (LAPACK ``dpotrf``, the test
-quadprog applies), else :math:`H + 10^{-12}\max(1, \max_i H_{ii}) I` (the cascade's
+:math:`H` as it is when its Cholesky factorisation succeeds (LAPACK ``dpotrf``, then
+the backend's own: quadprog refuses some that LAPACK passed on pivots of round-off),
+else :math:`H + 10^{-12}\max(1, \max_i H_{ii}) I` (the cascade's
 semidefinite levels). Regularising a positive definite :math:`H` too moved the optimum
 by :math:`10^{-12}\max_i H_{ii} / \lambda_{\min}(H)`: ``wqp-quadprog`` on a pose task
 with a posture (:math:`\lambda_{\min} = 10^{-4}`) was 1.3e-8 from the exact weighted
@@ -28,6 +29,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.linalg.lapack import dpotrf
 
+from contopt._validate import FloatArray
 from contopt.solvers.backends.base import Backend
 from contopt.solvers.qp import LevelQP, QPResult, quadratic
 
@@ -35,6 +37,11 @@ from contopt.solvers.qp import LevelQP, QPResult, quadratic
 #: definite, and (larger) on the retry after a failed attempt.
 REGULARISATION = 1e-12
 RETRY_REGULARISATION = 1e-10
+
+
+def _regularised(H: FloatArray, reg: float) -> FloatArray:
+    r""":math:`H + \text{reg}\max(1, \max_i H_{ii})\,I`."""
+    return H + reg * max(1.0, float(H.diagonal().max())) * np.eye(H.shape[0])
 
 
 class QpsolversBackend(Backend):
@@ -59,16 +66,9 @@ class QpsolversBackend(Backend):
         self.settings = {**self.defaults, **settings}
         self.check_settings(self.settings)
 
-    def check_settings(self, settings: dict[str, Any]) -> None:
-        """Refuse unknown setting names where the backend would ignore them (default: no
-        check; qpsolvers passes them on)."""
-
-    def solve(self, slot: Any, qp: LevelQP, retry: bool = False) -> QPResult:
-        H, g = quadratic(qp)
+    def _call(self, H: FloatArray, g: FloatArray, qp: LevelQP, retry: bool) -> Any:
+        """``qpsolvers.solve_problem`` on the QP with Hessian ``H`` (its solution)."""
         nz = H.shape[0]
-        if retry or (self.needs_pd and dpotrf(H, lower=1)[1] != 0):
-            reg = RETRY_REGULARISATION if retry else REGULARISATION
-            H = H + reg * max(1.0, float(H.diagonal().max())) * np.eye(nz)
         fu, fl = np.isfinite(qp.u), np.isfinite(qp.l)
         G = np.vstack([qp.G[fu], -qp.G[fl]])
         h = np.concatenate([qp.u[fu], -qp.l[fl]])
@@ -88,7 +88,26 @@ class QpsolversBackend(Backend):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             settings = {**self.settings, **self.retry} if retry else self.settings
-            sol = qps.solve_problem(problem, solver=self.name, **settings)
+            return qps.solve_problem(problem, solver=self.name, **settings)
+
+    def check_settings(self, settings: dict[str, Any]) -> None:
+        """Refuse unknown setting names where the backend would ignore them (default: no
+        check; qpsolvers passes them on)."""
+
+    def solve(self, slot: Any, qp: LevelQP, retry: bool = False) -> QPResult:
+        H, g = quadratic(qp)
+        reg = RETRY_REGULARISATION if retry else REGULARISATION
+        if retry or (self.needs_pd and dpotrf(H, lower=1)[1] != 0):
+            sol = self._call(_regularised(H, reg), g, qp, retry)
+        else:
+            try:
+                sol = self._call(H, g, qp, retry)
+            except Exception as exc:
+                # LAPACK's factorisation passed on round-off pivots (1e-17) that the
+                # backend's own one refuses: the semidefinite case after all
+                if not (self.needs_pd and "positive definite" in str(exc)):
+                    raise
+                sol = self._call(_regularised(H, reg), g, qp, retry)
         z = None if sol.x is None else np.array(sol.x, dtype=float)
         extras = sol.extras or {}
         it = extras.get("iterations", extras.get("iter"))
