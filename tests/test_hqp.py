@@ -598,3 +598,18 @@ def test_disjoint_inequalities_end_within_a_safety_net(name: str) -> None:
         sol = contopt.make_solver(name).solve_velocity(stack)
         assert sol.info["relaxed_levels"] == [1]
     assert time.perf_counter() - t0 < 10.0
+
+
+def test_daqp_solves_the_force_scenarios_positive_definite_levels() -> None:
+    """The force scenario at torque level, time-scaled by 0.3 (the quick report's): its
+    top level (a posture on every joint and the slacks, lambda_min(H) = 2.5e-6) ran
+    DAQP's proximal iterations into the iteration limit at t = 0.069 s (exit flag -4);
+    a positive definite Hessian is now solved without them."""
+    pytest.importorskip("mujoco")
+    if "hqp-daqp" not in HQP:
+        pytest.skip("daqp not installed")
+    from contopt.sim.runner import simulate
+
+    res = simulate("force", "hqp-daqp", "torque", duration_scale=0.3, duration=0.1)
+    assert res.metrics.get("failed") is None, res.metrics.get("failed")
+    assert res.metrics["steps"] == 100
