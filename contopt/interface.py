@@ -15,6 +15,7 @@ import inspect
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from dataclasses import replace
 from typing import Any, ClassVar
 
 import numpy as np
@@ -121,19 +122,78 @@ class StackSolver:
             shadow = self._shadow_of(tasks)
             if shadow is not None:
                 tasks = shadow
+        levels: list[CompiledLevel] | None = None
         if isinstance(tasks, PreparedStack):
             limits = tasks.velocity_limits
             sol = self.prepared_velocity(tasks)
             if sol is None:
-                sol = self._velocity_of(tasks.levels("velocity"))
+                levels = tasks.levels("velocity")
+                sol = self._velocity_of(levels)
         else:
-            sol = self._velocity_of(compile_stack(tasks, "velocity"))
+            levels = compile_stack(tasks, "velocity")
+            sol = self._velocity_of(levels)
             limits = top_velocity_limits(tasks)
         if limits and self.scales_velocity:
-            _scale_to_limits(sol, limits)
+            prepared = tasks if isinstance(tasks, PreparedStack) else None
+            self._saturate(sol, limits, levels, prepared)
         sol.time_s = time.perf_counter() - t0
         _check_finite(sol, self.name)
         return sol
+
+    def _saturate(
+        self,
+        sol: Solution,
+        limits: list[VelocityLimit],
+        levels: list[CompiledLevel] | None,
+        prepared: PreparedStack | None,
+    ) -> None:
+        r"""Saturate a projection law's command in priority order (see
+        :class:`~contopt.stack.VelocityLimit`).
+
+        The law is linear in the levels' references (activations and projectors depend
+        on the state, not on them), so its command is the sum of one contribution per
+        level, :math:`\dot q = \sum_i c_i`, :math:`c_i` the command with every
+        reference but level :math:`i`'s set to 0. From the top down, each level gets the
+        largest :math:`s_i \in [0, 1]` for which :math:`\sum_{j \le i} s_j c_j` keeps
+        within the limits: the level realises :math:`s_i` of its own motion and the
+        levels below give way first (Flacco, De Luca and Khatib's task scaling, 2012).
+        The factors go to ``info["velocity_scales"]`` (one per level, 1 for a level
+        with no motion of its own) and ``info["velocity_scale"]`` (that of the
+        highest level with a motion). A command within the limits is left as it is:
+        the contributions are computed only when it is not (one solve per level with a
+        non-zero reference).
+        """
+        dq = sol.dq
+        assert dq is not None
+        if min(lim.scale(dq) for lim in limits) >= 1.0:
+            count = len(levels) if levels is not None else len(prepared or [])
+            sol.info["velocity_scales"] = [1.0] * count
+            sol.info["velocity_scale"] = 1.0
+            return
+        if levels is None:
+            assert prepared is not None
+            levels = prepared.levels("velocity")
+        total = np.zeros_like(dq)
+        scales: list[float] = []
+        first: float | None = None
+        for i, lv in enumerate(levels):
+            if not (lv.ref.any() or lv.b.any()):
+                scales.append(1.0)
+                continue
+            alone = [lv if j == i else _without_reference(o) for j, o in enumerate(levels)]
+            c = self._velocity_of(alone).dq
+            assert c is not None
+            if not c.any():  # no motion of its own (an inequality out of its band)
+                scales.append(1.0)
+                continue
+            s = min(lim.step_scale(total, c) for lim in limits)
+            total = total + s * c
+            scales.append(s)
+            if first is None:
+                first = s
+        sol.dq = total
+        sol.info["velocity_scales"] = scales
+        sol.info["velocity_scale"] = 1.0 if first is None else first
 
     def _velocity_of(self, levels: list[CompiledLevel]) -> Solution:
         with _linalg_failures(self.name, levels):
@@ -239,14 +299,9 @@ def _linalg_failures(name: str, levels: list[CompiledLevel]) -> Iterator[None]:
         ) from exc
 
 
-def _scale_to_limits(sol: Solution, limits: list[VelocityLimit]) -> None:
-    """Scale a projection law's command into its velocity limits (see
-    :class:`~contopt.stack.VelocityLimit`); the factor goes to ``info``."""
-    assert sol.dq is not None
-    s = min(lim.scale(sol.dq) for lim in limits)
-    if s < 1.0:
-        sol.dq = sol.dq * s
-    sol.info["velocity_scale"] = s
+def _without_reference(level: CompiledLevel) -> CompiledLevel:
+    """``level`` with its references (task form and QP form) set to 0."""
+    return replace(level, ref=np.zeros_like(level.ref), b=np.zeros_like(level.b))
 
 
 def _check_finite(sol: Solution, name: str) -> None:

@@ -196,13 +196,19 @@ class VelocityLimit(Inequality):
       :math:`\lambda(\text{lower} - e) \le J\dot q \le \lambda(\text{upper} - e)` is
       exactly these bounds;
     * the projection laws (``continuous``, ``pinv``), whose activated rows cannot hold
-      a bound on the command (the rows' value does not move), by **scaling** their
-      command: :math:`\dot q \leftarrow s\,\dot q` with the largest
-      :math:`s \in (0, 1]` for which the bounds hold (:meth:`scale`). The direction of
-      the command, hence the priority between its levels, is kept, every level's rate
-      shrinks by the same factor, and :math:`s` is continuous in :math:`\dot q`, so the
-      continuous law stays continuous. The factor is reported in
-      ``Solution.info["velocity_scale"]``.
+      a bound on the command (the rows' value does not move), by **saturating it in
+      priority order**: the command is the sum of one contribution per level
+      (:math:`\dot q = \sum_i c_i`, the law being linear in the references), and from
+      the top down each level keeps the largest share :math:`s_i \in [0, 1]` of its
+      own contribution for which the bounds still hold (:meth:`step_scale`), so that
+      the lower levels give way first (the task scaling of Flacco, De Luca and Khatib,
+      2012). The factors are reported in ``Solution.info["velocity_scales"]`` (one per
+      level) and ``info["velocity_scale"]`` (the highest level with a motion). While one
+      level is saturating the command is continuous; when a level below meets a bound
+      that a level above already holds, its factor can drop to 0 at once (a jump of
+      that lower level's motion, as in the saturation in the null space). Before, the
+      whole command was scaled by one factor: a posture with pink's default gain then
+      throttled a frame task to 5 % of its motion.
 
     It bounds the whole command: it belongs in the top level (``tasks[0]``, alone or
     beside other entries) and at velocity level only (``solve_torque`` refuses it).
@@ -249,6 +255,20 @@ class VelocityLimit(Inequality):
         if not (v > 0.0).all():
             raise InputError("vmax", "joint velocity limits > 0", repr(v))
         return cls(np.eye(v.size), -v, v, name=name)
+
+    def step_scale(self, base: FloatArray, dq: FloatArray) -> float:
+        r"""The largest :math:`s \in [0, 1]` with ``lower <= J (base + s dq) <= upper``
+        (``base`` within the bounds; 0 when ``dq`` points out at a bound ``base`` is on)."""
+        a, r = self.J @ base, self.J @ dq
+        s = 1.0
+        with np.errstate(divide="ignore", invalid="ignore"):
+            up = r > 0.0
+            if up.any():
+                s = min(s, float(((self.upper[up] - a[up]) / r[up]).min()))
+            down = r < 0.0
+            if down.any():
+                s = min(s, float(((self.lower[down] - a[down]) / r[down]).min()))
+        return s if s > 0.0 else 0.0
 
     def scale(self, dq: FloatArray) -> float:
         r"""The largest :math:`s \in (0, 1]` with ``lower <= J (s dq) <= upper``."""

@@ -1,4 +1,5 @@
-"""VelocityLimit: every law honours it (QPs as constraints, projection laws by scaling)."""
+"""VelocityLimit: every law honours it (QPs as constraints, projection laws by
+saturating their levels in priority order)."""
 
 import numpy as np
 import pytest
@@ -40,20 +41,49 @@ def test_every_law_keeps_its_command_within_the_limit(name):
     assert bound > 20  # the limit binds in most draws
 
 
+def _contribution(law, stack: list, i: int) -> np.ndarray:
+    """The law's command with every reference but level ``i``'s set to 0."""
+    alone = [t if j == i else Task(t.J, np.zeros(t.J.shape[0])) for j, t in enumerate(stack)]
+    return law.solve_velocity(alone).dq
+
+
 @pytest.mark.parametrize("name", ["continuous", "pinv"])
-def test_projection_laws_scale_their_command_keeping_its_direction(name):
+def test_projection_laws_saturate_in_priority_order(name):
+    """dq = s_0 c_0 + s_1 c_1 with c_i the command of level i's reference alone; s_0 is
+    the largest share of the top task's motion within the bounds, s_1 the largest of the
+    posture's given it: the top task is realised whole whenever it fits alone (a uniform
+    scaling of the whole command realised a fraction of it, the known-bad law below)."""
     law = _law(name)
     rng = np.random.default_rng(12)
+    whole = uniform_short = 0
     for _ in range(40):
         stack, vmax = _problem(rng)
         free = law.solve_velocity(stack).dq
         sol = law.solve_velocity([VelocityLimit.joints(vmax), *stack])
-        s = sol.info["velocity_scale"]
-        expected = min(1.0, float((vmax / np.abs(free)).min()))
-        assert s == pytest.approx(expected, rel=1e-12)
-        np.testing.assert_allclose(sol.dq, s * free, rtol=1e-12, atol=1e-15)
-        if s < 1.0:  # the tightest joint sits at its bound
-            assert np.isclose(np.abs(sol.dq / vmax).max(), 1.0, rtol=1e-12)
+        c0, c1 = _contribution(law, stack, 0), _contribution(law, stack, 1)
+        np.testing.assert_allclose(c0 + c1, free, rtol=1e-9, atol=1e-12)  # linear in refs
+        s0 = min(1.0, float((vmax / np.abs(c0)).min()))
+        base = s0 * c0
+        with np.errstate(divide="ignore"):
+            room = np.where(c1 > 0, (vmax - base) / c1, np.where(c1 < 0, (-vmax - base) / c1, 1))
+        s1 = max(0.0, min(1.0, float(room.min())))
+        scales = sol.info["velocity_scales"]
+        if (np.abs(free) <= vmax).all():
+            assert scales == [1.0, 1.0, 1.0]
+            continue
+        assert scales[0] == 1.0  # the limit's own level: no motion of its own
+        assert scales[1] == pytest.approx(s0, rel=1e-9, abs=1e-12)
+        assert scales[2] == pytest.approx(s1, rel=1e-9, abs=1e-12)
+        assert sol.info["velocity_scale"] == scales[1]
+        np.testing.assert_allclose(sol.dq, s0 * c0 + s1 * c1, rtol=1e-9, atol=1e-12)
+        assert np.all(np.abs(sol.dq) <= vmax * (1 + 1e-12))
+        J, ref = stack[0].J, stack[0].ref
+        if s0 == 1.0:  # the top task fits: realised whole, the posture gave way
+            whole += 1
+            np.testing.assert_allclose(J @ sol.dq, ref, rtol=1e-9, atol=1e-9)
+            uniform = min(1.0, float((vmax / np.abs(free)).min())) * free
+            uniform_short += not np.allclose(J @ uniform, ref, rtol=1e-6, atol=1e-6)
+    assert whole >= 5 and uniform_short == whole  # the uniform scaling fails every one
 
 
 def test_a_general_velocity_limit_and_a_shared_top_level():
@@ -86,22 +116,30 @@ def test_the_prepared_stack_gives_the_same_limited_answer(name):
         assert np.all(np.abs(b) <= vmax * (1 + 1e-9))
 
 
-def test_the_scaled_continuous_law_stays_continuous():
-    """Along a path through the limit's edge the command moves by O(step): the scaling
-    factor is continuous in dq (a per-joint clip would be too, but bends the direction,
-    caught above)."""
+def test_the_saturated_continuous_law_stays_continuous():
+    """Along a path through the limit's edge the command is continuous: halving the
+    path's step halves the largest change of the command (a jump would stay). The
+    priority saturation is continuous but steeper than one uniform factor: a level's
+    share grows as the room on its tightest row over that row's rate."""
     law = _law("continuous")
     rng = np.random.default_rng(15)
     stack, _ = _problem(rng)
     free = law.solve_velocity(stack).dq
     vmax = np.abs(free).max()
-    prev, jumps = None, []
-    for c in np.linspace(0.5, 2.0, 301):  # the limit goes from binding to free
-        dq = law.solve_velocity([VelocityLimit.joints(np.full(N, c * vmax)), *stack]).dq
-        if prev is not None:
-            jumps.append(float(np.abs(dq - prev).max()))
-        prev = dq
-    assert max(jumps) <= 2.0 * (1.5 / 300) * vmax
+
+    def largest_change(points: int) -> float:
+        prev, jumps = None, []
+        for c in np.linspace(0.5, 2.0, points):  # the limit goes from binding to free
+            dq = law.solve_velocity([VelocityLimit.joints(np.full(N, c * vmax)), *stack]).dq
+            if prev is not None:
+                jumps.append(float(np.abs(dq - prev).max()))
+            prev = dq
+        return max(jumps)
+
+    # steps of 1e-3 and 5e-4 of the range: finer than the steepest ramp here (a share
+    # growing from 0 to 0.2 over 4e-3 of it, where the uniform scaling moved 23x slower)
+    coarse, fine = largest_change(1501), largest_change(3001)
+    assert fine <= 0.55 * coarse, (coarse, fine)
 
 
 def test_bad_velocity_limits_are_refused():
