@@ -12,6 +12,7 @@ refuse a non-finite command. A law implements :meth:`~StackSolver.velocity` and
 from __future__ import annotations
 
 import inspect
+import re
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -25,10 +26,16 @@ from scipy.linalg.lapack import dpocon, dpotrf
 from contopt._signature import checked
 from contopt._validate import FloatArray, as_matrix, as_vector
 from contopt.compile import CompiledLevel, compile_stack
-from contopt.exceptions import InputError, SolverError
+from contopt.exceptions import InfeasibleProblem, InputError, SolverError
 from contopt.prepared import PreparedStack
 from contopt.solution import Solution
-from contopt.stack import TORQUE_REFUSAL, StackEntry, VelocityLimit, top_velocity_limits
+from contopt.stack import (
+    TORQUE_REFUSAL,
+    Inequality,
+    StackEntry,
+    VelocityLimit,
+    top_velocity_limits,
+)
 
 
 class StackSolver:
@@ -115,9 +122,30 @@ class StackSolver:
         self._shadow = shadow = PreparedStack(tasks)  # every check, named errors
         return shadow
 
+    #: Whether a :class:`~contopt.stack.VelocityLimit` sharing the top level with other
+    #: entries is solved as a level of its own above them (``hqp-*``: a level's
+    #: inequalities are soft against its own tasks, see :func:`_split_velocity_limits`).
+    splits_velocity_limits: ClassVar[bool] = False
+
     @checked
     def solve_velocity(self, tasks: list[StackEntry] | PreparedStack) -> Solution:
         t0 = time.perf_counter()
+        if self.splits_velocity_limits:
+            split = _split_velocity_limits(tasks)
+            if split is not None:
+                try:
+                    sol = self.solve_velocity(split[0])
+                except InputError:
+                    # named in the caller's stack, whose indices the split shifted
+                    if not isinstance(tasks, PreparedStack):
+                        compile_stack(tasks, "velocity")
+                    raise
+                except SolverError as exc:
+                    _shift_levels(exc)
+                    raise
+                _merge_top_levels(sol, split[1])
+                sol.time_s = time.perf_counter() - t0
+                return sol
         if not isinstance(tasks, PreparedStack):
             shadow = self._shadow_of(tasks)
             if shadow is not None:
@@ -297,6 +325,87 @@ def _linalg_failures(name: str, levels: list[CompiledLevel]) -> Iterator[None]:
             "Jacobian or reference is the usual cause",
             problem=levels,
         ) from exc
+
+
+def _split_velocity_limits(
+    tasks: list[StackEntry] | PreparedStack,
+) -> tuple[list[Any], list[tuple[bool, int]]] | None:
+    """``tasks`` with the :class:`~contopt.stack.VelocityLimit` entries of a shared top
+    level moved to a level of their own above it, and for each of the top level's
+    inequality entries (in their order) whether it was moved and its rows; None when
+    there is nothing to move.
+
+    In the cascade a level's inequalities are soft against that level's own tasks (one
+    slack per row, traded against the task's residual): a velocity limit beside a task
+    on the top level was exceeded up to 29x (``[[VelocityLimit.joints(0.2), task],
+    posture]``). Alone on the top level it is a hard constraint for every level below,
+    and x = 0 meets it, which is what a velocity limit means.
+    """
+    groups = tasks.groups if isinstance(tasks, PreparedStack) else tasks
+    if not isinstance(groups, list | tuple) or not groups:
+        return None
+    top = groups[0]
+    if not isinstance(top, list | tuple) or len(top) < 2:
+        return None
+    limits = [t for t in top if isinstance(t, VelocityLimit)]
+    if not limits or len(limits) == len(top):
+        return None
+    rest = [t for t in top if not isinstance(t, VelocityLimit)]
+    moved = [(isinstance(t, VelocityLimit), t.J.shape[0]) for t in top if isinstance(t, Inequality)]
+    return [limits, rest, *groups[1:]], moved
+
+
+def _shift_levels(exc: SolverError) -> None:
+    """Name the levels of a split stack's error as the caller's stack numbers them
+    (the split's levels 0 and 1 are the caller's 0, its level k > 1 the caller's k - 1)."""
+    if exc.args and isinstance(exc.args[0], str):
+        msg = re.sub(r"\blevel (\d+)", lambda m: f"level {max(0, int(m[1]) - 1)}", exc.args[0])
+        exc.args = (msg, *exc.args[1:])
+    if isinstance(exc, InfeasibleProblem) and exc.level is not None:
+        exc.level = max(0, exc.level - 1)
+
+
+def _merge_top_levels(sol: Solution, moved: list[tuple[bool, int]]) -> None:
+    """Give ``sol`` (of the split stack of :func:`_split_velocity_limits`) the shape of
+    the caller's stack: levels 0 and 1 of its per-level info and activations become one
+    (norms combined, iterations summed, level indices shifted; the activations of the
+    caller's top level in its own order of inequality entries)."""
+    info = sol.info
+    count = len(sol.activations)
+    norms = ("residuals", "task_residuals", "violations", "optimum")
+    for key, value in list(info.items()):
+        if isinstance(value, list) and len(value) == count and count >= 2:
+            a, b = value[0], value[1]
+            if key in norms:
+                top: Any = float(np.hypot(a, b))
+            elif key == "iterations":
+                top = None if a is None and b is None else (a or 0) + (b or 0)
+            elif key == "status":
+                top = b if a in ("empty", "satisfied") else f"{a}; {b}"
+            else:  # conditioning, accuracy: the level with tasks
+                top = b if b is not None else a
+            info[key] = [top, *value[2:]]
+        elif key in ("relaxed_levels", "inaccurate_levels") and isinstance(value, list):
+            info[key] = sorted({max(0, int(k) - 1) for k in value})
+    acts = sol.activations
+    if len(acts) >= 2:
+        a0, a1 = acts[0], acts[1]
+        if a0 is None or a1 is None:
+            merged = a0 if a1 is None else a1
+        elif a0.size + a1.size == sum(m for _, m in moved):
+            i0 = i1 = 0
+            parts = []
+            for is_limit, m in moved:
+                if is_limit:
+                    parts.append(a0[i0 : i0 + m])
+                    i0 += m
+                else:
+                    parts.append(a1[i1 : i1 + m])
+                    i1 += m
+            merged = np.concatenate(parts)
+        else:  # rows not one per entry row: the limits' first
+            merged = np.concatenate([a0, a1])
+        sol.activations = [merged, *acts[2:]]
 
 
 def _without_reference(level: CompiledLevel) -> CompiledLevel:

@@ -194,7 +194,10 @@ class VelocityLimit(Inequality):
     * the QP laws (``hqp-*``, ``wqp-*``) as the constraint itself: it is an
       :class:`Inequality` of value 0 and gain 1, whose velocity damper
       :math:`\lambda(\text{lower} - e) \le J\dot q \le \lambda(\text{upper} - e)` is
-      exactly these bounds;
+      exactly these bounds; in the ``hqp-*`` cascade, where a level's inequalities are
+      soft against that level's own tasks, a limit sharing the top level is solved as a
+      level of its own just above the rest of it (the answer keeps the caller's levels
+      in its info and activations), so that it stays hard;
     * the projection laws (``continuous``, ``pinv``), whose activated rows cannot hold
       a bound on the command (the rows' value does not move), by **saturating it in
       priority order**: the command is the sum of one contribution per level

@@ -163,6 +163,7 @@ class HqpSolver(QPStackSolver):
     """
 
     family = "hqp"
+    splits_velocity_limits = True
 
     def __init__(
         self,

@@ -163,3 +163,37 @@ def test_bad_velocity_limits_are_refused():
         law.solve_torque([lim, task], np.eye(2))
     with pytest.raises(InputError, match="torque level"):
         law.solve_torque(PreparedStack([lim, task]), np.eye(2))
+
+
+@pytest.mark.parametrize("name", ["hqp-daqp", "hqp-quadprog"])
+def test_a_cascade_holds_a_limit_sharing_the_top_level_with_a_task(name):
+    """In the cascade a level's inequalities are soft against its own tasks: a limit
+    beside a task on the top level was exceeded up to 31x. It is solved as a level of
+    its own above them, and the answer keeps the caller's levels (info, activations)."""
+    law = _law(name)
+    rng = np.random.default_rng(16)
+    vmax = np.full(N, 0.2)
+    for k in range(30):
+        J, ref = rng.standard_normal((3, N)), 5.0 * rng.standard_normal(3)
+        joint_limits = contopt.Inequality(
+            np.eye(N), rng.uniform(-0.5, 0.5, N), -1.0, 1.0, buffer=0.2
+        )
+        limit, task = VelocityLimit.joints(vmax), Task(J, ref)
+        others = [task] if k % 2 else [joint_limits, task]
+        posture = Task(np.eye(N), rng.standard_normal(N))
+        sol = law.solve_velocity([[*others[:-1], limit, task], posture])
+        assert np.all(np.abs(sol.dq) <= vmax + 1e-6), np.abs(sol.dq).max()
+        assert len(sol.activations) == 2 and len(sol.info["residuals"]) == 2
+        assert sol.activations[0] is not None
+        assert sol.activations[0].shape == (N if k % 2 else 2 * N,)
+        # the answer of the limit alone on a level above, which is what is solved
+        split = law.solve_velocity([limit, others, posture])
+        np.testing.assert_allclose(sol.dq, split.dq, atol=1e-9)
+
+
+def test_a_split_stack_names_the_callers_levels():
+    law = _law("hqp-daqp")
+    top = [VelocityLimit.joints(np.ones(N)), Task(np.ones((1, 3)), [0.0])]
+    bad = [top, Task(np.eye(N), np.zeros(N))]
+    with pytest.raises(InputError, match=r"tasks\[0\]"):
+        law.solve_velocity(bad)
