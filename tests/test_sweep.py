@@ -162,7 +162,8 @@ class Cluster:
         from distributed import Client
 
         self.client = Client(self.address, timeout="30s")
-        self.client.wait_for_workers(workers, timeout=60)
+        if workers:
+            self.client.wait_for_workers(workers, timeout=60)
 
     def address_of(self, name: str) -> str:
         info = self.client.scheduler_info()["workers"]
@@ -338,6 +339,16 @@ def test_interrupt_and_resume(reference: tuple[Path, dict[str, dict]], tmp_path:
             'buffer = {kind = "uniform", low = 2.0, high = 3.0}\n',
             "draw.buffer",
         ),
+        ('scenario = "exp1"\nsamples = 2\nseed = -1\nsolvers = ["pinv"]\n', "seed"),
+        (  # planned in memory before the first run: refused at once, not minutes later
+            'scenario = "exp1"\nsamples = 10000000000\nsolvers = ["pinv"]\n',
+            "at most 100,000 runs",
+        ),
+        (
+            'scenario = "exp1"\nsamples = 60000\nsolvers = ["pinv"]\n[draw]\n'
+            'damping = {kind = "grid", values = [0.0, 0.1]}\n',
+            "60,000 x 2 x 1 = 120,000",
+        ),
     ],
 )
 def test_malformed_sweep_file(tmp_path: Path, body: str, field: str) -> None:
@@ -354,3 +365,120 @@ def test_malformed_sweep_file_command(tmp_path: Path) -> None:
     r = sweep(str(p), "--out", str(tmp_path / "out"))
     assert r.returncode == 2
     assert r.stderr.count("\n") == 1 and f"{p}: samples: expected" in r.stderr, r.stderr
+
+
+# ------------------------------------------------------------ the scheduler's address
+
+
+@pytest.mark.parametrize(
+    ("address", "expect"),
+    [
+        ("127.0.0.1", "tcp://HOST:PORT"),
+        ("ftp://127.0.0.1:8786", "scheme one of tcp"),
+        ("http://127.0.0.1:8787", "dashboard"),
+        ("inproc://127.0.0.1/1/1", "scheme one of tcp"),
+        ("tcp://127.0.0.1:70000", "port 1-65535"),
+        ("tcp://:8786", "a host and a port"),
+    ],
+)
+def test_scheduler_address_is_checked(address: str, expect: str) -> None:
+    from contopt.sweep.options import build_parser
+
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["x.toml", "--scheduler", address])
+    import argparse
+
+    from contopt.sweep.options import scheduler_address
+
+    with pytest.raises(argparse.ArgumentTypeError, match=expect):
+        scheduler_address(address)
+
+
+def test_scheduler_address_forms_dask_accepts() -> None:
+    from contopt.sweep.options import scheduler_address
+
+    assert scheduler_address("127.0.0.1:8786") == "tcp://127.0.0.1:8786"
+    assert scheduler_address("tls://host.example:8786") == "tls://host.example:8786"
+    assert scheduler_address("tcp://[::1]:8786") == "tcp://[::1]:8786"
+
+
+@pytest.mark.parametrize(
+    ("option", "value"),
+    [("--workers", "0"), ("--workers", "-2"), ("--flush-seconds", "nan"),
+     ("--flush-seconds", "-1"), ("--flush-seconds", "inf"), ("--connect-timeout", "0")],
+)  # fmt: skip
+def test_option_values_are_checked(
+    option: str, value: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from contopt.sweep.options import build_parser
+
+    with pytest.raises(SystemExit) as exc:
+        build_parser().parse_args(["x.toml", option, value])
+    assert exc.value.code == 2
+    assert option in capsys.readouterr().err
+
+
+def test_unreachable_scheduler_is_named_at_once(tmp_path: Path) -> None:
+    """Nothing listening: one line naming the scheduler in about a second (it was 32 s
+    and a message blaming --out)."""
+    spec = spec_file(tmp_path, samples=1)
+    t0 = time.monotonic()
+    r = sweep(str(spec), "--out", str(tmp_path / "out"), "--scheduler", "tcp://127.0.0.1:1")
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.count("\n") == 1 and "--scheduler tcp://127.0.0.1:1" in r.stderr, r.stderr
+    assert "cannot reach" in r.stderr and "--out" not in r.stderr
+    assert time.monotonic() - t0 < 20
+
+
+def test_a_server_that_is_not_dask_costs_the_connect_timeout(tmp_path: Path) -> None:
+    """An HTTP server at the address: Dask's handshake waits for ever; the sweep stops
+    after --connect-timeout and says that no Dask scheduler answered."""
+    import http.server
+    import threading
+
+    server = http.server.HTTPServer(("127.0.0.1", 0), http.server.SimpleHTTPRequestHandler)
+    threading.Thread(target=server.serve_forever, daemon=True).start()
+    try:
+        address = f"tcp://127.0.0.1:{server.server_address[1]}"
+        spec = spec_file(tmp_path, samples=1)
+        t0 = time.monotonic()
+        r = sweep(
+            str(spec), "--out", str(tmp_path / "out"), "--scheduler", address,
+            "--connect-timeout", "2", timeout=60,
+        )  # fmt: skip
+        took = time.monotonic() - t0
+    finally:
+        server.shutdown()
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.count("\n") == 1 and "no Dask scheduler answered within 2 s" in r.stderr
+    assert took < 30, took
+
+
+def test_a_scheduler_without_workers_is_not_waited_for_ever(tmp_path: Path) -> None:
+    """A real ``dask scheduler`` process with no worker: the runs would wait for one
+    for ever; the sweep waits --connect-timeout and says how to start one."""
+    c = Cluster(tmp_path, workers=0)
+    try:
+        spec = spec_file(tmp_path, samples=1)
+        r = sweep(
+            str(spec), "--out", str(tmp_path / "out"), "--scheduler", c.address,
+            "--connect-timeout", "2", timeout=60,
+        )  # fmt: skip
+    finally:
+        c.stop()
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.count("\n") == 1, r.stderr
+    assert f"--scheduler {c.address}: the scheduler has no worker after 2 s" in r.stderr
+
+
+def test_sessions_record_not_utf8(tmp_path: Path) -> None:
+    from contopt.sweep.cli import read_sessions
+
+    (tmp_path / "sessions.jsonl").write_bytes(b'{"done": 1}\n\xff\xfe{}\n{"cut')
+    with pytest.raises(SweepError, match=r"sessions.jsonl: line 2: expected UTF-8"):
+        read_sessions(tmp_path)
+    (tmp_path / "sessions.jsonl").write_bytes(b'{"done": 1}\n[1]\n')
+    with pytest.raises(SweepError, match=r"line 2: expected a JSON object"):
+        read_sessions(tmp_path)
+    (tmp_path / "sessions.jsonl").write_bytes(b'{"done": 1}\n{"cut')
+    assert read_sessions(tmp_path) == [{"done": 1}]  # a line cut short is skipped

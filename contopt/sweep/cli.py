@@ -31,6 +31,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from contopt.sweep.options import CONNECT_TIMEOUT
 from contopt.sweep.plan import RunTask, make_plan
 from contopt.sweep.spec import SweepError, SweepSpec, read_sweep
 from contopt.sweep.store import FolderLock, compact, read_rows, remove_temporaries
@@ -52,16 +53,95 @@ def missing_runs(
 
 
 def read_sessions(folder: Path) -> list[dict[str, Any]]:
-    """The sessions recorded in ``folder/sessions.jsonl`` (a line cut short is skipped)."""
+    """The sessions recorded in ``folder/sessions.jsonl``.
+
+    A line cut short (an interrupted write) is skipped; a file that is not text (the
+    sweep writes ASCII JSON) or a line that is JSON but not a session's object is a
+    :class:`SweepError` naming the file and the line.
+    """
     path = folder / "sessions.jsonl"
     out = []
     if path.is_file():
-        for line in path.read_text().splitlines():
+        for i, raw in enumerate(path.read_bytes().splitlines(), start=1):
             try:
-                out.append(json.loads(line))
+                line = raw.decode("utf-8")
+            except UnicodeDecodeError as exc:
+                raise SweepError(
+                    f"{path}: line {i}: expected UTF-8 JSON, one session per line "
+                    f"({exc.reason}); remove the file to start the record afresh"
+                ) from exc
+            try:
+                item = json.loads(line)
             except json.JSONDecodeError:
                 continue
+            if not isinstance(item, dict):
+                raise SweepError(
+                    f"{path}: line {i}: expected a JSON object (a session), got "
+                    f"{type(item).__name__}; remove the file to start the record afresh"
+                )
+            out.append(item)
     return out
+
+
+def connect(address: str, timeout: float) -> Any:
+    """A Dask client of the scheduler at ``address`` that has at least one worker, or a
+    :class:`SweepError` naming the scheduler within about ``timeout`` seconds.
+
+    Nothing listening there is said at once (Dask's own connect would retry until its
+    time-out, 30 s by default); a scheduler that does not answer, or answers as no Dask
+    scheduler, costs ``timeout``; a scheduler without workers is waited for ``timeout``
+    too (the runs would otherwise wait for a worker for ever).
+    """
+    import asyncio
+    import socket
+
+    from distributed import Client
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    where = f"--scheduler {address}"
+    scheme, loc = parse_address(address)
+    if scheme != "ucx":
+        host, port = parse_host_port(loc)
+        try:
+            socket.create_connection((host.strip("[]"), port), timeout=timeout).close()
+        except OSError as exc:
+            why = exc.strerror or str(exc) or type(exc).__name__
+            raise SweepError(
+                f"{where}: cannot reach the scheduler ({why}); is `dask scheduler` running "
+                "there? (or leave --scheduler out for a LocalCluster on this machine)"
+            ) from exc
+    try:
+        # Dask's handshake waits for the peer's first message without a time-out (a
+        # server that is not Dask's, e.g. an HTTP one, would hold the client for ever)
+        asyncio.run(_handshake(address, timeout))
+        client = Client(address, timeout=f"{timeout}s")
+    except (OSError, TimeoutError, ValueError, TypeError, ImportError) as exc:
+        # not a Dask scheduler on the other end, a TLS set-up missing, a comm whose
+        # package is not installed: Dask's message, on one line
+        why = " ".join(str(exc).split()) or type(exc).__name__
+        raise SweepError(
+            f"{where}: no Dask scheduler answered within {timeout:g} s (--connect-timeout)"
+            + (f": {why}" if why != "TimeoutError" else "")
+        ) from exc
+    try:
+        client.wait_for_workers(1, timeout=timeout)
+    except (OSError, TimeoutError) as exc:
+        client.close()
+        raise SweepError(
+            f"{where}: the scheduler has no worker after {timeout:g} s (--connect-timeout); "
+            f"start some with `dask worker {address}`"
+        ) from exc
+    return client
+
+
+async def _handshake(address: str, timeout: float) -> None:
+    """Open and close one Dask comm to ``address``, bounded by ``timeout`` in all."""
+    import asyncio
+
+    from distributed.comm import connect as open_comm
+
+    comm = await asyncio.wait_for(open_comm(address, timeout=timeout), timeout)
+    await comm.close()
 
 
 def main(args: argparse.Namespace) -> int:
@@ -131,7 +211,7 @@ def _run(
 
     cluster = None
     if args.scheduler:
-        client = Client(args.scheduler, timeout="30s")
+        client = connect(args.scheduler, getattr(args, "connect_timeout", CONNECT_TIMEOUT))
     else:
         n = args.workers or os.cpu_count() or 1
         with dask.config.set({"distributed.scheduler.allowed-failures": spec.retries}):

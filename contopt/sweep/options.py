@@ -5,6 +5,78 @@ simulation may be absent)."""
 from __future__ import annotations
 
 import argparse
+import math
+
+#: Schemes of Dask's comms that reach a scheduler in another process
+#: (``distributed.comm.registry``: ``inproc`` also, but within one process only).
+SCHEMES = ("tcp", "tls", "ws", "wss", "ucx")
+
+#: The default of ``--connect-timeout`` [s].
+CONNECT_TIMEOUT = 10.0
+
+
+def scheduler_address(text: str) -> str:
+    """``--scheduler``: ``SCHEME://HOST:PORT`` (a bare ``HOST:PORT`` is ``tcp://``), as
+    Dask writes a scheduler's address; anything else is a usage error naming what was
+    expected (Dask itself would end in a traceback or a wait of 30 s)."""
+    example = "tcp://HOST:PORT, e.g. tcp://127.0.0.1:8786"
+    scheme, sep, loc = text.rpartition("://")
+    if not sep:
+        scheme, loc = "tcp", text
+    if scheme in ("http", "https"):
+        raise argparse.ArgumentTypeError(
+            f"expected a scheduler's address ({example}), got {text!r}: an http address is "
+            "the dashboard's (port 8787), not the scheduler's"
+        )
+    if scheme not in SCHEMES:
+        raise argparse.ArgumentTypeError(
+            f"expected {example} (scheme one of {', '.join(SCHEMES)}), got {text!r}"
+        )
+    host, colon, port = loc.rpartition(":")
+    if host.startswith("[") and host.endswith("]"):
+        host = host[1:-1]  # IPv6, as Dask writes it: [::1]:8786
+    elif ":" in host:
+        host = ""  # an IPv6 address without brackets is ambiguous
+    ok = bool(colon and host and port.isdigit() and 0 < int(port) < 65536)
+    if not ok or any(c.isspace() or c in "/?#@\x00" for c in host):
+        raise argparse.ArgumentTypeError(
+            f"expected {example} (a host and a port 1-65535; IPv6 in brackets), got {text!r}"
+        )
+    return f"{scheme}://{loc}"
+
+
+def _seconds(text: str, zero: bool) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        v = math.nan
+    if not (math.isfinite(v) and (v >= 0 if zero else v > 0)):
+        bound = ">= 0" if zero else "> 0"
+        raise argparse.ArgumentTypeError(
+            f"expected a finite number of seconds {bound}, got {text!r}"
+        )
+    return v
+
+
+def positive_seconds(text: str) -> float:
+    """A finite number of seconds > 0."""
+    return _seconds(text, zero=False)
+
+
+def seconds_or_zero(text: str) -> float:
+    """A finite number of seconds >= 0."""
+    return _seconds(text, zero=True)
+
+
+def positive_integer(text: str) -> int:
+    """An integer >= 1."""
+    try:
+        v = int(text)
+    except ValueError:
+        v = 0
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return v
 
 
 def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
@@ -13,13 +85,21 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--out", default=None, help="output folder (default reports/sweeps/NAME)")
     p.add_argument(
         "--scheduler",
+        type=scheduler_address,
         default=None,
         help="address of an existing Dask scheduler (tcp://host:8786); default: a "
         "LocalCluster on this machine",
     )
     p.add_argument(
+        "--connect-timeout",
+        type=positive_seconds,
+        default=CONNECT_TIMEOUT,
+        help="longest wait for the --scheduler to answer and to have a worker "
+        f"(default {CONNECT_TIMEOUT:g} s)",
+    )
+    p.add_argument(
         "--workers",
-        type=int,
+        type=positive_integer,
         default=None,
         help="LocalCluster worker processes, one thread each (default: the number of cores)",
     )
@@ -43,7 +123,7 @@ def add_arguments(p: argparse.ArgumentParser) -> argparse.ArgumentParser:
     p.add_argument("--no-report", action="store_true", help="do not write the page")
     p.add_argument(
         "--flush-seconds",
-        type=float,
+        type=seconds_or_zero,
         default=1.0,
         help="longest a finished run's row waits before it is written (default 1 s)",
     )

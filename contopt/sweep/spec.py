@@ -9,8 +9,9 @@ expected ...``). Layout::
     duration_scale = "quick"      # "quick" (the scenario's [quick] duration_scale), or a
                                   # number (1: the full-length experiment)
     duration = 2.0                # optional: simulated time [s], after the time scale
-    samples = 200                 # draws per cell of the grid (every grid value)
-    seed = 1
+    samples = 200                 # draws per cell of the grid (every grid value); at
+                                  # most MAX_RUNS = 100,000 runs (samples x cells x solvers)
+    seed = 1                      # >= 0
     solvers = ["continuous", "pinv", "hqp-daqp"]
     retries = 1                   # Dask retries of a run that raises (default 1)
 
@@ -50,6 +51,7 @@ draws the same numbers: the cells are compared on common draws too).
 from __future__ import annotations
 
 import itertools
+import math
 import sys
 import zlib
 from dataclasses import dataclass
@@ -109,6 +111,10 @@ PARAMS: dict[str, tuple[str, int | str | None]] = {
     "force.length": ("number", None),
 }
 ALIASES = {"gain": "gain.visual", "buffer": "buffer.joint_limits"}
+#: The most runs one sweep plans: every sample is drawn and its scenario written out
+#: before the first run (about 1 ms and a few kB per sample here), so a larger sweep
+#: would spend minutes and gigabytes before showing anything. Split it by seed.
+MAX_RUNS = 100_000
 
 
 @dataclass(frozen=True)
@@ -246,6 +252,8 @@ def _read(data: dict[str, Any], text: str, p: Path, where: str) -> SweepSpec:
     if samples < 1:
         raise r.fail("samples", "an integer >= 1", r.get("samples"))
     seed = r.integer("seed", 0)
+    if seed < 0:
+        raise r.fail("seed", "an integer >= 0 (numpy's SeedSequence)", seed)
     solvers = r.get("solvers")
     if not (
         isinstance(solvers, list)
@@ -259,6 +267,14 @@ def _read(data: dict[str, Any], text: str, p: Path, where: str) -> SweepSpec:
     if retries < 0:
         raise r.fail("retries", "an integer >= 0", retries)
     draws = _read_draws(r, base, where)
+    cells = math.prod(len(d.args["values"]) for d in draws if d.kind == "grid")
+    runs = samples * cells * len(solvers)
+    if runs > MAX_RUNS:
+        raise SweepError(
+            f"{where}: samples: expected at most {MAX_RUNS:,} runs in one sweep (samples x "
+            f"grid cells x solvers), got {samples:,} x {cells:,} x {len(solvers)} = "
+            f"{runs:,}; split it into sweeps of different seeds"
+        )
     return SweepSpec(
         name=name,
         description=r.string("description", ""),
