@@ -176,8 +176,19 @@ def _fmt(x: Any) -> str:
 
 
 def _report(args: argparse.Namespace) -> int:
+    """``contopt report``; a ``--robot`` model file is read first, as ``contopt run``
+    reads it, so that a file the engines cannot read is one line naming it (it would
+    otherwise fail every run, each in its worker, and then the figures)."""
     from contopt import report
 
+    if args.robot is not None:
+        from contopt.robot.catalog import is_builtin, load_robot
+
+        if not is_builtin(args.robot):
+            try:
+                load_robot(args.robot)
+            except ContoptError as exc:
+                raise ContoptError(f"--robot: {exc}") from exc
     return report.main_report(args)
 
 
@@ -304,9 +315,34 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _with_nul(parser: argparse.ArgumentParser, args: argparse.Namespace) -> str | None:
+    """The first argument holding a NUL character, as a one-line message (no file name
+    nor scenario name can hold one; the OS refuses it with a ValueError)."""
+    sub = next(
+        (
+            a.choices[args.command]
+            for a in parser._actions
+            if isinstance(a, argparse._SubParsersAction) and args.command in a.choices
+        ),
+        None,
+    )
+    for action in [] if sub is None else sub._actions:
+        value = getattr(args, action.dest, None)
+        values = value if isinstance(value, list) else [value]
+        bad = next((v for v in values if isinstance(v, str) and "\x00" in v), None)
+        if bad is not None:
+            name = action.option_strings[0] if action.option_strings else action.dest
+            return f"{name}: expected no NUL character, got {bad!r}"
+    return None
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    nul = _with_nul(parser, args)
+    if nul is not None:
+        print(f"contopt {args.command}: error: {nul}", file=sys.stderr)
+        return 2
     in_main = threading.current_thread() is threading.main_thread()
     previous = signal.signal(signal.SIGTERM, _on_sigterm) if in_main else None
     try:

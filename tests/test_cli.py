@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from contopt.cli import build_parser
@@ -39,6 +41,11 @@ def test_verify_help_names_every_profile(capsys: pytest.CaptureFixture[str]) -> 
             "duration_scale",
         ),
         (["figure", "list", "--from", "{dir}/afile"], "report folder"),
+        (["sweep", "{dir}/ti\x00ny.toml", "--plan"], "spec: expected no NUL"),
+        (["sweep", "{dir}/bad.toml", "--plan", "--out", "{dir}/o\x00"], "--out: expected no NUL"),
+        (["figure", "list", "--from", "{dir}/r\x00"], "--from: expected no NUL"),
+        (["report", "--quick", "--no-verify", "--robot", "{dir}/bad.xml"], "--robot: model file"),
+        (["report", "--quick", "--no-verify", "--robot", "{dir}/none.urdf"], "--robot: path"),
     ],
 )
 def test_bad_paths_and_values_end_in_one_line(
@@ -48,11 +55,54 @@ def test_bad_paths_and_values_end_in_one_line(
     from contopt.cli import main
 
     (tmp_path / "bad.toml").write_bytes(b'description = "\xff\xfe"\n')
+    (tmp_path / "bad.xml").write_text("<mujoco><bad\n")
     (tmp_path / "afile").write_text("")
     status = main([a.replace("{dir}", str(tmp_path)) for a in argv])
     err = capsys.readouterr().err.strip().splitlines()
     assert status == 2
     assert len(err) == 1 and expect in err[0], err
+
+
+def _figure_report(tmp_path: Path, file: str | None = None, data: str | bytes = b"") -> Path:
+    from contopt.verification.robustness.cli import _write, figure_report
+
+    files = figure_report()
+    if file is not None:
+        files[file] = data
+    _write(tmp_path, files)
+    return tmp_path / "rep"
+
+
+def _figure_corruptions() -> dict[str, tuple[str, str | bytes]]:
+    from contopt.verification.robustness.cli import figure_corruptions
+
+    return figure_corruptions()
+
+
+def test_figure_from_the_intact_report(tmp_path: Path) -> None:
+    from contopt.cli import main
+
+    rep = _figure_report(tmp_path)
+    assert main(["figure", "exp1-velocity-joints", "--from", str(rep)]) == 0
+    assert (rep / "figures" / "exp1-velocity-joints.png").stat().st_size > 0
+
+
+@pytest.mark.parametrize("corruption", sorted(_figure_corruptions()))
+def test_figure_from_a_corrupt_report_names_the_file(
+    corruption: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Truncated, empty, garbage, wrong JSON, missing keys, wrong dtypes and shapes:
+    each was a traceback of numpy, json, csv or matplotlib."""
+    from contopt.cli import main
+
+    file, data = _figure_corruptions()[corruption]
+    rep = _figure_report(tmp_path, file, data)
+    for name in ("exp1-velocity-joints", "exp1-velocity-activations"):
+        status = main(["figure", name, "--from", str(rep), "--out", str(tmp_path / "fig")])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert status == 2, err
+        assert len(err) == 1 and str(tmp_path / file) in err[0], err
+    assert not list((tmp_path / "fig").glob("*.png"))
 
 
 @pytest.mark.parametrize(
