@@ -374,18 +374,44 @@ def test_command_line_campaign_reduced() -> None:
     from contopt.verification.robustness.cli import cli_campaign
 
     d = cli_campaign(full=False)
-    assert d["cases"] == 7 and d["ok"], d["rows"]
+    assert d["cases"] == 9 and d["ok"], d["rows"]
     assert {r["kind"] for r in d["rows"]} == {
         "usage",
         "scenario file",
         "signals",
         "output paths",
         "report cache",
+        "figure traces",
+        "sweep",
     }
     killed = next(r for r in d["rows"] if r["case"] == "run killed half-way")
     assert killed["status"] == 143 and "terminated" in killed["message"]
     typed = next(r for r in d["rows"] if r["case"] == "field of the wrong type")
     assert "typed.toml: duration: expected a finite number" in typed["message"]
+    trace = next(r for r in d["rows"] if r["case"] == "figure: trace.npz truncated")
+    assert "trace.npz: expected a NumPy .npz archive" in trace["message"]
+
+
+def test_command_line_campaign_covers_issue_26() -> None:
+    """The cases the fuzz campaign of issue 26 found (tracebacks, a hang, values accepted
+    silently) stay in the full campaign."""
+    from contopt.verification.robustness.cli import cases
+
+    names = {c.name for c in cases()}
+    assert sum(n.startswith("figure: ") for n in names) == 23  # 22 corruptions, 1 control
+    for name in (
+        "sweep: scheduler without a port",
+        "sweep: scheduler ftp://",
+        "sweep: scheduler unreachable",
+        "sweep: seed = -1",
+        "sweep: 10^10 samples",
+        "sweep: sessions.jsonl not UTF-8",
+        "sweep: --workers 0",
+        "sweep: --flush-seconds nan",
+        "sweep: sweep file path with a NUL",
+        "report --robot: a file MuJoCo cannot read",
+    ):
+        assert name in names, name
 
 
 def test_cli_checks_can_fail() -> None:

@@ -14,9 +14,11 @@ malformed, not UTF-8, fields of the wrong type or value, overrides that the file
 checks refuse), names (unknown, 10,000 characters, a NUL), values (``--duration-scale``
 0 or NaN), output paths (a file, a path under a file, ``/dev/null``, a read-only file
 system), a report's cache (a stored run corrupted in five ways: made again, not
-reused), and signals at every phase (SIGINT and SIGTERM while starting, during the run,
-during a report and after the command ended; the first and last are hit
-deterministically by a hook in the launched process).
+reused), the kept traces and table that ``contopt figure`` draws from (corrupted in 22
+ways: one line naming the file), ``contopt sweep``'s scheduler address, sweep file,
+session record and option values, and signals at every phase (SIGINT and SIGTERM while
+starting, during the run, during a report and after the command ended; the first and
+last are hit deterministically by a hook in the launched process).
 """
 
 from __future__ import annotations
@@ -215,7 +217,7 @@ def cases(full: bool = True) -> list[CliCase]:
             kind="control",
         ),
     ]
-    out += _path_cases() + _cache_cases() + _signal_cases()
+    out += _path_cases() + _cache_cases() + _signal_cases() + _figure_cases() + _sweep_cases()
     if full:
         return out
     keep = {
@@ -226,6 +228,8 @@ def cases(full: bool = True) -> list[CliCase]:
         "--out is /dev/null",
         "cache: truncated trace.npz",
         "SIGINT after the command ended",
+        "figure: trace.npz truncated",
+        "sweep: scheduler without a port",
     }
     return [c for c in out if c.name in keep]
 
@@ -352,6 +356,247 @@ def _cache_cases() -> list[CliCase]:
         )
         for name, (file, data) in _CORRUPTIONS.items()
     ]
+
+
+_RUN = "traces/exp1_velocity_pinv-0"
+
+
+def figure_report() -> dict[str, str | bytes]:
+    """A small report folder that ``contopt figure`` draws from: ``metrics.csv`` and one
+    kept trace (exp1 at velocity level, pinv; 40 steps of made-up numbers)."""
+    import io
+
+    import numpy as np
+
+    T, n = 40, 7
+    t = np.linspace(0.0, 0.4, T)
+    wave = np.sin(np.outer(t, np.arange(1, n + 1)))
+    arrays = {
+        "t": t,
+        "q": 0.5 * wave,
+        "dq": wave,
+        "command": wave,
+        "task_error": np.abs(wave[:, :3]) + 1e-6,
+        "activations": np.clip(np.hstack([wave, -wave]), 0.0, 1.0),
+        "step_time": np.full(T, 1e-4),
+        "solve_time": np.full(T, 5e-5),
+        "obstacle_distance": np.zeros((T, 0)),
+    }
+    joints = [f"J{j + 1}" for j in range(n)]
+    meta = {
+        "scenario": "exp1",
+        "solver": "pinv",
+        "level": "velocity",
+        "joint_names": joints,
+        "level_names": ["joint_limits", "visual", "posture"],
+        "row_names": [f"{j}_min" for j in joints] + [f"{j}_max" for j in joints],
+        "q_min": [-2.0] * n,
+        "q_max": [2.0] * n,
+        "buffer": None,
+        "obstacle_pairs": None,
+        "events": {"move_target": [], "force": []},
+        "command_unit": "rad/s",
+    }
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    csv_text = (
+        "scenario,level,solver,failed,diverged,duration,time_scale,run_folder\n"
+        f"exp1,velocity,pinv,,false,0.4,0.04,{_RUN}\n"
+    )
+    return {
+        "rep/metrics.csv": csv_text,
+        f"rep/{_RUN}/trace.npz": buf.getvalue(),
+        f"rep/{_RUN}/trace_meta.json": json.dumps(meta),
+    }
+
+
+def figure_corruptions() -> dict[str, tuple[str, str | bytes]]:
+    """The report folder of :func:`figure_report` spoilt in each way the fuzz campaign
+    found to end ``contopt figure`` in a traceback: name -> (file, its new content)."""
+    import io
+
+    import numpy as np
+
+    good = figure_report()
+    npz = bytes(good[f"rep/{_RUN}/trace.npz"])
+    meta = json.loads(good[f"rep/{_RUN}/trace_meta.json"])
+    with np.load(io.BytesIO(npz)) as z:
+        arrays = {k: z[k] for k in z.files}
+
+    def archive(**change: Any) -> bytes:
+        out = io.BytesIO()
+        np.savez(out, **{k: v for k, v in {**arrays, **change}.items() if v is not None})
+        return out.getvalue()
+
+    def described(**change: Any) -> str:
+        return json.dumps({k: v for k, v in {**meta, **change}.items() if v is not ...})
+
+    one = io.BytesIO()
+    np.save(one, arrays["q"])
+    trace, meta_file = f"rep/{_RUN}/trace.npz", f"rep/{_RUN}/trace_meta.json"
+    header = "scenario,level,solver,failed,diverged,duration,time_scale,run_folder\n"
+    return {
+        "trace.npz truncated": (trace, npz[: len(npz) // 2]),
+        "trace.npz empty": (trace, b""),
+        "trace.npz binary garbage": (trace, bytes(range(256)) * 8),
+        "trace.npz one array (.npy)": (trace, one.getvalue()),
+        "trace.npz without q": (trace, archive(q=None)),
+        "trace.npz q of strings": (trace, archive(q=np.array(["a"] * 40))),
+        "trace.npz q of one dimension": (trace, archive(q=np.zeros(40))),
+        "trace.npz t shorter than q": (trace, archive(t=np.zeros(10))),
+        "trace.npz object array": (trace, archive(q=np.array([None] * 40, dtype=object))),
+        "trace_meta.json truncated": (meta_file, described()[:50]),
+        "trace_meta.json a list": (meta_file, "[1, 2]"),
+        "trace_meta.json binary garbage": (meta_file, b"\xff\xfe\x00garbage"),
+        "trace_meta.json without q_min": (meta_file, described(q_min=...)),
+        "trace_meta.json q_max too short": (meta_file, described(q_max=[1.0])),
+        "trace_meta.json joint_names a number": (meta_file, described(joint_names=3)),
+        "trace_meta.json events without times": (
+            meta_file,
+            described(events={"move_target": [{}], "force": []}),
+        ),
+        "metrics.csv empty": ("rep/metrics.csv", ""),
+        "metrics.csv header only": ("rep/metrics.csv", header),
+        "metrics.csv binary garbage": ("rep/metrics.csv", b"\x00\xff\xfe" * 40),
+        "metrics.csv without the solver column": (
+            "rep/metrics.csv",
+            f"scenario,level,run_folder\nexp1,velocity,{_RUN}\n",
+        ),
+        "metrics.csv duration not a number": (
+            "rep/metrics.csv",
+            header + f"exp1,velocity,pinv,,false,long,0.04,{_RUN}\n",
+        ),
+        "metrics.csv a short row": ("rep/metrics.csv", header + "exp1,velocity\n"),
+    }
+
+
+#: What each corruption's message must name (the file; the field where there is one).
+_FIGURE_EXPECT = {"q_min": "q_min", "q_max": "q_max", "joint_names": "joint_names"}
+
+
+def _figure_cases() -> list[CliCase]:
+    """``contopt figure`` on a report whose kept trace or table is corrupt: one line
+    naming the file, status 2; the intact report is the control."""
+    good = figure_report()
+    argv = ("figure", "exp1-velocity-joints", "--from", "{dir}/rep", "--out", "{dir}/fig")
+    out = [
+        CliCase(
+            "figure: control",
+            argv,
+            0,
+            files=good,
+            present=("fig/exp1-velocity-joints.png",),
+            kind="figure traces",
+        )
+    ]
+    for name, (file, data) in figure_corruptions().items():
+        words = [w for k, w in _FIGURE_EXPECT.items() if k in name]
+        out.append(
+            CliCase(
+                f"figure: {name}",
+                argv,
+                2,
+                (Path(file).name, *words),
+                files={**good, file: data},
+                absent=("fig/exp1-velocity-joints.png",),
+                kind="figure traces",
+            )
+        )
+    return out
+
+
+_SWEEP = """name = "tiny"
+scenario = "exp1"
+duration = 0.05
+samples = {samples}
+seed = {seed}
+solvers = ["pinv"]
+
+[draw]
+gain.visual = {{kind = "uniform", low = 0.8, high = 1.2}}
+"""
+
+
+def _sweep_cases() -> list[CliCase]:
+    """``contopt sweep``: the scheduler's address, the sweep file's seed and size, its
+    folder's session record, the options' values (issue 26: tracebacks, a wait of 32 s
+    that blamed --out, a plan that never ended, values accepted silently)."""
+    spec = {"tiny.toml": _SWEEP.format(samples=1, seed=1)}
+    run = ("sweep", "{dir}/tiny.toml", "--out", "{dir}/sw")
+    cases = [
+        ("scheduler without a port", ("--scheduler", "127.0.0.1"), ("--scheduler", "PORT")),
+        ("scheduler ftp://", ("--scheduler", "ftp://127.0.0.1:8786"), ("--scheduler", "tcp")),
+        ("scheduler http://", ("--scheduler", "http://127.0.0.1:8787"), ("dashboard",)),
+        (
+            "scheduler unreachable",
+            ("--scheduler", "tcp://127.0.0.1:1"),
+            ("--scheduler tcp://127.0.0.1:1", "cannot reach"),
+        ),
+        ("--workers 0", ("--workers", "0"), ("--workers", ">= 1")),
+        ("--flush-seconds nan", ("--flush-seconds", "nan"), ("--flush-seconds", "finite")),
+        ("--flush-seconds -1", ("--flush-seconds", "-1"), ("--flush-seconds",)),
+        ("--flush-seconds inf", ("--flush-seconds", "inf"), ("--flush-seconds",)),
+        ("--connect-timeout 0", ("--connect-timeout", "0"), ("--connect-timeout",)),
+    ]
+    out = [
+        CliCase(f"sweep: {name}", (*run, *extra), 2, expect, files=spec, kind="sweep")
+        for name, extra, expect in cases
+    ]
+    out += [
+        CliCase(
+            "sweep: seed = -1",
+            (*run, "--plan"),
+            2,
+            ("tiny.toml", "seed", ">= 0"),
+            files={"tiny.toml": _SWEEP.format(samples=1, seed=-1)},
+            kind="sweep",
+        ),
+        CliCase(
+            "sweep: 10^10 samples",
+            (*run, "--plan"),
+            2,
+            ("tiny.toml", "samples", "at most"),
+            files={"tiny.toml": _SWEEP.format(samples=10**10, seed=1)},
+            kind="sweep",
+        ),
+        CliCase(
+            "sweep: sessions.jsonl not UTF-8",
+            (*run, "--plan"),
+            2,
+            ("sessions.jsonl", "UTF-8"),
+            files={
+                **spec,
+                "sw/sweep.toml": spec["tiny.toml"],
+                "sw/sessions.jsonl": b"\xff\xfe{}\n",
+            },
+            kind="sweep",
+        ),
+        CliCase(
+            "sweep: sweep file path with a NUL",
+            ("sweep", "{dir}/ti\x00ny.toml", "--plan"),
+            2,
+            ("spec", "NUL"),
+            kind="names",
+        ),
+        CliCase(
+            "sweep: --out with a NUL",
+            ("sweep", "{dir}/tiny.toml", "--plan", "--out", "{dir}/s\x00w"),
+            2,
+            ("--out", "NUL"),
+            files=spec,
+            kind="names",
+        ),
+        CliCase(
+            "report --robot: a file MuJoCo cannot read",
+            ("report", "--quick", "--no-verify", "--robot", "{dir}/bad.xml", "--out", "{dir}/r"),
+            2,
+            ("--robot", "bad.xml", "MJCF"),
+            files={"bad.xml": "<mujoco><bad\n"},
+            absent=("r",),
+            kind="values",
+        ),
+    ]
+    return out
 
 
 def _signal_cases() -> list[CliCase]:
