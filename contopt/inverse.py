@@ -185,6 +185,19 @@ def pinv_and_row_space(M: FloatArray, tol: float, damping: float) -> tuple[Float
     return (vt.T * _filtered(s, tol, damping)) @ u.T, vt[s > tol]
 
 
+def pinv_and_null_space(M: FloatArray, tol: float, damping: float) -> tuple[FloatArray, FloatArray]:
+    """``(M^#, V_perp)`` from one full SVD of a matrix ``M`` (r, c) with r, c > 0: the
+    inverse of :func:`batched_pinv` and the orthonormal rows ``V_perp`` (c - k, c)
+    spanning M's null space at the rank k of the cut-off ``tol`` (absolute)."""
+    u, s, vt, info = _dgesdd(M, full_matrices=1)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"dgesdd failed (info={info})")
+    k = min(M.shape)
+    inv = _filtered(s, tol, damping)
+    X = (vt[:k].T * inv) @ u[:, :k].T
+    return X, vt[int(np.count_nonzero(s > tol)) :]
+
+
 @lru_cache(maxsize=32)
 def _masks(k: int) -> FloatArray:
     s = np.arange(1 << k)[:, None]

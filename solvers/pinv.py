@@ -26,7 +26,7 @@ import numpy as np
 from contopt._validate import FloatArray
 from contopt.compile import CompiledLevel
 from contopt.flatrows import FlatRows
-from contopt.inverse import DEFAULT, InverseOptions, frobenius, pinv_and_row_space
+from contopt.inverse import DEFAULT, InverseOptions, frobenius, pinv_and_null_space
 from contopt.solvers import compiled
 from contopt.solvers.projection import ProjectionSolver
 
@@ -46,31 +46,42 @@ def pinv_hierarchy(
     keep_projectors: bool = True,
     level_opts: list[InverseOptions] | None = None,
 ) -> tuple[FloatArray, list[FloatArray]]:
-    """Recursive pseudo-inverse hierarchy (eq. (6)) with row activations (eq. (3));
-    ``level_opts``: each level's options (default ``opts`` for all)."""
+    r"""Recursive pseudo-inverse hierarchy (eq. (6)) with row activations (eq. (3));
+    ``level_opts``: each level's options (default ``opts`` for all).
+
+    Computed in the coordinates of the freedom left: :math:`P_{i-1} = Z Z^\top` with
+    :math:`Z` (n, k) orthonormal, :math:`(H_iJ_iP_{i-1})^+ = Z(H_iJ_iZ)^+` (the same
+    singular values, so the same rank decisions at ``rcond * ||J_i||_F``, absolute), and
+    :math:`Z \leftarrow Z V_\perp` with :math:`V_\perp` the right singular vectors of
+    :math:`H_iJ_iZ` beyond its rank. The projector stays :math:`ZZ^\top` to round-off
+    and is exactly 0 once no freedom is left. Departure from the subtraction
+    :math:`P_i = P_{i-1} - V_k^\top V_k` this replaces: ``V_k`` taken from the SVD of
+    :math:`H_iJ_iP_{i-1}` holds components of eps / sigma outside the range of
+    :math:`P_{i-1}` (1e-9 at a singular value of 1e-7), and the difference kept
+    eigenvalues of +-3e-8 where no freedom was left; the posture below inverted them
+    (a level repeating the rows above plus 1e-7 noise: |dq| 5.7e14 against 1.08e8,
+    ``tests/test_prepared_inputs.py``)."""
     n = Js[0].shape[1]
     dq = np.zeros(n)
-    P = np.eye(n)
+    Z: FloatArray | None = None  # None: the identity (no level has acted yet)
     projectors = []
     each = level_opts if level_opts is not None else [opts] * len(Js)
     for J, ref, h, opts in zip(Js, refs, hs, each, strict=True):
-        tol = opts.rcond * frobenius(J)
-        HJ = J if h is None else h[:, None] * J
-        M = HJ @ P
-        Mp, Vk = pinv_and_row_space(M, tol, opts.damping)
-        r = ref - J @ dq
-        dq = dq + Mp @ (r if h is None else h * r)
-        # the projector is that of the exact (truncated) inverse even when the command is
-        # damped: a damped I - J#J is not a projector and lets lower levels override
-        # this one (a full-rank posture would undo the top task). It is taken from the
-        # orthonormal basis of M's row space, not as M^+ M: near a singularity the
-        # product carries errors of eps * cond(M) (1e-9 at a singular value of 1e-7)
-        # in the directions it removes, which the next level's inverse then amplified
-        # by 1/1e-9 (a top-task residual of 3e9)
-        P = P - Vk.T @ Vk
-        P = 0.5 * (P + P.T)
+        k = n if Z is None else Z.shape[1]
+        if k and J.shape[0]:
+            tol = opts.rcond * frobenius(J)
+            HJ = J if h is None else h[:, None] * J
+            M = HJ if Z is None else HJ @ Z
+            Mp, Vperp = pinv_and_null_space(M, tol, opts.damping)
+            r = ref - J @ dq
+            step = Mp @ (r if h is None else h * r)
+            dq = dq + (step if Z is None else Z @ step)
+            # the projector is that of the exact (truncated) inverse even when the command
+            # is damped: a damped I - J#J is not a projector and lets lower levels
+            # override this one (a full-rank posture would undo the top task)
+            Z = Vperp.T if Z is None else Z @ Vperp.T
         if keep_projectors:
-            projectors.append(P.copy())
+            projectors.append(np.eye(n) if Z is None else Z @ Z.T)
     return dq, projectors
 
 

@@ -69,17 +69,17 @@ def test_pinv_checks_every_level_and_continuous_only_binary_ones() -> None:
 
 
 def test_a_wrong_projector_is_caught(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The negative control: the projector taken as M^+ M (what pinv once did) leaves a
-    top residual far above eps * kappa at sigma = 1e-7; the re-check raises."""
-    good = pinv_module.pinv_and_row_space
+    """The negative control: the projector taken as I - M^+ M (what pinv once did) leaves
+    a top residual far above eps * kappa at sigma = 1e-7; the re-check raises."""
+    good = pinv_module.pinv_and_null_space
 
     def old(M: np.ndarray, tol: float, damping: float):
         Mp, _ = good(M, tol, damping)
-        B = Mp @ M
+        B = np.eye(M.shape[1]) - Mp @ M
         w, v = np.linalg.eigh(0.5 * (B + B.T))
-        return Mp, (v[:, w > 0.5] * np.sqrt(w[w > 0.5])).T  # V_k^T V_k = sym(M^+ M)
+        return Mp, (v * np.sqrt(np.clip(w, 0.0, None))).T  # Z Z^T = sym(I - M^+ M)
 
-    monkeypatch.setattr(pinv_module, "pinv_and_row_space", old)
+    monkeypatch.setattr(pinv_module, "pinv_and_null_space", old)
     stack, _ = rc.free_near_singular(1e-7, 1)
     assert contopt.make_solver("pinv", path="numpy").solve_velocity(stack).dq is not None
     with pytest.raises(contopt.SolverError, match="level 0: the normal-equation residual"):

@@ -133,3 +133,154 @@ def binary_reference(J: FloatArray, h: FloatArray, rcond: float = RCOND) -> Floa
 def all_subsets(m: int) -> list[tuple[int, ...]]:
     """Every subset of range(m), as tuples, smallest first."""
     return [c for r in range(m + 1) for c in combinations(range(m), r)]
+
+
+# ------------------------------------------------------------------ whole hierarchies
+
+
+def _svd_inverse(
+    M: FloatArray,
+    tol: float,
+    stats: dict[str, float] | None = None,
+    norm: float = 0.0,
+    weight: float = 1.0,
+) -> tuple[FloatArray, FloatArray]:
+    r"""``(M^+, V_k)`` of one matrix by numpy's SVD, singular values ``<= tol`` (absolute)
+    dropped: the pseudo-inverse and the orthonormal rows spanning M's row space.
+
+    ``stats`` gathers the conditioning of the decisions: ``kappa``, the largest
+    :math:`\|J\|_F / (s_{min}\,\sigma_{min})` over the matrices inverted (``norm`` =
+    :math:`\|J\|_F`, ``weight`` = :math:`\sigma_{min}`, the smallest eigenvalue of
+    :math:`P` among the matrix's columns: an eigenvector of eigenvalue :math:`\sigma`
+    is known to :math:`\epsilon/\sigma` only, so a column :math:`Ju` carries round-off
+    of :math:`\epsilon\|J\|/\sigma`); ``margin``, the smallest distance of a singular
+    value to the cut-off in units of that round-off (below 1 the rank decision is taken
+    by round-off: the law's pole, see PITFALLS.md)."""
+    if M.size == 0:
+        return np.zeros((M.shape[1], M.shape[0])), np.zeros((0, M.shape[1]))
+    u, s, vt = np.linalg.svd(M, full_matrices=False)
+    keep = s > tol
+    if stats is not None and norm > 0.0:
+        eps = float(np.finfo(float).eps)
+        floor = 10.0 * eps * norm / weight
+        if keep.any():
+            k = norm / (float(s[keep][-1]) * weight)
+            stats["kappa"] = max(stats.get("kappa", 1.0), k)
+        if s.size:
+            d = float(np.abs(s - tol).min()) / floor
+            stats["margin"] = min(stats.get("margin", np.inf), d)
+    return (vt[keep].T / s[keep]) @ u[:, keep].T, vt[keep]
+
+
+def nullspace_hierarchy(
+    Js: list[FloatArray],
+    refs: list[FloatArray],
+    hs: list[FloatArray | None],
+    rcond: float = RCOND,
+    stats: dict[str, float] | None = None,
+) -> FloatArray:
+    r"""The pseudo-inverse hierarchy (eq. (6)) in null-space coordinates, independently
+    of the laws' code: :math:`Z_{i-1}` an orthonormal basis of the freedom the levels
+    above leave (``scipy.linalg.null_space`` of the stacked activated rows above, at an
+    absolute rank tolerance),
+    :math:`\dot q_i = \dot q_{i-1} + Z_{i-1}(H_iJ_iZ_{i-1})^+H_i(r_i - J_i\dot q_{i-1})`,
+    each inverse at the cut-off ``rcond * ||J_i||_F`` of the laws. The stacked rows'
+    null space is cut at ``rcond`` times the largest of the levels' norms (scipy's
+    ``null_space`` is relative to the largest singular value): the same decisions as the
+    laws' per-level ones wherever no projected singular value lies within a few orders
+    of the threshold (the stacks this is used on: duplicated rows exact, or with noise
+    of 1e-9 or more). ``stats``: see :func:`_svd_inverse`."""
+    from scipy.linalg import null_space
+
+    n = Js[0].shape[1]
+    dq = np.zeros(n)
+    above: list[FloatArray] = []
+    top = 0.0
+    for J, r, h in zip(Js, refs, hs, strict=True):
+        HJ = J if h is None else h[:, None] * J
+        if above:
+            A = np.vstack(above)
+            smax = float(np.linalg.norm(A, 2))
+            Z = null_space(A, rcond=rcond * top / smax if smax > 0 else 0.0)
+        else:
+            Z = np.eye(n)
+        if Z.shape[1]:
+            nJ = float(np.linalg.norm(J))
+            Mp, _ = _svd_inverse(HJ @ Z, rcond * nJ, stats, nJ)
+            e = r - J @ dq
+            dq = dq + Z @ (Mp @ (e if h is None else h * e))
+        above.append(HJ)
+        top = max(top, float(np.linalg.norm(J)))
+    return dq
+
+
+def literal_hierarchy(
+    Js: list[FloatArray],
+    refs: list[FloatArray],
+    hs: list[FloatArray | None],
+    rcond: float = RCOND,
+    snap_tol: float | None = None,
+    stats: dict[str, float] | None = None,
+) -> tuple[FloatArray, list[FloatArray]]:
+    r"""The continuous hierarchy (eqs. (11), (14)-(16), with the corrected projector of
+    departure 1 of :mod:`contopt.solvers.continuous`) by its literal sums, independently
+    of the laws' kernels: at each level, with :math:`P^{i-1} = U\Sigma U^\top` (the
+    canonical basis while P is diagonal, ``numpy.linalg.eigh`` once it is not; eigenvalues
+    within ``snap_tol`` of 0 or 1 taken as 0 or 1, default ``SNAP_TOL``),
+
+    .. math::
+
+        X = \sum_{R,S} w_R(h)\,w_S(\sigma)\,U(D_RJUD_S)^+, \qquad
+        P^i = U\Big(\Sigma - \sum_{R,S} w_Rw_S\,V_{RS}^\top V_{RS}\Big)U^\top,
+
+    over every subset R of the partial rows and S of the partial eigen-directions (rows
+    and directions at 1 always in, at 0 never), :math:`V_{RS}` the orthonormal rows of
+    :math:`D_RJUD_S`'s row space, every pseudo-inverse by numpy's SVD at the absolute
+    cut-off ``rcond * ||J||_F``. Exponential in the partial rows and directions: small
+    stacks only. ``stats``: see :func:`_svd_inverse`."""
+    from contopt.inverse import SNAP_TOL
+
+    snap_tol = SNAP_TOL if snap_tol is None else snap_tol
+    n = Js[0].shape[1]
+    dq = np.zeros(n)
+    P = np.eye(n)
+    projs: list[FloatArray] = []
+    for J, r, h in zip(Js, refs, hs, strict=True):
+        m = J.shape[0]
+        hv = np.ones(m) if h is None else h
+        diagonal = np.count_nonzero(P - np.diag(np.diagonal(P))) == 0
+        if diagonal:
+            sigma, U = np.diagonal(P).copy(), np.eye(n)
+        else:
+            sigma, U = np.linalg.eigh(0.5 * (P + P.T))
+        sigma = np.where(sigma < snap_tol, 0.0, np.where(sigma > 1.0 - snap_tol, 1.0, sigma))
+        B = J @ U
+        nJ = float(np.linalg.norm(J))
+        tol = rcond * nJ
+        pr = [i for i in range(m) if 0.0 < hv[i] < 1.0]
+        pc = [j for j in range(n) if 0.0 < sigma[j] < 1.0]
+        X = np.zeros((n, m))
+        Z = np.zeros((n, n))
+        for R in all_subsets(len(pr)):
+            rows = (hv >= 1.0).astype(float)
+            rows[[pr[i] for i in R]] = 1.0
+            wR = float(np.prod([hv[i] if k in R else 1.0 - hv[i] for k, i in enumerate(pr)]))
+            for S in all_subsets(len(pc)):
+                cols = (sigma >= 1.0).astype(float)
+                cols[[pc[j] for j in S]] = 1.0
+                wS = float(
+                    np.prod([sigma[j] if k in S else 1.0 - sigma[j] for k, j in enumerate(pc)])
+                )
+                w = wR * wS
+                if w == 0.0:
+                    continue
+                sel = cols > 0.0
+                wmin = float(sigma[sel].min()) if sel.any() and not diagonal else 1.0
+                Mp, Vk = _svd_inverse(rows[:, None] * B * cols[None, :], tol, stats, nJ, wmin)
+                X += w * Mp
+                Z += w * (Vk.T @ Vk)
+        dq = dq + U @ (X @ (r - J @ dq))
+        P = U @ (np.diag(sigma) - Z) @ U.T
+        P = 0.5 * (P + P.T)
+        projs.append(P)
+    return dq, projs

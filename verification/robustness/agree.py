@@ -32,6 +32,7 @@ import numpy as np
 import contopt
 from contopt import Inequality, Task
 from contopt.solvers import backends as qp_backends
+from contopt.solvers import compiled
 from contopt.solvers.backends import AGREEMENT
 from contopt.solvers.qp import kkt_error
 
@@ -197,3 +198,156 @@ def summarise(
         if "high" not in table[b]:
             table[b]["high"] = {"note": "no accuracy setting: default only"}
     return table
+
+
+# ------------------------------------------------------------------ duplicated rows
+
+#: Noise added to the repeated rows of the duplicated-row stacks, by ``index % 4``
+#: (0: the rows repeated exactly; 1e-13 lies below the rank cut-off of 1e-10 ||J||_F, 1e-7
+#: and 1e-5 above it: none near it, where a rank decision could go either way).
+DUPLICATE_NOISE = (0.0, 1e-13, 1e-7, 1e-5)
+
+#: Multiplier of the conditioning bound of :func:`duplicated_agrees`, per law: the
+#: continuous law's reference sums up to 2^10 subset inverses, each weighted, whose
+#: round-off adds (its largest ratio to eps * kappa on determined stacks was 2.4e4).
+DUPLICATE_FACTOR = {"pinv": 1e3, "continuous": 1e5}
+
+
+def duplicated_stack(seed: int, index: int, law: str) -> list[Any]:
+    """Stack ``index`` of the duplicated-row family (7 joints) for ``law``; the repeated
+    rows carry the noise :data:`DUPLICATE_NOISE` ``[index % 4]``.
+
+    ``pinv``: a 3-row task, a level repeating two or three of its rows plus an extra
+    row, a posture; the second level has fractional activations (``pinv(HJ)H``, the
+    NumPy path) on odd ``index // 4``. ``continuous``: joint limits with one to three
+    joints in their bands (fractional activations, some near the band's edges), then by
+    ``(index // 4) % 4``: a level repeating some of the limits' rows (0); a 3-row task
+    and a level repeating its rows as a task (1; fractional activations on the task
+    too: 2) or as an inequality in its band (3); a posture last."""
+    rng = np.random.default_rng([seed, 26, index, law == "pinv"])
+    noise = DUPLICATE_NOISE[index % len(DUPLICATE_NOISE)]
+    variant = (index // len(DUPLICATE_NOISE)) % 4
+    J1 = rng.standard_normal((3, N))
+    posture = Task(np.eye(N), rng.standard_normal(N))
+
+    def repeat(above: Any, extra: int) -> Any:
+        rep = above[
+            rng.choice(above.shape[0], int(rng.integers(1, above.shape[0] + 1)), replace=False)
+        ]
+        J2 = np.vstack([rep, rng.standard_normal((extra, N))])
+        return J2 + noise * rng.standard_normal(J2.shape)
+
+    if law == "pinv":
+        J2 = repeat(J1, 1)
+        m2 = J2.shape[0]
+        h2 = rng.uniform(0.2, 0.9, m2) if variant % 2 else None
+        return [Task(J1, rng.standard_normal(3)), Task(J2, rng.standard_normal(m2), h2), posture]
+    q = rng.uniform(-0.95, 0.95, N)
+    band = rng.choice(N, int(rng.integers(1, 4)), replace=False)
+    q[band] = rng.choice([-1.0, 1.0], band.size) * rng.uniform(0.9, 0.9999, band.size)
+    out: list[Any] = [Inequality(np.eye(N), q, -1.0, 1.0, buffer=0.1)]
+    if variant == 0:
+        above = np.eye(N)[band]
+    else:
+        h1 = rng.uniform(0.1, 0.9, 3) if variant == 2 else None
+        out.append(Task(J1, rng.standard_normal(3), h1))
+        above = J1
+    J2 = repeat(above, int(rng.integers(0, 3)))
+    m2 = J2.shape[0]
+    if variant == 3:
+        out.append(Inequality(J2, rng.uniform(0.85, 0.99, m2), -1.0, 1.0, buffer=0.2))
+    else:
+        h2 = rng.uniform(0.1, 0.9, m2) if rng.random() < 0.7 else None
+        out.append(Task(J2, rng.standard_normal(m2), h2))
+    return [*out, posture]
+
+
+def duplicated_reference(stack: list[Any], law: str) -> tuple[Any, float, float]:
+    """The reference answer of a stack, its condition number and the margin of its rank
+    decisions (``kappa``, ``margin`` of :func:`~contopt.verification.reference._svd_inverse`):
+    :func:`~contopt.verification.reference.nullspace_hierarchy` (``pinv``) or
+    :func:`~contopt.verification.reference.literal_hierarchy` (``continuous``), on the
+    levels as the laws compile them (inequalities as activated rows)."""
+    from contopt.compile import compile_stack
+    from contopt.solvers.pinv import binary_activation
+    from contopt.verification import reference as vr
+
+    levels = compile_stack(stack, "velocity")
+    Js = [lv.J for lv in levels]
+    refs = [lv.ref for lv in levels]
+    stats: dict[str, float] = {}
+    if law == "pinv":
+        x = vr.nullspace_hierarchy(Js, refs, [binary_activation(lv) for lv in levels], stats=stats)
+    else:
+        x, _ = vr.literal_hierarchy(Js, refs, [lv.h for lv in levels], stats=stats)
+    return x, stats.get("kappa", 1.0), stats.get("margin", np.inf)
+
+
+def duplicated_agrees(x: Any, ref: Any, kappa: float, law: str) -> tuple[bool, float, float]:
+    r"""Whether ``x`` agrees with the reference: ``|x - ref|_inf <= tol * (1 +
+    |ref|_inf)`` with ``tol = DUPLICATE_FACTOR * eps * kappa`` (``kappa`` of
+    :func:`duplicated_reference`: each subset inverse carries round-off of
+    :math:`\epsilon\|J\|/(s_{min}\sigma_{min})`). Returns ``(ok, error, tol)``."""
+    eps = float(np.finfo(float).eps)
+    tol = DUPLICATE_FACTOR[law] * eps * kappa
+    err = float(np.abs(np.asarray(x) - ref).max() / (1.0 + np.abs(ref).max()))
+    return bool(err <= tol), err, tol
+
+
+def duplicated_rows(seed: int = 0, stacks: int = 320) -> dict[str, Any]:
+    """Both projection laws, on each path (NumPy on plain stacks, compiled on prepared
+    stacks), against the references on ``stacks`` duplicated-row stacks each (issue 26,
+    item 7, classes 1 and 2).
+
+    A stack is *fragile* when a singular value of some subset lies within the round-off
+    of its eigen-directions of the cut-off (``margin < 1``): the rank decision, and the
+    answer with it, are then taken by round-off (the undamped law's poles, PITFALLS.md);
+    such stacks are counted, and their disagreements reported apart. ``ok``: no error
+    and no disagreement on the other stacks."""
+    out: dict[str, Any] = {"stacks": stacks, "noise": list(DUPLICATE_NOISE)}
+    paths = ["numpy"] + (["compiled"] if compiled.available() else [])
+    for law in ("pinv", "continuous"):
+        solvers = {p: contopt.make_solver(law, path=p) for p in paths}
+        rows: dict[str, Any] = {
+            p: {"disagree": 0, "disagree_fragile": 0, "errors": 0, "worst": []} for p in paths
+        }
+        fragile = 0
+        for i in range(stacks):
+            stack = duplicated_stack(seed, i, law)
+            ref, kappa, margin = duplicated_reference(stack, law)
+            weak = margin < 1.0
+            fragile += weak
+            for p, solver in solvers.items():
+                r = rows[p]
+                try:
+                    given = contopt.PreparedStack(stack) if p == "compiled" else stack
+                    x = solver.solve_velocity(given).dq
+                except contopt.ContoptError as exc:
+                    r["errors"] += 1
+                    r["worst"].append({"stack": i, "error": str(exc)[:200]})
+                    continue
+                ok, err, tol = duplicated_agrees(x, ref, kappa, law)
+                if not ok:
+                    r["disagree_fragile" if weak else "disagree"] += 1
+                    if not weak:
+                        r["worst"].append(
+                            {"stack": i, "relative_error": err, "tolerance": tol, "kappa": kappa}
+                        )
+        for r in rows.values():
+            r["worst"] = sorted(r["worst"], key=lambda w: -w.get("relative_error", np.inf))[:5]
+        out[law] = {"fragile_stacks": fragile, **rows}
+    out["ok"] = all(
+        out[law][p]["disagree"] == 0 and out[law][p]["errors"] == 0
+        for law in ("pinv", "continuous")
+        for p in paths
+    )
+    return out
+
+
+if __name__ == "__main__":  # python -m contopt.verification.robustness.agree [stacks]
+    import json
+    import sys
+
+    print(
+        json.dumps(duplicated_rows(stacks=int(sys.argv[1]) if len(sys.argv) > 1 else 320), indent=1)
+    )

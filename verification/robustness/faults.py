@@ -149,7 +149,7 @@ def _patch_result(solver: Any) -> Callable[[], None]:
     from contopt.solvers import continuous as continuous_
     from contopt.solvers import pinv as pinv_
 
-    saved = (continuous_.activated_inverse, pinv_.pinv_and_row_space)
+    saved = (continuous_.activated_inverse, pinv_.pinv_and_null_space)
     saved_compiled = compiled_.continuous_hierarchy_compiled
 
     def nan_compiled(*a: Any, **k: Any) -> Any:
@@ -170,12 +170,12 @@ def _patch_result(solver: Any) -> Callable[[], None]:
         out = saved_flat(*a, **k)
         return None if out is None else (np.full_like(out[0], np.nan), out[1])
 
-    continuous_.activated_inverse, pinv_.pinv_and_row_space = nan_inverse, nan_pinv
+    continuous_.activated_inverse, pinv_.pinv_and_null_space = nan_inverse, nan_pinv
     compiled_.continuous_hierarchy_compiled = nan_compiled
     compiled_.flat_hierarchy = nan_flat
 
     def undo() -> None:
-        continuous_.activated_inverse, pinv_.pinv_and_row_space = saved
+        continuous_.activated_inverse, pinv_.pinv_and_null_space = saved
         compiled_.continuous_hierarchy_compiled = saved_compiled
         compiled_.flat_hierarchy = saved_flat
 

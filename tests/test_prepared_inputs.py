@@ -1,0 +1,69 @@
+"""Issue 26, item 7: duplicated rows, options, inertias and prepared-stack updates."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import contopt
+from contopt import PreparedStack, Task
+from contopt.solvers import compiled
+from contopt.verification import reference as vr
+from contopt.verification.robustness import agree as ra
+
+needs_numba = pytest.mark.skipif(not compiled.available(), reason="numba not installed")
+N = 7
+
+
+def _repeated(seed: int, noise: float, frac: bool) -> list[Task]:
+    """A 3-row task, a level repeating its rows plus an extra row (+ noise), a posture."""
+    rng = np.random.default_rng(seed)
+    J1 = rng.standard_normal((3, N))
+    J2 = np.vstack([J1, rng.standard_normal((1, N))]) + noise * rng.standard_normal((4, N))
+    h2 = rng.uniform(0.2, 0.9, 4) if frac else None
+    return [
+        Task(J1, rng.standard_normal(3)),
+        Task(J2, rng.standard_normal(4), h2),
+        Task(np.eye(N), np.zeros(N)),
+    ]
+
+
+def _reference(stack: list[Task]) -> np.ndarray:
+    return vr.nullspace_hierarchy(
+        [t.J for t in stack], [t.ref for t in stack], [t.activation for t in stack]
+    )
+
+
+@pytest.mark.parametrize("noise", [0.0, 1e-7, 1e-5])
+@pytest.mark.parametrize("frac", [False, True])
+def test_pinv_numpy_on_repeated_rows_matches_the_reference(noise: float, frac: bool) -> None:
+    """|dq| was 5.7e14 against 1.08e8 at noise 1e-7: P - V_k^T V_k kept eigenvalues of
+    +-3e-8 where no freedom was left, and the posture inverted them."""
+    for seed in range(5):
+        stack = _repeated(seed, noise, frac)
+        ref = _reference(stack)
+        sol = contopt.make_solver("pinv", path="numpy").solve_velocity(stack)
+        err = np.abs(sol.dq - ref).max() / (1.0 + np.abs(ref).max())
+        assert err < 1e-6, (seed, err)
+        if noise > 0.0:  # rank 7 after the second level: no freedom left, exactly
+            assert np.abs(sol.projectors[1]).max() < 1e-15
+            assert np.abs(sol.projectors[2]).max() == 0.0
+
+
+@needs_numba
+@pytest.mark.parametrize("noise", [0.0, 1e-7])
+def test_pinv_paths_agree_on_repeated_rows(noise: float) -> None:
+    for seed in range(5):
+        stack = _repeated(seed, noise, False)
+        ref = _reference(stack)
+        a = contopt.make_solver("pinv", path="numpy").solve_velocity(stack).dq
+        b = contopt.make_solver("pinv", path="compiled").solve_velocity(PreparedStack(stack)).dq
+        for x in (a, b):
+            assert np.abs(x - ref).max() / (1.0 + np.abs(ref).max()) < 1e-6
+
+
+def test_duplicated_rows_family_agrees() -> None:
+    """Classes 1 and 2 on 32 stacks of the campaign's family (320 in the campaign:
+    ``python -m contopt.verification.robustness.agree``)."""
+    d = ra.duplicated_rows(stacks=32)
+    assert d["ok"], d
