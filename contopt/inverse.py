@@ -88,7 +88,9 @@ class InverseOptions:
     Attributes
     ----------
     rcond : float
-        Singular values below ``rcond * ||J||_F`` are treated as zero.
+        Singular values at or below ``rcond * ||J||_F`` are treated as zero, on every
+        path: a posture (orthonormal columns, singular values 1) is dropped once
+        ``rcond * ||J||_F >= 1``, also where the laws take its shortcut.
     damping : float
         Damping :math:`\\lambda \\ge 0` of the singularity-robust inverse (0: none).
     max_subsets : int

@@ -310,7 +310,9 @@ def hierarchy(J_all, r_all, h_all, layout, fparams):  # type: ignore[no-untyped-
                 return dq, projs, 3
         resid = ref - J @ dq
         tol = rcond * np.sqrt(sq)
-        ortho = has_h[lv] == 0 and _orthonormal_columns(J)
+        # the shortcut's singular values are all 1: kept only below the cut-off (rcond of
+        # 0.5 dropped a posture on the general path and not here)
+        ortho = has_h[lv] == 0 and tol < 1.0 and _orthonormal_columns(J)
         if diag_mode:
             if ortho:
                 dq += d * (J.T @ resid) * shrink

@@ -130,7 +130,10 @@ def continuous_hierarchy(
         resid = ref - J @ dq
         scale = frobenius(J)
         if diag is not None:
-            if h is None and _orthonormal_columns(J):
+            # the shortcut's singular values are all 1, kept only below the cut-off
+            # (rcond * ||J||_F >= 1 drops the level, as the general path does)
+            ortho = h is None and opts.rcond * scale < 1.0 and _orthonormal_columns(J)
+            if ortho:
                 # J^T J = I: the column-activated inverse is W J^T / (1 + lam^2)
                 # (every singular value of each J D_S is 1), and P becomes 0
                 dq += diag * (J.T @ resid) * shrink
@@ -149,7 +152,7 @@ def continuous_hierarchy(
                     diag, P = None, Pn
         else:
             assert P is not None
-            if h is None and _orthonormal_columns(J):
+            if h is None and opts.rcond * scale < 1.0 and _orthonormal_columns(J):
                 dq += P @ (J.T @ resid) * shrink
                 P = np.zeros((n, n))
             else:

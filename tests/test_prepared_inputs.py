@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import contopt
-from contopt import PreparedStack, Task
+from contopt import InverseOptions, PreparedStack, Task
 from contopt.solvers import compiled
 from contopt.verification import reference as vr
 from contopt.verification.robustness import agree as ra
@@ -67,3 +67,35 @@ def test_duplicated_rows_family_agrees() -> None:
     ``python -m contopt.verification.robustness.agree``)."""
     d = ra.duplicated_rows(stacks=32)
     assert d["ok"], d
+
+
+def _posture_stack() -> list[Task]:
+    rng = np.random.default_rng(5)
+    return [
+        Task(rng.standard_normal((2, N)), rng.standard_normal(2)),
+        Task(np.eye(N), rng.standard_normal(N)),
+    ]
+
+
+@pytest.mark.parametrize("law", ["pinv", "continuous"])
+@pytest.mark.parametrize("rcond", [0.5, 1e-10])
+def test_rcond_is_honoured_alike_on_every_path(law: str, rcond: float) -> None:
+    """rcond * ||I||_F = 1.32 > 1 drops the posture (its singular values are 1): the
+    NumPy pinv did, the continuous law and the compiled paths took the posture's
+    shortcut regardless."""
+    stack = _posture_stack()
+    opts = InverseOptions(rcond=rcond)
+    paths = ["numpy"] + (["compiled"] if compiled.available() else [])
+    answers = []
+    for p in paths:
+        s = contopt.make_solver(law, path=p, options=opts)
+        answers += [s.solve_velocity(stack).dq, s.solve_velocity(PreparedStack(stack)).dq]
+    ref = vr.nullspace_hierarchy(
+        [t.J for t in stack], [t.ref for t in stack], [None, None], rcond=rcond
+    )
+    for x in answers:
+        np.testing.assert_allclose(x, ref, atol=1e-12)
+    if rcond == 0.5:  # the task's rows are dropped too only if below 0.5 ||J||_F
+        assert np.allclose(
+            answers[0], vr.nullspace_hierarchy([stack[0].J], [stack[0].ref], [None], rcond=rcond)
+        )
