@@ -94,7 +94,7 @@ class InverseOptions:
     damping : float
         Damping :math:`\\lambda \\ge 0` of the singularity-robust inverse (0: none).
     max_subsets : int
-        Largest number of subset factorisations allowed in one call.
+        Largest number of subset factorisations allowed in one call, 1 to 2^62.
     """
 
     rcond: float = RCOND
@@ -102,14 +102,37 @@ class InverseOptions:
     max_subsets: int = MAX_SUBSETS
 
     def __post_init__(self) -> None:
+        # reals (numbers.Real: Fraction, numpy scalars, ints) are kept as floats, the
+        # type every path computes with (a Fraction reached np.isfinite: TypeError)
         for name in ("rcond", "damping"):
             v = getattr(self, name)
-            ok = isinstance(v, numbers.Real) and not isinstance(v, bool)
-            if not (ok and np.isfinite(v) and v >= 0):
-                raise InputError(name, "a finite number >= 0", repr(v))
+            ok = isinstance(v, numbers.Real) and not isinstance(v, bool | np.bool_)
+            try:
+                f = float(v) if ok else math.nan
+            except (OverflowError, ValueError, TypeError):
+                f = math.nan
+            if not (math.isfinite(f) and f >= 0.0):
+                raise InputError(name, "a finite real number >= 0", _short(v))
+            object.__setattr__(self, name, f)
         k = self.max_subsets
-        if not (isinstance(k, numbers.Integral) and not isinstance(k, bool) and k >= 1):
-            raise InputError("max_subsets", "an integer >= 1", repr(self.max_subsets))
+        if not (
+            isinstance(k, numbers.Integral)
+            and not isinstance(k, bool | np.bool_)
+            and 1 <= k <= MAX_SUBSETS_LIMIT
+        ):
+            raise InputError("max_subsets", "an integer in 1..2^62", _short(self.max_subsets))
+        object.__setattr__(self, "max_subsets", int(k))
+
+
+def _short(v: object) -> str:
+    """``repr(v)``, cut to 60 characters (an integer of 400 digits)."""
+    r = repr(v)
+    return r if len(r) <= 60 else r[:57] + "..."
+
+
+#: Largest ``max_subsets`` accepted: the compiled kernels take it as a 64-bit integer
+#: (2^63 raised OverflowError there), and 2^62 leaves them room to compare ``2^k``.
+MAX_SUBSETS_LIMIT = 1 << 62
 
 
 DEFAULT = InverseOptions()

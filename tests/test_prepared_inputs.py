@@ -99,3 +99,39 @@ def test_rcond_is_honoured_alike_on_every_path(law: str, rcond: float) -> None:
         assert np.allclose(
             answers[0], vr.nullspace_hierarchy([stack[0].J], [stack[0].ref], [None], rcond=rcond)
         )
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"max_subsets": 2**63},
+        {"max_subsets": 2**70},
+        {"max_subsets": 0},
+        {"max_subsets": 2.0},
+        {"max_subsets": True},
+        {"damping": 10**400},
+        {"damping": complex(1, 0)},
+        {"rcond": "1e-10"},
+        {"rcond": True},
+        {"rcond": float("nan")},
+        {"damping": -1e-3},
+    ],
+)
+def test_invalid_options_are_named(kw: dict) -> None:
+    """2**63 raised OverflowError (in the kernel's layout), Fraction TypeError."""
+    name = next(iter(kw))
+    with pytest.raises(contopt.InputError, match=name):
+        InverseOptions(**kw)
+
+
+def test_real_options_are_taken_as_floats() -> None:
+    from fractions import Fraction
+
+    o = InverseOptions(damping=Fraction(1, 10), rcond=np.float32(1e-8), max_subsets=np.int64(8))
+    assert (type(o.damping), type(o.rcond), type(o.max_subsets)) == (float, float, int)
+    assert o.damping == 0.1
+    big = InverseOptions(max_subsets=2**62, damping=Fraction(1, 10))
+    for law in ("pinv", "continuous"):
+        s = contopt.make_solver(law, options=big)
+        stack = [Task(np.ones((1, 3)), [1.0]), Task(np.eye(3), np.zeros(3))]
+        assert np.isfinite(s.solve_velocity(PreparedStack(stack)).dq).all()
