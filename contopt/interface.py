@@ -197,9 +197,10 @@ MAX_INERTIA_CONDITION = 1e12
 def inertia_factor(A: FloatArray) -> FloatArray:
     """Lower Cholesky factor of a symmetric positive definite inertia matrix.
 
-    The condition number is estimated (LAPACK ``dpocon``) only when the pivots of the
-    factor spread by more than 1e3 (their squared ratio is a lower bound of it), so
-    that a well-conditioned inertia costs nothing more than its factorisation.
+    The 1-norm condition number is estimated from the factor at every call (LAPACK
+    ``dpocon``, a few microseconds at 7 x 7): the pivots' spread, which once decided
+    whether to estimate it, is only a lower bound, and inertias of condition 1e13-1e18
+    with equal pivots (``Q diag Q^T``) passed.
     """
     if not np.isfinite(A).all():
         raise InputError("inertia", "finite entries", "NaN or inf")
@@ -215,8 +216,7 @@ def inertia_factor(A: FloatArray) -> FloatArray:
     c, info = dpotrf(A, lower=1, clean=1)
     if info != 0:
         raise InputError("inertia", "a positive definite matrix", "a non positive definite one")
-    d = np.abs(np.diag(c))
-    if d.size and not d.min() > 1e-3 * d.max():
+    if c.size:
         rcond, _ = dpocon(c, float(np.abs(A).sum(axis=0).max()), uplo="L")
         if not rcond * MAX_INERTIA_CONDITION > 1.0:
             raise InputError(

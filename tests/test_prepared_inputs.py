@@ -135,3 +135,35 @@ def test_real_options_are_taken_as_floats() -> None:
         s = contopt.make_solver(law, options=big)
         stack = [Task(np.ones((1, 3)), [1.0]), Task(np.eye(3), np.zeros(3))]
         assert np.isfinite(s.solve_velocity(PreparedStack(stack)).dq).all()
+
+
+def _laws() -> list[str]:
+    names = contopt.available_solvers()
+    qp = [next((s for s in names if s.startswith(p)), None) for p in ("hqp-", "wqp-")]
+    return ["pinv", "continuous", *[s for s in qp if s]]
+
+
+@pytest.mark.parametrize("t", [7.7, 10.3, 12.0, 20.0])
+def test_ill_conditioned_inertia_with_even_pivots_is_refused(t: float) -> None:
+    """A = L L^T with a unit lower-triangular L: every Cholesky pivot is 1, so the check
+    that estimated the condition only when the pivots spread by more than 1e3 let
+    condition numbers of 1e13-1e18 through (the documented limit is 1e12)."""
+    L = np.eye(N) + t * np.tril(np.ones((N, N)), -1)
+    A = L @ L.T
+    assert np.linalg.cond(A) > 1e13
+    d = np.diag(np.linalg.cholesky(A))
+    assert d.min() > 1e-3 * d.max()
+    stack = [Task(np.ones((1, N)), [1.0]), Task(np.eye(N), np.zeros(N))]
+    for law in _laws():
+        with pytest.raises(contopt.InputError, match="condition"):
+            contopt.make_solver(law).solve_torque(stack, A, bias=np.zeros(N))
+
+
+def test_rotated_well_conditioned_inertia_is_accepted() -> None:
+    Q, _ = np.linalg.qr(np.random.default_rng(1).standard_normal((N, N)))
+    A = Q @ np.diag(np.logspace(0, 9, N)) @ Q.T
+    stack = [Task(np.ones((1, N)), [1.0]), Task(np.eye(N), np.zeros(N))]
+    for law in _laws():
+        assert np.isfinite(
+            contopt.make_solver(law).solve_torque(stack, A, bias=np.zeros(N)).tau
+        ).all()
