@@ -43,6 +43,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from contopt._signature import checked, checked_init
+from contopt._validate import as_activation, as_matrix, as_vector
 from contopt.compile import (
     CompiledLevel,
     InequalityRows,
@@ -190,8 +191,7 @@ class PreparedStack:
                 fast = _FastTask(t) if isinstance(t, Task) else _FastInequality(t)
             self._fast.append(fast)
         self._flat: FlatRows | None = None
-        #: What a law keeps per prepared stack (its own block of rows), by key.
-        self.kept: dict[Any, Any] = {}
+        self._kept: dict[Any, Any] = {}
 
     def adopt(self, tasks: object) -> bool:
         """Take the entries of ``tasks`` in place of the kept ones, if ``tasks`` has this
@@ -246,9 +246,48 @@ class PreparedStack:
             self.velocity_limits = top_velocity_limits(groups)
         return True
 
+    @property
+    def kept(self) -> dict[Any, Any]:
+        """What a law keeps per prepared stack (its own block of rows), by key; read at
+        every solve by the QP laws' fast path, so it checks the numbers first
+        (:meth:`check_numbers`)."""
+        self.check_numbers()
+        return self._kept
+
+    def check_numbers(self) -> None:
+        """Refuse numbers written in place into the entries' arrays after :meth:`update`
+        (a NaN, an inf, an activation outside [0, 1]) before a law reads them: one sum
+        per array and, per activation, its extremes (run by :meth:`levels`,
+        :meth:`flat_rows` and :attr:`kept`, i.e. at every solve). Entries beyond
+        :data:`~contopt._validate.MAX_MAGNITUDE` written in place are not looked for
+        (the sum stays finite); :meth:`update` refuses them."""
+        total = 0.0
+        for g in self.groups:
+            for t in g:
+                total += _sum_of_numbers(t)
+                if isinstance(t, Task) and t.activation is not None:
+                    a = t.activation
+                    if a.size and not (a.min() >= 0.0 and a.max() <= 1.0):
+                        raise InputError(
+                            f"{t!r}.activation",
+                            "activations in [0, 1] (changed in place after update?)",
+                            f"{a.min():g}..{a.max():g}",
+                        )
+        if not math.isfinite(total):
+            for i, g in enumerate(self.groups):
+                for t in g:
+                    if not math.isfinite(_sum_of_numbers(t)):
+                        raise InputError(
+                            f"prepared stack level {i} ({t!r})",
+                            "finite numbers (changed in place after update?)",
+                            "NaN or inf",
+                        )
+
     def flat_rows(self, rows_kernel: Callable[..., None] | None = None) -> FlatRows:
         """The stack's activated rows in one block (:class:`~contopt.flatrows.FlatRows`),
-        allocated at the first call and kept: the projection laws' fast path."""
+        allocated at the first call and kept: the projection laws' fast path (its
+        numbers checked first, :meth:`check_numbers`)."""
+        self.check_numbers()
         if self._flat is None:
             self._flat = FlatRows(self.groups, self.n, rows_kernel)
         return self._flat
@@ -258,7 +297,9 @@ class PreparedStack:
 
     def entry(self, index: int | tuple[int, int]) -> Task | Inequality:
         """The entry at ``index`` (``(level, k)`` for the k-th entry of a shared level)."""
-        i, k = index if isinstance(index, tuple) else (index, 0)
+        i, k = index if isinstance(index, tuple) and len(index) == 2 else (index, 0)
+        if isinstance(i, bool) or isinstance(k, bool):  # True is not a level
+            raise InputError("index", "an int level (or (level, k))", repr(index))
         if not (isinstance(i, int) and 0 <= i < len(self.groups)):
             raise InputError("index", f"a level in 0..{len(self.groups) - 1}", repr(index))
         if not (isinstance(k, int) and 0 <= k < len(self.groups[i])):
@@ -269,53 +310,59 @@ class PreparedStack:
     def update(self, index: int | tuple[int, int], **numbers: ArrayLike) -> None:
         """New numbers for the entry at ``index`` (names as in :data:`UPDATABLE`).
 
+        Every value is checked as the entries' constructors check it
+        (:mod:`contopt._validate`), also when it is the array already kept (changed in
+        place: its new numbers are taken, and the kept stacked rows dropped).
+
         Raises
         ------
         InputError
-            A name that cannot be updated, an array of another shape, a NaN or inf, an
-            activation outside [0, 1].
+            A name that cannot be updated (or an optional number the entry was prepared
+            without), an array of another shape, complex, string or object values, a
+            NaN or inf, entries beyond ``MAX_MAGNITUDE``, an activation outside [0, 1],
+            a bool as index.
         """
         groups = self.groups
-        if type(index) is int and 0 <= index < len(groups):  # the common case, first
+        if type(index) is int and 0 <= index < len(groups):  # the common case, first (not bool)
             t = groups[index][0]
         else:
             t = self.entry(index)
         allowed = UPDATABLE[type(t)]
         for name, value in numbers.items():
+            where = f"update({index!r}).{name}"
             if name not in allowed:
                 raise InputError(
-                    f"update({index!r}).{name}",
-                    f"one of {', '.join(allowed)} (prepare again to change the rest)",
-                    name,
+                    where, f"one of {', '.join(allowed)} (prepare again to change the rest)", name
                 )
             old = getattr(t, name)
-            if value is old:  # the same array object as before (a constant Jacobian)
-                continue
-            if old is None:
-                if name == "activation":
-                    raise InputError(
-                        f"update({index!r}).{name}", "an activation only where one was given", name
-                    )
-                shape: tuple[int, ...] = (t.value.size,)  # type: ignore[union-attr]
+            if old is None:  # the structure: an activation, velocity or drift given or not
+                raise InputError(where, f"a {name} only where one was given when prepared", name)
+            # checked as the constructors check (no complex, string or object arrays, no
+            # NaN, entries within MAX_MAGNITUDE), also when ``value`` is the array kept:
+            # it may have been changed in place
+            if name == "J":
+                arr = as_matrix(value, where, *old.shape)
+            elif name == "activation":
+                arr = as_activation(value, where, old.size)
             else:
-                shape = old.shape
-            arr = np.asarray(value, dtype=float)
-            if arr.shape != shape:
-                raise InputError(
-                    f"update({index!r}).{name}", f"shape {shape}", f"shape {arr.shape}"
-                )
-            if not math.isfinite(float(_reduce(arr, axis=None))):
-                raise InputError(f"update({index!r}).{name}", "finite numbers", "NaN or inf")
-            if name == "activation" and (arr.min() < 0.0 or arr.max() > 1.0):
-                raise InputError(
-                    f"update({index!r}).{name}",
-                    "activations in [0, 1]",
-                    f"{arr.min():g}..{arr.max():g}",
-                )
+                arr = as_vector(value, where, old.size)
             setattr(t, name, arr)
+            if name == "J" and isinstance(t, Inequality):
+                self._forget_jacobian(t)
+
+    def _forget_jacobian(self, t: Inequality) -> None:
+        """Drop the stacked Jacobian kept for ``t`` (its ``J`` may be the same array,
+        changed in place: the NumPy paths kept the old one, dq off by 1.67)."""
+        for fast in self._fast:
+            if isinstance(fast, _FastInequality) and fast.t is t:
+                fast.rows.forget_jacobian()
+        if self._flat is not None:
+            self._flat.rebind()
 
     def levels(self, level: Level) -> list[CompiledLevel]:
-        """The stack compiled for ``level`` from its current numbers."""
+        """The stack compiled for ``level`` from its current numbers (checked first,
+        :meth:`check_numbers`)."""
+        self.check_numbers()
         out = []
         for g, fast in zip(self.groups, self._fast, strict=True):
             if fast is not None:

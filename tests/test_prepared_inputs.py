@@ -167,3 +167,76 @@ def test_rotated_well_conditioned_inertia_is_accepted() -> None:
         assert np.isfinite(
             contopt.make_solver(law).solve_torque(stack, A, bias=np.zeros(N)).tau
         ).all()
+
+
+# ------------------------------------------------------------------ class 6: updates
+
+
+def _prepared() -> tuple[PreparedStack, list]:
+    rng = np.random.default_rng(2)
+    limits = contopt.Inequality(np.eye(N), rng.uniform(-0.5, 0.5, N), -1.0, 1.0)
+    task = Task(rng.standard_normal((3, N)), rng.standard_normal(3), np.full(3, 0.5))
+    stack = [limits, task, Task(np.eye(N), np.zeros(N))]
+    return PreparedStack(stack), stack
+
+
+@pytest.mark.parametrize(
+    "index, kw",
+    [
+        (1, {"J": np.ones((3, N)) + 1j}),
+        (1, {"ref": ["1", "2", "3"]}),
+        (1, {"ref": np.array([1.0, 2.0, None], dtype=object)}),
+        (1, {"ref": np.full(3, 1e305)}),
+        (0, {"value": np.full(N, np.nan)}),
+        (0, {"velocity": np.zeros(N)}),  # prepared without one
+        (1, {"activation": np.full(3, 1.2)}),
+        (True, {"ref": np.zeros(3)}),
+        ((True, 0), {"ref": np.zeros(3)}),
+    ],
+)
+def test_update_validates_as_the_constructors(index: object, kw: dict) -> None:
+    prepared, _ = _prepared()
+    with pytest.raises(contopt.InputError):
+        prepared.update(index, **kw)
+
+
+@pytest.mark.parametrize(
+    "where, value",
+    [("activation", np.nan), ("activation", 1.7), ("activation", -0.5), ("ref", np.inf)],
+)
+@pytest.mark.parametrize("law", ["pinv", "continuous", "hqp"])
+def test_in_place_writes_after_update_are_refused(where: str, value: float, law: str) -> None:
+    names = contopt.available_solvers()
+    name = law if law != "hqp" else next((s for s in names if s.startswith("hqp-")), None)
+    if name is None:
+        pytest.skip("no hqp backend")
+    prepared, stack = _prepared()
+    solver = contopt.make_solver(name)
+    solver.solve_velocity(prepared)
+    arr = np.array(getattr(stack[1], where))
+    prepared.update(1, **{where: arr})
+    arr[0] = value  # written in place after the update
+    with pytest.raises(contopt.InputError, match="in place"):
+        solver.solve_velocity(prepared)
+
+
+@pytest.mark.parametrize("path", ["numpy", "compiled"])
+def test_update_with_the_same_array_changed_in_place(path: str) -> None:
+    """The NumPy paths kept the old stacked J of the inequality (dq off by 1.67)."""
+    if path == "compiled" and not compiled.available():
+        pytest.skip("numba not installed")
+    rng = np.random.default_rng(4)
+    J = rng.standard_normal((2, N))
+    ineq = contopt.Inequality(J, [0.95, -0.95], -1.0, 1.0, buffer=0.2)
+    stack = [ineq, Task(rng.standard_normal((2, N)), rng.standard_normal(2))]
+    for law in ("pinv", "continuous"):
+        prepared = PreparedStack(stack)
+        solver = contopt.make_solver(law, path=path)
+        solver.solve_velocity(prepared)
+        Jk = prepared.entry(0).J
+        Jk[:] = rng.standard_normal((2, N))
+        prepared.update(0, J=Jk)
+        got = solver.solve_velocity(prepared).dq
+        fresh = [contopt.Inequality(Jk.copy(), [0.95, -0.95], -1.0, 1.0, buffer=0.2), stack[1]]
+        want = contopt.make_solver(law, path="numpy").solve_velocity(fresh).dq
+        np.testing.assert_allclose(got, want, atol=1e-10)

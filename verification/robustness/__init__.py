@@ -197,7 +197,11 @@ def agreement_campaign(cfg: RobustnessConfig = FULL) -> dict[str, Any]:
         for r in d.values()
         if "mismatch" in r
     )
+    # the projection laws on duplicated rows against their references (issue 26)
+    dup = ra.duplicated_rows(cfg.seed, min(cfg.stacks, 320))
+    ok = ok and dup["ok"]
     return {
+        "duplicated_rows": dup,
         "stacks": cfg.stacks,
         "equality_stacks": sum(ra.is_equality(i) for i in range(cfg.stacks)),
         "inequality_stacks": sum(not ra.is_equality(i) for i in range(cfg.stacks)),
