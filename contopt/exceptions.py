@@ -1,4 +1,6 @@
-"""Exceptions of contopt, all under one root, :class:`ContoptError`."""
+"""Exceptions of contopt, all under one root, :class:`ContoptError`; its warnings under
+:class:`ContoptWarning` (itself under that root, so that ``except ContoptError`` also
+catches a warning raised as an error, ``-W error``)."""
 
 from __future__ import annotations
 
@@ -93,3 +95,28 @@ class MissingDependency(ContoptError, ImportError):
 
     def __reduce__(self) -> tuple[Any, ...]:
         return (type(self), (self.what, self.module, self.extra))
+
+
+class ContoptWarning(ContoptError, UserWarning):
+    """Root of every warning contopt emits (a :class:`ContoptError` and a
+    ``UserWarning``: filter it with ``warnings.simplefilter("error", ContoptWarning)``)."""
+
+
+class InertLevelWarning(ContoptWarning):
+    r"""A level of a strict hierarchy leaves no freedom to the levels below it because of
+    a Levenberg-Marquardt term, so that they cannot move the answer.
+
+    A term :math:`\mu\|v\|^2` (``Task(sqrt(mu) I, 0)``) makes its level's rows full rank:
+    the level has one minimiser and, under a strict-priority law (``hqp-*``,
+    ``continuous``, ``pinv``), every level below is solved in the null space of a full
+    rank matrix, ``{0}``. ``argument`` names the task, ``level`` is its level's index
+    (0 = highest) among the caller's levels.
+    """
+
+    def __init__(self, message: str, argument: str = "", level: int | None = None) -> None:
+        super().__init__(message)
+        self.argument = argument
+        self.level = level
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (str(self), self.argument, self.level))
