@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import warnings
 
 import numpy as np
 import pytest
@@ -26,7 +27,7 @@ from scipy.optimize import lsq_linear
 
 import contopt
 from contopt import Inequality, Task
-from contopt.exceptions import InputError, MissingDependency
+from contopt.exceptions import InertLevelWarning, InputError, MissingDependency, SolverNotAvailable
 
 pin = pytest.importorskip("pinocchio")
 pytest.importorskip("mujoco")
@@ -173,7 +174,7 @@ def _differential(case_cls, adapter, peer_solve, robot, peer_defaults):
         ref = peer_solve(
             case.conf, tasks, p["dt"], solver="daqp", damping=p["damping"], limits=limits
         )
-        v = adapter.solve_ik(case.conf, [tasks], p["dt"], wqp[p["damping"]], limits=limits)
+        v = adapter.solve_ik(case.conf, tasks, p["dt"], wqp[p["damping"]], limits=limits)
         d = float(np.abs(v - ref).max())
         worst = max(worst, d)
         worst_rel = max(worst_rel, d / (1.0 + float(np.abs(ref).max())))
@@ -224,7 +225,7 @@ def test_ill_conditioned_problems_agree_to_their_conditioning(peer, robots):
         limits = case.limits(("default", "explicit", "none")[k % 3], rng)
         tasks, dt, damping = [case.frame, case.posture], 1e-3, case.p["damping"]
         ref = peer_solve(case.conf, tasks, dt, solver="daqp", damping=damping, limits=limits)
-        stack = adapter.build_stack(case.conf, [tasks], dt, limits=limits)
+        stack = adapter.build_stack(case.conf, tasks, dt, limits=limits)
         v = wqp[damping].solve_velocity(stack).dq
         F = np.vstack([t.J for t in stack[-1]])
         cond = np.linalg.cond(F.T @ F + damping * np.eye(robot.n))
@@ -257,11 +258,11 @@ def test_each_adapter_keeps_its_peers_frame_jacobian(robots):
     limits = [pink.limits.ConfigurationLimit(robot.pin_model, 0.5)]
     tasks = [frame, posture]
     ref = pink.solve_ik(conf, tasks, 0.01, solver="daqp", limits=limits)
-    np.testing.assert_allclose(cpink.solve_ik(conf, [tasks], 0.01, limits=limits), ref, 0, TOL)
+    np.testing.assert_allclose(cpink.solve_ik(conf, tasks, 0.01, limits=limits), ref, 0, TOL)
     mlimits = [mink.ConfigurationLimit(robot.mj_model, 0.5)]
     mtasks = [mframe, mposture]
     mref = mink.solve_ik(mconf, mtasks, 0.01, solver="daqp", limits=mlimits)
-    v = cmink.solve_ik(mconf, [mtasks], 0.01, limits=mlimits)
+    v = cmink.solve_ik(mconf, mtasks, 0.01, limits=mlimits)
     np.testing.assert_allclose(v, mref, 0, TOL)
     assert np.abs(ref - mref).max() > 1e-3
 
@@ -352,7 +353,7 @@ def test_tasks_sharing_a_level_and_one_sided_limit_rows_match_pink(robots):
         assert np.isneginf(ineq.lower).all() and ineq.J.shape == (4, robot.n)
         tasks = [case.frame, other, case.posture]
         ref = pink.solve_ik(case.conf, tasks, 0.01, solver="daqp", limits=lim)
-        v = cpink.solve_ik(case.conf, [tasks], 0.01, wqp, limits=lim)
+        v = cpink.solve_ik(case.conf, tasks, 0.01, wqp, limits=lim)
         worst = max(worst, float(np.abs(v - ref).max()))
         assert (G @ v <= lim[0].h + 1e-9).all()
     assert worst < TOL, worst
@@ -383,10 +384,14 @@ def test_two_levels_hqp_meets_the_top_task_as_well_as_the_limits_allow(peer, rob
             limits = [pink.limits.ConfigurationLimit(case.model, config_limit_gain=gain)]
         else:
             limits = [mink.ConfigurationLimit(case.model, gain=gain)]
-        levels = [case.frame, case.posture]
+        levels = [[case.frame], [case.posture]]
         stack = adapter.build_stack(case.conf, levels, dt, limits=limits)
         assert [len(level) for level in stack] == [1, 1 + (p["lm"] > 0), 1]
-        v = adapter.solve_ik(case.conf, levels, dt, hqp, limits=limits)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            v = adapter.solve_ik(case.conf, levels, dt, hqp, limits=limits)
+        # an LM term on the top level leaves the posture no freedom: said
+        assert [w.category for w in caught] == [InertLevelWarning] * (p["lm"] > 0)
         scale = 1.0 + float(np.abs(v).max())
         np.testing.assert_allclose(hqp.solve_velocity(stack).dq, v, rtol=0, atol=1e-12 * scale)
         # the same from the peer's numbers by hand
@@ -415,7 +420,9 @@ def test_two_levels_hqp_meets_the_top_task_as_well_as_the_limits_allow(peer, rob
         one = adapter.solve_ik(case.conf, [[case.frame, case.posture]], dt, wqp, limits=limits)
         assert res <= float(np.linalg.norm(A @ one - b)) * (1 + 1e-9) + 1e-9
         # continuous: the limits as contopt's joint-limit inequality
-        vc = adapter.solve_ik(case.conf, levels, dt, cont, limits=limits)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", InertLevelWarning)
+            vc = adapter.solve_ik(case.conf, levels, dt, cont, limits=limits)
         oc = cont.solve_velocity(own).dq
         d_cont = max(d_cont, float(np.abs(vc - oc).max()) / (1.0 + float(np.abs(oc).max())))
     print(f"{peer} hqp: own {d_own:.1e}, best {d_best:.1e}, continuous {d_cont:.1e}")
@@ -433,11 +440,15 @@ def test_the_limits_hold(peer, solver, robots):
     robot = robots["pa10"]
     rng = np.random.default_rng(5)
     adapter = cpink if peer == "pink" else cmink
-    for _ in range(30):
+    for k in range(30):
         case = PinkCase(robot, rng, 0.0) if peer == "pink" else MinkCase(robot, rng, 0.0)
         limits = case.limits("explicit", rng)
         dt = case.p["dt"]
-        v = adapter.solve_ik(case.conf, [case.frame, case.posture], dt, law, limits=limits)
+        # the peer's one level, and the two levels in strict priority
+        tasks = [case.frame, case.posture] if k % 2 else [[case.frame], [case.posture]]
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", InertLevelWarning)
+            v = adapter.solve_ik(case.conf, tasks, dt, law, limits=limits)
         G, h = _inequalities(limits, case.conf, dt)
         viol = float((G @ (v * dt) - h).max())
         assert viol <= 1e-6 * (1.0 + float(np.abs(h).max())), (solver, viol)
@@ -494,7 +505,7 @@ def test_rows_bounded_by_inf_bound_nothing(pink_case):
     np.testing.assert_array_equal(ineq.upper, [1.0, 2.0])
     assert cpink.convert_limit(Rows([np.inf] * 3), c.conf, 0.01) is None
     _raises(
-        "limit: h of compute_qp_inequalities (but +inf)",
+        "limit: h of Rows.compute_qp_inequalities (but +inf)",
         cpink.convert_limit,
         Rows([1, np.nan, 1]),
         c.conf,
@@ -534,26 +545,29 @@ def test_a_configuration_of_the_wrong_type_is_refused(pink_case, mink_case):
 
 def test_levels_must_be_a_list_of_non_empty_levels(pink_case, mink_case):
     c, f = pink_case, pink_case.frame
-    _raises("levels", cpink.build_stack, c.conf, f, 0.01)
-    _raises("levels", cpink.build_stack, c.conf, [], 0.01)
-    _raises("levels[1]", cpink.build_stack, c.conf, [[f], []], 0.01)
-    _raises("levels[1]", cmink.build_stack, mink_case.conf, [mink_case.frame, ()], 0.01)
+    _raises("tasks", cpink.build_stack, c.conf, f, 0.01)
+    _raises("tasks", cpink.build_stack, c.conf, [], 0.01)
+    _raises("tasks[1]", cpink.build_stack, c.conf, [[f], []], 0.01)
+    _raises("tasks[1]", cmink.build_stack, mink_case.conf, [[mink_case.frame], ()], 0.01)
+    # a list mixing tasks and levels: ambiguous, refused
+    e = _raises("tasks", cmink.build_stack, mink_case.conf, [mink_case.frame, ()], 0.01)
+    assert "mixing" in e.expected and "tasks[1] a tuple" in e.got
 
 
 def test_tasks_without_an_error_and_a_jacobian_are_refused(pink_case, mink_case, robots):
     c = pink_case
-    e = _raises("levels[0][1]", cpink.build_stack, c.conf, [[c.frame, object()]], 0.01)
+    e = _raises("tasks[0][1]", cpink.build_stack, c.conf, [[c.frame, object()]], 0.01)
     assert "compute_error" in e.got
     limit = pink.limits.ConfigurationLimit(c.model)
-    _raises("levels[1]", cpink.build_stack, c.conf, [c.frame, limit], 0.01)
+    _raises("tasks[1]", cpink.build_stack, c.conf, [c.frame, limit], 0.01)
     # a pink barrier has a Jacobian, no error
     barrier = pink.barriers.PositionBarrier(robots["pa10"].end_effector, indices=[2], p_min=[0.0])
-    _raises("levels[0]", cpink.build_stack, c.conf, [barrier], 0.01)
+    _raises("tasks[0]", cpink.build_stack, c.conf, [barrier], 0.01)
     # mink's kinetic-energy task has no least-squares objective
     kinetic = mink.KineticEnergyRegularizationTask(cost=1.0)
-    _raises("levels[1]", cmink.build_stack, mink_case.conf, [mink_case.frame, kinetic], 0.01)
+    _raises("tasks[1]", cmink.build_stack, mink_case.conf, [mink_case.frame, kinetic], 0.01)
     # a task or a limit of the other peer
-    e = _raises("levels[0]", cpink.build_stack, c.conf, [mink_case.frame], 0.01)
+    e = _raises("tasks[0]", cpink.build_stack, c.conf, [mink_case.frame], 0.01)
     assert "a mink task" in e.got
     lim = [pink.limits.ConfigurationLimit(c.model)]
     _raises("limits[0]", cmink.build_stack, mink_case.conf, [mink_case.frame], 0.01, limits=lim)
@@ -568,7 +582,7 @@ def test_tasks_without_an_error_and_a_jacobian_are_refused(pink_case, mink_case,
         def compute_jacobian(self, configuration):
             return np.eye(7)
 
-    e = _raises("levels[0]", cpink.build_stack, c.conf, [Broken()], 0.01)
+    e = _raises("tasks[0]", cpink.build_stack, c.conf, [Broken()], 0.01)
     assert "KeyError" in e.got
 
 
@@ -579,7 +593,7 @@ def test_a_task_redefining_the_objective_is_refused(pink_case, mink_case):
 
     t = Mine(cost=1.0)
     t.set_target(pink_case.q)
-    e = _raises("levels[0]", cpink.build_stack, pink_case.conf, [t], 0.01)
+    e = _raises("tasks[0]", cpink.build_stack, pink_case.conf, [t], 0.01)
     assert "compute_qp_objective" in e.got
 
     class MineToo(mink.PostureTask):
@@ -588,7 +602,7 @@ def test_a_task_redefining_the_objective_is_refused(pink_case, mink_case):
 
     t2 = MineToo(mink_case.model, cost=1.0)
     t2.set_target(mink_case.q)
-    _raises("levels[0]", cmink.build_stack, mink_case.conf, [t2], 0.01)
+    _raises("tasks[0]", cmink.build_stack, mink_case.conf, [t2], 0.01)
     # mink's own FrameTask redefines them (sharing one transform): accepted
     assert cmink.build_stack(mink_case.conf, [mink_case.frame], 0.01)
 
@@ -608,7 +622,9 @@ def test_bad_limits_dt_and_options_are_refused(pink_case, robots):
     _raises("options", cpink.solve_ik, c.conf, [c.frame], 0.01, wqp, damping=1e-6)
     _raises("solver", cpink.solve_ik, c.conf, [c.frame], 0.01, 3)
     # by name, the options go to make_solver
-    v = cpink.solve_ik(c.conf, [[c.frame, c.posture]], 0.01, "wqp-daqp", damping=1e-12)
+    v = cpink.solve_ik(c.conf, [c.frame, c.posture], 0.01, "wqp-daqp", damping=1e-12)
+    np.testing.assert_allclose(v, cpink.solve_ik(c.conf, [c.frame, c.posture], 0.01), 0, 0)
+    # one level given as a list of levels is the same problem
     np.testing.assert_allclose(v, cpink.solve_ik(c.conf, [[c.frame, c.posture]], 0.01), 0, 0)
 
 
@@ -671,3 +687,310 @@ def test_convert_task_takes_over_cost_gain_and_lm_damping(pink_case):
     H, g = frame.compute_qp_objective(c.conf)
     np.testing.assert_allclose(main.J.T @ main.J + lm.J.T @ lm.J, H, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(-main.J.T @ main.ref * dt, g, rtol=1e-12, atol=1e-12)
+
+
+# ------------------------------------------------- the peers' call shape (issue 26)
+def _erd_model(relative: str):
+    """A pinocchio model of example-robot-data, loaded as a pink user loads it."""
+    from contopt.robot.catalog import _example_robot_data
+
+    try:
+        path = _example_robot_data(relative)
+    except MissingDependency:
+        pytest.skip("example-robot-data is not installed")
+    return pin.buildModelFromUrdf(str(path))
+
+
+PANDA = "panda_description/urdf/panda.urdf"
+UR10 = "ur_description/urdf/ur10_robot.urdf"
+
+
+def _conditioning_bound(stack, nv: int, damping: float, v: np.ndarray) -> float:
+    """eps cond(H) (1 + |v|), H = F^T F + damping I of the stack's (one) task level: the
+    accuracy to which two exact solvers of the QP can agree."""
+    F = np.vstack([t.J for t in stack[-1]])
+    cond = np.linalg.cond(F.T @ F + damping * np.eye(nv))
+    return float(np.finfo(float).eps * cond * (1.0 + np.abs(v).max()))
+
+
+def _pink_problem(model, frame_name: str, rng: np.random.Generator):
+    """A random configuration within the limits, a frame task towards a random pose
+    near the current one and a posture task, with random costs, gain and LM damping."""
+    lo, up = model.lowerPositionLimit, model.upperPositionLimit
+    q = rng.uniform(lo + 0.02 * (up - lo), up - 0.02 * (up - lo))
+    conf = pink.Configuration(model, model.createData(), q)
+    frame = pink.tasks.FrameTask(
+        frame_name,
+        position_cost=float(rng.uniform(0.5, 2.0)),
+        orientation_cost=float(rng.uniform(0.1, 1.0)),
+        gain=float(rng.uniform(0.3, 1.0)),
+        lm_damping=float(rng.choice([0.0, 1e-2, 1.0])),
+    )
+    offset = pin.SE3(pin.exp3(rng.normal(0.0, 0.4, 3)), rng.normal(0.0, 0.15, 3))
+    frame.set_target(conf.get_transform_frame_to_world(frame_name) * offset)
+    posture = pink.tasks.PostureTask(cost=float(rng.choice([1e-2, 1e-1, 1.0])))
+    posture.set_target(pin.neutral(model))
+    return conf, [frame, posture]
+
+
+@pytest.mark.parametrize(("relative", "frame_name"), [(PANDA, "panda_hand_tcp"), (UR10, "tool0")])
+def test_pinks_flat_list_is_pinks_problem(relative, frame_name):
+    """pink's own call, ``solve_ik(configuration, [frame, posture], dt, solver="daqp",
+    damping=d)``, on a Panda (9 joints, the fingers' too) and a UR10 of
+    example-robot-data at 60 random configurations and targets: contopt's velocity is
+    pink's to the QP's conditioning, eps cond(H) (1 + |v|). Read as one strict level per
+    task (the adapter's former reading), the same call is 1e-4 and more away."""
+    model = _erd_model(relative)
+    rng = np.random.default_rng([26, model.nv])
+    worst, worst_abs, apart = 0.0, 0.0, 0
+    for k in range(60):
+        conf, tasks = _pink_problem(model, frame_name, rng)
+        dt = float(rng.choice([1e-2, 5e-2]))
+        damping = float(rng.choice([1e-12, 1e-6]))
+        limits = None if k % 2 else []
+        ref = pink.solve_ik(conf, tasks, dt, solver="daqp", damping=damping, limits=limits)
+        v = cpink.solve_ik(conf, tasks, dt, solver="daqp", damping=damping, limits=limits)
+        stack = cpink.build_stack(conf, tasks, dt, limits=limits)
+        assert len(stack[-1]) >= 2  # the frame and the posture share the one level
+        bound = _conditioning_bound(stack, model.nv, damping, ref)
+        worst = max(worst, float(np.abs(v - ref).max()) / bound)
+        worst_abs = max(worst_abs, float(np.abs(v - ref).max()))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", InertLevelWarning)
+            strict = cpink.solve_ik(conf, [[t] for t in tasks], dt, "hqp-daqp", limits=limits)
+        apart += float(np.abs(strict - ref).max()) > 1e-4
+    print(
+        f"pink {relative}: max |v - v_pink| = {worst_abs:.2g}, "
+        f"/ (eps cond(H) (1 + |v|)) = {worst:.2g}; strict reading 1e-4 away: {apart}/60"
+    )
+    assert worst < 1e3  # as test_ill_conditioned_problems_agree_to_their_conditioning
+    assert apart > 30  # the strict reading is another problem
+
+
+def test_minks_flat_list_is_minks_problem():
+    """mink's own call on the UR10 of example-robot-data (its MuJoCo model), 60 random
+    configurations and targets, with mink's backend names: contopt's velocity is mink's
+    to the QP's conditioning with ``"daqp"``; with ``"quadprog"`` to 1e-7 relative, the
+    agreement contopt's quadprog backend declares (it adds 1e-12 max(1, max H_ii) I to
+    the Hessian, more than mink's damping when the costs are large)."""
+    from contopt.robot.catalog import _example_robot_data
+
+    try:
+        robot = RobotModel.from_urdf(_example_robot_data(UR10))
+    except MissingDependency:
+        pytest.skip("example-robot-data is not installed")
+    rng = np.random.default_rng(261)
+    worst = 0.0
+    for k in range(60):
+        q = robot.random_configuration(rng, 0.02)
+        conf = mink.Configuration(robot.mj_model, q)
+        frame = mink.FrameTask(
+            "wrist_3_link",
+            "body",
+            position_cost=float(rng.uniform(0.5, 2.0)),
+            orientation_cost=float(rng.uniform(0.1, 1.0)),
+            gain=float(rng.uniform(0.3, 1.0)),
+            lm_damping=float(rng.choice([0.0, 1e-2, 1.0])),
+        )
+        here = conf.get_transform_frame_to_world("wrist_3_link", "body")
+        frame.set_target(here @ mink.SE3.exp(rng.normal(0.0, 0.3, 6)))
+        posture = mink.PostureTask(robot.mj_model, cost=float(rng.choice([1e-2, 1e-1, 1.0])))
+        posture.set_target(robot.neutral())
+        tasks, dt = [frame, posture], float(rng.choice([1e-2, 5e-2]))
+        solver = ("daqp", "quadprog")[k % 2]
+        limits = None if k % 3 else [mink.ConfigurationLimit(robot.mj_model, gain=0.5)]
+        ref = mink.solve_ik(conf, tasks, dt, solver, damping=1e-12, limits=limits)
+        v = cmink.solve_ik(conf, tasks, dt, solver, damping=1e-12, limits=limits)
+        d = float(np.abs(v - ref).max())
+        if solver == "daqp":
+            stack = cmink.build_stack(conf, tasks, dt, limits=limits)
+            worst = max(worst, d / _conditioning_bound(stack, robot.n, 1e-12, ref))
+        else:
+            assert d <= 1e-7 * (1.0 + float(np.abs(ref).max())), (k, d)
+    print(f"mink ur10: max |v - v_mink| / (eps cond(H) (1 + |v|)) = {worst:.2g}")
+    assert worst < 1e3
+
+
+def test_the_peers_backend_names(pink_case):
+    """pink's and mink's solver names (qpsolvers' backends) read as wqp-<name> for the
+    peer's flat list; with a list of levels the law must be named; an unknown name is
+    refused with contopt's names."""
+    c = pink_case
+    tasks = [c.frame, c.posture]
+    for name in ("daqp", "quadprog"):
+        v = cpink.solve_ik(c.conf, tasks, 0.01, name, damping=1e-12)
+        w = cpink.solve_ik(c.conf, tasks, 0.01, f"wqp-{name}", damping=1e-12)
+        np.testing.assert_array_equal(v, w)
+        ref = pink.solve_ik(c.conf, tasks, 0.01, solver=name, damping=1e-12)
+        # quadprog: to the agreement its contopt backend declares (its regularisation)
+        atol = TOL if name == "daqp" else 1e-7 * (1.0 + float(np.abs(ref).max()))
+        np.testing.assert_allclose(v, ref, rtol=0, atol=atol)
+    with pytest.raises(SolverNotAvailable, match="'hqp-daqp' \\(strict priorities\\)"):
+        cpink.solve_ik(c.conf, [[c.frame], [c.posture]], 0.01, "daqp")
+    with pytest.raises(SolverNotAvailable, match="wqp-<backend>") as info:
+        cpink.solve_ik(c.conf, tasks, 0.01, "cvxopt")
+    assert "daqp" in str(info.value) and "quadprog" in str(info.value)
+
+
+def _inert_case(model, frame_name: str, lm: float, target_shift: float):
+    q = pin.neutral(model)
+    q[: min(7, model.nv)] = [0.1, -0.3, 0.2, -2.0, 0.1, 1.8, 0.7][: min(7, model.nv)]
+    q = np.clip(q, model.lowerPositionLimit, model.upperPositionLimit)
+    conf = pink.Configuration(model, model.createData(), q)
+    frame = pink.tasks.FrameTask(frame_name, position_cost=1.0, orientation_cost=1.0, lm_damping=lm)
+    goal = pin.SE3(np.eye(3), np.array([0.05, 0.0, 0.02]))
+    frame.set_target(conf.get_transform_frame_to_world(frame_name) * goal)
+    posture = pink.tasks.PostureTask(cost=1.0)
+    posture.set_target(pin.neutral(model) + target_shift)
+    return conf, frame, posture
+
+
+@pytest.mark.parametrize("solver", ["hqp-daqp", "hqp-quadprog", "continuous", "pinv"])
+def test_an_lm_term_above_other_levels_is_said(solver):
+    """Panda (9 joints): the frame task (6 rows) with lm_damping > 0 above a posture. Its
+    LM term makes the top level full rank: moving the posture target by 0.5 rad moves the
+    answer by nothing (1e-12 at most), and the adapter warns; with lm_damping = 0 the same
+    move changes the answer, without a warning."""
+    model = _erd_model(PANDA)
+    law = contopt.make_solver(solver)
+    vs = []
+    for shift in (0.0, 0.5):
+        conf, frame, posture = _inert_case(model, "panda_hand_tcp", 1.0, shift)
+        with pytest.warns(InertLevelWarning, match="tasks\\[0\\]\\[0\\].*level 0") as rec:
+            vs.append(cpink.solve_ik(conf, [[frame], [posture]], 0.01, law, limits=[]))
+        assert rec[0].message.argument == "tasks[0][0].lm_damping"
+        assert rec[0].filename == __file__  # points at the caller's line
+    assert np.abs(vs[1] - vs[0]).max() < 1e-12 * (1.0 + np.abs(vs[0]).max())
+    free = []
+    for shift in (0.0, 0.5):
+        conf, frame, posture = _inert_case(model, "panda_hand_tcp", 0.0, shift)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", InertLevelWarning)
+            free.append(cpink.solve_ik(conf, [[frame], [posture]], 0.01, law, limits=[]))
+    assert np.abs(free[1] - free[0]).max() > 1e-2
+
+
+def test_no_inert_level_warning_where_the_lm_term_takes_nothing(pink_case):
+    """No warning: under wqp-* (lower levels still weigh in), for pink's flat list (one
+    level), for an LM term in the last level, and where the task's own rows already take
+    every freedom (the UR10's 6-row frame task on its 6 joints: not the LM's doing)."""
+    model = _erd_model(PANDA)
+    conf, frame, posture = _inert_case(model, "panda_hand_tcp", 1.0, 0.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", InertLevelWarning)
+        cpink.solve_ik(conf, [[frame], [posture]], 0.01, "wqp-daqp", limits=[])
+        cpink.solve_ik(conf, [frame, posture], 0.01, "hqp-daqp", limits=[])
+        cpink.solve_ik(conf, [[posture], [frame]], 0.01, "hqp-daqp", limits=[])
+        ur10 = _erd_model(UR10)
+        conf, frame, posture = _inert_case(ur10, "tool0", 1.0, 0.0)
+        cpink.solve_ik(conf, [[frame], [posture]], 0.01, "hqp-daqp", limits=[])
+
+
+@pytest.mark.parametrize("peer", ["pink", "mink"])
+def test_the_peers_unsupported_arguments_are_refused_by_name(peer, pink_case, mink_case, robots):
+    adapter, c = (cpink, pink_case) if peer == "pink" else (cmink, mink_case)
+    tasks = [c.frame, c.posture]
+    names = ["constraints"]
+    if peer == "pink":
+        names.append("barriers")
+        barrier = pink.barriers.PositionBarrier(
+            robots["pa10"].end_effector, indices=[2], p_min=np.array([0.0])
+        )
+    ref = adapter.solve_ik(c.conf, tasks, 0.01)
+    for name in names:
+        value = [barrier] if name == "barriers" else [c.frame]
+        for f in (adapter.solve_ik, adapter.solve, adapter.build_stack):
+            e = _raises(name, f, c.conf, tasks, 0.01, **{name: value})
+            assert "not supported" in e.expected, e.expected
+        assert "hqp-" in e.expected or "limits=" in e.expected  # what to use instead
+        # None and [] add nothing
+        v = adapter.solve_ik(c.conf, tasks, 0.01, **{name: []})
+        np.testing.assert_array_equal(v, ref)
+
+
+class _Rows:
+    """A limit returning whatever it is given."""
+
+    def __init__(self, res):
+        self.res = res
+
+    def compute_qp_inequalities(self, configuration, dt):
+        return self.res
+
+
+@pytest.mark.parametrize(
+    "res",
+    [
+        (np.eye(7), np.ones(7), 1.0),  # three entries
+        (np.eye(7),),  # one
+        3.0,
+        "Gh",
+        (None, np.ones(7)),  # None mixed with rows
+        (np.eye(7), None),
+        (np.eye(7)[:, :3], np.ones(7)),  # wrong shapes
+        (np.eye(7), np.ones(3)),
+        (np.ones((2, 7, 1)), np.ones(2)),
+        (np.full((7, 7), np.nan), np.ones(7)),  # NaN
+        (np.eye(7), np.full(7, np.nan)),
+        (np.eye(7), ["a"] * 7),
+    ],
+)
+@pytest.mark.parametrize("peer", ["pink", "mink"])
+def test_a_malformed_limit_is_named(res, peer, pink_case, mink_case):
+    """Before issue 26, a wrong number of entries raised numpy's / Python's own
+    ValueError / TypeError and a None beside rows was dropped silently."""
+    adapter, c = (cpink, pink_case) if peer == "pink" else (cmink, mink_case)
+    limits = [_Rows((np.eye(7), np.ones(7))), _Rows(res)]
+    with pytest.raises(InputError) as info:
+        adapter.solve_ik(c.conf, [c.frame, c.posture], 0.01, limits=limits)
+    assert info.value.argument.startswith("limits[1]"), str(info.value)
+    assert "_Rows" in str(info.value)
+    # (None, None) and None: no inequality, as in the peers
+    for nothing in (None, (None, None)):
+        assert adapter.convert_limit(_Rows(nothing), c.conf, 0.01) is None
+
+
+@pytest.mark.parametrize(
+    ("attribute", "value"),
+    [
+        ("cost", "2"),
+        ("cost", b"2"),
+        ("cost", True),
+        ("cost", -1.0),
+        ("cost", np.nan),
+        ("cost", np.inf),
+        ("cost", [1.0, 2.0]),
+        ("cost", np.ones((7, 7))),
+        ("cost", [1.0] * 6 + [-1.0]),
+        ("cost", object()),
+        ("gain", -0.5),
+        ("gain", 1.5),
+        ("gain", "1"),
+        ("gain", np.nan),
+        ("lm_damping", -1.0),
+        ("lm_damping", np.inf),
+        ("lm_damping", np.nan),
+        ("lm_damping", "0.1"),
+        ("lm_damping", None),
+    ],
+)
+@pytest.mark.parametrize("peer", ["pink", "mink"])
+def test_a_task_attribute_out_of_range_is_named(attribute, value, peer, robots):
+    """``cost="2"`` was read as 2, a negative cost or ``lm_damping=-1`` solved another
+    problem (the LM term dropped) without a word: each is refused, naming the task's
+    attribute and what was expected."""
+    robot = robots["pa10"]
+    if peer == "pink":
+        conf = pink.Configuration(robot.pin_model, robot.pin_model.createData(), robot.neutral())
+        posture = pink.tasks.PostureTask(cost=1.0)
+        adapter = cpink
+    else:
+        conf = mink.Configuration(robot.mj_model, robot.neutral())
+        posture = mink.PostureTask(robot.mj_model, cost=1.0)
+        adapter = cmink
+    posture.set_target(robot.neutral() + 0.1)
+    setattr(posture, attribute, value)
+    e = _raises(f"tasks[0].{attribute}", adapter.solve_ik, conf, [posture], 0.01)
+    assert {"cost": ">= 0", "gain": "[0, 1]", "lm_damping": ">= 0"}[attribute] in e.expected
+    # the same task in a list of levels is named there
+    _raises(f"tasks[0][0].{attribute}", adapter.build_stack, conf, [[posture]], 0.01)

@@ -77,6 +77,7 @@ rank, as a damped least squares is): lower levels then move only ``wqp``'s answe
 from __future__ import annotations
 
 import importlib
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from types import ModuleType
@@ -84,11 +85,26 @@ from typing import Any, cast
 
 import numpy as np
 
-from contopt._validate import FloatArray, as_float_array, as_matrix, as_positive, as_vector
-from contopt.exceptions import ContoptError, InputError, MissingDependency
+from contopt._validate import (
+    FloatArray,
+    as_flag,
+    as_float_array,
+    as_matrix,
+    as_positive,
+    as_vector,
+)
+from contopt.exceptions import (
+    ContoptError,
+    InertLevelWarning,
+    InputError,
+    MissingDependency,
+    SolverNotAvailable,
+)
 from contopt.interface import StackSolver
 from contopt.solution import Solution
-from contopt.solvers import make_solver
+from contopt.solvers import available_solvers, make_solver, missing_solvers
+from contopt.solvers import backends as qp_backends
+from contopt.solvers.wqp import WqpSolver
 from contopt.stack import Inequality, StackEntry, Task, VelocityLimit
 
 #: The extra of contopt that installs the peers.
@@ -99,6 +115,9 @@ PEERS = ("pink", "mink")
 
 #: Default width of a limit row's activation band, in the units of its ``h``.
 LIMIT_BAND = 0.05
+
+#: Per level, ``(label, task)`` of each of its tasks (:func:`split_levels`).
+Levels = list[list[tuple[str, Any]]]
 
 
 @dataclass(frozen=True)
@@ -115,11 +134,15 @@ class Peer:
     default_limits : callable
         ``(module, configuration) -> list`` of the limits the peer applies when its
         ``limits`` argument is ``None``.
+    unsupported : dict of str to str
+        The peer's ``solve_ik`` arguments that are not taken over, each with what to use
+        instead (said in the error, :func:`check_unsupported`).
     """
 
     name: str
     objective_methods: tuple[str, ...]
     default_limits: Callable[[ModuleType, Any], list[Any]]
+    unsupported: dict[str, str]
 
     def load(self) -> ModuleType:
         """The peer's module, imported now (:class:`MissingDependency` without it)."""
@@ -159,45 +182,55 @@ def check_configuration(peer: Peer, module: ModuleType, configuration: Any) -> i
     return int(configuration.model.nv)
 
 
-def split_levels(peer: Peer, levels: Any) -> list[list[tuple[str, Any]]]:
-    """The caller's levels, each as a list of its tasks.
+def split_levels(peer: Peer, tasks: Any) -> tuple[Levels, bool]:
+    """The caller's tasks: the peer's one weighted level, or levels in strict priority.
 
     Parameters
     ----------
     peer : Peer
-    levels : list
-        Levels, highest priority first; each a task or a non-empty list of tasks.
+    tasks : list
+        The peer's flat list of tasks, ``[t_1, t_2, ...]`` (one level: the peer's
+        problem), or a list of levels, ``[[t_1], [t_2, t_3], ...]`` (strict priorities,
+        highest first; each level a non-empty list or tuple of the tasks it holds).
 
     Returns
     -------
-    list of list of (str, object)
-        Per level, ``(label, task)`` with the label naming the task in ``levels``
-        (``"levels[1][0]"``, or ``"levels[1]"`` for a level given as a bare task).
+    levels : list of list of (str, object)
+        Per level, ``(label, task)``, the label naming the task in ``tasks``
+        (``"tasks[1]"`` in a flat list, ``"tasks[1][0]"`` in a list of levels).
+    prioritised : bool
+        Whether ``tasks`` is a list of levels.
 
     Raises
     ------
     InputError
-        ``levels`` is not a non-empty list, or one of its levels is empty.
+        ``tasks`` is not a non-empty list, mixes tasks and lists, or has an empty level.
     """
     expected = (
-        f"a non-empty list of levels (highest priority first), each a {peer.name} task "
-        f"or a non-empty list of {peer.name} tasks"
+        f"{peer.name}'s flat list of tasks (one weighted level: {peer.name}'s problem) or a "
+        f"list of levels, each a non-empty list of {peer.name} tasks (strict priorities, "
+        "highest first)"
     )
-    if not isinstance(levels, list | tuple):
-        raise InputError("levels", expected, type(levels).__name__)
-    if len(levels) == 0:
-        raise InputError("levels", expected, "an empty list")
+    if not isinstance(tasks, list | tuple):
+        raise InputError("tasks", expected, type(tasks).__name__)
+    if len(tasks) == 0:
+        raise InputError("tasks", expected, "an empty list")
+    nested = [isinstance(t, list | tuple) for t in tasks]
+    if not any(nested):
+        return [[(f"tasks[{i}]", t) for i, t in enumerate(tasks)]], False
+    if not all(nested):
+        i, j = nested.index(True), nested.index(False)
+        raise InputError(
+            "tasks",
+            expected + " (a list mixing tasks and lists is refused: say which is meant)",
+            f"tasks[{i}] a {type(tasks[i]).__name__}, tasks[{j}] a {type(tasks[j]).__name__}",
+        )
     out = []
-    for k, level in enumerate(levels):
-        if isinstance(level, list | tuple):
-            if len(level) == 0:
-                raise InputError(
-                    f"levels[{k}]", f"a {peer.name} task or a non-empty list of them", "[]"
-                )
-            out.append([(f"levels[{k}][{j}]", t) for j, t in enumerate(level)])
-        else:
-            out.append([(f"levels[{k}]", level)])
-    return out
+    for k, level in enumerate(tasks):
+        if len(level) == 0:
+            raise InputError(f"tasks[{k}]", f"a level: a non-empty list of {peer.name} tasks", "[]")
+        out.append([(f"tasks[{k}][{j}]", t) for j, t in enumerate(level)])
+    return out, True
 
 
 def _check_task(peer: Peer, task: Any, where: str) -> None:
@@ -229,18 +262,24 @@ def _check_task(peer: Peer, task: Any, where: str) -> None:
 
 
 def _cost(task: Any, m: int, where: str) -> FloatArray:
-    """The diagonal of the task's weight matrix: ``cost`` (None: ones; a scalar or one
-    entry for every row; else one per row of the error)."""
+    """The diagonal of the task's weight matrix :math:`W`: ``cost`` None (ones), a number
+    (on every row) or one number per row of the error, each finite and >= 0."""
     cost = task.cost
     if cost is None:
         return np.ones(m)
-    try:
-        c = np.asarray(cost, dtype=float)
-        w = np.array(np.broadcast_to(c, (m,)) if c.ndim <= 1 else c, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{where}.cost", f"None, a number or {m} numbers", repr(cost)) from exc
-    if w.shape != (m,) or not np.isfinite(w).all():
-        raise InputError(f"{where}.cost", f"None, a number or {m} finite numbers", repr(cost))
+    name = f"{where}.cost"
+    expected = f"None, a number >= 0 or {m} numbers >= 0 (one per row of the error)"
+    if isinstance(cost, str | bytes | bool | np.bool_):
+        raise InputError(name, expected, f"{type(cost).__name__} {cost!r}")
+    c = as_float_array(cost, name, expected)  # a string or an object array refused
+    kind = np.asarray(cost).dtype
+    if kind == np.bool_ or c.ndim > 1:
+        raise InputError(name, expected, f"an array of shape {c.shape} and dtype {kind}")
+    if c.ndim == 1 and c.shape != (m,):
+        raise InputError(name, expected, f"{c.size} numbers")
+    w = np.array(np.broadcast_to(c, (m,)), dtype=float)
+    if not np.isfinite(w).all() or (w < 0.0).any():
+        raise InputError(name, expected, repr(cost))
     return w
 
 
@@ -274,10 +313,22 @@ def convert_task(
     ------
     InputError
         A task of the other peer, without what is needed, redefining the QP objective,
-        whose methods fail on the configuration or return arrays of the wrong shape.
+        whose methods fail on the configuration or return arrays of the wrong shape, or
+        whose ``cost`` (None, numbers >= 0), ``gain`` (in [0, 1]) or ``lm_damping``
+        (>= 0) is out of range (the ranges of the peers' own constructors).
     """
+    return convert_task_parts(peer, module, task, configuration, dt, where)[0]
+
+
+def convert_task_parts(
+    peer: Peer, module: ModuleType, task: Any, configuration: Any, dt: float, where: str
+) -> tuple[list[Task], float]:
+    r""":func:`convert_task`, with the task's Levenberg-Marquardt weight
+    :math:`\mu = \text{lm\_damping}\,\|W\alpha e\|^2` (0 for a task of no row)."""
     _check_task(peer, task, where)
     nv = int(configuration.model.nv)
+    gain = _number(task.gain, f"{where}.gain", 0.0, 1.0)
+    lm = _number(task.lm_damping, f"{where}.lm_damping", 0.0)
     try:
         e = task.compute_error(configuration)
         J = task.compute_jacobian(configuration)
@@ -292,7 +343,7 @@ def convert_task(
     e = as_vector(e, f"{where}.compute_error(configuration)")
     m = e.size
     if m == 0:
-        return []
+        return [], 0.0
     J = as_matrix(J, f"{where}.compute_jacobian(configuration)")
     if J.shape != (m, nv):
         raise InputError(
@@ -300,8 +351,6 @@ def convert_task(
             f"shape ({m}, {nv}) (error rows, configuration.model.nv)",
             f"shape {J.shape}",
         )
-    gain = _number(task.gain, f"{where}.gain")
-    lm = _number(task.lm_damping, f"{where}.lm_damping")
     w = _cost(task, m, where)
     r = w * (-gain * e)  # the peer's weighted error (a displacement)
     name = f"{where} {type(task).__name__}"
@@ -309,18 +358,24 @@ def convert_task(
     mu = lm * float(r @ r)
     if mu > 0.0:
         out.append(Task(np.sqrt(mu) * np.eye(nv), np.zeros(nv), name=f"{name} LM damping"))
-    return out
+    return out, mu
 
 
-def _number(x: Any, name: str) -> float:
+def _number(x: Any, name: str, low: float, high: float = np.inf) -> float:
+    """A finite real number in ``[low, high]`` (a string, a bool, NaN refused)."""
+    expected = (
+        f"a finite number in [{low:g}, {high:g}]"
+        if high < np.inf
+        else f"a finite number >= {low:g}"
+    )
     if isinstance(x, str | bytes | bool | np.bool_):
-        raise InputError(name, "a real number", repr(x))
+        raise InputError(name, expected, f"{type(x).__name__} {x!r}")
     try:
         v = float(x)
     except (TypeError, ValueError) as exc:
-        raise InputError(name, "a real number", type(x).__name__) from exc
-    if not np.isfinite(v):
-        raise InputError(name, "a finite number", repr(v))
+        raise InputError(name, expected, type(x).__name__) from exc
+    if not (np.isfinite(v) and low <= v <= high):
+        raise InputError(name, expected, repr(v))
     return v
 
 
@@ -424,28 +479,41 @@ def convert_limit(
             f"a {peer.name} limit whose compute_qp_inequalities accepts the configuration",
             f"{type(exc).__name__}: {exc}",
         ) from exc
-    if res is None or getattr(res, "inactive", False):
+    cls = type(limit).__name__
+    expected = (
+        f"compute_qp_inequalities(configuration, dt) of {cls} to return None or a pair "
+        f"(G, h) of the rows G dq <= h (G of shape (p, {configuration.model.nv}), h of "
+        "shape (p,))"
+    )
+    if res is None:
         return None
+    if not isinstance(res, tuple | list) or len(res) != 2:
+        size = f" of {len(res)} entries" if isinstance(res, tuple | list) else ""
+        raise InputError(where, expected, f"a {type(res).__name__}{size}")
     G, h = res
-    if G is None or h is None:
+    if G is None and h is None:  # pink's and mink's "no inequality" (mink: inactive)
         return None
+    if G is None or h is None:
+        raise InputError(where, expected, f"{'G' if G is None else 'h'} None, the other not")
     nv = int(configuration.model.nv)
-    G = as_matrix(G, f"{where}: G of compute_qp_inequalities").copy()
+    G = as_matrix(G, f"{where}: G of {cls}.compute_qp_inequalities").copy()
     if G.shape[0] == 0:
         return None
     if G.shape[1] != nv:
-        raise InputError(f"{where}: G of compute_qp_inequalities", f"{nv} columns", str(G.shape))
-    h = np.array(as_float_array(h, f"{where}: h of compute_qp_inequalities"), dtype=float)
+        raise InputError(
+            f"{where}: G of {cls}.compute_qp_inequalities", f"{nv} columns", str(G.shape)
+        )
+    h = np.array(as_float_array(h, f"{where}: h of {cls}.compute_qp_inequalities"), dtype=float)
     if h.shape != (G.shape[0],):
         raise InputError(
-            f"{where}: h of compute_qp_inequalities", f"{G.shape[0]} entries", str(h.shape)
+            f"{where}: h of {cls}.compute_qp_inequalities", f"{G.shape[0]} entries", str(h.shape)
         )
     keep = h != np.inf  # a row bounded by +inf bounds nothing
     if not keep.all():
         G, h = G[keep], h[keep]
         if G.shape[0] == 0:
             return None
-    h = as_vector(h, f"{where}: h of compute_qp_inequalities (but +inf)")
+    h = as_vector(h, f"{where}: h of {cls}.compute_qp_inequalities (but +inf)")
     A, lo, up = limit_rows(G, h)
     if (lo > up).any():
         i = int(np.flatnonzero(lo > up)[0])
@@ -463,32 +531,95 @@ def convert_limit(
     )
 
 
-def build_stack(
-    peer: Peer,
-    configuration: Any,
-    levels: Any,
-    dt: float,
-    limits: Sequence[Any] | None,
-    limit_band: float,
-) -> list[list[StackEntry]]:
-    """The contopt stack of the peer's problem (see the package docstring).
+def check_unsupported(peer: Peer, given: dict[str, Any]) -> None:
+    """Refuse, by name, the peer's arguments that the adapter does not take over.
 
     Parameters
     ----------
     peer : Peer
-    configuration, levels, dt, limits, limit_band
+    given : dict
+        ``{argument: value}`` of the peer's arguments in :attr:`Peer.unsupported`
+        (pink's ``barriers`` and ``constraints``, mink's ``constraints``).
+
+    Raises
+    ------
+    InputError
+        One of them is neither None nor an empty list: its message names the argument,
+        says it is not supported and what to use instead.
+    """
+    for argument, value in given.items():
+        if value is None or (isinstance(value, list | tuple) and len(value) == 0):
+            continue
+        if isinstance(value, list | tuple):
+            kinds = sorted({type(v).__name__ for v in value})
+            got = f"a {type(value).__name__} of {len(value)} ({', '.join(kinds)})"
+        else:
+            got = type(value).__name__
+        raise InputError(
+            argument,
+            f"None: {peer.name}'s {argument}= is not supported by contopt.interop.{peer.name}; "
+            + peer.unsupported[argument],
+            got,
+        )
+
+
+@dataclass(frozen=True)
+class Built:
+    """A stack built from the peer's tasks and limits, with what :func:`solve` checks.
+
+    Attributes
+    ----------
+    stack : list of list of Task / Inequality
+        The limits' level (when a limit has a row), then one level per caller's level.
+    levels : list of list of (str, object)
+        The caller's levels (:func:`split_levels`).
+    prioritised : bool
+        Whether the caller gave a list of levels.
+    damping : list of list of (str, float)
+        Per caller's level, ``(label, μ)`` of each task with a Levenberg-Marquardt
+        weight μ > 0.
+    rows : list of ndarray
+        Per caller's level, its weighted task rows :math:`[W_iJ_i]` stacked (LM terms
+        left out).
+    """
+
+    stack: list[list[StackEntry]]
+    levels: Levels
+    prioritised: bool
+    damping: list[list[tuple[str, float]]]
+    rows: list[FloatArray]
+
+
+def assemble(
+    peer: Peer,
+    configuration: Any,
+    tasks: Any,
+    dt: float,
+    limits: Sequence[Any] | None,
+    limit_band: float,
+    unsupported: dict[str, Any],
+) -> Built:
+    """The contopt stack of the peer's problem (see the package docstring), with the
+    levels as the caller gave them and each level's LM weights.
+
+    Parameters
+    ----------
+    peer : Peer
+    configuration, tasks, dt, limits, limit_band
         As in :func:`contopt.interop.pink.build_stack`.
+    unsupported : dict
+        The peer's arguments that are not taken over (:func:`check_unsupported`).
 
     Returns
     -------
-    list of list of Task / Inequality
-        The limits' level (when a limit has a row), then the caller's levels.
+    Built
     """
     module = peer.load()
-    check_configuration(peer, module, configuration)
+    nv = check_configuration(peer, module, configuration)
+    check_unsupported(peer, unsupported)
     dt = as_positive(dt, "dt")
     band = as_positive(limit_band, "limit_band")
-    groups = split_levels(peer, levels)
+    levels, prioritised = split_levels(peer, tasks)
     suffix = ""
     if limits is None:
         limits = peer.default_limits(module, configuration)
@@ -508,28 +639,88 @@ def build_stack(
     ]
     if top:
         stack.append(list(top))
-    for k, group in enumerate(groups):
-        tasks: list[StackEntry] = []
+    damping: list[list[tuple[str, float]]] = []
+    rows: list[FloatArray] = []
+    for k, group in enumerate(levels):
+        entries: list[StackEntry] = []
+        damped: list[tuple[str, float]] = []
+        main: list[FloatArray] = []
         for where, task in group:
-            tasks.extend(convert_task(peer, module, task, configuration, dt, where))
-        if not tasks:
-            raise InputError(f"levels[{k}]", "a level with at least one task row", "0 rows")
-        stack.append(tasks)
-    return stack
+            converted, mu = convert_task_parts(peer, module, task, configuration, dt, where)
+            entries.extend(converted)
+            if converted:
+                main.append(converted[0].J)
+            if mu > 0.0:
+                damped.append((where, mu))
+        if not entries:
+            label = f"tasks[{k}]" if prioritised else "tasks"
+            raise InputError(label, "a level with at least one task row", "0 rows")
+        stack.append(entries)
+        damping.append(damped)
+        rows.append(np.vstack(main) if main else np.zeros((0, nv)))
+    return Built(stack, levels, prioritised, damping, rows)
 
 
-def solver_of(solver: Any, options: dict[str, Any]) -> StackSolver:
+def build_stack(
+    peer: Peer,
+    configuration: Any,
+    tasks: Any,
+    dt: float,
+    limits: Sequence[Any] | None,
+    limit_band: float,
+    unsupported: dict[str, Any],
+) -> list[list[StackEntry]]:
+    """The contopt stack of the peer's problem (see the package docstring).
+
+    Parameters
+    ----------
+    peer : Peer
+    configuration, tasks, dt, limits, limit_band
+        As in :func:`contopt.interop.pink.build_stack`.
+    unsupported : dict
+        The peer's arguments that are not taken over (:func:`check_unsupported`).
+
+    Returns
+    -------
+    list of list of Task / Inequality
+        The limits' level (when a limit has a row), then the caller's level(s).
+    """
+    return assemble(peer, configuration, tasks, dt, limits, limit_band, unsupported).stack
+
+
+def _backend_names() -> list[str]:
+    """The QP backends contopt declares (qpsolvers' names of the same solvers)."""
+    return [spec.name for spec in qp_backends.specs()]
+
+
+def solver_of(peer: Peer, solver: Any, options: dict[str, Any], prioritised: bool) -> StackSolver:
     """A contopt solver.
 
     Parameters
     ----------
+    peer : Peer
     solver : str or StackSolver
-        A registered name, built with ``options``, or a built solver (no ``options``).
+        A registered name, built with ``options``; the peer's name of a QP backend
+        (qpsolvers', e.g. ``"daqp"``), read as ``"wqp-<name>"`` (the peer's problem) for
+        a flat list of tasks; or a built solver (no ``options``).
     options : dict
+    prioritised : bool
+        Whether the tasks are a list of levels (then a backend's bare name is refused:
+        ``hqp-`` or ``wqp-`` must be said).
 
     Returns
     -------
     StackSolver
+
+    Raises
+    ------
+    InputError
+        A solver that is neither a string nor a ``StackSolver``; options beside a built
+        solver.
+    SolverNotAvailable
+        A name that is neither a contopt solver nor one of contopt's QP backends, or a
+        backend's bare name with a list of levels (the message suggests the contopt
+        names); a solver whose package is not installed.
     """
     if isinstance(solver, StackSolver):
         if options:
@@ -545,37 +736,115 @@ def solver_of(solver: Any, options: dict[str, Any]) -> StackSolver:
             "a solver name (contopt.available_solvers()) or a built StackSolver",
             type(solver).__name__,
         )
-    return make_solver(solver, **options)
+    known = set(available_solvers()) | set(missing_solvers())
+    if solver in known:
+        return make_solver(solver, **options)
+    weighted = f"wqp-{solver}"
+    if solver in _backend_names() and weighted in known:
+        if not prioritised:
+            return make_solver(weighted, **options)
+        strict = f"'hqp-{solver}' (strict priorities) or " if f"hqp-{solver}" in known else ""
+        raise SolverNotAvailable(
+            f"solver {solver!r}: {peer.name}'s name of a QP backend means {peer.name}'s "
+            f"problem, one weighted level; with tasks as a list of levels, name the law: "
+            f"{strict}'{weighted}' (levels weighted by level_ratio)"
+        )
+    here = sorted({n.split("-", 1)[1] for n in known if n.startswith("wqp-")})
+    raise SolverNotAvailable(
+        f"solver {solver!r} is neither a contopt solver nor one of its QP backends; "
+        f"{peer.name}'s solver names are qpsolvers' backends, of which contopt has "
+        f"{', '.join(here)} (as {peer.name}'s problem: 'wqp-<backend>'; in strict "
+        f"priority: 'hqp-<backend>'); its other laws: 'continuous', 'pinv'"
+    )
+
+
+def _strict(law: StackSolver) -> bool:
+    """Whether the law solves the levels in strict priority (every law but ``wqp-*``)."""
+    return not isinstance(law, WqpSolver)
+
+
+def warn_inert_levels(built: Built, law: StackSolver, nv: int, stacklevel: int) -> None:
+    r"""Warn when a Levenberg-Marquardt term leaves no freedom to the levels below it.
+
+    Under a strict-priority law, level :math:`k` is solved in the null space of the
+    levels above; a task's term :math:`\mu\|v\|^2` (``Task(sqrt(μ) I, 0)``) makes its
+    level full rank, so every level below it is solved over :math:`\{0\}` and cannot
+    move the answer. That is the LM term's doing (not the tasks' own rows) when the
+    weighted rows :math:`[W_iJ_i]` of the levels down to :math:`k` have a rank below
+    ``nv``: then :class:`~contopt.exceptions.InertLevelWarning` names the first such task.
+
+    Parameters
+    ----------
+    built : Built
+    law : StackSolver
+    nv : int
+        Dimension of the configuration's tangent space.
+    stacklevel : int
+        As :func:`warnings.warn`'s, counted from the caller of this function.
+    """
+    if not (built.prioritised and _strict(law)) or len(built.stack) == 0:
+        return
+    above: list[FloatArray] = []
+    for k, (damped, rows) in enumerate(zip(built.damping[:-1], built.rows[:-1], strict=True)):
+        above.append(rows)
+        if not damped:
+            continue
+        rank = int(np.linalg.matrix_rank(np.vstack(above)))
+        if rank >= nv:
+            return  # the tasks' own rows leave the levels below no freedom: not the LM's doing
+        where, mu = damped[0]
+        warnings.warn(
+            InertLevelWarning(
+                f"{where}: its lm_damping (mu = {mu:.3g}) makes level {k} full rank (its "
+                f"rows and those above have rank {rank} < {nv} without it): under "
+                f"{law.name!r}, strict priorities, the levels below it (tasks[{k + 1}:]) "
+                "cannot move the answer; set lm_damping=0 on the tasks of a level with "
+                "levels below, put the task in the last level, or solve with 'wqp-*'",
+                argument=f"{where}.lm_damping",
+                level=k,
+            ),
+            stacklevel=stacklevel + 1,
+        )
+        return
 
 
 def solve(
     peer: Peer,
     configuration: Any,
-    levels: Any,
+    tasks: Any,
     dt: float,
     solver: Any,
     limits: Sequence[Any] | None,
     limit_band: float,
     safety_break: bool,
     options: dict[str, Any],
+    unsupported: dict[str, Any],
+    stacklevel: int = 1,
 ) -> Solution:
     """Check the configuration as the peer does, build the stack and solve it.
 
     Parameters
     ----------
     peer : Peer
-    configuration, levels, dt, solver, limits, limit_band, safety_break
+    configuration, tasks, dt, solver, limits, limit_band, safety_break
         As in :func:`contopt.interop.pink.solve`.
     options : dict
         The solver's options, when it is given by name.
+    unsupported : dict
+        The peer's arguments that are not taken over (:func:`check_unsupported`).
+    stacklevel : int
+        Frames between the user's call and this function, for the warnings.
 
     Returns
     -------
     Solution
     """
     module = peer.load()
-    check_configuration(peer, module, configuration)
-    law = solver_of(solver, options)
+    nv = check_configuration(peer, module, configuration)
+    check_unsupported(peer, unsupported)
+    safety_break = as_flag(safety_break, "safety_break")
+    _, prioritised = split_levels(peer, tasks)
+    law = solver_of(peer, solver, options, prioritised)
     if safety_break:
         try:
             configuration.check_limits(safety_break=True)
@@ -585,5 +854,6 @@ def solve(
                 "a configuration within its joint limits (or safety_break=False)",
                 str(exc),
             ) from exc
-    stack = build_stack(peer, configuration, levels, dt, limits, limit_band)
-    return law.solve_velocity(cast(list[StackEntry], stack))  # a list per level: accepted
+    built = assemble(peer, configuration, tasks, dt, limits, limit_band, unsupported)
+    warn_inert_levels(built, law, nv, stacklevel + 1)
+    return law.solve_velocity(cast(list[StackEntry], built.stack))  # a list per level: accepted

@@ -75,16 +75,21 @@ PEER = _shared.Peer(
     name="mink",
     objective_methods=("compute_qp_objective", "compute_qp_residual"),
     default_limits=_default_limits,
+    unsupported={
+        "constraints": "put each such task in the top level of a list of levels solved with "
+        "an hqp-* law: tasks=[[task], [t_1, t_2]], solver='hqp-daqp'",
+    },
 )
 
 
 def build_stack(
     configuration: Any,
-    levels: Sequence[Any],
+    tasks: Sequence[Any],
     dt: float,
     *,
     limits: Sequence[Any] | None = None,
     limit_band: float = LIMIT_BAND,
+    constraints: Sequence[Any] | None = None,
 ) -> list[list[StackEntry]]:
     """The contopt stack of mink's tasks and limits at the configuration.
 
@@ -92,38 +97,51 @@ def build_stack(
     ----------
     configuration : mink.Configuration
         The robot's configuration (``update()`` called after a change of ``q``, as mink needs).
-    levels : list
-        Priority levels, highest first; each a mink task or a non-empty list of mink
-        tasks (one level). Every task needs ``compute_error(configuration)``,
-        ``compute_jacobian(configuration)``, ``cost``, ``gain`` and ``lm_damping``.
+    tasks : list
+        mink's flat list of tasks, ``[t_1, t_2, ...]``: one level, mink's problem (one
+        weighted least squares); or a list of levels, ``[[t_1], [t_2, t_3], ...]``:
+        strict priorities, highest first, each level a non-empty list of the tasks it
+        holds. A list mixing tasks and lists is refused. Every task needs
+        ``compute_error(configuration)``, ``compute_jacobian(configuration)``, ``cost``
+        (None, a number or one per row, each >= 0), ``gain`` (in [0, 1]) and
+        ``lm_damping`` (>= 0).
     dt : float
         Integration time step [s] (> 0): the displacement is ``v * dt``.
     limits : list of mink limits, optional
-        Each with ``compute_qp_inequalities(configuration, dt)``; ``None`` (default):
-        mink's default (``[ConfigurationLimit(configuration.model)]``);
-        ``[]``: none.
+        Each with ``compute_qp_inequalities(configuration, dt)`` returning None or a
+        pair ``(G, h)``; ``None`` (default): mink's default
+        (``[ConfigurationLimit(configuration.model)]``); ``[]``: none.
     limit_band : float
         Width of a limit row's activation band, in the units of its ``h`` (a
         displacement), clipped at half of the row's range; used by ``continuous`` and
         ``pinv`` only.
+    constraints : None
+        mink's argument of that name is not supported: anything but None or ``[]``
+        raises an :class:`~contopt.exceptions.InputError` naming the argument, saying
+        "not supported" and what to use instead (a constraint as the top level of an
+        ``hqp-*`` hierarchy).
 
     Returns
     -------
     list of list of Task / Inequality
         The levels of the stack: the limits' inequalities (one level, absent when no
-        limit has a row), then one level per entry of ``levels``, each holding
-        :func:`convert_task` of its tasks.
+        limit has a row), then the one level of a flat ``tasks`` or one level per
+        entry of a list of levels, each holding :func:`convert_task` of its tasks.
 
     Raises
     ------
     InputError
-        ``configuration`` is not a ``mink.Configuration``, ``levels`` is not a
-        non-empty list of non-empty levels, a task or limit lacks what is needed or
-        refuses the configuration, ``dt`` or ``limit_band`` is not > 0.
+        ``configuration`` is not a ``mink.Configuration``; ``tasks`` is neither a
+        non-empty flat list nor a list of non-empty levels; a task or limit lacks what
+        is needed, has a cost, gain or LM damping out of range, refuses the
+        configuration or returns malformed rows; ``dt`` or ``limit_band`` is not > 0;
+        ``constraints`` given (not supported).
     MissingDependency
         mink is not installed.
     """
-    return _shared.build_stack(PEER, configuration, levels, dt, limits, limit_band)
+    return _shared.build_stack(
+        PEER, configuration, tasks, dt, limits, limit_band, {"constraints": constraints}
+    )
 
 
 def convert_task(task: Any, configuration: Any, dt: float) -> list[Task]:
@@ -200,25 +218,30 @@ def convert_limit(
 
 def solve(
     configuration: Any,
-    levels: Sequence[Any],
+    tasks: Sequence[Any],
     dt: float,
     solver: Any = "wqp-daqp",
     *,
     limits: Sequence[Any] | None = None,
     limit_band: float = LIMIT_BAND,
     safety_break: bool = False,
+    constraints: Sequence[Any] | None = None,
     **options: Any,
 ) -> Solution:
-    """Solve mink's tasks in priority levels with a contopt solver.
+    """Solve mink's tasks (one weighted level, or levels in strict priority) with a
+    contopt solver.
 
     Parameters
     ----------
-    configuration, levels, dt, limits, limit_band
+    configuration, tasks, dt, limits, limit_band, constraints
         As in :func:`build_stack`.
     solver : str or StackSolver
         A solver name (``contopt.available_solvers()``: ``continuous``, ``pinv``,
         ``hqp-*``, ``wqp-*``), built with ``options`` at each call, or a solver built
-        once with :func:`contopt.make_solver` (for a control loop).
+        once with :func:`contopt.make_solver` (for a control loop). mink's own names
+        (qpsolvers' backends: ``"daqp"``, ``"quadprog"``, ``"proxqp"``, ...) are read as
+        ``"wqp-<name>"`` (mink's problem) with a flat list of tasks, and refused with a
+        list of levels (the message names ``hqp-<name>`` and ``wqp-<name>``).
     safety_break : bool
         As mink's (default False): when True, refuse a configuration outside its joint
         limits (``configuration.check_limits``).
@@ -232,62 +255,94 @@ def solve(
         contopt's solution: ``dq`` is the velocity :math:`v` (the displacement is
         ``v * dt``), with the solver's activations and info.
 
+    Warns
+    -----
+    InertLevelWarning
+        ``tasks`` a list of levels, a strict-priority law (``hqp-*``, ``continuous``,
+        ``pinv``) and a task with ``lm_damping > 0`` in a level above others whose LM
+        term takes the remaining freedom away: the levels below cannot move the answer
+        (:func:`contopt.interop.warn_inert_levels`).
+
     Raises
     ------
     InputError
         As :func:`build_stack`; a configuration outside its limits with
         ``safety_break``; options beside a built solver.
     SolverNotAvailable
-        The solver named is not installed.
+        The solver named is not installed, or is neither a contopt name nor one of
+        contopt's QP backends (the message suggests the contopt names).
     InfeasibleProblem, SolverError
         As the solver raises them.
     MissingDependency
         mink is not installed.
     """
     return _shared.solve(
-        PEER, configuration, levels, dt, solver, limits, limit_band, safety_break, options
+        PEER,
+        configuration,
+        tasks,
+        dt,
+        solver,
+        limits,
+        limit_band,
+        safety_break,
+        options,
+        {"constraints": constraints},
+        stacklevel=2,
     )
 
 
 def solve_ik(
     configuration: Any,
-    levels: Sequence[Any],
+    tasks: Sequence[Any],
     dt: float,
     solver: Any = "wqp-daqp",
     *,
     limits: Sequence[Any] | None = None,
     limit_band: float = LIMIT_BAND,
     safety_break: bool = False,
+    constraints: Sequence[Any] | None = None,
     **options: Any,
 ) -> FloatArray:
     """The velocity of :func:`solve`, as ``mink.solve_ik`` returns it.
 
     Parameters
     ----------
-    configuration, levels, dt, solver, limits, limit_band, safety_break, **options
+    configuration, tasks, dt, solver, limits, limit_band, safety_break
         As in :func:`solve`. mink's call ``mink.solve_ik(configuration, tasks, dt,
-        solver="daqp", damping=d)`` is ``solve_ik(configuration, [tasks], dt,
-        "wqp-daqp", damping=d)`` here (one level).
+        solver="daqp", damping=d)`` is the same call here, ``solve_ik(configuration,
+        tasks, dt, solver="daqp", damping=d)`` (``"daqp"`` read as ``"wqp-daqp"``: the
+        same flat list is one level, mink's problem); ``solve_ik(configuration,
+        [[t_1], [t_2]], dt, "hqp-daqp")`` puts ``t_1`` strictly above ``t_2``.
+    constraints, **options
+        As in :func:`solve`.
 
     Returns
     -------
     ndarray, shape (nv,)
         The velocity :math:`v` in the configuration's tangent space.
 
+    Warns
+    -----
+    InertLevelWarning
+        As :func:`solve`.
+
     Raises
     ------
     InputError, SolverNotAvailable, InfeasibleProblem, SolverError, MissingDependency
         As :func:`solve`.
     """
-    dq = solve(
+    dq = _shared.solve(
+        PEER,
         configuration,
-        levels,
+        tasks,
         dt,
         solver,
-        limits=limits,
-        limit_band=limit_band,
-        safety_break=safety_break,
-        **options,
+        limits,
+        limit_band,
+        safety_break,
+        options,
+        {"constraints": constraints},
+        stacklevel=2,
     ).dq
     assert dq is not None  # a velocity-level solution has its dq
     return dq
