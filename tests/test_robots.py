@@ -243,3 +243,109 @@ def test_fig8_sequence_on_the_puma() -> None:
         "puma-resists": True,
         "puma-recovers": True,
     }, got
+
+
+# ------------------------------------------------ wrapping models already built (issue 26)
+def _erd(relative: str) -> Path:
+    if not _has_example_robot_data():
+        pytest.skip("example-robot-data is not installed")
+    from contopt.robot.catalog import _example_robot_data
+
+    return _example_robot_data(relative)
+
+
+def test_from_pinocchio_wraps_a_panda_of_example_robot_data() -> None:
+    """A pink user's ``pin.Model`` (Panda: 7 arm joints and 2 fingers), wrapped as it is:
+    the kinematics and dynamics are Pinocchio's own on that model, the caller's model is
+    not written to, and the MuJoCo half is refused by name."""
+    import pinocchio as pin
+
+    model = pin.buildModelFromUrdf(str(_erd("panda_description/urdf/panda.urdf")))
+    gravity = model.gravity.copy()
+    robot = RobotModel.from_pinocchio(model, end_effector="panda_hand_tcp")
+    assert robot.n == 9 and robot.joint_names[-1] == "panda_finger_joint2"
+    assert robot.end_effector == "panda_hand_tcp" and not robot.has_mujoco
+    np.testing.assert_array_equal(robot.q_min, model.lowerPositionLimit)
+    rng = np.random.default_rng(0)
+    data = model.createData()
+    fid = model.getFrameId("panda_hand_tcp")
+    for _ in range(5):
+        q = robot.random_configuration(rng)
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        J = pin.getFrameJacobian(model, data, fid, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        np.testing.assert_allclose(robot.frame_jacobian(q, "panda_hand_tcp"), J, 0, 1e-14)
+        M = pin.crba(model, data, q)
+        M = np.triu(M) + np.triu(M, 1).T
+        np.testing.assert_allclose(robot.mass_matrix(q), M, 0, 1e-12)
+    assert robot.pin_model is not model and model.gravity == gravity
+    with pytest.raises(InputError) as info:
+        robot.mj_frame_jacobian(robot.neutral(), "panda_hand_tcp")
+    assert info.value.argument == "mj_model" and "from_pinocchio(model, mj_model)" in str(
+        info.value
+    )
+
+
+def test_from_pinocchio_and_from_mujoco_check_the_pair() -> None:
+    """Both halves given: the same checks as for a file (a UR10 of example-robot-data and
+    the bundled PA-10), and the result equals the file's robot."""
+    import mujoco
+    import pinocchio as pin
+
+    pa10 = RobotModel.pa10()
+    mj = mujoco.MjModel.from_xml_path(str(pa10.path))
+    for robot in (
+        RobotModel.from_pinocchio(pin.buildModelFromMJCF(str(pa10.path)), mj),
+        RobotModel.from_mujoco(mj, pin.buildModelFromMJCF(str(pa10.path)), end_effector="ee"),
+    ):
+        assert robot.has_mujoco and robot.joint_names == pa10.joint_names
+        q = pa10.neutral() + 0.2
+        np.testing.assert_allclose(robot.frame_jacobian(q, "ee"), pa10.frame_jacobian(q, "ee"))
+        np.testing.assert_allclose(robot.gravity(q), pa10.gravity(q), 0, TOL)  # MuJoCo's g
+        np.testing.assert_allclose(
+            robot.mj_frame_jacobian(q, "ee"), robot.frame_jacobian(q, "ee"), 0, TOL
+        )
+    ur10 = RobotModel.from_urdf(_erd("ur_description/urdf/ur10_robot.urdf"))
+    wrapped = RobotModel.from_mujoco(ur10.mj_model, ur10.pin_model)
+    q = ur10.random_configuration(np.random.default_rng(1))
+    np.testing.assert_allclose(wrapped.mass_matrix(q), ur10.mass_matrix(q), 0, 1e-12)
+    # a pair that is not one robot: refused, naming the argument
+    puma = RobotModel.puma560()
+    with pytest.raises(InputError) as info:
+        RobotModel.from_mujoco(mj, puma.pin_model)
+    assert info.value.argument == "mj_model" and "same joints" in info.value.expected
+    with pytest.raises(InputError) as info:
+        RobotModel.from_pinocchio(pa10.pin_model, ur10.mj_model)
+
+
+def test_from_pinocchio_and_from_mujoco_refuse_what_they_cannot_wrap() -> None:
+    import mujoco
+    import pinocchio as pin
+
+    pa10 = RobotModel.pa10()
+    cases = [
+        (lambda: RobotModel.from_pinocchio(pa10.mj_model), "model"),
+        (lambda: RobotModel.from_pinocchio(pa10.pin_model, pa10.pin_model), "mj_model"),
+        (lambda: RobotModel.from_mujoco(pa10.pin_model, pa10.pin_model), "mj_model"),
+        (lambda: RobotModel.from_mujoco(pa10.mj_model, None), "pin_model"),
+        (lambda: RobotModel.from_pinocchio(pa10.pin_model, end_effector="nowhere"), "frame"),
+        (lambda: RobotModel.from_pinocchio(pa10.pin_model, end_effector=3), "end_effector"),
+    ]
+    # a floating base (nq = 7, nv = 6) and a model of no joint
+    floating = pin.buildModelFromUrdf(
+        str(_erd("ur_description/urdf/ur10_robot.urdf")), pin.JointModelFreeFlyer()
+    )
+    cases.append((lambda: RobotModel.from_pinocchio(floating), "pinocchio model 'ur10'"))
+    cases.append((lambda: RobotModel.from_pinocchio(pin.Model()), "pinocchio model"))
+    crossed = pin.buildModelFromMJCF(str(pa10.path))
+    crossed.lowerPositionLimit[2] = crossed.upperPositionLimit[2] + 1.0
+    cases.append((lambda: RobotModel.from_pinocchio(crossed), "pinocchio model 'pa10'"))
+    ball = mujoco.MjModel.from_xml_string(
+        "<mujoco><worldbody><body><joint type='ball'/><geom size='0.1'/></body>"
+        "</worldbody></mujoco>"
+    )
+    cases.append((lambda: RobotModel.from_mujoco(ball, pa10.pin_model), "mj_model"))
+    for f, argument in cases:
+        with pytest.raises(InputError) as info:
+            f()
+        assert info.value.argument == argument, str(info.value)

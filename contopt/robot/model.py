@@ -7,6 +7,9 @@ two engines read the same robot: the same joints in the same order, one configur
 variable per degree of freedom (``nq == nv``), the same joint limits, armatures and
 gravity, and the same placement of every named body and site at two configurations
 (this catches pin 4.1.0's MJCF loader ignoring ``pos`` / ``quat`` of the top-level body).
+:meth:`RobotModel.from_pinocchio` and :meth:`RobotModel.from_mujoco` wrap models already
+built (a pink or mink user's) with the same checks; a Pinocchio model alone makes a robot
+without its MuJoCo half (kinematics and dynamics only).
 
 Kinematic quantities come from Pinocchio and are cached per configuration: the first
 call with a new ``q`` runs ``computeJointJacobians`` and ``updateFramePlacements``
@@ -76,16 +79,23 @@ class RobotModel:
     """A fixed-base robot with revolute / prismatic joints, in Pinocchio and MuJoCo.
 
     Build it with :meth:`from_mjcf`, :meth:`from_urdf`, :meth:`pa10` or :meth:`puma560`
-    (or by name with :func:`contopt.robot.load_robot`). All methods take
-    numpy arrays and return new numpy arrays; ``n`` is the number of joints
-    (``nq == nv == n``, checked at load).
+    (or by name with :func:`contopt.robot.load_robot`), or wrap models already built
+    with :meth:`from_pinocchio` (a ``pinocchio.Model``, optionally with its
+    ``mujoco.MjModel``) and :meth:`from_mujoco` (an ``MjModel`` with its
+    ``pinocchio.Model``). All methods take numpy arrays and return new numpy arrays;
+    ``n`` is the number of joints (``nq == nv == n``, checked at load).
 
     Attributes
     ----------
-    path : Path
-        The file both engines read.
+    path : Path or None
+        The file both engines read (None for a wrapped model).
+    source : str
+        What the robot was built from, as the errors name it (``"model file ..."``,
+        ``"pinocchio model 'panda'"``, ``"mj_model"``).
     pin_model : pinocchio.Model
     mj_model : mujoco.MjModel
+        (an :class:`~contopt.exceptions.InputError` when wrapped from a Pinocchio model
+        alone: see :attr:`has_mujoco`)
     joint_names : list of str
         Joint names in configuration order (the same in both engines).
     q_min, q_max : ndarray, shape (n,)
@@ -93,22 +103,63 @@ class RobotModel:
         unlimited joint.
     """
 
-    def __init__(self, pin_model: pin.Model, mj_model: mujoco.MjModel, path: Path) -> None:
-        self.path = Path(path)
+    def __init__(
+        self,
+        pin_model: pin.Model,
+        mj_model: mujoco.MjModel | None,
+        path: Path | None,
+        *,
+        source: str | None = None,
+        end_effector: str | None = None,
+    ) -> None:
+        self.path = None if path is None else Path(path)
+        self.source = source or (f"model file {self.path}" if self.path else "the model")
         self.pin_model = pin_model
-        self.mj_model = mj_model
-        self.joint_names, self.q_min, self.q_max = _check_agreement(pin_model, mj_model, self.path)
+        self._mj = mj_model
+        if mj_model is None:
+            self.joint_names, self.q_min, self.q_max = _check_pin_model(pin_model, self.source)
+        else:
+            self.joint_names, self.q_min, self.q_max = _check_agreement(
+                pin_model, mj_model, self.source
+            )
         self.n = int(pin_model.nv)
         self._data_kin = pin_model.createData()
         self._data_dyn = pin_model.createData()
         self._data_acc = pin_model.createData()
-        self._mj_data = mujoco.MjData(mj_model)
+        self._mj_data = None if mj_model is None else mujoco.MjData(mj_model)
         self._kin_key: bytes | None = None
         self._acc_key: bytes | None = None
         self._frame_ids: dict[str, int] = {}
         self._zeros = np.zeros(self.n)
         self._lower = np.tril_indices(self.n, -1)  # where crba leaves the lower triangle
-        _check_placements(self, self.path)
+        self._end_effector = None
+        if end_effector is not None:
+            if not isinstance(end_effector, str):
+                raise InputError("end_effector", "a frame name (str)", type(end_effector).__name__)
+            self.frame_id(end_effector)  # an InputError naming the frame if it is not one
+            self._end_effector = end_effector
+        if mj_model is not None:
+            _check_placements(self, self.source)
+
+    @property
+    def mj_model(self) -> mujoco.MjModel:
+        """The MuJoCo model (:class:`~contopt.exceptions.InputError` for a robot wrapped
+        from a Pinocchio model alone: :meth:`from_pinocchio` without ``mj_model``)."""
+        if self._mj is None:
+            raise InputError(
+                "mj_model",
+                "a RobotModel with a MuJoCo model (from_mjcf, from_urdf, from_mujoco, or "
+                "from_pinocchio(model, mj_model)) for simulation, collision capsules and the "
+                "mj_* mirror",
+                f"{self.source} wrapped without one",
+            )
+        return self._mj
+
+    @property
+    def has_mujoco(self) -> bool:
+        """Whether the robot has its MuJoCo model (all but :meth:`from_pinocchio` without
+        ``mj_model``)."""
+        return self._mj is not None
 
     # ------------------------------------------------------------------ loading
     @classmethod
@@ -134,7 +185,7 @@ class RobotModel:
             raise InputError(
                 f"model file {p}", "an MJCF file MuJoCo can compile", str(exc)
             ) from exc
-        _check_mj_joints(mj_model, p)
+        _check_mj_joints(mj_model, f"model file {p}")
         try:
             pin_model = pin.buildModelFromMJCF(str(p))
         except (RuntimeError, ValueError) as exc:
@@ -163,7 +214,7 @@ class RobotModel:
             pin_model = pin.buildModelFromUrdf(str(p))
         except (RuntimeError, ValueError) as exc:
             raise InputError(f"model file {p}", "a URDF file Pinocchio can read", str(exc)) from exc
-        _check_pin_joints(pin_model, p)
+        _check_pin_joints(pin_model, f"model file {p}")
         try:
             text = p.read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError) as exc:
@@ -183,6 +234,92 @@ class RobotModel:
         return cls(pin_model, mj_model, p)
 
     @classmethod
+    def from_pinocchio(
+        cls,
+        model: pin.Model,
+        mj_model: mujoco.MjModel | None = None,
+        *,
+        end_effector: str | None = None,
+    ) -> RobotModel:
+        """Wrap a Pinocchio model already built (a pink user's ``configuration.model``).
+
+        Parameters
+        ----------
+        model : pinocchio.Model
+            A fixed-base model of one-degree-of-freedom joints (``nq == nv``: revolute
+            or prismatic, no free flyer, no continuous joint). The robot keeps a copy
+            (``pin_model``), with its own ``pinocchio.Data``: the caller's model and data
+            are never written to.
+        mj_model : mujoco.MjModel, optional
+            The same robot in MuJoCo, checked as for a file (the same joints in the same
+            order, limits, armatures, and the placement of every body and site of the
+            same name); its gravity is then the copy's. Without it the robot has no
+            MuJoCo half: kinematics and dynamics work, simulation, ``collision_capsules``
+            and the ``mj_*`` mirror raise an :class:`~contopt.exceptions.InputError`.
+        end_effector : str, optional
+            The frame :attr:`end_effector` names (checked to be a frame of the model);
+            default: as for a file.
+
+        Raises
+        ------
+        InputError
+            ``model`` is not a ``pinocchio.Model``, has a joint with ``nq != nv`` or of
+            more than one degree of freedom, no joint, a joint whose lower limit exceeds
+            its upper one, or disagrees with ``mj_model``; ``mj_model`` is not a
+            ``mujoco.MjModel``; ``end_effector`` is not a frame.
+        """
+        if not isinstance(model, pin.Model):
+            raise InputError("model", "a pinocchio.Model", type(model).__name__)
+        if mj_model is not None and not isinstance(mj_model, mujoco.MjModel):
+            raise InputError("mj_model", "None or a mujoco.MjModel", type(mj_model).__name__)
+        source = f"pinocchio model {model.name!r}" if model.name else "pinocchio model"
+        return cls(pin.Model(model), mj_model, None, source=source, end_effector=end_effector)
+
+    @classmethod
+    def from_mujoco(
+        cls,
+        mj_model: mujoco.MjModel,
+        pin_model: pin.Model,
+        *,
+        end_effector: str | None = None,
+    ) -> RobotModel:
+        """Wrap a MuJoCo model already built (a mink user's ``configuration.model``) with
+        the Pinocchio model of the same robot.
+
+        Parameters
+        ----------
+        mj_model : mujoco.MjModel
+            A fixed-base model of hinge and slide joints, kept as it is (with its own
+            ``MjData``).
+        pin_model : pinocchio.Model
+            The same robot in Pinocchio (``pin.buildModelFromMJCF`` of the file MuJoCo
+            read), copied; the two are checked to agree as for a file (joints, order,
+            limits, armatures, placements of the bodies and sites of the same name), and
+            the copy takes MuJoCo's gravity. (An ``MjModel`` alone cannot be read back
+            exactly: ``mj_saveLastXML`` writes six significant digits.)
+        end_effector : str, optional
+            As in :meth:`from_pinocchio`.
+
+        Raises
+        ------
+        InputError
+            ``mj_model`` is not a ``mujoco.MjModel`` or ``pin_model`` not a
+            ``pinocchio.Model``; a joint is not a hinge or slide joint; the engines
+            disagree; ``end_effector`` is not a frame.
+        """
+        if not isinstance(mj_model, mujoco.MjModel):
+            raise InputError("mj_model", "a mujoco.MjModel", type(mj_model).__name__)
+        if not isinstance(pin_model, pin.Model):
+            raise InputError(
+                "pin_model",
+                "a pinocchio.Model of the same robot (pin.buildModelFromMJCF(path))",
+                type(pin_model).__name__,
+            )
+        return cls(
+            pin.Model(pin_model), mj_model, None, source="mj_model", end_effector=end_effector
+        )
+
+    @classmethod
     def puma560(cls) -> RobotModel:
         """The bundled 6-joint PUMA 560 (``contopt/robot/models/puma560.xml``)."""
         with as_file(files("contopt.robot") / "models" / "puma560.xml") as p:
@@ -197,9 +334,12 @@ class RobotModel:
     # ------------------------------------------------------------------ helpers
     @property
     def end_effector(self) -> str:
-        """Name of the end-effector frame: ``"ee"`` where the model has a frame of that
+        """Name of the end-effector frame: the one given to :meth:`from_pinocchio` or
+        :meth:`from_mujoco` (``end_effector=``), else ``"ee"`` where the model has a frame of that
         name (the bundled models: their tool flange), else the last frame Pinocchio
         attaches to the last joint (a URDF's tool link, e.g. ``tool0``)."""
+        if self._end_effector is not None:
+            return self._end_effector
         if _has_frame(self.pin_model, "ee"):
             return "ee"
         last = self.pin_model.njoints - 1
@@ -220,7 +360,7 @@ class RobotModel:
         """
         fid = self._frame_ids.get(frame)
         if fid is None:
-            fid = _resolve_frame(self.pin_model, frame, self.path)
+            fid = _resolve_frame(self.pin_model, frame, self.source)
             self._frame_ids[frame] = fid
         return fid
 
@@ -431,7 +571,7 @@ class RobotModel:
                 continue
             if bname is None or not _has_frame(self.pin_model, bname):
                 raise InputError(
-                    f"model file {self.path}",
+                    self.source,
                     f"a pinocchio frame for the body of geom {g}",
                     f"body {bname!r} is not a pinocchio frame",
                 )
@@ -457,10 +597,12 @@ class RobotModel:
 
     # ------------------------------------------------------------------ mujoco mirror
     def _mj_forward(self, q: ArrayLike, dq: ArrayLike | None = None) -> mujoco.MjData:
+        m = self.mj_model  # an InputError without a MuJoCo model
         d = self._mj_data
+        assert d is not None  # made with the model
         d.qpos[:] = self._vec(q)
         d.qvel[:] = 0.0 if dq is None else self._vec(dq, "dq")
-        mujoco.mj_forward(self.mj_model, d)
+        mujoco.mj_forward(m, d)
         return d
 
     def _mj_object(self, name: str) -> tuple[str, int]:
@@ -470,7 +612,7 @@ class RobotModel:
         bid = mujoco.mj_name2id(self.mj_model, mujoco.mjtObj.mjOBJ_BODY, name)
         if bid >= 0:
             return "body", bid
-        raise InputError("frame", f"a MuJoCo site or body of {self.path.name}", repr(name))
+        raise InputError("frame", f"a MuJoCo site or body of {self.source}", repr(name))
 
     def mj_frame_jacobian(self, q: ArrayLike, name: str) -> FloatArray:
         """MuJoCo ``[jacp; jacr]`` of a site (``mj_jacSite``) or body (``mj_jacBody``), (6, n)."""
@@ -504,7 +646,8 @@ class RobotModel:
         return self._mj_forward(q, dq).qfrc_bias.copy()
 
     def __repr__(self) -> str:
-        return f"RobotModel({self.path.name!r}, n={self.n}, joints={self.joint_names})"
+        label = self.path.name if self.path is not None else self.source
+        return f"RobotModel({label!r}, n={self.n}, joints={self.joint_names})"
 
 
 # ---------------------------------------------------------------------- load-time checks
@@ -539,54 +682,79 @@ def _without_meshes(text: str, path: Path) -> str | None:
     return ET.tostring(root, encoding="unicode")
 
 
-def _check_mj_joints(m: mujoco.MjModel, path: Path) -> None:
+def _check_mj_joints(m: mujoco.MjModel, where: str) -> None:
     ok = (int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE))
     for j in range(m.njnt):
         if int(m.jnt_type[j]) not in ok:
             name = mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_JOINT, j) or f"#{j}"
             kind = mujoco.mjtJoint(int(m.jnt_type[j])).name
             raise InputError(
-                f"model file {path}",
+                where,
                 "hinge or slide joints only (nq == nv, a fixed base)",
                 f"joint {name!r} of type {kind}",
             )
 
 
-def _check_pin_joints(model: pin.Model, path: Path) -> None:
+def _check_pin_joints(model: pin.Model, where: str) -> None:
     for j in range(1, model.njoints):
         jm = model.joints[j]
         if jm.shortname() == "JointModelComposite":
             raise InputError(
-                f"model file {path}",
+                where,
                 "one joint per body (Pinocchio merges the joints of one MJCF body into a "
                 "composite joint that MuJoCo does not have): give each joint its own body",
                 f"composite joint {model.names[j]!r} with nq={jm.nq}, nv={jm.nv}",
             )
         if jm.nq != jm.nv or jm.nv != 1:
             raise InputError(
-                f"model file {path}",
+                where,
                 "one-degree-of-freedom joints with nq == nv (revolute / prismatic with limits)",
                 f"joint {model.names[j]!r} ({jm.shortname()}, nq={jm.nq}, nv={jm.nv})",
             )
 
 
+def _check_pin_model(pm: pin.Model, where: str) -> tuple[list[str], FloatArray, FloatArray]:
+    """The joint names and limits of a Pinocchio model used without MuJoCo (its entries
+    of magnitude 1e300 or more, Pinocchio's "no limit", read as infinite)."""
+    _check_pin_joints(pm, where)
+    if pm.nv == 0:
+        raise InputError(where, "a model with at least one joint", "none")
+    names = [str(pm.names[j]) for j in range(1, pm.njoints)]
+    idx = np.array([pm.joints[j].idx_q for j in range(1, pm.njoints)])
+    if not np.array_equal(idx, np.arange(len(names))):
+        raise InputError(where, "joint i at configuration index i", f"indices {idx.tolist()}")
+    lo = np.array(pm.lowerPositionLimit, dtype=float)
+    up = np.array(pm.upperPositionLimit, dtype=float)
+    lo[lo <= -1e300] = -np.inf
+    up[up >= 1e300] = np.inf
+    bad = np.flatnonzero(~(lo <= up))
+    if bad.size:
+        k = int(bad[0])
+        raise InputError(
+            where,
+            "lower position limits <= upper ones",
+            f"joint {names[k]!r}: [{lo[k]:.9g}, {up[k]:.9g}]",
+        )
+    return names, lo, up
+
+
 def _check_agreement(
-    pm: pin.Model, mm: mujoco.MjModel, path: Path
+    pm: pin.Model, mm: mujoco.MjModel, where: str
 ) -> tuple[list[str], FloatArray, FloatArray]:
-    _check_pin_joints(pm, path)
-    _check_mj_joints(mm, path)
+    _check_pin_joints(pm, where)
+    _check_mj_joints(mm, where)
     pin_names = [str(pm.names[j]) for j in range(1, pm.njoints)]
     mj_names = [mujoco.mj_id2name(mm, mujoco.mjtObj.mjOBJ_JOINT, j) or "" for j in range(mm.njnt)]
     if pin_names != mj_names:
         raise InputError(
-            f"model file {path}",
+            where,
             "the same joints in the same order in Pinocchio and MuJoCo",
             f"pinocchio {pin_names}, mujoco {mj_names}",
         )
     n = len(pin_names)
     if not (pm.nq == pm.nv == mm.nq == mm.nv == n):
         raise InputError(
-            f"model file {path}",
+            where,
             "nq == nv == number of joints in both engines",
             f"pinocchio nq={pm.nq} nv={pm.nv}, mujoco nq={mm.nq} nv={mm.nv}, {n} joints",
         )
@@ -597,7 +765,7 @@ def _check_agreement(
         and np.array_equal(mm.jnt_qposadr, idx)
         and np.array_equal(mm.jnt_dofadr, idx)
     ):
-        raise InputError(f"model file {path}", "joint i at configuration index i in both engines")
+        raise InputError(where, "joint i at configuration index i in both engines")
     limited = np.asarray(mm.jnt_limited, dtype=bool)
     q_min = np.where(limited, mm.jnt_range[:, 0], -np.inf)
     q_max = np.where(limited, mm.jnt_range[:, 1], np.inf)
@@ -605,7 +773,7 @@ def _check_agreement(
         pin_lim = (pm.lowerPositionLimit[i], pm.upperPositionLimit[i])
         if abs(pin_lim[0] - q_min[i]) > 1e-9 or abs(pin_lim[1] - q_max[i]) > 1e-9:
             raise InputError(
-                f"model file {path}",
+                where,
                 "the same joint limits in both engines",
                 f"joint {pin_names[i]!r}: pinocchio [{pin_lim[0]:.9g}, {pin_lim[1]:.9g}], "
                 f"mujoco [{q_min[i]:.9g}, {q_max[i]:.9g}]",
@@ -616,7 +784,7 @@ def _check_agreement(
     if bad.size:
         k = int(bad[0])
         raise InputError(
-            f"model file {path}",
+            where,
             "the same armature (rotor inertia) in both engines",
             f"joint {pin_names[k]!r}: pinocchio {arm_pin[k]:g}, mujoco {arm_mj[k]:g}",
         )
@@ -636,10 +804,10 @@ def _frame_of_type(model: pin.Model, name: str, ftype: pin.FrameType) -> int:
     return -1
 
 
-def _resolve_frame(model: pin.Model, name: str, path: Path) -> int:
+def _resolve_frame(model: pin.Model, name: str, source: str) -> int:
     candidates = [(f.type, i) for i, f in enumerate(model.frames) if f.name == name]
     if not candidates:
-        raise InputError("frame", f"a frame (site, body or joint) of {path.name}", repr(name))
+        raise InputError("frame", f"a frame (site, body or joint) of {source}", repr(name))
     for t in _FRAME_PREFERENCE:
         for ft, i in candidates:
             if ft == t:
@@ -647,7 +815,7 @@ def _resolve_frame(model: pin.Model, name: str, path: Path) -> int:
     return candidates[0][1]
 
 
-def _check_placements(robot: RobotModel, path: Path) -> None:
+def _check_placements(robot: RobotModel, where: str) -> None:
     """Compare every named MuJoCo body and site with the pinocchio frame of that name."""
     m = robot.mj_model
     pm = robot.pin_model
@@ -675,7 +843,7 @@ def _check_placements(robot: RobotModel, path: Path) -> None:
             )
             if err > _PLACEMENT_TOL:
                 raise InputError(
-                    f"model file {path}",
+                    where,
                     f"Pinocchio and MuJoCo to place {nm!r} identically",
                     f"a difference of {err:.3g} (pin 4.1.0's MJCF loader ignores pos/quat of the "
                     "top-level body: wrap it in an identity body)",
