@@ -25,6 +25,7 @@ import numpy as np
 import contopt
 from contopt import Inequality, Task
 from contopt.solvers import backends as qp_backends
+from contopt.verification.robustness.adapters import adapter_rows
 
 N = 7  # joints of the stacks
 M = 3  # rows of the operators' matrices
@@ -640,6 +641,7 @@ def catalogue(solvers: tuple[str, ...] | None = None) -> tuple[Probe, ...]:
     out += _semantic_probes()
     out += _signature_probes()
     out += _solver_probes(names)
+    out += [Probe(*row) for row in adapter_rows()]
     return tuple(out)
 
 
