@@ -1,8 +1,9 @@
 r"""Adapters from the IK libraries pink and mink to contopt's stacks and solvers.
 
 :mod:`contopt.interop.pink` takes a pink ``Configuration`` with pink tasks and limits,
-:mod:`contopt.interop.mink` a mink ``Configuration`` with mink tasks and limits, arranged
-in priority levels, and solves them with any contopt solver
+:mod:`contopt.interop.mink` a mink ``Configuration`` with mink tasks and limits, in the
+peer's own flat list (the peer's problem) or in priority levels, and solves them with
+any contopt solver
 (:func:`contopt.make_solver`: ``continuous``, ``pinv``, ``hqp-*``, ``wqp-*``). This
 package holds what the two share; it imports neither peer (each adapter imports its own
 on first use, and raises :class:`~contopt.exceptions.MissingDependency` without it).
@@ -24,6 +25,30 @@ with, for task :math:`i`, its error :math:`e_i` (``compute_error``), Jacobian
 :math:`\delta`, and the rows :math:`(G, h)` of every limit's
 ``compute_qp_inequalities(configuration, dt)``.
 
+The call shape
+--------------
+``tasks`` is read as the peer reads it, or as priority levels when asked for:
+
+* a flat list of tasks, ``[t_1, t_2, ...]`` (the peer's own call): one level holding
+  every task, the peer's problem above (one weighted least squares, with the peer's
+  LM terms and ``damping``);
+* a list of levels, ``[[t_1], [t_2, t_3], ...]`` (every entry a list or a tuple):
+  strict priorities, highest first, each level the weighted least squares of its
+  tasks (one level, ``[[t_1, t_2]]``, is the peer's problem again).
+
+A list mixing tasks and lists is refused: say which is meant. (Before issue 26 a flat
+list was read as one strict level per task: another problem under the peer's name.)
+Each task's ``cost`` must be None, a number or one number per row, each finite and
+>= 0, its ``gain`` in [0, 1] and its ``lm_damping`` finite and >= 0 (the ranges the
+peers' constructors check), or an :class:`~contopt.exceptions.InputError` names the
+task and the attribute (``tasks[1].cost``).
+
+The peers' solver names are qpsolvers' backends; contopt names the law built on one.
+With a flat list, a backend's name is read as ``wqp-<name>`` (the peer's problem:
+``solver="daqp"`` is ``"wqp-daqp"``); with a list of levels it is refused, the message
+naming ``hqp-<name>`` (strict priorities) and ``wqp-<name>`` (weighted levels); a
+name contopt has no backend for (``"cvxopt"``) is refused with the list of those it has.
+
 contopt's stack
 ---------------
 Substituting :math:`\Delta q = v\,dt` and dividing the objective by :math:`dt^2` gives
@@ -34,12 +59,17 @@ the same minimiser in velocity units. Each peer task becomes
   are taken over as they are), and, when :math:`\mu_i > 0`,
 * ``Task(sqrt(μ_i) I, 0)`` in the same level (its LM term);
 
-a level of the caller's is one contopt level holding the tasks of its peer tasks, and
-all the limits form one inequality level on top. The rows of a limit are paired where
-``G`` holds a row and its opposite (``[P; -P]``, the layout of the peers'
-``ConfigurationLimit`` and ``VelocityLimit``): :math:`-h_j \le a\,\Delta q \le h_i`
-becomes ``Inequality(a, value=0, lower=-h_j, upper=h_i, gain=1/dt)``; an unpaired row
-keeps ``lower = -inf``. The QP laws read an inequality as
+a level (the whole flat list, or one entry of a list of levels) is one contopt level
+holding the tasks of its peer tasks, and all the limits form one inequality level on
+top. A limit's ``compute_qp_inequalities`` must return None, ``(None, None)`` (no row)
+or a pair ``(G, h)`` of finite rows, ``G`` of shape ``(p, nv)`` and ``h`` of shape
+``(p,)`` (``+inf`` entries dropped); anything else is an
+:class:`~contopt.exceptions.InputError` naming the limit (``limits[1]``, its class).
+The rows of a limit are paired where ``G`` holds a row and its opposite (``[P; -P]``,
+the layout of the peers' ``ConfigurationLimit`` and ``VelocityLimit``):
+:math:`-h_j \le a\,\Delta q \le h_i` becomes
+``Inequality(a, value=0, lower=-h_j, upper=h_i, gain=1/dt)``; an unpaired row keeps
+``lower = -inf``. The QP laws read an inequality as
 :math:`\lambda(\text{lower} - e) \le J v \le \lambda(\text{upper} - e)`, here exactly
 :math:`-h_j/dt \le a v \le h_i/dt`: the peer's constraint, hard.
 
@@ -66,12 +96,26 @@ would never activate), becomes a :class:`~contopt.stack.VelocityLimit`
 ``(a, -h_j/dt, h_i/dt)``: the same hard rows for the QP laws, and for ``continuous`` and
 ``pinv`` a scaling of their command into the bounds (``Solution.info["velocity_scale"]``).
 
-Not taken over: pink's barriers and both peers' ``constraints`` (hard equalities: put
-such a task in the top level of an ``hqp-*`` solver instead), tasks whose objective is
-not the least squares above (mink's ``KineticEnergyRegularizationTask``, a task class
-redefining the QP objective outside the peer's package), and a Levenberg-Marquardt term
-in an upper level of a hierarchy fixes that level's optimum (the level becomes full
-rank, as a damped least squares is): lower levels then move only ``wqp``'s answer.
+A Levenberg-Marquardt term above other levels
+---------------------------------------------
+A task of ``lm_damping > 0`` adds :math:`\sqrt{\mu}\,I` to its level, which makes the
+level full rank (a damped least squares has one minimiser): under a strict-priority law
+(``hqp-*``, ``continuous``, ``pinv``) the levels below it cannot move the answer at
+all. :func:`solve` then warns, :class:`~contopt.exceptions.InertLevelWarning` naming
+the task, when the tasks' own rows down to that level have a rank below ``nv`` (the
+freedom the LM term takes away); set its ``lm_damping`` to 0, move it to the last
+level, or solve with ``wqp-*`` (whose lower levels still weigh in).
+
+Not supported
+-------------
+pink's ``barriers`` (a cost term and a barrier inequality) and both peers'
+``constraints`` (hard equalities) are keyword arguments refused by name: an
+:class:`~contopt.exceptions.InputError` saying they are not supported and what to use
+instead (a constraint task as the top level of an ``hqp-*`` hierarchy,
+``[[task], [t_1, t_2]]``; a barrier's inequality alone as a limit); None or ``[]`` adds
+nothing. Also refused: tasks whose objective is not the least squares above (mink's
+``KineticEnergyRegularizationTask``, a task class redefining the QP objective outside
+the peer's package).
 """
 
 from __future__ import annotations

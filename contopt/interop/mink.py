@@ -1,4 +1,5 @@
-r"""mink's tasks and limits, in priority levels, solved by any contopt solver.
+r"""mink's tasks and limits, as mink's problem or in priority levels, solved by any
+contopt solver.
 
 mink solves, for a ``mink.Configuration`` (a MuJoCo model and data) and a list of tasks,
 one QP over the displacement :math:`\Delta q` (``mink.solve_ik``, its ``build_ik``):
@@ -28,12 +29,13 @@ per limited ball joint), ``VelocityLimit`` (:math:`|\Delta q| \le dt\,v_{max}` o
 joints named), ``CollisionAvoidanceLimit``; with ``limits=None`` mink takes
 ``[ConfigurationLimit(configuration.model)]``.
 
-Here the tasks come in priority levels, ``levels = [level_0, level_1, ...]`` (each a
-task or a list of tasks sharing the level; mink's own call is the single level
-``[tasks]``), and the contopt stack is
+Here ``tasks`` is mink's own flat list, ``[t_1, t_2, ...]``: one level, mink's
+problem above; strict priorities are asked for with a list of levels,
+``[[t_1], [t_2, t_3], ...]`` (highest first, each a list of tasks sharing the level);
+the contopt stack is
 
 ``[[Inequality(a, 0, -h_j, h_i, gain=1/dt) per limit],
-[Task(W_i J_i, -W_i α_i e_i / dt) (+ Task(sqrt(μ_i) I, 0)) per task of level 0], ...]``
+[Task(W_i J_i, -W_i α_i e_i / dt) (+ Task(sqrt(μ_i) I, 0)) per task of the level], ...]``
 
 the limits as one inequality level on top (a row of ``G`` and its opposite make one
 two-sided row, a ball joint's row stays one-sided), every task from mink's own error,
@@ -41,14 +43,16 @@ Jacobian, cost, gain and LM damping. Any contopt solver solves it for the veloci
 :math:`v`; for ``wqp-<backend>`` on one level its QP is mink's divided by :math:`dt^2`
 (its damping :math:`\delta` relative to that level), so
 
-``solve_ik(configuration, [tasks], dt, "wqp-daqp", damping=δ)`` equals
-``mink.solve_ik(configuration, tasks, dt, solver="daqp", damping=δ)``
+``solve_ik(configuration, tasks, dt, solver="daqp", damping=δ)`` (``"daqp"`` read as
+``"wqp-daqp"``) equals ``mink.solve_ik(configuration, tasks, dt, solver="daqp",
+damping=δ)``
 
 (``tests/test_interop.py``: to 1e-9 over 100 random cases on each of the PA-10 and the
-PUMA 560, about 1e-12 relative to the velocity; an ill-conditioned QP, e.g. a posture
-cost of 1e-3 at dt = 1 ms, agrees only to its conditioning, eps cond(H) (1 + |v|), as
-mink's own answer does with the optimum). The mapping and what is not taken over
-(``constraints``, mink's ``KineticEnergyRegularizationTask`` and other tasks whose QP
+PUMA 560, about 1e-12 relative to the velocity, and to eps cond(H) (1 + |v|) on a UR10
+of example-robot-data; an ill-conditioned QP, e.g. a posture cost of 1e-3 at
+dt = 1 ms, agrees only to its conditioning, as mink's own answer does with the
+optimum). The mapping, the solver names and what is not supported (``constraints``,
+refused by name; mink's ``KineticEnergyRegularizationTask`` and other tasks whose QP
 objective is not mink's least squares) are described in :mod:`contopt.interop`.
 """
 

@@ -1,4 +1,5 @@
-r"""pink's tasks and limits, in priority levels, solved by any contopt solver.
+r"""pink's tasks and limits, as pink's problem or in priority levels, solved by any
+contopt solver.
 
 pink (``pin-pink``) solves, for a ``pink.Configuration`` and a list of tasks, one QP over
 the displacement :math:`\Delta q` (``pink.solve_ik``, its ``build_ik``):
@@ -25,12 +26,13 @@ Tikhonov ``damping`` :math:`\delta` (default 1e-12); :math:`(G, h)` stacks every
 (:math:`|\Delta q| \le dt\,v_{max}`); with ``limits=None`` pink takes the model's
 ``configuration_limit`` and ``velocity_limit`` (and a floating base's).
 
-Here the tasks come in priority levels, ``levels = [level_0, level_1, ...]`` (each a
-task or a list of tasks sharing the level; pink's own call is the single level
-``[tasks]``), and the contopt stack is
+Here ``tasks`` is pink's own flat list, ``[t_1, t_2, ...]``: one level, pink's
+problem above; strict priorities are asked for with a list of levels,
+``[[t_1], [t_2, t_3], ...]`` (highest first, each a list of tasks sharing the level);
+the contopt stack is
 
 ``[[Inequality(a, 0, -h_j, h_i, gain=1/dt) per limit],
-[Task(W_i J_i, -W_i α_i e_i / dt) (+ Task(sqrt(μ_i) I, 0)) per task of level 0], ...]``
+[Task(W_i J_i, -W_i α_i e_i / dt) (+ Task(sqrt(μ_i) I, 0)) per task of the level], ...]``
 
 the limits as one inequality level on top (a row of ``G`` and its opposite make one
 two-sided row), every task from pink's own error, Jacobian, cost, gain and LM damping.
@@ -38,14 +40,16 @@ Any contopt solver solves it for the velocity :math:`v`; for ``wqp-<backend>`` o
 level its QP is pink's divided by :math:`dt^2` (its damping :math:`\delta` relative to
 that level), so
 
-``solve_ik(configuration, [tasks], dt, "wqp-daqp", damping=δ)`` equals
-``pink.solve_ik(configuration, tasks, dt, solver="daqp", damping=δ)``
+``solve_ik(configuration, tasks, dt, solver="daqp", damping=δ)`` (``"daqp"`` read as
+``"wqp-daqp"``) equals ``pink.solve_ik(configuration, tasks, dt, solver="daqp",
+damping=δ)``
 
 (``tests/test_interop.py``: to 1e-9 over 100 random cases on each of the PA-10, the
-PUMA 560 and the UR5, about 1e-12 relative to the velocity; an ill-conditioned QP,
-e.g. a posture cost of 1e-3 at dt = 1 ms, agrees only to its conditioning,
-eps cond(H) (1 + |v|), as pink's own answer does with the optimum). The mapping and
-what is not taken over (barriers, ``constraints``, tasks whose QP objective is not
+PUMA 560 and the UR5, about 1e-12 relative to the velocity, and to eps cond(H)
+(1 + |v|) on a Panda and a UR10 of example-robot-data; an ill-conditioned QP, e.g. a
+posture cost of 1e-3 at dt = 1 ms, agrees only to its conditioning, as pink's own
+answer does with the optimum). The mapping, the solver names and what is not supported
+(``barriers`` and ``constraints``, refused by name; tasks whose QP objective is not
 pink's least squares) are described in :mod:`contopt.interop`.
 """
 
