@@ -328,6 +328,7 @@ def test_from_pinocchio_and_from_mujoco_refuse_what_they_cannot_wrap() -> None:
         (lambda: RobotModel.from_pinocchio(pa10.pin_model, pa10.pin_model), "mj_model"),
         (lambda: RobotModel.from_mujoco(pa10.pin_model, pa10.pin_model), "mj_model"),
         (lambda: RobotModel.from_mujoco(pa10.mj_model, None), "pin_model"),
+        (lambda: RobotModel.from_mujoco(pa10.mj_model), "pin_model"),
         (lambda: RobotModel.from_pinocchio(pa10.pin_model, end_effector="nowhere"), "frame"),
         (lambda: RobotModel.from_pinocchio(pa10.pin_model, end_effector=3), "end_effector"),
     ]

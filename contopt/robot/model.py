@@ -279,7 +279,7 @@ class RobotModel:
     def from_mujoco(
         cls,
         mj_model: mujoco.MjModel,
-        pin_model: pin.Model,
+        pin_model: pin.Model | None = None,
         *,
         end_effector: str | None = None,
     ) -> RobotModel:
@@ -292,10 +292,11 @@ class RobotModel:
             A fixed-base model of hinge and slide joints, kept as it is (with its own
             ``MjData``).
         pin_model : pinocchio.Model
-            The same robot in Pinocchio (``pin.buildModelFromMJCF`` of the file MuJoCo
-            read), copied; the two are checked to agree as for a file (joints, order,
-            limits, armatures, placements of the bodies and sites of the same name), and
-            the copy takes MuJoCo's gravity. (An ``MjModel`` alone cannot be read back
+            Required (None is refused, naming what to pass): the same robot in Pinocchio
+            (``pin.buildModelFromMJCF`` of the file MuJoCo read), copied; the two are
+            checked to agree as for a file (joints, order, limits, armatures, placements
+            of the bodies and sites of the same name), and the copy takes MuJoCo's
+            gravity. (An ``MjModel`` alone cannot be read back
             exactly: ``mj_saveLastXML`` writes six significant digits.)
         end_effector : str, optional
             As in :meth:`from_pinocchio`.
@@ -312,7 +313,8 @@ class RobotModel:
         if not isinstance(pin_model, pin.Model):
             raise InputError(
                 "pin_model",
-                "a pinocchio.Model of the same robot (pin.buildModelFromMJCF(path))",
+                "a pinocchio.Model of the same robot (pin.buildModelFromMJCF(path); an "
+                "MjModel alone cannot be read back exactly)",
                 type(pin_model).__name__,
             )
         return cls(
