@@ -511,6 +511,7 @@ def _solver_probes(names: list[str]) -> list[Probe]:
     for name in names:
         out += _option_probes(name)
         out += _stack_probes(name)
+        out += _prepared_probes(name)
     return out
 
 
@@ -600,6 +601,23 @@ INERTIA: dict[str, Callable[[Rng], Any]] = {
     "complex": lambda r: _spd(r) * (1 + 0j) + 1j * np.eye(N),
     "None": lambda r: None,
 }
+
+
+def _even_pivots(condition: float) -> Callable[[Rng], np.ndarray]:
+    """An inertia of the given condition number whose Cholesky pivots do not spread
+    (``Q diag Q^T``, Q a random rotation): the pivots' spread is no estimate of it."""
+
+    def make(r: Rng) -> np.ndarray:
+        Q, _ = np.linalg.qr(r.standard_normal((N, N)))
+        A = (Q * np.geomspace(1.0, 1.0 / condition, N)) @ Q.T
+        return 0.5 * (A + A.T)
+
+    return make
+
+
+INERTIA["condition 1e15, even pivots"] = _even_pivots(1e15)
+INERTIA["condition 1e18, even pivots"] = _even_pivots(1e18)
+
 #: Bad bias vectors, by defect.
 BIAS: dict[str, Callable[[Rng], Any]] = {
     "NaN entry": lambda r: _with(np.nan)(np.ones(N), r),
@@ -607,6 +625,86 @@ BIAS: dict[str, Callable[[Rng], Any]] = {
     "complex": lambda r: np.ones(N) + 1j,
     "numeric strings": lambda r: np.ones(N).astype(str),
 }
+
+
+#: Bad ``PreparedStack.update`` calls on :func:`_stack`'s prepared form, by defect:
+#: ``(index, keyword arguments)``.
+UPDATES: dict[str, Callable[[Rng], tuple[Any, dict[str, Any]]]] = {
+    "complex J": lambda r: (1, {"J": r.standard_normal((3, N)) + 1j}),
+    "numeric strings": lambda r: (1, {"ref": ["1", "2", "3"]}),
+    "object array": lambda r: (1, {"ref": np.array([1.0, 2.0, None], dtype=object)}),
+    "huge ref (1e305)": lambda r: (1, {"ref": np.full(3, 1e305)}),
+    "NaN value": lambda r: (0, {"value": np.full(N, np.nan)}),
+    "velocity on an inequality prepared without one": lambda r: (0, {"velocity": np.zeros(N)}),
+    "activation above 1": lambda r: (1, {"activation": np.full(3, 1.2)}),
+    "index True": lambda r: (True, {"ref": np.zeros(3)}),
+    "index out of range": lambda r: (5, {"ref": np.zeros(3)}),
+    "wrong shape": lambda r: (1, {"J": np.ones((3, N + 1))}),
+}
+#: Values written in place into an array after it was given to ``update``, by defect:
+#: ``(attribute of the task of level 1, value)``.
+IN_PLACE: dict[str, tuple[str, float]] = {
+    "NaN activation": ("activation", np.nan),
+    "activation 1.7": ("activation", 1.7),
+    "activation -0.5": ("activation", -0.5),
+    "+inf ref": ("ref", np.inf),
+}
+
+
+def _prepared_update(name: str, defect: str) -> Build:
+    def build(r: Rng) -> Thunk:
+        prepared = contopt.PreparedStack(_stack(r))
+        index, kwargs = UPDATES[defect](r)
+
+        def call() -> Any:
+            prepared.update(index, **kwargs)
+            return contopt.make_solver(name).solve_velocity(prepared)
+
+        return call
+
+    return build
+
+
+def _prepared_in_place(name: str, where: str, value: float) -> Build:
+    def build(r: Rng) -> Thunk:
+        stack = _stack(r)
+        stack[1] = Task(stack[1].J, stack[1].ref, np.full(3, 0.5), name="task")
+        prepared = contopt.PreparedStack(stack)
+        arr = np.array(getattr(stack[1], where))
+
+        def call() -> Any:
+            solver = contopt.make_solver(name)
+            prepared.update(1, **{where: arr})
+            arr[0] = value
+            return solver.solve_velocity(prepared)
+
+        return call
+
+    return build
+
+
+def _prepared_probes(name: str) -> list[Probe]:
+    """Bad updates of a prepared stack, and arrays written in place after an update,
+    solved by ``name``; a well-formed update as the control."""
+    out = [
+        Probe("PreparedStack.update", "-", f"{name}: {d}", _prepared_update(name, d))
+        for d in UPDATES
+    ]
+    out += [
+        Probe("PreparedStack.update", "in place", f"{name}: {d}", _prepared_in_place(name, *wv))
+        for d, wv in IN_PLACE.items()
+    ]
+
+    def control(r: Rng) -> Thunk:
+        prepared = contopt.PreparedStack(_stack(r))
+        ref = r.standard_normal(3)
+        return lambda: (
+            prepared.update(1, ref=ref),
+            contopt.make_solver(name).solve_velocity(prepared),
+        )[1]
+
+    out.append(Probe("PreparedStack.update", "-", f"{name}: well-formed (control)", control, True))
+    return out
 
 
 def _stack_probes(name: str) -> list[Probe]:
