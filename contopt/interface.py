@@ -153,10 +153,11 @@ class StackSolver:
         levels: list[CompiledLevel] | None = None
         if isinstance(tasks, PreparedStack):
             limits = tasks.velocity_limits
-            sol = self.prepared_velocity(tasks)
-            if sol is None:
+            fast = self.prepared_velocity(tasks)
+            if fast is None:
                 levels = tasks.levels("velocity")
-                sol = self._velocity_of(levels)
+                fast = self._velocity_of(levels)
+            sol = fast
         else:
             levels = compile_stack(tasks, "velocity")
             sol = self._velocity_of(levels)

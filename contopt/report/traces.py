@@ -220,8 +220,11 @@ def read_trace(folder: Path) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     n = arrays["q"].shape[1]
     for key in META_REQUIRED:
         v = meta.get(key)
-        ok = isinstance(v, list) and len(v) == n
-        ok = ok and all(isinstance(x, int | float) and not isinstance(x, bool) for x in v)
+        ok = (
+            isinstance(v, list)
+            and len(v) == n
+            and all(isinstance(x, int | float) and not isinstance(x, bool) for x in v)
+        )
         if not ok:
             raise InputError(
                 f"{mj}: {key}", f"a list of {n} numbers (one per joint of q)", _short(v)
@@ -323,12 +326,12 @@ def rebuild_figure(name: str, report: Path, out: Path | None = None, dpi: int = 
         if kind not in (*kinds, "task-error"):
             continue
         traces = _checked(recs)
-        panels = [
-            figs.Panel(
-                r.spec.solver, *traces.get(id(r), (None, None)), status_of(r.metrics).split(":")[0]
+        panels = []
+        for r in recs:
+            arrays, meta = traces.get(id(r), (None, None))
+            panels.append(
+                figs.Panel(r.spec.solver, arrays, meta, status_of(r.metrics).split(":")[0])
             )
-            for r in recs
-        ]
         title, target = f"{sc}, {lv} level", dest / f"{name}.png"
         made: Path | None
         with _drawing(recs):

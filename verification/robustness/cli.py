@@ -32,7 +32,7 @@ import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -57,7 +57,7 @@ class CliCase:
     argv: tuple[str, ...]
     status: int
     expect: tuple[str, ...] = ()
-    files: dict[str, str | bytes] = field(default_factory=dict)
+    files: Mapping[str, str | bytes] = field(default_factory=dict)
     kill_after: str | None = None
     absent: tuple[str, ...] = ()
     present: tuple[str, ...] = ()
@@ -383,7 +383,7 @@ def figure_report() -> dict[str, str | bytes]:
         "obstacle_distance": np.zeros((T, 0)),
     }
     joints = [f"J{j + 1}" for j in range(n)]
-    meta = {
+    meta: dict[str, Any] = {
         "scenario": "exp1",
         "solver": "pinv",
         "level": "velocity",
@@ -418,7 +418,9 @@ def figure_corruptions() -> dict[str, tuple[str, str | bytes]]:
     import numpy as np
 
     good = figure_report()
-    npz = bytes(good[f"rep/{_RUN}/trace.npz"])
+    raw = good[f"rep/{_RUN}/trace.npz"]
+    assert isinstance(raw, bytes)
+    npz = raw
     meta = json.loads(good[f"rep/{_RUN}/trace_meta.json"])
     with np.load(io.BytesIO(npz)) as z:
         arrays = {k: z[k] for k in z.files}
@@ -724,7 +726,7 @@ def run_cli_case(case: CliCase, timeout_s: float = 120.0) -> dict[str, Any]:
 _ENV = {**os.environ, "PYTHONUNBUFFERED": "1", "MUJOCO_GL": "disable"}
 
 
-def _write(folder: Path, files: dict[str, str | bytes]) -> None:
+def _write(folder: Path, files: Mapping[str, str | bytes]) -> None:
     for rel, data in files.items():
         p = folder / rel
         p.parent.mkdir(parents=True, exist_ok=True)

@@ -5,6 +5,7 @@ alone, and one ``update`` of a task's J and ref, on a 3-level stack of 7 joints.
 from __future__ import annotations
 
 import timeit
+from typing import Any
 
 import numpy as np
 
@@ -15,7 +16,7 @@ from contopt import Inequality, PreparedStack, Task
 def main() -> None:
     rng = np.random.default_rng(0)
     n = 7
-    stack = [
+    stack: list[Any] = [
         Inequality(np.eye(n), rng.uniform(-0.5, 0.5, n), -1.0, 1.0),
         Task(rng.standard_normal((6, n)), rng.standard_normal(6), np.full(6, 0.5)),
         Task(np.eye(n), np.zeros(n)),
