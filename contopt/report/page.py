@@ -19,6 +19,7 @@ from contopt.report.write import (
     Image,
     Para,
     anchor,
+    failure_note,
     status_of,
     summary_table,
     timing_table,
@@ -26,6 +27,12 @@ from contopt.report.write import (
 
 if TYPE_CHECKING:
     from contopt.report.build import Plan
+
+
+def _failure_line(r: RunRecord) -> str:
+    """One failed run's line: its status and why (:func:`.write.failure_note`)."""
+    why = failure_note(r.metrics, r.folder)
+    return f"`{r.spec.solver}`: {status_of(r.metrics)}" + (f"; {why}" if why else "")
 
 
 def stem(scenario: str, level: str) -> str:
@@ -193,7 +200,7 @@ def page(
             b.append(summary_table(recs, unit, sp.name, lv))
             fails = [r for r in recs if status_of(r.metrics)]
             if fails:
-                b.append(Bullets([f"`{r.spec.solver}`: {status_of(r.metrics)}" for r in fails]))
+                b.append(Bullets([_failure_line(r) for r in fails]))
             f = figures.get((sp.name, lv), {})
             captions = {
                 "joints": "Joint positions normalised to their range (0 and 1: the limits, "

@@ -229,7 +229,7 @@ def failed_metrics(spec: RunSpec, reason: str) -> dict[str, Any]:
 
 # ---------------------------------------------------------------------- cache
 #: The files of a stored run whose digests ``key.json`` records.
-RUN_FILES = ("metrics.json", "trace.npz", "trace_meta.json")
+RUN_FILES = ("metrics.json", "trace.npz", "trace_meta.json", "failed_qp.npz")
 
 
 def _digest(path: Path) -> str:

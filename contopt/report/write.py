@@ -90,6 +90,33 @@ def status_of(m: dict[str, Any]) -> str:
     return ""
 
 
+#: What each ``failure_cause`` means, on the page.
+FAILURE_CAUSES = {
+    "backend": "the backend's own failure: replayed alone on it, it fails with contopt's "
+    "settings and with its own defaults",
+    "contopt settings": "contopt's settings: replayed alone, the backend fails with them "
+    "and solves the QP with its own defaults",
+    "contopt": "contopt's: replayed alone with contopt's settings, the backend solves the QP",
+}
+
+
+def failure_note(m: dict[str, Any], folder: Path | None) -> str:
+    """Why a failed run failed (``failure_cause``, :mod:`contopt.solvers.replay`): the
+    cause, both replays' statuses and the command that replays the saved QP; ``""``
+    when the run did not fail or carries no cause."""
+    cause = m.get("failure_cause")
+    if not m.get("failed") or not cause:
+        return ""
+    out = f"cause **{cause}**: {FAILURE_CAUSES.get(cause, cause)}"
+    if m.get("failure_replay"):
+        out += f" (contopt's settings: {m['failure_replay']}"
+        out += f"; its own defaults: {m.get('failure_defaults')})"
+    if folder is not None and (folder / "failed_qp.npz").is_file():
+        out += f"; replay: `python -m contopt.solvers.replay {folder.parent.name}/"
+        out += f"{folder.name}/failed_qp.npz` (add `--defaults` for the backend's own)"
+    return out
+
+
 def _value(m: dict[str, Any], key: str) -> float | None:
     v = m.get(key)
     if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):

@@ -44,6 +44,7 @@ import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -97,8 +98,21 @@ class LoopOutcome:
     diverged_cause: str | None = None
     failed: str | None = None
     failed_time: float | None = None
+    #: Whose failure it was and the failed QP (:func:`contopt.solvers.replay.explain`).
+    failure: dict[str, Any] | None = None
     mujoco_warnings: list[str] = field(default_factory=list)
     contact_steps: int = 0
+
+
+def _explained(exc: BaseException, solver: Any) -> dict[str, Any]:
+    """The law's failure replayed (:func:`contopt.solvers.replay.explain`); a failure of
+    the replay itself is recorded, never raised."""
+    try:
+        from contopt.solvers.replay import explain
+
+        return explain(exc, solver)
+    except Exception as err:  # the run's record must be written whatever happens here
+        return {"failure_cause": "unknown", "failure_replay": f"replay failed: {err}"}
 
 
 def run_loop(
@@ -208,6 +222,7 @@ def run_loop(
             except (ContoptError, np.linalg.LinAlgError) as exc:  # the law failed this step
                 out.failed = f"{type(exc).__name__} at t = {t:.3f} s: {_one_line(exc)}"
                 out.failed_time = t
+                out.failure = _explained(exc, solver)
                 break
             c1 = perf()
             ctrl_total += c1 - c0

@@ -46,6 +46,9 @@ METRIC_KEYS = (
     "diverged_cause",
     "failed",
     "failed_time",
+    "failure_cause",
+    "failure_replay",
+    "failure_defaults",
     "mujoco_warnings",
     "contact_steps",
 )
@@ -150,6 +153,11 @@ def compute_metrics(
     m["diverged_cause"] = outcome.diverged_cause
     m["failed"] = outcome.failed
     m["failed_time"] = outcome.failed_time
+    # whose failure: "backend", "contopt settings" or "contopt" (contopt.solvers.replay)
+    why = outcome.failure or {}
+    m["failure_cause"] = why.get("failure_cause") if outcome.failed else None
+    m["failure_replay"] = why.get("failure_replay")
+    m["failure_defaults"] = why.get("failure_defaults")
     m["mujoco_warnings"] = list(outcome.mujoco_warnings)
     m["contact_steps"] = outcome.contact_steps  # steps with a MuJoCo contact (floor)
     return m

@@ -85,6 +85,8 @@ class RunResult:
     trace: Trace
     meta: dict[str, Any]
     out: Path | None = None
+    #: The law's failure explained, with its QP (:func:`contopt.solvers.replay.explain`).
+    failure: dict[str, Any] | None = None
 
 
 def quick(scenario: str | Path | Scenario) -> Scenario:
@@ -219,7 +221,7 @@ def simulate(
             obstacle_margin=None if controller.obstacles is None else controller.obstacles.margin,
         )
     )
-    result = RunResult(metrics=metrics, trace=outcome.trace, meta=meta)
+    result = RunResult(metrics=metrics, trace=outcome.trace, meta=meta, failure=outcome.failure)
     if out is not None:
         result.out = write_outputs(result, out)
     return result
@@ -351,12 +353,17 @@ def _writable_folder(d: Path) -> None:
 
 
 def write_outputs(result: RunResult, out: str | Path) -> Path:
-    """Write ``metrics.json``, ``trace.npz`` and ``trace_meta.json`` into ``out``."""
+    """Write ``metrics.json``, ``trace.npz`` and ``trace_meta.json`` into ``out``, and
+    ``failed_qp.npz`` when the law failed on a QP (:mod:`contopt.solvers.replay`)."""
     d = Path(out)
     d.mkdir(parents=True, exist_ok=True)
     (d / "trace_meta.json").write_text(json.dumps(_json_safe(result.meta), indent=2) + "\n")
     arrays: dict[str, Any] = result.trace.as_arrays()
     np.savez_compressed(d / "trace.npz", **arrays)
+    if result.failure is not None and result.failure.get("problem") is not None:
+        from contopt.solvers.replay import save
+
+        save(d / "failed_qp.npz", result.failure)  # python -m contopt.solvers.replay
     # metrics.json last, through a rename: a folder holding it is a complete run
     tmp = d / ".metrics.json.tmp"
     tmp.write_text(json.dumps(_json_safe(result.metrics), indent=2) + "\n")

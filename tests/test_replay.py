@@ -1,0 +1,81 @@
+"""Every failed run explained: the failed QP saved, replayed on its backend alone, and
+the failure's cause (``backend``, ``contopt settings``, ``contopt``) recorded."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import contopt
+from contopt.exceptions import SolverError
+from contopt.solvers import replay
+from contopt.solvers.qp import make_qp
+
+
+def _need(name: str) -> None:
+    if name not in contopt.available_solvers():
+        pytest.skip(f"{name} not installed")
+
+
+def _box_qp(rng: np.random.Generator) -> dict:
+    """min |F z - f|^2 on a box, well-conditioned: every backend solves it."""
+    F, f = rng.standard_normal((6, 4)), 3.0 * rng.standard_normal(6)
+    G = np.eye(4)
+    return make_qp(F, f, np.zeros((0, 4)), np.zeros(0), G, -np.ones(4), np.ones(4)).as_dict()
+
+
+def test_a_qp_the_backend_solves_alone_is_contopts_failure() -> None:
+    _need("hqp-daqp")
+    solver = contopt.make_solver("hqp-daqp")
+    exc = SolverError(
+        "hqp-daqp: level 1: a check of the cascade", problem=_box_qp(np.random.default_rng(1))
+    )
+    why = replay.explain(exc, solver)
+    assert why["failure_cause"] == "contopt"
+    assert why["backend"] == "daqp" and why["problem"] is not None
+
+
+def test_settings_that_make_the_backend_fail_are_contopts_settings() -> None:
+    _need("hqp-daqp")
+    solver = contopt.make_solver("hqp-daqp", iter_limit=1)
+    why = replay.explain(SolverError("x", problem=_box_qp(np.random.default_rng(2))), solver)
+    assert why["failure_cause"] == "contopt settings", why
+    assert "exitflag" in why["failure_replay"] and why["failure_defaults"] == "found"
+
+
+def test_a_failure_without_a_qp_is_contopts() -> None:
+    why = replay.explain(SolverError("linear algebra failed"), contopt.make_solver("pinv"))
+    assert why == {"failure_cause": "contopt", "problem": None}
+
+
+def test_a_backends_own_failure_is_saved_and_replays(tmp_path: Path) -> None:
+    """exp2 at time scale 0.3 (the quick report's): ProxQP runs to its iteration limit
+    on level 2 at t = 1.63 s, with contopt's settings and with its own defaults."""
+    pytest.importorskip("mujoco")
+    _need("hqp-proxqp")
+    from contopt.sim.runner import simulate
+
+    res = simulate("exp2", "hqp-proxqp", "velocity", duration_scale=0.3, duration=1.7, out=tmp_path)
+    m = res.metrics
+    assert m["failed"] and "PROXQP_MAX_ITER_REACHED" in m["failed"]
+    assert m["failure_cause"] == "backend", m
+    saved = tmp_path / "failed_qp.npz"
+    problem, meta = replay.load(saved)
+    assert meta["backend"] == "proxqp" and meta["failure_cause"] == "backend"
+    cmd = [sys.executable, "-m", "contopt.solvers.replay", str(saved)]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 1 and "PROXQP_MAX_ITER_REACHED" in p.stdout, p.stdout + p.stderr
+    p = subprocess.run([*cmd, "--defaults"], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 1 and "its own defaults: failed" in p.stdout, p.stdout + p.stderr
+
+
+def test_the_replay_command_names_a_bad_file(tmp_path: Path) -> None:
+    bad = tmp_path / "failed_qp.npz"
+    bad.write_bytes(b"not an npz")
+    cmd = [sys.executable, "-m", "contopt.solvers.replay", str(bad)]
+    p = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    assert p.returncode == 2 and str(bad) in p.stderr and "Traceback" not in p.stderr
