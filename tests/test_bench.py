@@ -224,36 +224,111 @@ def test_runs_without_the_simulation_is_refused_before_timing(
     assert not any(tmp_path.iterdir())  # nothing was timed or written
 
 
-@pytest.mark.parametrize("k", [0, 2])
-def test_anchors_compute_the_hqp_cascade(k: int) -> None:
-    # the external anchors solve the same lexicographic cascade as hqp-daqp: the bench's
-    # ratios compare the same work, not different answers
-    from contopt.bench.anchors import make_anchor
+def _bench_stacks(k: int, steps: int = 60) -> list[list[contopt.StackEntry]]:
     from contopt.bench.stack import MidTask
 
-    rng = np.random.default_rng([0, 2])
-    mid = MidTask.random(3, 7, rng)
+    mid = MidTask.random(3, 7, np.random.default_rng([0, 2]))
     joints = joint_setup(7, k, np.random.default_rng([0, 2, k]))
+    return [make_stack(joints, [mid], t, "velocity") for t in range(0, steps, 7)]
+
+
+@pytest.mark.parametrize("k", [0, 2])
+def test_cascade_anchors_compute_the_hqp_cascade(k: int) -> None:
+    # the cascade anchors solve the same lexicographic cascade as hqp-daqp: the bench's
+    # ratios compare the same work, not different answers
+    from contopt.bench.anchors import make_anchor
+
     hqp = contopt.make_solver("hqp-daqp")
-    for name in ("anchor:daqp", "anchor:qpsolvers-daqp"):
+    for name in ("anchor:daqp", "anchor:daqp-proximal", "anchor:qpsolvers-daqp"):
         anchor = make_anchor(name)
-        for t in range(0, 60, 7):
-            stack = make_stack(joints, [mid], t, "velocity")
+        for stack in _bench_stacks(k):
             np.testing.assert_allclose(
                 anchor.solve_velocity(stack).dq, hqp.solve_velocity(stack).dq, atol=1e-8
             )
 
 
-def test_stack_bench_times_the_anchors() -> None:
+def test_anchor_check_passes_the_user_cascade_and_flags_a_wrong_one() -> None:
+    from contopt.bench import anchors
+
+    stacks = _bench_stacks(2)
+    refs = anchors.references(stacks)
+    assert all(r.determined for r in refs)  # the posture I_7 fixes dq
+    good = anchors.check(anchors.DaqpCascade(), stacks, refs)
+    assert good.agrees and good.dq is not None and good.dq <= anchors.AGREEMENT
+    assert good.proximal_levels == 0  # the regularised Hessians are factorised directly
+    assert "FLAGGED" not in good.note()
+    # a regularisation of 1e-2 biases every level: a known-bad anchor
+    bad = anchors.check(anchors.DaqpCascade(regularisation=1e-2), stacks, refs)
+    assert not bad.agrees and bad.dq is not None and bad.dq > 1e-4
+    assert bad.note().startswith("FLAGGED anchor:daqp disagrees with hqp-daqp")
+
+
+def test_anchor_check_flags_an_anchor_that_raises() -> None:
+    from contopt.bench import anchors
+
+    class Broken:
+        name = "anchor:broken"
+
+        def solve_velocity(self, stack: list) -> Any:
+            raise contopt.SolverError("exit flag -4")
+
+    stacks = _bench_stacks(0, steps=8)
+    res = anchors.check(Broken(), stacks, anchors.references(stacks))
+    assert not res.agrees and "exit flag -4" in res.note() and "FLAGGED" in res.note()
+
+
+def test_hierarchical_anchor_is_checked_per_level() -> None:
+    # DAQP's hierarchical mode answers the whole stack in one call; with its default
+    # rho_soft = 1e-6 it meets a level to about rho_soft times the size of its target
+    # only (here below 1e-9, on the bench's own stacks 2.3e-6): it is checked, not trusted
+    from contopt.bench import anchors
+
+    stacks = _bench_stacks(1)
+    refs = anchors.references(stacks)
+    res = anchors.check(anchors.DaqpHierarchical(), stacks, refs)
+    assert res.error is None and res.dq is not None and 0 < res.residual < 1e-4
+    assert res.agrees == (max(res.dq, res.residual) <= anchors.AGREEMENT)
+    loose = anchors.check(anchors.DaqpHierarchical({"rho_soft": 1e-2}), stacks, refs)
+    assert not loose.agrees and loose.note().startswith("FLAGGED")
+
+
+def test_fastest_anchor_ignores_flagged_anchors() -> None:
+    from contopt.bench.stack import fastest_anchor
+
+    row = {
+        "anchor:a": Cell.of([3e-6]),
+        "anchor:b": Cell.of([2e-6]),
+        "anchor:c": Cell("n/a"),
+        "continuous": Cell.of([1e-6]),
+    }
+    assert fastest_anchor(row, {"anchor:a", "anchor:b", "anchor:c"}) == "anchor:b"
+    assert fastest_anchor(row, {"anchor:a", "anchor:c"}) == "anchor:a"  # b flagged
+    assert fastest_anchor(row, set()) is None
+
+
+def test_stack_bench_times_and_checks_the_anchors() -> None:
+    from contopt.bench import anchors
+
     res = run_stack(BenchConfig.tiny())
     solvers = {r["solver"] for r in res.records}
-    assert {"anchor:daqp", "anchor:qpsolvers-daqp"} <= solvers
+    assert set(anchors.NAMES) <= solvers
     velocity = [r for r in res.records if r["solver"] == "anchor:daqp" and r["level"] == "velocity"]
     assert velocity and all(r["status"] == "ok" for r in velocity)
     torque = [r for r in res.records if r["solver"] == "anchor:daqp" and r["level"] == "torque"]
     assert torque and all(r["status"] == "n/a" for r in torque)
-    assert any("continuous / anchor:daqp" in n for n in res.notes)
-    assert any("answers hqp-daqp's dq to" in n for n in res.notes)
+    assert any(n.startswith("velocity: continuous / fastest anchor") for n in res.notes)
+    assert any(n.startswith("velocity: fastest anchor (agreeing") for n in res.notes)
+    for k in BenchConfig.tiny().stack_ks:  # every anchor checked at every k
+        for name in ("anchor:daqp", "anchor:daqp-proximal", "anchor:qpsolvers-daqp"):
+            assert any(n.startswith(f"k={k}: {name} answers hqp-daqp") for n in res.notes)
+        assert any(n.startswith(f"k={k}: ") and "anchor:daqp-hierarchical" in n for n in res.notes)
+    # each anchor's settings are printed; the flagged one is marked in the tables
+    assert any(s.startswith("anchor:daqp: daqp.solve(") and "+ 1e-10 I" in s for s in res.setup)
+    assert any(s.startswith("anchor:daqp-proximal:") and "eps_prox=0.01" in s for s in res.setup)
+    assert any(s.startswith("anchor:daqp-hierarchical:") and "break_points" in s for s in res.setup)
+    rows = {r[0] for r in res.tables[0][1].rows}
+    flagged = any(n.startswith("k=") and "FLAGGED anchor:daqp-hierarchical" in n for n in res.notes)
+    assert ("anchor:daqp-hierarchical (flagged)" in rows) == flagged and "anchor:daqp" in rows
 
 
 def test_peers_bench_matches_pink_and_mink() -> None:

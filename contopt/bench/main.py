@@ -16,7 +16,10 @@ Benchmarks (all measured in one run, with fixed seeds, BLAS limited to one threa
   contopt's ``wqp-daqp`` on a matched IK problem (the same answer).
 
 ``stack`` and ``scaling`` also time external anchors (:mod:`contopt.bench.anchors`): the
-bare lexicographic cascade on ``daqp.solve`` and through ``qpsolvers.solve_qp``.
+bare lexicographic cascade on ``daqp.solve`` (DAQP's defaults on a regularised Hessian,
+and with contopt's proximal settings), the same through ``qpsolvers.solve_qp``, and
+DAQP's hierarchical mode in one call; each anchor's settings are printed, and its
+answers are checked against ``hqp-daqp`` (an anchor that disagrees is flagged).
 
 Each writes ``<out>/<name>.csv`` (long format), ``<name>.md`` and ``<name>.png``;
 ``<out>/README.md`` links them with the command, the date, the machine and the seed.

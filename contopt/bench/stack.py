@@ -11,7 +11,7 @@ each step (:mod:`contopt.bench.guard`, which also survives a solver that never r
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass
 from functools import partial
 from typing import Any
@@ -40,14 +40,17 @@ DT = 1e-3  # [s] control period
 AMPLITUDE = 0.01  # [rad]
 #: Backend colours (matplotlib's cycle without its grey, kept for pinv).
 PALETTE = ("C0", "C1", "C2", "C3", "C4", "C5", "C6", "C8", "C9", "navy", "darkred")
+#: The denominator of a ratio to the fastest anchor that agrees with ``hqp-daqp``
+#: (per column: per k or per n).
+FASTEST = "fastest anchor"
 #: (numerator, denominator) of the ratios in the notes; ``anchor:*`` are the external
 #: anchors of :mod:`contopt.bench.anchors`.
 RATIO_PAIRS = (
-    ("continuous", "anchor:daqp"),
-    ("continuous[prepared]", "anchor:daqp"),
-    ("continuous[numpy]", "anchor:daqp"),
-    ("hqp-daqp", "anchor:daqp"),
-    ("anchor:qpsolvers-daqp", "anchor:daqp"),
+    ("continuous", FASTEST),
+    ("continuous[prepared]", FASTEST),
+    ("continuous[numpy]", FASTEST),
+    ("hqp-daqp", FASTEST),
+    *((name, FASTEST) for name in anchors.NAMES),
     ("continuous", "hqp-daqp"),
     ("continuous", "pinv"),
     ("continuous", "continuous[numpy]"),
@@ -69,24 +72,26 @@ def available_anchors() -> list[str]:
     return out
 
 
-def anchor_agreement(stacks: Sequence[list[StackEntry]], names: Sequence[str]) -> list[str]:
-    """Largest difference of ``dq`` between ``hqp-daqp`` and each anchor over ``stacks``
-    (untimed): the anchors compute the same cascade, so the ratios compare the same work."""
-    if "hqp-daqp" not in names:
-        return []
-    hqp = contopt.make_solver("hqp-daqp")
-    ref = [hqp.solve_velocity(st).dq for st in stacks]
-    notes = []
-    for name in names:
-        if not name.startswith("anchor:"):
-            continue
-        a = anchors.make_anchor(name)
-        d = max(
-            float(np.abs(a.solve_velocity(st).dq - r).max())
-            for st, r in zip(stacks, ref, strict=True)
-        )
-        notes.append(f"{name} answers hqp-daqp's dq to {d:.1e} (max abs over {len(stacks)} steps)")
-    return notes
+def check_anchors(
+    stacks: Sequence[list[StackEntry]], names: Sequence[str]
+) -> dict[str, anchors.AnchorCheck]:
+    """Each anchor of ``names`` checked against ``hqp-daqp`` on ``stacks`` (untimed): an
+    anchor counts as one only if it computes the same answer (see
+    :func:`contopt.bench.anchors.check`)."""
+    todo = [n for n in names if n.startswith("anchor:")]
+    if not todo:
+        return {}
+    refs = anchors.references(stacks)
+    return {n: anchors.check(anchors.make_anchor(n), stacks, refs) for n in todo}
+
+
+def anchor_settings(names: Sequence[str]) -> list[str]:
+    """One line per anchor of ``names``: the call it times and its settings."""
+    return [f"{n}: {anchors.make_anchor(n).describe()}" for n in names if n.startswith("anchor:")]
+
+
+def _agreeing(checks: dict[str, anchors.AnchorCheck]) -> set[str]:
+    return {n for n, c in checks.items() if c.agrees}
 
 
 @dataclass(frozen=True)
@@ -188,19 +193,42 @@ def _step(solver: Any, stack: list[StackEntry], level: str, A: np.ndarray, b: np
     return solver.solve_torque(stack, A, bias=b)
 
 
+def fastest_anchor(row: dict[str, Cell], agreeing: set[str]) -> str | None:
+    """The anchor of ``agreeing`` with the smallest median in ``row`` (one column)."""
+    ok = [n for n in agreeing if n in row and row[n].status == "ok"]
+    return min(ok, key=lambda n: row[n].median_us) if ok else None
+
+
 def _ratio_notes(
-    label: str, cols: Sequence[Any], cells: dict[Any, dict[str, Cell]], names: Sequence[str]
+    label: str,
+    cols: Sequence[Any],
+    cells: dict[Any, dict[str, Cell]],
+    names: Sequence[str],
+    agreeing: dict[Any, set[str]],
 ) -> list[str]:
+    best = {c: fastest_anchor(cells[c], agreeing[c]) for c in cols}
     notes = []
+    if any(b is not None for b in best.values()):
+        parts = [
+            f"{c}: {b} ({cells[c][b].median_us:.1f} us)" if b else f"{c}: none"
+            for c, b in best.items()
+        ]
+        notes.append(f"{label}: {FASTEST} (agreeing with hqp-daqp) -- " + ", ".join(parts))
     for a, b in RATIO_PAIRS:
-        if a not in names or b not in names:
-            notes.append(f"{label}: {a} / {b}: {b if b not in names else a} not available")
+        if a not in names or (b != FASTEST and b not in names):
+            missing = a if a not in names else b
+            notes.append(f"{label}: {a} / {b}: {missing} not available")
             continue
-        ratios = [fmt_ratio(cells[c][a], cells[c][b]) for c in cols]
+        ratios = []
+        for c in cols:
+            den = best[c] if b == FASTEST else b
+            ratios.append("-" if den is None else fmt_ratio(cells[c][a], cells[c][den]))
         if all(r == "-" for r in ratios):  # not timed at this level (the anchors: torque)
             continue
         parts = [f"{c}: {r}" for c, r in zip(cols, ratios, strict=True)]
-        notes.append(f"{label}: {a} / {b} (median ratio) -- " + ", ".join(parts))
+        bad = a.startswith("anchor:") and not all(a in agreeing[c] for c in cols)
+        flag = " [flagged: disagrees with hqp-daqp]" if bad else ""
+        notes.append(f"{label}: {a}{flag} / {b} (median ratio) -- " + ", ".join(parts))
     return notes
 
 
@@ -273,10 +301,12 @@ def _table(
     names: Sequence[str],
     prefix: str,
     foot: Footnotes,
+    flagged: Collection[str] = (),
 ) -> Table:
     t = Table(["solver"] + [f"{prefix}{c}" for c in cols])
     for name in names:
-        t.rows.append([name] + [foot.cell(name, cells[c][name]) for c in cols])
+        label = f"{name} (flagged)" if name in flagged else name
+        t.rows.append([label] + [foot.cell(name, cells[c][name]) for c in cols])
     return t
 
 
@@ -290,14 +320,14 @@ def run_stack(config: BenchConfig, repeat: int | None = None) -> BenchResult:
     A, b = inertia(n, rng)
     levels = ("velocity", "torque")
     cases: list[Case] = []
-    agreement: list[str] = []
+    checks: dict[int, dict[str, anchors.AnchorCheck]] = {}
     for k in config.stack_ks:
         joints = joint_setup(n, k, np.random.default_rng([config.seed, 2, k]))
         for lv in levels:
             stacks = [make_stack(joints, [mid], t, lv) for t in range(config.warmup + steps)]
             cases.append(Case(f"k={k} {lv}", lv, lv, _calls(stacks, lv, A, b), anchors.build))
             if lv == "velocity":
-                agreement += [f"k={k}: {x}" for x in anchor_agreement(stacks[:20], names)]
+                checks[k] = check_anchors(stacks, names)
     label = f"bench stack ({len(names)} solvers)"
     timed = iter(run_cases(cases, names, config.warmup, label, config.stall_timeout))
     cells: dict[str, dict[int, dict[str, Cell]]] = {lv: {} for lv in levels}
@@ -305,9 +335,14 @@ def run_stack(config: BenchConfig, repeat: int | None = None) -> BenchResult:
         for lv in levels:
             cells[lv][k] = next(timed)
     ks = list(config.stack_ks)
+    agreeing = {k: _agreeing(checks[k]) for k in ks}
+    flagged = {n for k in ks for n, c in checks[k].items() if not c.agrees}
     foot = Footnotes()
     tables = [
-        (f"### {lv} level: median time per step [us]", _table(ks, cells[lv], names, "k=", foot))
+        (
+            f"### {lv} level: median time per step [us]",
+            _table(ks, cells[lv], names, "k=", foot, flagged),
+        )
         for lv in levels
     ]
     from contopt.bench.jit import compile_note
@@ -315,11 +350,11 @@ def run_stack(config: BenchConfig, repeat: int | None = None) -> BenchResult:
     notes = [
         f"{len(names)} solvers (contopt.available_solvers() and the external anchors of "
         f"contopt.bench.anchors): {', '.join(names)}",
-        *agreement,
+        *(f"k={k}: {c.note()}" for k in ks for c in checks[k].values()),
         *([compile_note()] if config.compile_cost else []),
     ]
     for lv in levels:
-        notes += _ratio_notes(lv, ks, cells[lv], names)
+        notes += _ratio_notes(lv, ks, cells[lv], names, agreeing)
     # the same steps with only the solvers of the ratios, timed in turn: a controller
     # runs one law, and timing 19 in turn evicts each one's data and code from the caches
     trio = [n for n in dict.fromkeys(x for pair in RATIO_PAIRS for x in pair) if n in names]
@@ -337,10 +372,11 @@ def run_stack(config: BenchConfig, repeat: int | None = None) -> BenchResult:
             tables.append(
                 (
                     f"### {lv} level, only {', '.join(trio)} timed in turn: median [us]",
-                    _table(ks, cells3[lv], trio, "k=", foot),
+                    _table(ks, cells3[lv], trio, "k=", foot, flagged),
                 )
             )
-            notes += _ratio_notes(f"{lv} (only {len(trio)} solvers)", ks, cells3[lv], trio)
+            label3 = f"{lv} (only {len(trio)} solvers)"
+            notes += _ratio_notes(label3, ks, cells3[lv], trio, agreeing)
     notes += foot.notes()
     fig, axes = new_figure(2, width=5.5 if len(names) < 8 else 6.2)
     for ax, lv in zip(axes, levels, strict=True):
@@ -376,6 +412,11 @@ def run_stack(config: BenchConfig, repeat: int | None = None) -> BenchResult:
         "and not timed further)",
         f"seed {config.seed} (default_rng([seed, 2]) for the task and inertia, "
         "default_rng([seed, 2, k]) for the joints)",
+        *anchor_settings(names),
+        f"every anchor's answer is checked against hqp-daqp on every step of its case "
+        f"(untimed): dq where the task rows determine it, and every level's residual norm; "
+        f"an anchor beyond {anchors.AGREEMENT:g} is flagged (its row marked), and the "
+        f"ratios' '{FASTEST}' is the fastest anchor that agrees",
     ]
     return BenchResult(
         name="stack",
@@ -394,7 +435,7 @@ def run_scaling(config: BenchConfig, repeat: int | None = None) -> BenchResult:
     names = list(config.solvers or contopt.available_solvers()) + available_anchors()
     ns = list(config.scaling_ns)
     cases: list[Case] = []
-    agreement: list[str] = []
+    checks: dict[int, dict[str, anchors.AnchorCheck]] = {}
     for n in ns:
         rng = np.random.default_rng([config.seed, 3, n])
         mids = [MidTask.random(3, n, rng), MidTask.random(6, n, rng)]
@@ -402,7 +443,7 @@ def run_scaling(config: BenchConfig, repeat: int | None = None) -> BenchResult:
         stacks = [make_stack(joints, mids, t, "velocity") for t in range(config.warmup + steps)]
         A, b = np.eye(n), np.zeros(n)
         cases.append(Case(f"n={n}", n, "velocity", _calls(stacks, "velocity", A, b), anchors.build))
-        agreement += [f"n={n}: {x}" for x in anchor_agreement(stacks[:20], names)]
+        checks[n] = check_anchors(stacks, names)
     label = f"bench scaling ({len(names)} solvers)"
     timed = run_cases(cases, names, config.warmup, label, config.stall_timeout)
     cells: dict[int, dict[str, Cell]] = dict(zip(ns, timed, strict=True))
@@ -424,9 +465,17 @@ def run_scaling(config: BenchConfig, repeat: int | None = None) -> BenchResult:
         "solvers built once per n and timed in turn at each step",
         f"seed {config.seed} (default_rng([seed, 3, n]))",
     ]
+    agreeing = {n: _agreeing(checks[n]) for n in ns}
+    flagged = {a for n in ns for a, c in checks[n].items() if not c.agrees}
+    setup += anchor_settings(names)
+    setup.append(
+        "every anchor's answer is checked against hqp-daqp on every step of its case, as in "
+        f"`stack` (flagged beyond {anchors.AGREEMENT:g})"
+    )
     foot = Footnotes()
-    tables = [("### median time per step [us]", _table(ns, cells, names, "n=", foot))]
-    notes = agreement + _ratio_notes("velocity", ns, cells, names)
+    tables = [("### median time per step [us]", _table(ns, cells, names, "n=", foot, flagged))]
+    notes = [f"n={n}: {c.note()}" for n in ns for c in checks[n].values()]
+    notes += _ratio_notes("velocity", ns, cells, names, agreeing)
     # as in run_stack: the ratios' solvers alone, timed in turn (one law's caches)
     trio = [n for n in dict.fromkeys(x for pair in RATIO_PAIRS for x in pair) if n in names]
     if len(names) > len(trio) >= 2:
@@ -436,10 +485,11 @@ def run_scaling(config: BenchConfig, repeat: int | None = None) -> BenchResult:
         tables.append(
             (
                 f"### only {', '.join(trio)} timed in turn: median [us]",
-                _table(ns, cells3, trio, "n=", foot),
+                _table(ns, cells3, trio, "n=", foot, flagged),
             )
         )
-        notes += _ratio_notes(f"velocity (only {len(trio)} solvers)", ns, cells3, trio)
+        label3 = f"velocity (only {len(trio)} solvers)"
+        notes += _ratio_notes(label3, ns, cells3, trio, agreeing)
         setup.append(
             "then the same steps again with only the solvers of the ratios timed in turn "
             "(each solver's data and code stay in the caches): the last table"
