@@ -343,3 +343,7 @@ def test_peers_bench_matches_pink_and_mink() -> None:
     # the three answer the same problem: the numbers in the note are below 1e-9
     values = [float(x.rstrip(",")) for x in agreement.split() if "e-" in x]
     assert len(values) == 2 and max(values) < 1e-9, agreement
+    # each peer's settings are printed, its defaults read from its own signature
+    for peer in ("pink.solve_ik(", "mink.solve_ik("):
+        line = next(s for s in res.setup if s.startswith(peer))
+        assert "damping=1e-12" in line and "daqp 0." in line and "defaults" in line

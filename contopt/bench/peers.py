@@ -127,6 +127,32 @@ class Matched:
         ]
 
 
+def peer_settings(prob: Matched) -> list[str]:
+    """What each peer is called with: its keywords and the defaults it falls back on,
+    read from its own signature (pink and mink pass no solver keyword to qpsolvers, so
+    DAQP runs with its defaults)."""
+    import inspect
+
+    from contopt.bench.anchors import daqp_defaults
+
+    out = []
+    for name, fn, given in (
+        ("pink.solve_ik", prob.pink_solve, {"solver": "daqp", "safety_break": False}),
+        ("mink.solve_ik", prob.mink_solve, {"solver": "daqp"}),
+    ):
+        sig = inspect.signature(fn).parameters
+        defaults = {
+            k: sig[k].default for k in ("damping", "safety_break") if k in sig and k not in given
+        }
+        args = ", ".join(f"{k}={v!r}" for k, v in given.items())
+        kept = ", ".join(f"{k}={v!r}" for k, v in defaults.items())
+        out.append(
+            f"{name}(configuration, tasks, dt, {args}, limits=...): {kept} (its defaults); "
+            f"no solver keyword, so {daqp_defaults()}"
+        )
+    return out
+
+
 def _check() -> None:
     for module in NEEDS:
         if importlib.util.find_spec(module) is None:
@@ -196,6 +222,7 @@ def run_peers(config: BenchConfig, repeat: int | None = None) -> BenchResult:
     setup = [
         "PA-10, pose task on the camera frame (costs 1, 1), posture task (cost 1e-2), "
         "ConfigurationLimit gain 0.5, dt = 1 ms, DAQP via qpsolvers, damping 1e-12",
+        *peer_settings(prob),
         f"{config.warmup} warm-up then {steps} timed steps, the four calls in turn at each "
         f"step; q = q0 + 0.01 sin(2 pi t / 200 + phase); seed {config.seed}",
     ]
