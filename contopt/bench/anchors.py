@@ -356,6 +356,7 @@ def references(stacks: Sequence[Sequence[StackEntry]]) -> list[Reference]:
     for st in stacks:
         tasks = list(st[1:])
         dq = law.solve_velocity(list(st)).dq
+        assert dq is not None  # a velocity law always answers dq
         n = dq.size
         rank = np.linalg.matrix_rank(np.vstack([t.J for t in tasks])) if tasks else 0
         out.append(Reference(dq, _residuals(tasks, dq), rank == n))
