@@ -50,14 +50,26 @@ def test_the_sequence_is_read_in_order() -> None:
     assert math.isclose(push.band_in_push("J6")({}, tr), 0.6, rel_tol=1e-9)
     # J4 still before J6 enters its band, moving after: it takes over
     assert push.takeover("J4", after="J6")({}, tr) > 100.0
-    assert push.locked("J3", held_by=("J3", "J4"))({}, tr) == 0.0
+    assert push.slowdown("J3")({}, tr) == 0.0
+    assert push.in_band_at_end(("J3", "J4"))({}, tr) is True
+    assert push.in_band_at_end()({}, tr) is True
 
 
 def test_each_measure_fails_where_the_story_does() -> None:
-    # J4 never enters its band: no lock by J3 and J4, whatever J3 does
-    assert push.locked("J3", held_by=("J3", "J4"))({}, _trace(j4_band=False)) == math.inf
+    # J4 never enters its band: J3 stops (the value), but not held by J3 and J4
+    tr = _trace(j4_band=False)
+    assert push.slowdown("J3")({}, tr) == 0.0
+    assert push.in_band_at_end(("J3", "J4"))({}, tr) is False
+    assert push.in_band_at_end(("J3",))({}, tr) is True
     # J3 keeps moving to the end of the push: the ratio is 1, not a lock
-    assert push.locked("J3", held_by=("J3", "J4"))({}, _trace(j3_stops=False)) == 1.0
+    assert push.slowdown("J3")({}, _trace(j3_stops=False)) == 1.0
+    # no row in its band at the end: the mechanism is missing, whatever the speed
+    arrays, meta = _trace()
+    arrays["activations"][:] = 0.0
+    assert push.in_band_at_end()({}, (arrays, meta)) is False
+    # in band at one sample only is not in band over the window (one definition)
+    arrays["activations"][2990, ROWS.index("J3_max")] = 0.4
+    assert push.in_band_at_end(("J3",))({}, (arrays, meta)) is False
     # J6 only at its band's edge (h <= 0.5): not held, nothing to take over
     arrays, meta = _trace()
     arrays["activations"][:, ROWS.index("J6_max")] *= 0.5
@@ -77,5 +89,6 @@ def test_each_measure_fails_where_the_story_does() -> None:
 def test_no_push_no_measure() -> None:
     arrays, meta = _trace()
     meta = {**meta, "events": {"force": [], "move_target": []}}
-    for m in (push.free_motion("J3"), push.locked("J3"), push.band_in_push("J6")):
+    for m in (push.free_motion("J3"), push.slowdown("J3"), push.band_in_push("J6")):
         assert m({}, (arrays, meta)) is None
+    assert push.in_band_at_end(("J3",))({}, (arrays, meta)) is None

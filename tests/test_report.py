@@ -699,6 +699,46 @@ def test_claim_verdicts_and_their_thresholds() -> None:
     }
 
 
+def test_a_claim_with_a_mechanism_shows_the_value_and_the_mechanism_apart() -> None:
+    """puma "resists": a run where J3 stops (the value passes) without J3 and J4 in
+    their bands (no mechanism) shows its value, fails the claim, and says which part
+    missed; with both in band it holds; other overrides than the limits' place keep the
+    claim rows (a servo gain, damping), the limits' place does not."""
+    import numpy as np
+
+    from contopt.report.claims import CLAIMS, ClaimRow, applies, claims_table, judge
+
+    claim = {c.key: c for c in CLAIMS}["puma-resists"]
+    assert claim.requires is not None
+    t = np.arange(0.0, 4.0, 0.01)
+    dq = np.zeros((t.size, 6))
+    dq[(t >= 1.0) & (t < 2.2), 2] = 0.5  # J3 pushed, then stops
+    rows = [f"J{i}_{s}" for i in range(1, 7) for s in ("min", "max")]
+    a = np.zeros((t.size, len(rows)))
+    a[t >= 2.1, rows.index("J3_max")] = 0.4
+    meta = {
+        "joint_names": [f"J{i}" for i in range(1, 7)],
+        "row_names": rows,
+        "events": {"force": [{"start": 1.0, "stop": 3.0}], "move_target": []},
+    }
+    arrays = {"t": t, "q": np.cumsum(dq, axis=0) * 0.01, "dq": dq, "activations": a}
+    m = {"time_scale": 1.0, "diverged": False, "failed": None}
+    v = judge(claim, m, (arrays, meta), 1.0)
+    assert v.value == 0.0 and v.meets is True and v.condition is False and v.holds is False
+    a[t >= 2.0, rows.index("J4_min")] = 0.3
+    v2 = judge(claim, m, (arrays, meta), 1.0)
+    assert v2.holds is True and v2.condition is True
+    table = claims_table([ClaimRow(claim, "puma_force", 1.0, {"pinv": v})], ["pinv"])
+    assert "mechanism required" in table.headers
+    assert "value passes, mechanism no" in table.rows[0][-1].text
+    exp1 = {c.key: c for c in CLAIMS}["exp1-task"]
+    assert applies(exp1, "exp1:servo_gain=100") and applies(exp1, "exp1:damping=0.0")
+    assert not applies(exp1, "exp1:limits_priority=none")
+    bottom = {c.key: c for c in CLAIMS}["exp2-bottom-violated"]
+    assert applies(bottom, "exp2:limits_priority='bottom',damping=0.0")
+    assert not applies(bottom, "exp2")
+
+
 def test_figures_are_vector_and_raster_and_no_text_overlaps(
     built: report.ReportResult, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

@@ -41,6 +41,16 @@ Measure = Callable[[dict[str, Any], Trace | None], float | None]
 
 
 @dataclass(frozen=True)
+class Requirement:
+    """A condition of a claim apart from its value: ``test(metrics, trace)`` is True
+    when the run shows the paper's mechanism, False when not, None when the run does
+    not allow the test."""
+
+    text: str
+    test: Callable[[dict[str, Any], Trace | None], bool | None]
+
+
+@dataclass(frozen=True)
 class Claim:
     """One claim of the paper, as a test on a run.
 
@@ -65,6 +75,11 @@ class Claim:
         diverged or whose law failed too (the others need a run that went to its end).
     divergence_holds : bool
         A divergence makes the claim hold ("jerky": a run that diverged is).
+    requires : Requirement, optional
+        The paper's mechanism, tested apart from the physical value: the claim holds
+        when the value passes its threshold *and* the requirement is met (for instance
+        "J3 and J4 in their bands"); the table shows both, so a baseline that physically
+        meets the value without the mechanism is seen to.
     """
 
     key: str
@@ -80,6 +95,7 @@ class Claim:
     per_time_scale: bool = False
     on_stopped: bool = False
     divergence_holds: bool = False
+    requires: Requirement | None = None
 
     @property
     def needs_trace(self) -> bool:
@@ -318,12 +334,15 @@ CLAIMS: tuple[Claim, ...] = (
         "torque",
         "Then Joint 4 is locked: the robot is no longer compliant while pushed",
         "Fig. 4",
-        "E1's speed at the end of the push over its peak in the first half, with a "
-        "joint in its band then (none: inf)",
-        push.locked("E1"),  # a joint in its band required (push.locked's docstring)
+        "E1's speed at the end of the push over its peak in the first half",
+        push.slowdown("E1"),
         0.3,
         False,
         {"continuous": True},
+        # the posture's spring alone slows E1 to 0.07-0.19 on pushes with no joint in band
+        requires=Requirement(
+            "a limit row in its band over the push's last fifth", push.in_band_at_end()
+        ),
     ),
     Claim(
         "force-recovers",
@@ -393,12 +412,15 @@ CLAIMS: tuple[Claim, ...] = (
         "torque",
         "When both Joints 3 and 4 reach the activation buffer, the robot resists",
         "Fig. 8",
-        "J3's speed at the end of the push over its peak in the first half, with J3 and "
-        "J4 in their bands then (else inf)",
-        push.locked("J3", held_by=("J3", "J4")),
+        "J3's speed at the end of the push over its peak in the first half",
+        push.slowdown("J3"),
         0.3,
         False,
         {"continuous": True},
+        requires=Requirement(
+            "J3 and J4 in their bands over the push's last fifth",
+            push.in_band_at_end(("J3", "J4")),
+        ),
     ),
     Claim(
         "puma-recovers",
@@ -483,12 +505,17 @@ CLAIMS: tuple[Claim, ...] = (
 # ---------------------------------------------------------------------- evaluation
 @dataclass(frozen=True)
 class Verdict:
-    """A claim tested on one run: its value, and whether the claim holds (None: the run
-    does not allow it, ``note`` says why)."""
+    """A claim tested on one run: its value, whether the claim's requirement (the
+    paper's mechanism, :attr:`Claim.requires`) is met, and whether the claim holds
+    (None: the run does not allow it, ``note`` says why)."""
 
     value: float | None
     holds: bool | None
     note: str = ""
+    #: whether :attr:`Claim.requires` is met (None: no requirement, or not testable)
+    condition: bool | None = None
+    #: whether the value alone passes the threshold (None: not judged)
+    meets: bool | None = None
 
 
 def base_name(scenario: str) -> str:
@@ -501,23 +528,60 @@ def base_name(scenario: str) -> str:
     return f"{name}:{','.join(kept)}" if kept else name
 
 
-def verdict(claim: Claim, rec: RunRecord) -> Verdict:
-    """``claim`` tested on the run ``rec``."""
-    m = rec.metrics
+#: Overrides that make another experiment (the claims of the scenario do not apply to
+#: it; those of its own name do): the limits' place in the stack (Figs. 1 and 5).
+IDENTITY_OVERRIDES = ("limits_priority",)
+
+
+def applies(claim: Claim, scenario: str) -> bool:
+    """Whether ``claim`` is tested on the report scenario ``scenario`` (a name with its
+    overrides): the same base scenario and the same identity overrides
+    (:data:`IDENTITY_OVERRIDES`); any other override (damping, a servo gain, the time
+    scale, the control period) is a variant of the same experiment and keeps its
+    claim rows."""
+
+    def split(name: str) -> tuple[str, dict[str, str]]:
+        base, _, rest = name.partition(":")
+        ov = dict(p.split("=", 1) for p in rest.split(",") if "=" in p)
+        ident = {k: v.strip("'\"") for k, v in ov.items() if k in IDENTITY_OVERRIDES}
+        return base, ident
+
+    return split(claim.scenario) == split(scenario)
+
+
+def judge(claim: Claim, m: dict[str, Any], trace: Trace | None, time_scale: float) -> Verdict:
+    """``claim`` on a run's metrics ``m`` and trace (the rules of every verdict, in the
+    report and in the sweep): a run error tests nothing; a stopped run (failed,
+    diverged) only the claims about smoothness, with a divergence counting where the
+    claim says so; with a requirement the claim holds when the value passes and the
+    requirement is met, the two shown apart."""
     if m.get("run_error"):
         return Verdict(None, None, "not run")
     if claim.divergence_holds and m.get("diverged"):
         return Verdict(None, True, "diverged")
-    trace = rec.load_trace() if claim.needs_trace else None
     value = claim.measure(m, trace)
     st = status_of(m)
+    note = st.split(":")[0] if st else ""
     if value is None or math.isnan(value):  # inf is a value (a measure's "never")
-        return Verdict(None, None, st.split(":")[0] if st else "n/a")
+        return Verdict(None, None, note or "n/a")
+    cond = claim.requires.test(m, trace) if claim.requires is not None else None
     if st and not claim.on_stopped:
-        return Verdict(value, None, st.split(":")[0])  # a stopped run tests nothing else
-    limit = claim.limit(float(m.get("time_scale") or 1.0))
-    holds = value >= limit if claim.above else value <= limit
-    return Verdict(value, holds, st.split(":")[0] if st else "")
+        return Verdict(value, None, note, cond)  # a stopped run tests nothing else
+    limit = claim.limit(time_scale)
+    meets = bool(value >= limit if claim.above else value <= limit)
+    if claim.requires is None:
+        return Verdict(value, meets, note, None, meets)
+    holds = None if cond is None else (meets and cond)
+    return Verdict(value, holds, note, cond, meets)
+
+
+def verdict(claim: Claim, rec: RunRecord) -> Verdict:
+    """``claim`` tested on the run ``rec`` (:func:`judge`)."""
+    m = rec.metrics
+    if m.get("run_error"):
+        return Verdict(None, None, "not run")
+    trace = rec.load_trace() if claim.needs_trace or claim.requires is not None else None
+    return judge(claim, m, trace, float(m.get("time_scale") or 1.0))
 
 
 @dataclass(frozen=True)
@@ -537,7 +601,7 @@ def evaluate(
     rows = []
     for claim in CLAIMS:
         for (scenario, level), recs in groups.items():
-            if level != claim.level or base_name(scenario) != claim.scenario:
+            if level != claim.level or not applies(claim, scenario):
                 continue
             by = {r.spec.solver: r for r in recs}
             scale = next((float(r.metrics.get("time_scale") or 1.0) for r in recs), 1.0)
@@ -554,7 +618,11 @@ def evaluate(
 
 def claims_table(rows: Sequence[ClaimRow], solvers: Sequence[str]) -> Any:
     """The claims as a table of the report: a row per claim and scenario variant, the
-    value and verdict of every solver (``yes``: the claim holds for that run)."""
+    value and verdict of every solver (``yes``: the claim holds for that run). A claim
+    with a requirement (the paper's mechanism) has it in its own column and each cell
+    says apart whether the value passes and whether the mechanism is there: a baseline
+    that physically meets the value without the mechanism reads ``value passes,
+    mechanism no``."""
     from contopt.report.write import Cell, Table, fmt
 
     out = []
@@ -565,6 +633,7 @@ def claims_table(rows: Sequence[ClaimRow], solvers: Sequence[str]) -> Any:
             Cell(f"{c.text} ({c.figure})"),
             Cell(f"`{row.scenario}`"),
             Cell(f"{c.metric} {c.condition(row.time_scale)}"),
+            Cell(c.requires.text if c.requires is not None else "-"),
             Cell(paper),
         ]
         for s in solvers:
@@ -574,10 +643,22 @@ def claims_table(rows: Sequence[ClaimRow], solvers: Sequence[str]) -> Any:
                 continue
             shown = fmt(v.value) if v.value is not None else ""
             word = {True: "yes", False: "no", None: "n/a"}[v.holds]
-            note = f" ({v.note})" if v.note else ""
+            parts = [v.note] if v.note else []
+            if c.requires is not None and v.value is not None:
+                passes = {True: "passes", False: "misses", None: "not judged"}[v.meets]
+                mech = {True: "yes", False: "no", None: "n/a"}[v.condition]
+                parts.append(f"value {passes}, mechanism {mech}")
+            note = f" ({'; '.join(parts)})" if parts else ""
             text = f"{shown}: {word}{note}" if shown else f"{word}{note}"
             agrees = c.paper.get(s)
             cells.append(Cell(text, bold=agrees is not None and v.holds == agrees))
         out.append(cells)
-    headers = ["claim (figure)", "scenario", "metric and threshold", "paper", *solvers]
+    headers = [
+        "claim (figure)",
+        "scenario",
+        "metric and threshold",
+        "mechanism required",
+        "paper",
+        *solvers,
+    ]
     return Table(headers, out, attrs={"class": "claims"})

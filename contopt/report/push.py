@@ -102,6 +102,8 @@ def band_in_push(joint: str) -> Any:
     return measure
 
 
+#: Activation above which a joint is in its band (the one definition of every row).
+IN_BAND = 0.0
 #: Activation from which a joint counts as held by its limit (``takeover``).
 HELD = 0.5
 
@@ -135,36 +137,49 @@ def takeover(joint: str, after: str) -> Any:
     return measure
 
 
-def locked(joint: str, held_by: tuple[str, ...] = ()) -> Any:
-    """``measure``: speed of ``joint`` over the last fifth of the push over its peak in
-    the first half, counted only while the joints ``held_by`` (default: any joint) are in
-    their bands over that fifth; infinite otherwise.
+def _tail(k0: int, k1: int) -> slice:
+    """The push's last fifth, where a lock is read."""
+    return slice(k1 - (k1 - k0) // 5, k1)
 
-    The pushed joint also slows when the posture task's spring balances the push (on the
-    PA-10, pushes along other directions with no joint in its band give ratios of
-    0.07-0.19), so a ratio without the freedom gone is no lock."""
+
+def slowdown(joint: str) -> Any:
+    """``measure``: speed of ``joint`` over the last fifth of the push over its peak in
+    the first half (the physical value of a lock, whatever holds the joint)."""
 
     def measure(m: dict[str, Any], tr: Trace | None) -> float | None:
         if tr is None or (w := push_window(tr)) is None:
             return None
         k0, k1, half = w
-        arrays, meta = tr
-        dq = arrays["dq"]
-        j = joint_index(meta, joint)
+        dq = tr[0]["dq"]
+        j = joint_index(tr[1], joint)
         if j is None or k1 > dq.shape[0]:
             return None
-        tail = slice(k1 - (k1 - k0) // 5, k1)
-        if held_by:
-            for other in held_by:
-                h = activation_of(tr, other)
-                if h is None or not bool(np.all(h[tail] > 0.0)):
-                    return math.inf
-        else:
-            a = arrays["activations"][tail]
-            if not (a.size and float(np.nanmax(np.nan_to_num(a, nan=0.0))) > 0.0):
-                return math.inf
         peak = float(np.abs(dq[k0:half, j]).max())
-        end = float(np.abs(dq[tail, j]).mean())
+        end = float(np.abs(dq[_tail(k0, k1), j]).mean())
         return end / peak if peak > 0 else None
 
+    measure.__doc__ = f"{joint}'s speed at the end of the push over its peak before"
     return measure
+
+
+def in_band_at_end(joints: tuple[str, ...] = ()) -> Any:
+    """``test``: the joints ``joints`` (default: any limit row) are in their bands
+    (activation > 0, :data:`IN_BAND`) at every sample of the push's last fifth; None
+    without a push."""
+
+    def test(m: dict[str, Any], tr: Trace | None) -> bool | None:
+        if tr is None or (w := push_window(tr)) is None:
+            return None
+        tail = _tail(w[0], w[1])
+        if joints:
+            for other in joints:
+                h = activation_of(tr, other)
+                if h is None or w[1] > h.size:
+                    return None
+                if not bool(np.all(h[tail] > IN_BAND)):
+                    return False
+            return True
+        a = tr[0]["activations"][tail]
+        return bool(a.size) and bool(np.all(np.nan_to_num(a, nan=0.0).max(axis=1) > IN_BAND))
+
+    return test

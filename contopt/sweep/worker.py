@@ -17,7 +17,6 @@ so that Dask retries the run (the sweep's ``retries``) before the client records
 from __future__ import annotations
 
 import json
-import math
 import os
 import socket
 import time
@@ -133,7 +132,7 @@ def claim_columns(task: dict[str, Any], m: dict[str, Any], res: Any) -> dict[str
     """``claim.<key>.value`` and ``claim.<key>.holds`` of every applicable claim (as the
     report's verdicts: a stopped run tests only the claims about smoothness; a
     divergence counts as the claim holding where the claim says so)."""
-    from contopt.report.write import status_of
+    from contopt.report.claims import judge
 
     out: dict[str, Any] = {}
     claims = applicable_claims(
@@ -142,19 +141,9 @@ def claim_columns(task: dict[str, Any], m: dict[str, Any], res: Any) -> dict[str
     trace = (res.trace.as_arrays(), res.meta)
     scale = float(task["time_scale"])
     for c in claims:
-        holds: bool | None
-        if c.divergence_holds and m.get("diverged"):
-            value, holds = None, True
-        else:
-            value = c.measure(m, trace)
-            st = status_of(m)
-            if value is None or math.isnan(value) or (st and not c.on_stopped):
-                holds = None
-            else:
-                limit = c.limit(scale)
-                holds = bool(value >= limit if c.above else value <= limit)
-        out[f"claim.{c.key}.value"] = None if value is None else float(value)
-        out[f"claim.{c.key}.holds"] = holds
+        v = judge(c, m, trace, scale)
+        out[f"claim.{c.key}.value"] = None if v.value is None else float(v.value)
+        out[f"claim.{c.key}.holds"] = v.holds
     return out
 
 
