@@ -211,27 +211,47 @@ def test_no_ranking_and_the_claims_table(built: report.ReportResult) -> None:
     """The mean rank is gone (it put a chattering law above smooth ones): the page has
     the claims table, a row per claim of the scenarios it ran, a verdict per solver,
     and each scenario's numbers without a rank column or a "best" in bold."""
-    from contopt.report.claims import CLAIMS, base_name
+    from contopt.report.claims import CLAIMS, applies
 
     md = (built.out / "report.md").read_text()
     assert "## Claims of the paper" in md and "mean position" not in md
     part = md.split("## Claims of the paper", 1)[1].split("\n## ", 1)[0]
     lines = [ln for ln in part.splitlines() if ln.startswith("|")]
     head = [h.strip() for h in lines[0].strip("|").split("|")]
-    assert head[:4] == ["claim (figure)", "scenario", "metric and threshold", "paper"]
-    assert head[4:] == list(dict.fromkeys(r.spec.solver for r in built.records))
-    ran = {(base_name(r.spec.scenario), r.spec.level) for r in built.records}
-    expected = [c for c in CLAIMS if (c.scenario, c.level) in ran]
+    assert head[:5] == [
+        "claim (figure)",
+        "scenario",
+        "metric and threshold",
+        "mechanism required",
+        "paper",
+    ]
+    assert head[5:] == list(dict.fromkeys(r.spec.solver for r in built.records))
+    ran = {(r.spec.scenario, r.spec.level) for r in built.records}
+    expected = [(c, sc) for c in CLAIMS for sc, lv in ran if lv == c.level and applies(c, sc)]
     assert len(lines) - 2 == len(expected) > 0
     for ln in lines[2:]:
         cells = [c.strip().strip("*") for c in ln.strip().strip("|").split("|")]
-        for c in cells[4:]:
+        for c in cells[5:]:
             assert c == "-" or re.search(r"\b(yes|no|n/a)\b", c), cells
     scen = md.split("### exp1, velocity level", 1)[1].split("\n\n", 2)[1]
     rows = [ln for ln in scen.splitlines() if ln.startswith("|")]
     assert "rank" not in rows[0] and not any("**" in ln for ln in rows[2:])
     assert "step time" not in rows[0]  # timing is apart, in the Compute time section
     assert "## Compute time (measured on this machine)" in md
+    assert "**Preview.**" in part  # time-scaled runs: their verdicts are a preview
+
+
+def test_only_a_full_length_report_has_no_preview_note() -> None:
+    from types import SimpleNamespace
+
+    from contopt.report.page import _preview_note
+
+    def plan(*scales: float) -> Any:
+        return SimpleNamespace(scenarios=[SimpleNamespace(duration_scale=s) for s in scales])
+
+    assert _preview_note(plan(1.0, 1.0)) == []
+    (note,) = _preview_note(plan(1.0, 0.3, 0.5))
+    assert "0.3, 0.5" in note.text and "preview" in note.text
 
 
 def test_second_report_reuses_runs_and_goes_on_without_gl(

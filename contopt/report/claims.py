@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -499,6 +499,25 @@ CLAIMS: tuple[Claim, ...] = (
         False,
         {"continuous": True},
     ),
+)
+
+
+#: The claims of exp1 and exp2 that do not read the command, tested on the torque-level
+#: runs too: the paper draws Figs. 3 and 7 with its torque-level law (31). Each twin
+#: keeps its claim's measure and threshold (switch counts, band depths, task errors and
+#: ratios have the same meaning at both levels); the command's jumps, in N m at torque
+#: level, have claims of their own.
+TORQUE_TWINS = (
+    "exp1-chatter",
+    "exp1-stuck",
+    "exp1-task",
+    "exp1-limits",
+    "exp2-chatter",
+    "exp2-stops",
+    "exp2-returns",
+)
+CLAIMS = CLAIMS + tuple(
+    replace(c, key=f"{c.key}-torque", level="torque") for c in CLAIMS if c.key in TORQUE_TWINS
 )
 
 

@@ -142,6 +142,7 @@ def page(
             "divided by it, so its velocity commands and their jumps grow in proportion. "
             "The full numbers are under each scenario."
         ),
+        *_preview_note(plan),
         claims_table(evaluate(groups, plan.solvers), plan.solvers),
     ]
     b += _paper_section(figures.get("paper", {}))
@@ -268,6 +269,23 @@ def page(
     ]
     b.append(Bullets(notes))
     return b
+
+
+def _preview_note(plan: Plan) -> list[Any]:
+    """A warning above the claims when a run is time-scaled: the paper's claims are
+    about the full-length experiments, a shortened run's verdicts are a preview."""
+    scales = sorted({sp.duration_scale for sp in plan.scenarios if sp.duration_scale != 1})
+    if not scales:
+        return []
+    shown = ", ".join(f"{s:g}" for s in scales)
+    return [
+        Para(
+            f"**Preview.** Runs of this report are shortened (time scale {shown}): the "
+            "verdicts below are a preview, not the paper's claims tested. The claims are "
+            "tested on the full-length experiments, with the paper's durations, forces "
+            "and gains, by `contopt report` (time scale 1)."
+        )
+    ]
 
 
 def _paper_section(made: dict[str, str]) -> list[Block]:

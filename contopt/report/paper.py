@@ -125,6 +125,26 @@ PAPER_FIGURES: tuple[PaperFigure, ...] = (
         "exp2: an infeasible target from the first move, a reachable one from the second",
         ("exp2-jerky", "exp2-chatter", "exp2-stops", "exp2-returns"),
     ),
+    # the paper draws Figs. 3 and 7 with its torque-level law (31): the same runs at
+    # torque level (the default report runs exp1 and exp2 at both levels)
+    PaperFigure(
+        "fig3-torque",
+        "Fig. 3 (torque level)",
+        "exp1",
+        "torque",
+        "joint+command",
+        "exp1 at torque level, law (31): the joint that reaches its band, and its torque",
+        ("exp1-chatter-torque", "exp1-stuck-torque", "exp1-task-torque", "exp1-limits-torque"),
+    ),
+    PaperFigure(
+        "fig7-torque",
+        "Fig. 7 (torque level)",
+        "exp2",
+        "torque",
+        "error+command",
+        "exp2 at torque level, law (31): the task error and the torque",
+        ("exp2-chatter-torque", "exp2-stops-torque", "exp2-returns-torque"),
+    ),
 )
 
 
