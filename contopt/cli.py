@@ -302,7 +302,11 @@ def build_parser() -> argparse.ArgumentParser:
     )
     fig.add_argument("name", help="figure name (its file stem), or 'list'")
     fig.add_argument("--from", dest="source", default="reports/latest", help="report folder")
-    fig.add_argument("--out", default=None, help="output folder (default: the report's figures/)")
+    fig.add_argument(
+        "--out",
+        default=None,
+        help="output folder (default: the report's redrawn/, never its own figures/)",
+    )
     fig.set_defaults(func=_figure)
 
     from contopt.sweep.options import add_arguments as sweep_arguments  # argparse only

@@ -83,8 +83,13 @@ def test_figure_from_the_intact_report(tmp_path: Path) -> None:
     from contopt.cli import main
 
     rep = _figure_report(tmp_path)
+    own = rep / "figures" / "exp1-velocity-joints.png"
+    own.parent.mkdir(exist_ok=True)
+    own.write_bytes(b"the report's own figure")
     assert main(["figure", "exp1-velocity-joints", "--from", str(rep)]) == 0
-    assert (rep / "figures" / "exp1-velocity-joints.png").stat().st_size > 0
+    assert (rep / "redrawn" / "exp1-velocity-joints.png").stat().st_size > 0
+    # the report's own figure is never overwritten without --out
+    assert own.read_bytes() == b"the report's own figure"
 
 
 @pytest.mark.parametrize("corruption", sorted(_figure_corruptions()))

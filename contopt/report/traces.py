@@ -284,10 +284,15 @@ def figure_names(report: Path) -> list[str]:
     )
 
 
+#: Where ``contopt figure`` writes without ``--out``, inside the report folder.
+REDRAWN = "redrawn"
+
+
 def rebuild_figure(name: str, report: Path, out: Path | None = None, dpi: int = 150) -> Path:
     """Draw the figure ``name`` (a file stem of ``figures/``: ``paper-fig2-3``,
     ``exp1-velocity-joints``, ...) again from the report's kept traces, into ``out``
-    (default: the report's ``figures/``). Returns the PNG written (a PDF beside it)."""
+    (default: the report's :data:`REDRAWN` folder: a redrawn figure never overwrites the
+    report's own ``figures/``). Returns the PNG written (a PDF beside it)."""
     from contopt.report import figures as figs
     from contopt.report import paper
     from contopt.report.page import stem
@@ -296,7 +301,7 @@ def rebuild_figure(name: str, report: Path, out: Path | None = None, dpi: int = 
     groups: dict[tuple[str, str], list[RunRecord]] = {}
     for r in records:
         groups.setdefault((r.spec.scenario, r.spec.level), []).append(r)
-    dest = report / "figures" if out is None else out
+    dest = report / REDRAWN if out is None else out
     dest.mkdir(parents=True, exist_ok=True)
     if name.startswith("paper-"):
         key = name[len("paper-") :]
