@@ -232,13 +232,37 @@ def test_no_ranking_and_the_claims_table(built: report.ReportResult) -> None:
     for ln in lines[2:]:
         cells = [c.strip().strip("*") for c in ln.strip().strip("|").split("|")]
         for c in cells[5:]:
-            assert c == "-" or re.search(r"\b(yes|no|n/a)\b", c), cells
+            assert c == "-" or re.search(r"\b(holds|fails|not tested)\b", c), cells
+            assert not re.search(r":\s*(yes|no)\b", c), cells  # words, not yes/no
     scen = md.split("### exp1, velocity level", 1)[1].split("\n\n", 2)[1]
     rows = [ln for ln in scen.splitlines() if ln.startswith("|")]
     assert "rank" not in rows[0] and not any("**" in ln for ln in rows[2:])
     assert "step time" not in rows[0]  # timing is apart, in the Compute time section
     assert "## Compute time (measured on this machine)" in md
     assert "**Preview.**" in part  # time-scaled runs: their verdicts are a preview
+
+
+def test_verdicts_in_words_a_summary_per_law_and_html_cells() -> None:
+    """A verdict reads "holds"/"fails" and "as the paper"/"unlike the paper" (no
+    "2: no" double negative); the per-law summary counts them; HTML table cells render
+    code spans, prose is left-aligned and numbers right-aligned."""
+    from contopt.report.claims import CLAIMS, ClaimRow, Verdict, law_summary, verdict_text
+    from contopt.report.write import Cell, Table, to_html
+
+    jumps = {c.key: c for c in CLAIMS}["exp1-jumps"]  # the paper: pinv holds, continuous not
+    smooth, jerky = Verdict(0.01, False), Verdict(0.9, True)
+    assert verdict_text(smooth, jumps, "continuous") == "0.01: fails, as the paper"
+    assert verdict_text(jerky, jumps, "continuous") == "0.9: holds, unlike the paper"
+    assert verdict_text(jerky, jumps, "hqp-daqp") == "0.9: holds"
+    assert verdict_text(Verdict(None, None, "failed"), jumps, "pinv") == "not tested (failed)"
+    rows = [ClaimRow(jumps, "exp1", 1.0, {"continuous": jerky, "pinv": jerky})]
+    table = law_summary(rows, ["continuous", "pinv"])
+    by = {r[0].text: [c.text for c in r[1:]] for r in table.rows}
+    assert by["`continuous`"] == ["1", "0", "0", "0 of 1", "exp1-jumps"]
+    assert by["`pinv`"] == ["1", "0", "0", "1 of 1", "-"]
+    page = to_html([Table(["a", "b"], [[Cell("`exp1` scenario"), Cell("1.5e-03")]])], "t")
+    assert "<code>exp1</code> scenario" in page and "`" not in page.split("<body>")[1]
+    assert '<td class="num">1.5e-03</td>' in page and "<td><code>" in page
 
 
 def test_only_a_full_length_report_has_no_preview_note() -> None:
@@ -751,6 +775,7 @@ def test_a_claim_with_a_mechanism_shows_the_value_and_the_mechanism_apart() -> N
     table = claims_table([ClaimRow(claim, "puma_force", 1.0, {"pinv": v})], ["pinv"])
     assert "mechanism required" in table.headers
     assert "value passes, mechanism no" in table.rows[0][-1].text
+    assert "fails" in table.rows[0][-1].text
     exp1 = {c.key: c for c in CLAIMS}["exp1-task"]
     assert applies(exp1, "exp1:servo_gain=100") and applies(exp1, "exp1:damping=0.0")
     assert not applies(exp1, "exp1:limits_priority=none")

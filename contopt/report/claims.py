@@ -635,19 +635,83 @@ def evaluate(
     return rows
 
 
+def _agrees(v: Verdict, claim: Claim, solver: str) -> bool | None:
+    """Whether the verdict is the paper's for this law (None: the paper says nothing
+    of the law, or the run tests nothing)."""
+    expected = claim.paper.get(solver)
+    if expected is None or v.holds is None:
+        return None
+    return v.holds == expected
+
+
+def verdict_text(v: Verdict, claim: Claim, solver: str) -> str:
+    """A verdict in words: the value, ``holds`` / ``fails`` / ``not tested``, then ``as
+    the paper`` or ``unlike the paper`` for a law the paper speaks of, the run's status,
+    and for a claim with a requirement whether the value and the mechanism pass."""
+    word = {True: "holds", False: "fails", None: "not tested"}[v.holds]
+    agrees = _agrees(v, claim, solver)
+    if agrees is not None:
+        word += ", as the paper" if agrees else ", unlike the paper"
+    parts = [v.note] if v.note else []
+    if claim.requires is not None and v.value is not None:
+        passes = {True: "passes", False: "misses", None: "not judged"}[v.meets]
+        mech = {True: "yes", False: "no", None: "n/a"}[v.condition]
+        parts.append(f"value {passes}, mechanism {mech}")
+    note = f" ({'; '.join(parts)})" if parts else ""
+    shown = fmt_value(v.value)
+    return f"{shown}: {word}{note}" if shown else f"{word}{note}"
+
+
+def fmt_value(x: float | None) -> str:
+    from contopt.report.write import fmt
+
+    return fmt(x) if x is not None else ""
+
+
+def law_summary(rows: Sequence[ClaimRow], solvers: Sequence[str]) -> Any:
+    """Per solver: how many claim rows hold / fail / are not tested, and for the laws
+    the paper speaks of, how many read as the paper says and how many do not."""
+    from contopt.report.write import Cell, Table
+
+    out = []
+    for s in solvers:
+        vs = [(r.claim, r.verdicts[s]) for r in rows if s in r.verdicts]
+        if not vs:
+            continue
+        holds = sum(v.holds is True for _, v in vs)
+        fails = sum(v.holds is False for _, v in vs)
+        untested = sum(v.holds is None for _, v in vs)
+        agree = [_agrees(v, c, s) for c, v in vs]
+        spoken = [a for a in agree if a is not None]
+        as_paper = f"{sum(spoken)} of {len(spoken)}" if spoken else "-"
+        unlike = ", ".join(c.key for (c, _), a in zip(vs, agree, strict=True) if a is False)
+        out.append(
+            [
+                Cell(f"`{s}`"),
+                Cell(str(holds)),
+                Cell(str(fails)),
+                Cell(str(untested)),
+                Cell(as_paper),
+                Cell(unlike or "-"),
+            ]
+        )
+    headers = ["solver", "holds", "fails", "not tested", "as the paper", "unlike the paper"]
+    return Table(headers, out, attrs={"class": "law-summary"})
+
+
 def claims_table(rows: Sequence[ClaimRow], solvers: Sequence[str]) -> Any:
     """The claims as a table of the report: a row per claim and scenario variant, the
-    value and verdict of every solver (``yes``: the claim holds for that run). A claim
+    value and verdict of every solver in words (:func:`verdict_text`). A claim
     with a requirement (the paper's mechanism) has it in its own column and each cell
     says apart whether the value passes and whether the mechanism is there: a baseline
     that physically meets the value without the mechanism reads ``value passes,
     mechanism no``."""
-    from contopt.report.write import Cell, Table, fmt
+    from contopt.report.write import Cell, Table
 
     out = []
     for row in rows:
         c = row.claim
-        paper = ", ".join(f"{law}: {'yes' if v else 'no'}" for law, v in c.paper.items())
+        paper = ", ".join(f"{law}: {'holds' if v else 'fails'}" for law, v in c.paper.items())
         cells = [
             Cell(f"{c.text} ({c.figure})"),
             Cell(f"`{row.scenario}`"),
@@ -660,17 +724,7 @@ def claims_table(rows: Sequence[ClaimRow], solvers: Sequence[str]) -> Any:
             if v is None:
                 cells.append(Cell("-"))
                 continue
-            shown = fmt(v.value) if v.value is not None else ""
-            word = {True: "yes", False: "no", None: "n/a"}[v.holds]
-            parts = [v.note] if v.note else []
-            if c.requires is not None and v.value is not None:
-                passes = {True: "passes", False: "misses", None: "not judged"}[v.meets]
-                mech = {True: "yes", False: "no", None: "n/a"}[v.condition]
-                parts.append(f"value {passes}, mechanism {mech}")
-            note = f" ({'; '.join(parts)})" if parts else ""
-            text = f"{shown}: {word}{note}" if shown else f"{word}{note}"
-            agrees = c.paper.get(s)
-            cells.append(Cell(text, bold=agrees is not None and v.holds == agrees))
+            cells.append(Cell(verdict_text(v, c, s), bold=_agrees(v, c, s) is True))
         out.append(cells)
     headers = [
         "claim (figure)",

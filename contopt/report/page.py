@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import contopt
-from contopt.report.claims import claims_table, evaluate
+from contopt.report.claims import claims_table, evaluate, law_summary
 from contopt.report.render import GLStatus
 from contopt.report.runs import RunRecord
 from contopt.report.solvers import solvers_table
@@ -74,6 +74,7 @@ def page(
     records = [r for recs in groups.values() for r in recs]
     n_bad = sum(bool(status_of(r.metrics)) for r in records)
     errors = [r for r in records if r.metrics.get("run_error")]
+    rows = evaluate(groups, plan.solvers)
     b: list[Block] = [
         Heading(1, "contopt report: continuous control law against its baselines"),
     ]
@@ -102,6 +103,28 @@ def page(
                 else ""
             )
         ),
+        Heading(2, "Claims of the paper", "claims"),
+        Para(
+            "Each row is a claim of section VI, the number that tests it on a run, its "
+            "threshold, what the paper says for the continuous law and the pseudo-inverse, "
+            "and for every solver the value and whether the claim holds for its run, "
+            "with, for the laws the paper speaks of, whether that is as the paper or "
+            "unlike it (highlighted: as the paper). A claim that names the paper's "
+            "mechanism (joints in their bands) shows the value and the mechanism apart. "
+            "A run that diverged or whose law failed tests only the claims about its "
+            "smoothness (not tested otherwise). Thresholds on command "
+            "jumps are divided by the run's time scale: the gains of a time-scaled run are "
+            "divided by it, so its velocity commands and their jumps grow in proportion. "
+            "The full numbers are under each scenario."
+        ),
+        *_preview_note(plan),
+        Para(
+            "Per solver, over the rows above: how many hold, fail or are not tested, "
+            "and for the laws the paper speaks of how many read as the paper says."
+        ),
+        law_summary(rows, plan.solvers),
+        claims_table(rows, plan.solvers),
+        Heading(2, "Provenance", "provenance"),
         Para(
             f"Command: `{command}`. {config['date']}, {len(records)} runs "
             f"({sum(r.cached for r in records)} reused from `runs/`, {n_bad} failed or "
@@ -131,19 +154,6 @@ def page(
             "every law both ways."
         ),
         solvers_table(plan.solvers, plan.scenarios),
-        Heading(2, "Claims of the paper", "claims"),
-        Para(
-            "Each row is a claim of section VI, the number that tests it on a run, its "
-            "threshold, what the paper says for the continuous law and the pseudo-inverse, "
-            "and for every solver the value and whether the claim holds for its run "
-            "(**bold**: as the paper says). A run that diverged or whose law failed tests "
-            "only the claims about its smoothness (n/a otherwise). Thresholds on command "
-            "jumps are divided by the run's time scale: the gains of a time-scaled run are "
-            "divided by it, so its velocity commands and their jumps grow in proportion. "
-            "The full numbers are under each scenario."
-        ),
-        *_preview_note(plan),
-        claims_table(evaluate(groups, plan.solvers), plan.solvers),
     ]
     b += _paper_section(figures.get("paper", {}))
     written = {str(Path(p).name) for p in pictures.get("written", [])}

@@ -350,9 +350,9 @@ max-width:1180px;padding:0 1em;color:#222;line-height:1.45}
 h1{font-size:1.6em}h2{font-size:1.3em;border-bottom:1px solid #ddd;padding-bottom:.2em;
 margin-top:1.8em}h3{font-size:1.1em}
 table{border-collapse:collapse;margin:.6em 0 1.2em;font-size:.85em}
-th,td{border:1px solid #ccc;padding:.25em .5em;text-align:right;vertical-align:top}
+th,td{border:1px solid #ccc;padding:.25em .5em;text-align:left;vertical-align:top}
 th{background:#f2f2f2}
-table.summary td:nth-child(2),table.overall td:nth-child(1),table.verify td{text-align:left}
+td.num{text-align:right;font-variant-numeric:tabular-nums}
 td.bold{font-weight:bold;background:#eef7ee}
 img{max-width:100%;height:auto;border:1px solid #eee;margin:.3em 0}
 pre{background:#f7f7f7;padding:.6em;overflow-x:auto;font-size:.8em}
@@ -360,6 +360,8 @@ code{background:#f3f3f3;padding:0 .2em}
 .caption{font-style:italic;color:#555}
 """
 
+#: A cell that holds a number alone (right-aligned; prose is left-aligned).
+_NUMBER = re.compile(r"^\s*(?:[-+]?(?:\d[\d,]*\.?\d*|\.\d+)(?:e[-+]?\d+)?%?|-|inf|nan)\s*$", re.I)
 _LINK = re.compile(r"\[([^\]]+)\]\(([^)]+)\)")
 _CODE = re.compile(r"`([^`]+)`")
 _BOLD = re.compile(r"\*\*([^*]+)\*\*")
@@ -415,7 +417,9 @@ def to_html(blocks: Sequence[Block], title: str) -> str:
                     if c.key is not None:
                         a["data-key"] = c.key
                         a["data-value"] = csv_value(c.value)
-                    text = html.escape(c.text)
+                    if _NUMBER.match(c.text):
+                        a["class"] = f"{a['class']} num" if "class" in a else "num"
+                    text = _html_inline(c.text)
                     cells.append(f"<td{_attrs(a)}>{'<b>' + text + '</b>' if c.bold else text}</td>")
                 out.append("<tr>" + "".join(cells) + "</tr>")
             out.append("</tbody></table>")
