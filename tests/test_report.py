@@ -242,6 +242,81 @@ def test_no_ranking_and_the_claims_table(built: report.ReportResult) -> None:
     assert "**Preview.**" in part  # time-scaled runs: their verdicts are a preview
 
 
+def _push_run(tmp_path: Path, name: str, scenario: str, solver: str, band: bool) -> Any:
+    """A force run on a synthetic PA-10 trace: E1 pushed from 1 s to 3 s, stopping at
+    2.2 s; with ``band`` a limit row in its band from 2.1 s."""
+    import json
+
+    import numpy as np
+
+    from contopt.report.runs import RunRecord, RunSpec
+
+    t = np.arange(0.0, 4.0, 0.01)
+    joints = ["S1", "S2", "S3", "E1", "E2", "W1", "W2"]
+    rows = [f"{j}_{s}" for j in joints for s in ("min", "max")]
+    dq = np.zeros((t.size, 7))
+    dq[(t >= 1.0) & (t < 2.2), 3] = 0.5
+    a = np.zeros((t.size, len(rows)))
+    if band:
+        a[t >= 2.1, rows.index("W2_max")] = 0.4
+    folder = tmp_path / name
+    folder.mkdir()
+    np.savez(folder / "trace.npz", t=t, q=np.cumsum(dq, axis=0) * 0.01, dq=dq, activations=a)
+    meta = {
+        "joint_names": joints,
+        "row_names": rows,
+        "events": {"force": [{"start": 1.0, "stop": 3.0}], "move_target": []},
+    }
+    (folder / "trace_meta.json").write_text(json.dumps(meta))
+    spec = RunSpec(scenario, "force", solver, "torque", 4.0, 1.0, "")
+    return RunRecord(spec, {"time_scale": 1.0, "diverged": False, "failed": None}, folder)
+
+
+def test_a_lock_that_also_appears_without_the_limits_is_no_lock(tmp_path: Path) -> None:
+    """force "Joint 4 locked": E1 stops with a row in its band; it holds only when the
+    same law without the joint-limit level (the counterfactual run) does not stop E1;
+    without that run the row is not tested and says so."""
+    from contopt.report.claims import CLAIMS, counterfactual_of, evaluate, verdict_text
+
+    claim = {c.key: c for c in CLAIMS}["force-locked"]
+    assert claim.counterfactual == "limits_priority=none"
+    assert (
+        counterfactual_of(
+            "force:damping=0.0", "limits_priority=none", ["force", "force:limits_priority=none"]
+        )
+        is None
+    )
+    assert (
+        counterfactual_of(
+            "force:damping=0.0",
+            "limits_priority=none",
+            ["force", "force:limits_priority=none,damping=0.0"],
+        )
+        == "force:limits_priority=none,damping=0.0"
+    )
+    lawful = _push_run(tmp_path, "a", "force", "continuous", band=True)
+    groups = {("force", "torque"): [lawful]}
+    (row,) = [r for r in evaluate(groups, ["continuous"]) if r.claim.key == "force-locked"]
+    v = row.verdicts["continuous"]
+    assert v.holds is None and "no counterfactual run" in v.note
+    # without the limits E1 stops as well: a coincidence of the set-up, no lock
+    free = _push_run(tmp_path, "b", "force:limits_priority=none", "continuous", band=False)
+    groups[("force:limits_priority=none", "torque")] = [free]
+    (row,) = [r for r in evaluate(groups, ["continuous"]) if r.claim.key == "force-locked"]
+    v = row.verdicts["continuous"]
+    assert v.value == 0.0 and v.counterfactual == 0.0 and v.holds is False
+    assert "limits_priority=none: 0, passes too" in verdict_text(v, claim, "continuous")
+    # without the limits E1 keeps moving: the lock is the limit's
+    moving = _push_run(tmp_path, "c", "force:limits_priority=none", "continuous", band=False)
+    arrays = dict(np.load(moving.folder / "trace.npz"))
+    arrays["dq"][(arrays["t"] >= 1.0) & (arrays["t"] < 3.0), 3] = 0.5
+    np.savez(moving.folder / "trace.npz", **arrays)
+    groups[("force:limits_priority=none", "torque")] = [moving]
+    (row,) = [r for r in evaluate(groups, ["continuous"]) if r.claim.key == "force-locked"]
+    v = row.verdicts["continuous"]
+    assert v.holds is True and v.counterfactual == 1.0
+
+
 def test_verdicts_in_words_a_summary_per_law_and_html_cells() -> None:
     """A verdict reads "holds"/"fails" and "as the paper"/"unlike the paper" (no
     "2: no" double negative); the per-law summary counts them; HTML table cells render

@@ -15,19 +15,19 @@
   ``--no-verify``; a fresh one (made by the same code) is reused.
 
 Without arguments: every built-in scenario (and the variants of
-:data:`DEFAULT_VARIANTS`: exp1 without its joint limits, the paper's Fig. 1; exp2 with the limits
-under the task, Fig. 5; and,
-for a scenario with damping, the same undamped, every law both ways) at its own level
-and at the other one where it makes sense (:func:`default_levels`), with the solvers of
-:data:`DEFAULT_SOLVERS` that are installed (``--solvers all``: every available one).
-Every run uses its scenario's ``[quick] duration_scale``
-(:data:`DEFAULT_SCALE`): :meth:`Scenario.time_scaled` keeps the path in configuration
-space and the claims of the scenario while the simulated time shrinks (the full-length
-default takes about half an hour on two cores, this one a sixth of it). Every run is
-simulated to its end, whatever the machine's speed or load; ``--timeout S`` is a safety
-net (a run slower than S seconds of wall time is an error, and the report exits
-non-zero). ``--quick``: the same time
-scale, each scenario at its own level only, the main solvers (:data:`QUICK_SOLVERS`).
+:data:`DEFAULT_VARIANTS`: exp1 without its joint limits, the paper's Fig. 1; exp2 with
+the limits under the task, Fig. 5; the pushes without their limits, the counterfactual
+runs of the claims "locked because of the limit"; and, for a scenario with damping, the
+same undamped, every law both ways) at its own level and at the other one where it makes
+sense (:func:`default_levels`), with the solvers of :data:`DEFAULT_SOLVERS` that are
+installed (``--solvers all``: every available one). Every run uses its scenario's
+``[quick] duration_scale`` (:data:`DEFAULT_SCALE`): :meth:`Scenario.time_scaled` keeps
+the path in configuration space and the claims of the scenario while the simulated time
+shrinks (the full-length default takes about half an hour on two cores, this one a sixth
+of it). Every run is simulated to its end, whatever the machine's speed or load;
+``--timeout S`` is a safety net (a run slower than S seconds of wall time is an error,
+and the report exits non-zero). ``--quick``: the same time scale, each scenario at its
+own level only, the main solvers (:data:`QUICK_SOLVERS`).
 ``build_report(duration_scale=1)`` runs the experiments at their full length.
 
 A report killed half-way does not look complete: ``index.html`` and ``report.md`` are
@@ -85,10 +85,17 @@ from contopt.report.write import (
 )
 from contopt.runtime.provenance import load_average
 
-#: Variants run by default beside the built-in scenarios (when they exist): exp2 with
-#: the joint limits under the visual task is the paper's Fig. 5 ("the joint limits are
-#: then violated"), against Figs. 6-7 with the limits on top.
-DEFAULT_VARIANTS = {"exp1": ["limits_priority='none'"], "exp2": ["limits_priority='bottom'"]}
+#: Variants run by default beside the built-in scenarios (when they exist): exp1 without
+#: its joint-limit level is the paper's Fig. 1; exp2 with the joint limits under the
+#: visual task is Fig. 5 ("the joint limits are then violated"), against Figs. 6-7 with
+#: the limits on top; the pushes without their joint-limit level are the counterfactual
+#: runs of the claims "locked because of the limit" (:attr:`Claim.counterfactual`).
+DEFAULT_VARIANTS = {
+    "exp1": ["limits_priority='none'"],
+    "exp2": ["limits_priority='bottom'"],
+    "force": ["limits_priority='none'"],
+    "puma_force": ["limits_priority='none'"],
+}
 #: Built-in scenarios that are not the paper's and stay out of the default report: the
 #: portable demonstration that runs on any arm (``--scenarios reach`` or ``--robot``).
 NOT_IN_DEFAULT = ("reach",)

@@ -80,6 +80,13 @@ class Claim:
         when the value passes its threshold *and* the requirement is met (for instance
         "J3 and J4 in their bands"); the table shows both, so a baseline that physically
         meets the value without the mechanism is seen to.
+    counterfactual : str, optional
+        An override (``"limits_priority=none"``: the same run without the joint-limit
+        level) under which the effect must not appear: a claim that says "because of the
+        limit" holds only when the same law, on the same scenario without the limit,
+        does not pass the threshold (else the effect is a coincidence of the set-up, the
+        posture's spring for instance). :func:`evaluate` reads it off the report's run
+        of that variant; without one the cell says so.
     """
 
     key: str
@@ -96,6 +103,7 @@ class Claim:
     on_stopped: bool = False
     divergence_holds: bool = False
     requires: Requirement | None = None
+    counterfactual: str | None = None
 
     @property
     def needs_trace(self) -> bool:
@@ -343,6 +351,7 @@ CLAIMS: tuple[Claim, ...] = (
         requires=Requirement(
             "a limit row in its band over the push's last fifth", push.in_band_at_end()
         ),
+        counterfactual="limits_priority=none",
     ),
     Claim(
         "force-recovers",
@@ -421,6 +430,7 @@ CLAIMS: tuple[Claim, ...] = (
             "J3 and J4 in their bands over the push's last fifth",
             push.in_band_at_end(("J3", "J4")),
         ),
+        counterfactual="limits_priority=none",
     ),
     Claim(
         "puma-recovers",
@@ -535,6 +545,10 @@ class Verdict:
     condition: bool | None = None
     #: whether the value alone passes the threshold (None: not judged)
     meets: bool | None = None
+    #: the value on the counterfactual run (:attr:`Claim.counterfactual`), and whether
+    #: it passes the threshold there too (then the claim does not hold)
+    counterfactual: float | None = None
+    counterfactual_meets: bool | None = None
 
 
 def base_name(scenario: str) -> str:
@@ -613,25 +627,63 @@ class ClaimRow:
     verdicts: dict[str, Verdict]
 
 
+def _split(name: str) -> tuple[str, dict[str, str]]:
+    base, _, rest = name.partition(":")
+    ov = dict(p.split("=", 1) for p in rest.split(",") if "=" in p)
+    return base, {k: v.strip("'\"") for k, v in ov.items()}
+
+
+def counterfactual_of(scenario: str, override: str, names: Sequence[str]) -> str | None:
+    """The report scenario among ``names`` that is ``scenario`` with ``override``
+    (``"limits_priority=none"``) applied and every other override kept."""
+    base, ov = _split(scenario)
+    key, _, value = override.partition("=")
+    want = {**ov, key: value.strip("'\"")}
+    return next((n for n in names if _split(n) == (base, want)), None)
+
+
+def with_counterfactual(claim: Claim, v: Verdict, cf: RunRecord | None) -> Verdict:
+    """``v`` with the claim's counterfactual run ``cf`` read: the claim holds only when
+    the effect does not appear without the limit (no run: not tested, said so)."""
+    if claim.counterfactual is None or v.holds is None:
+        return v
+    if cf is None:
+        return replace(v, holds=None, note=_join(v.note, "no counterfactual run"))
+    w = verdict(replace(claim, counterfactual=None, requires=None), cf)
+    if w.value is None or w.meets is None:
+        return replace(v, holds=None, note=_join(v.note, "counterfactual run not usable"))
+    holds = bool(v.holds and not w.meets)
+    return replace(v, holds=holds, counterfactual=w.value, counterfactual_meets=w.meets)
+
+
+def _join(a: str, b: str) -> str:
+    return f"{a}; {b}" if a else b
+
+
 def evaluate(
     groups: dict[tuple[str, str], list[RunRecord]], solvers: Sequence[str]
 ) -> list[ClaimRow]:
-    """Every claim on every scenario variant of the report that it applies to."""
+    """Every claim on every scenario variant of the report that it applies to (with,
+    for a claim with a counterfactual, the same law's run of the counterfactual
+    variant)."""
     rows = []
     for claim in CLAIMS:
         for (scenario, level), recs in groups.items():
             if level != claim.level or not applies(claim, scenario):
                 continue
             by = {r.spec.solver: r for r in recs}
+            cf_by: dict[str, RunRecord] = {}
+            if claim.counterfactual is not None:
+                names = [sc for sc, lv in groups if lv == level]
+                cf = counterfactual_of(scenario, claim.counterfactual, names)
+                cf_by = {r.spec.solver: r for r in groups[(cf, level)]} if cf else {}
             scale = next((float(r.metrics.get("time_scale") or 1.0) for r in recs), 1.0)
-            rows.append(
-                ClaimRow(
-                    claim,
-                    scenario,
-                    scale,
-                    {s: verdict(claim, by[s]) for s in solvers if s in by},
-                )
-            )
+            verdicts = {
+                s: with_counterfactual(claim, verdict(claim, by[s]), cf_by.get(s))
+                for s in solvers
+                if s in by
+            }
+            rows.append(ClaimRow(claim, scenario, scale, verdicts))
     return rows
 
 
@@ -657,6 +709,9 @@ def verdict_text(v: Verdict, claim: Claim, solver: str) -> str:
         passes = {True: "passes", False: "misses", None: "not judged"}[v.meets]
         mech = {True: "yes", False: "no", None: "n/a"}[v.condition]
         parts.append(f"value {passes}, mechanism {mech}")
+    if v.counterfactual is not None and claim.counterfactual is not None:
+        also = "passes too" if v.counterfactual_meets else "does not"
+        parts.append(f"{claim.counterfactual}: {fmt_value(v.counterfactual)}, {also}")
     note = f" ({'; '.join(parts)})" if parts else ""
     shown = fmt_value(v.value)
     return f"{shown}: {word}{note}" if shown else f"{word}{note}"
@@ -699,6 +754,13 @@ def law_summary(rows: Sequence[ClaimRow], solvers: Sequence[str]) -> Any:
     return Table(headers, out, attrs={"class": "law-summary"})
 
 
+def _mechanism(c: Claim) -> str:
+    parts = [c.requires.text] if c.requires is not None else []
+    if c.counterfactual is not None:
+        parts.append(f"and not with `{c.counterfactual}` (the same law's run)")
+    return "; ".join(parts) or "-"
+
+
 def claims_table(rows: Sequence[ClaimRow], solvers: Sequence[str]) -> Any:
     """The claims as a table of the report: a row per claim and scenario variant, the
     value and verdict of every solver in words (:func:`verdict_text`). A claim
@@ -716,7 +778,7 @@ def claims_table(rows: Sequence[ClaimRow], solvers: Sequence[str]) -> Any:
             Cell(f"{c.text} ({c.figure})"),
             Cell(f"`{row.scenario}`"),
             Cell(f"{c.metric} {c.condition(row.time_scale)}"),
-            Cell(c.requires.text if c.requires is not None else "-"),
+            Cell(_mechanism(c)),
             Cell(paper),
         ]
         for s in solvers:

@@ -6,9 +6,11 @@ the continuous law, the pseudo-inverse and one hierarchical QP overlaid on share
 (solid, dashed and dotted, with markers: readable without colour), zoomed where the
 claim lives (the activation band of the joint that enters it), with the scheduled
 events marked and labelled with the times and forces actually applied in the run (a
-time-scaled run moves them). Each is written as a PNG and a PDF
-(:func:`contopt.report.figures._save`), and :data:`PAPER_FIGURES` names the claim rows
-(:mod:`contopt.report.claims`) that each one illustrates.
+time-scaled run moves them); a run that stopped is labelled with why and when. Each
+is written as a PNG at 300 dpi and a PDF (:func:`contopt.report.figures._save`), two
+columns wide (6.6 in) and one column wide (3.5 in, ``-1col``), and
+:data:`PAPER_FIGURES` names the claim rows (:mod:`contopt.report.claims`) that each one
+illustrates.
 
 * Fig. 1: exp1 without the joint-limit level: a joint goes beyond its limit;
 * Figs. 2-3: exp1, the joint that reaches its band: the pseudo-inverse chatters at the
@@ -24,6 +26,7 @@ time-scaled run moves them). Each is written as a PNG and a PDF
 
 from __future__ import annotations
 
+import textwrap
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -35,6 +38,7 @@ from contopt.report import figures as figs
 from contopt.report.claims import band_entry_in_push, base_name
 from contopt.report.push import activation_of
 from contopt.report.runs import RunRecord
+from contopt.report.write import status_of
 
 plt = figs.plt
 
@@ -317,29 +321,40 @@ def _error_axes(ax: Any, runs: list[Run], level: int) -> None:
     ax.set_ylabel("task error")
 
 
-def paper_figure(spec: PaperFigure, recs: Sequence[RunRecord], path: Path, dpi: int) -> Path | None:
-    """Draw ``spec`` from the runs ``recs`` of its scenario and level (None: no trace)."""
+def paper_figure(
+    spec: PaperFigure,
+    recs: Sequence[RunRecord],
+    path: Path,
+    dpi: int,
+    width: float = 6.6,
+) -> Path | None:
+    """Draw ``spec`` from the runs ``recs`` of its scenario and level (None: no trace),
+    ``width`` inches wide (:data:`WIDTH`; :data:`COLUMN` for a one-column variant)."""
     runs: list[Run] = []
     for law, rec in pick_runs(recs):
         tr = rec.load_trace()
         if tr is not None and tr[0]["t"].size > 1:
-            runs.append((law, rec.spec.solver, tr[0], tr[1]))
+            runs.append((law, run_label(rec), tr[0], tr[1]))
     if not runs:
         return None
     meta0 = runs[0][3]
+    k = width / WIDTH  # a one-column variant: the same panels, 9 pt text, less height
+    hk = 1.0 if k >= 1.0 else 0.8
     if spec.kind == "joint":
-        fig, axes = plt.subplots(1, 1, figsize=(6.6, 3.2), squeeze=False)
+        fig, axes = plt.subplots(1, 1, figsize=(width, 3.2 * hk), squeeze=False)
         _joint_axes(axes[0][0], runs, _critical_joint(runs))
         axs = [axes[0][0]]
     elif spec.kind == "joint+command":
-        fig, axes = plt.subplots(2, 1, figsize=(6.6, 5.0), squeeze=False, sharex=True)
+        fig, axes = plt.subplots(2, 1, figsize=(width, 5.0 * hk), squeeze=False, sharex=True)
         j = _critical_joint(runs)
         _joint_axes(axes[0][0], runs, j)
         _command_axes(axes[1][0], runs, j)
         axs = [axes[0][0], axes[1][0]]
     elif spec.kind == "push":
         rows = 3 if spec.story else 2
-        fig, axes = plt.subplots(rows, 1, figsize=(6.6, 2.5 * rows), squeeze=False, sharex=True)
+        fig, axes = plt.subplots(
+            rows, 1, figsize=(width, 2.5 * rows * hk), squeeze=False, sharex=True
+        )
         names = meta0["joint_names"]
         pushed = names.index(spec.pushed) if spec.pushed in names else min(3, len(names) - 1)
         ax = axes[0][0]
@@ -361,7 +376,7 @@ def paper_figure(spec: PaperFigure, recs: Sequence[RunRecord], path: Path, dpi: 
         if spec.story:
             axs.append(_story_axes(axes[2][0], runs, spec.story))
     else:  # error+command
-        fig, axes = plt.subplots(2, 1, figsize=(6.6, 5.0), squeeze=False, sharex=True)
+        fig, axes = plt.subplots(2, 1, figsize=(width, 5.0 * hk), squeeze=False, sharex=True)
         level = int(next((i for i, k in enumerate(meta0["level_kinds"]) if "visual" in k), 1))
         _error_axes(axes[0][0], runs, level)
         _command_axes(axes[1][0], runs, None)
@@ -371,19 +386,47 @@ def paper_figure(spec: PaperFigure, recs: Sequence[RunRecord], path: Path, dpi: 
         _events(ax, meta0)
         ax.grid(True, lw=0.3, color="0.85")
     axs[-1].set_xlabel("t [s]")
-    axs[0].legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=3, frameon=False)
-    fig.suptitle(f"{spec.paper}: {spec.title}", x=0.01, ha="left", y=0.995, va="top")
-    events = event_text(meta0)
+    ncol = 3 if k >= 1.0 else 1 if any("(" in r[1] for r in runs) else 2
+    chars = int(98 * k)  # characters per line of 9 pt text across the figure
+    head = textwrap.wrap(f"{spec.paper}: {spec.title}", chars)
+    events = textwrap.wrap(event_text(meta0), int(chars * 1.1))
+    height = fig.get_size_inches()[1]
+    line = 1.45 * figs.FONT / 72 / height  # one line of text, in figure fraction
+    fig.suptitle("\n".join(head), x=0.01, ha="left", y=0.995, va="top")
     if events:
-        fig.text(0.01, 0.955, events, ha="left", va="top", fontsize=figs.FONT, color="0.25")
+        y = 0.995 - len(head) * line * 1.1
+        fig.text(0.01, y, "\n".join(events), ha="left", va="top", fontsize=figs.FONT, color="0.25")
+    legend_rows = -(-len(runs) // ncol)
+    top = 0.99 - (len(head) * 1.1 + len(events) + legend_rows + 0.6) * line
+    axs[0].legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=ncol, frameon=False)
     fig.subplots_adjust(
-        left=0.13,
+        left=0.13 / k if k < 1.0 else 0.13,
         right=0.98,
-        bottom=0.1 if len(axs) > 1 else 0.16,
-        top=0.78 if len(axs) == 1 else 0.85,
-        hspace=0.12,
+        bottom=(0.1 if len(axs) > 1 else 0.16) / hk,
+        top=top,
+        hspace=0.12 / hk,
     )
     return figs._save(fig, path, dpi)
+
+
+#: Width of a paper figure [in] (two columns), and of its one-column variant.
+WIDTH = 6.6
+COLUMN = 3.5
+#: Resolution of the paper figures' PNG files [dpi] (print: 9 pt text stays 9 pt).
+PAPER_DPI = 300
+
+
+def run_label(rec: RunRecord) -> str:
+    """A run's name in a figure's legend: its solver, and for a run that stopped
+    (failed, diverged) why and when, so a short line is not read as a result."""
+    m = rec.metrics
+    st = status_of(m)
+    if not st:
+        return rec.spec.solver
+    word = st.split(":")[0].split(" at ")[0]
+    t = m.get("failed_time") if word == "failed" else m.get("diverged_time")
+    when = f" at {t:.2f} s" if isinstance(t, int | float) else ""
+    return f"{rec.spec.solver} ({word}{when})"
 
 
 def runs_of(
@@ -410,7 +453,9 @@ def draw_paper_figures(
         recs = runs_of(spec, groups)
         if recs is None:
             continue
-        path = paper_figure(spec, recs, figdir / f"paper-{spec.key}.png", dpi)
+        dpi_ = max(dpi, PAPER_DPI)
+        path = paper_figure(spec, recs, figdir / f"paper-{spec.key}.png", dpi_)
         if path is not None:
             made[spec.key] = path.name
+            paper_figure(spec, recs, figdir / f"paper-{spec.key}-1col.png", dpi_, COLUMN)
     return made
