@@ -87,6 +87,11 @@ class Claim:
         does not pass the threshold (else the effect is a coincidence of the set-up, the
         posture's spring for instance). :func:`evaluate` reads it off the report's run
         of that variant; without one the cell says so.
+    optimum : bool
+        The measure is divided by the constrained optimum: the smallest value of the
+        hierarchical QPs' runs of the same scenario that went to their end (an exact
+        lexicographic solve at each step: the QPs' answer). "As close as possible" is
+        then a ratio to the best a law that keeps the limits reaches.
     """
 
     key: str
@@ -104,6 +109,7 @@ class Claim:
     divergence_holds: bool = False
     requires: Requirement | None = None
     counterfactual: str | None = None
+    optimum: bool = False
 
     @property
     def needs_trace(self) -> bool:
@@ -222,6 +228,14 @@ def _plateau(m: dict[str, Any], tr: Trace | None) -> float | None:
     e = tr[0]["task_error"][:, int(m["main_level"])]
     k0 = int(0.8 * k)
     return float(abs(e[k0] - e[k]) / e[k]) if e[k] > 0 else None
+
+
+def _error_before_return(m: dict[str, Any], tr: Trace | None) -> float | None:
+    """The main task's error just before the target returns (the law's closest approach
+    to the infeasible target)."""
+    if tr is None or (k := _before_return(tr)) is None or m.get("main_level") is None:
+        return None
+    return float(tr[0]["task_error"][k, int(m["main_level"])])
 
 
 def _returned(m: dict[str, Any], tr: Trace | None) -> float | None:
@@ -489,13 +503,27 @@ CLAIMS: tuple[Claim, ...] = (
         "exp2-stops",
         "exp2",
         "velocity",
-        "The continuous law stops at the limit of the joint domain, as close as possible",
+        "The continuous law stops at the limit of the joint domain",
         "Fig. 7",
         "relative change of the task error over the last 20 % before the return",
         _plateau,
         0.05,
         False,
         {"continuous": True},
+    ),
+    Claim(
+        "exp2-closest",
+        "exp2",
+        "velocity",
+        "The continuous law stops as close as possible to the infeasible target",
+        "Fig. 7",
+        "task error before the return over the constrained optimum (the hierarchical "
+        "QPs' smallest)",
+        _error_before_return,
+        1.05,
+        False,
+        {"continuous": True},
+        optimum=True,
     ),
     Claim(
         "exp2-returns",
@@ -524,6 +552,7 @@ TORQUE_TWINS = (
     "exp1-limits",
     "exp2-chatter",
     "exp2-stops",
+    "exp2-closest",
     "exp2-returns",
 )
 CLAIMS = CLAIMS + tuple(
@@ -656,6 +685,30 @@ def with_counterfactual(claim: Claim, v: Verdict, cf: RunRecord | None) -> Verdi
     return replace(v, holds=holds, counterfactual=w.value, counterfactual_meets=w.meets)
 
 
+def relative_to_optimum(
+    claim: Claim, verdicts: dict[str, Verdict], by: dict[str, RunRecord]
+) -> dict[str, Verdict]:
+    """Each value over the constrained optimum (:attr:`Claim.optimum`): the smallest
+    raw value among the ``hqp-*`` runs that went to their end, judged again."""
+    raw = [
+        v.value
+        for s, v in verdicts.items()
+        if s.startswith("hqp-") and v.value is not None and not status_of(by[s].metrics)
+    ]
+    best = min(raw) if raw else None
+    out = {}
+    for s, v in verdicts.items():
+        if v.value is None or v.holds is None:
+            out[s] = v
+        elif best is None or best <= 0.0:
+            out[s] = replace(v, holds=None, note=_join(v.note, "no hierarchical QP optimum"))
+        else:
+            ratio = v.value / best
+            meets = bool(ratio >= claim.threshold if claim.above else ratio <= claim.threshold)
+            out[s] = replace(v, value=ratio, holds=meets, meets=meets)
+    return out
+
+
 def _join(a: str, b: str) -> str:
     return f"{a}; {b}" if a else b
 
@@ -683,6 +736,8 @@ def evaluate(
                 for s in solvers
                 if s in by
             }
+            if claim.optimum:
+                verdicts = relative_to_optimum(claim, verdicts, by)
             rows.append(ClaimRow(claim, scenario, scale, verdicts))
     return rows
 

@@ -127,7 +127,7 @@ PAPER_FIGURES: tuple[PaperFigure, ...] = (
         "velocity",
         "error+command",
         "exp2: an infeasible target from the first move, a reachable one from the second",
-        ("exp2-jerky", "exp2-chatter", "exp2-stops", "exp2-returns"),
+        ("exp2-jerky", "exp2-chatter", "exp2-stops", "exp2-closest", "exp2-returns"),
     ),
     # the paper draws Figs. 3 and 7 with its torque-level law (31): the same runs at
     # torque level (the default report runs exp1 and exp2 at both levels)
@@ -147,7 +147,12 @@ PAPER_FIGURES: tuple[PaperFigure, ...] = (
         "torque",
         "error+command",
         "exp2 at torque level, law (31): the task error and the torque",
-        ("exp2-chatter-torque", "exp2-stops-torque", "exp2-returns-torque"),
+        (
+            "exp2-chatter-torque",
+            "exp2-stops-torque",
+            "exp2-closest-torque",
+            "exp2-returns-torque",
+        ),
     ),
 )
 

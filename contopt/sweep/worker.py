@@ -115,7 +115,10 @@ def applicable_claims(base: str, level: str, limits_priority: str, default_prior
     """The claims of the paper tested on a sample of scenario ``base`` at ``level``: those
     written for that scenario, with the limits at the place the claim's scenario has
     them (a claim on ``exp1:limits_priority=none`` applies to samples drawn with
-    ``limits_priority = "none"``; one on ``exp1`` to samples with the file's own)."""
+    ``limits_priority = "none"``; one on ``exp1`` to samples with the file's own). The
+    claims read off other runs of the scenario (a counterfactual run, the hierarchical
+    QPs' optimum: :attr:`~contopt.report.claims.Claim.counterfactual`, ``optimum``) are
+    the report's only: a sample is one run."""
     from contopt.report.claims import CLAIMS
 
     out = []
@@ -124,6 +127,8 @@ def applicable_claims(base: str, level: str, limits_priority: str, default_prior
         overrides = dict(p.split("=", 1) for p in rest.split(",") if "=" in p)
         wanted = overrides.pop("limits_priority", default_priority).strip("'\"")
         if name == base and c.level == level and not overrides and wanted == limits_priority:
+            if c.optimum or c.counterfactual is not None:
+                continue  # read off other runs of the same scenario: not one sample's
             out.append(c)
     return out
 
