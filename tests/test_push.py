@@ -92,3 +92,24 @@ def test_no_push_no_measure() -> None:
     for m in (push.free_motion("J3"), push.slowdown("J3"), push.band_in_push("J6")):
         assert m({}, (arrays, meta)) is None
     assert push.in_band_at_end(("J3",))({}, (arrays, meta)) is None
+
+
+def test_task_kept_band_left_and_resistance_after_the_wrist() -> None:
+    """The measures of the claims added for Figs. 4 and 8: the task error during the
+    push, a joint's activation at the end, and when J3 stops against when J6 is held."""
+    arrays, meta = _trace()
+    e = np.zeros((arrays["t"].size, 2))
+    e[1500, 1] = 0.07
+    e[3500, 1] = 0.9  # after the push: not counted
+    arrays["task_error"] = e
+    tr = (arrays, meta)
+    assert push.task_error_in_push({"main_level": 1}, tr) == 0.07
+    assert push.task_error_in_push({"main_level": None}, tr) is None
+    assert push.activation_at_end("J3")({}, tr) == 0.4  # still in its band at the end
+    arrays["activations"][-1, ROWS.index("J3_max")] = 0.0
+    assert push.activation_at_end("J3")({}, tr) == 0.0
+    # J3 stops at 2.2 s, J6 held from 1.5 s: the resistance follows the wrist's limit
+    assert math.isclose(push.stop_after_held("J3", after="J6")({}, tr), 0.7, abs_tol=2e-3)
+    # J6 never held: -inf; J3 never stops: None
+    assert push.stop_after_held("J3", after="J6")({}, _trace(j6_band=False)) == -math.inf
+    assert push.stop_after_held("J3", after="J6")({}, _trace(j3_stops=False)) is None

@@ -317,6 +317,36 @@ def test_a_lock_that_also_appears_without_the_limits_is_no_lock(tmp_path: Path) 
     assert v.holds is True and v.counterfactual == 1.0
 
 
+def test_exp2_at_the_limit_then_away_from_it() -> None:
+    """exp2's Fig. 7 rows on a synthetic trace: a row held (h 0.8) while the target is
+    infeasible (1 s to 4 s), out of its band at the end; "as close as possible" is a
+    ratio to the hierarchical QPs' smallest error."""
+    from contopt.report.claims import CLAIMS, Verdict, relative_to_optimum
+    from contopt.report.runs import RunRecord, RunSpec
+
+    claims = {c.key: c for c in CLAIMS}
+    t = np.arange(0.0, 6.0, 0.01)
+    a = np.zeros((t.size, 4))
+    a[(t >= 1.5) & (t < 4.2), 2] = 0.8
+    meta = {"events": {"move_target": [{"at": 1.0}, {"at": 4.0}], "force": []}}
+    tr = ({"t": t, "activations": a, "task_error": np.ones((t.size, 2))}, meta)
+    held, away = claims["exp2-at-limit"], claims["exp2-leaves-limits"]
+    assert held.measure({}, tr) == 0.8 and away.measure({}, tr) == 0.0
+    a[t >= 5.8, 2] = 0.3  # still in its band at the end
+    assert away.measure({}, tr) == 0.3
+    a[(t >= 3.5) & (t < 4.0), 2] = 0.2  # slips out of the hold before the return
+    assert held.measure({}, tr) == 0.2
+    closest = claims["exp2-closest"]
+    spec = RunSpec("exp2", "exp2", "x", "velocity", 6.0, 1.0, "")
+    ok = RunRecord(spec, {"diverged": False, "failed": None}, None)
+    vs = {"continuous": Verdict(0.284, True), "hqp-daqp": Verdict(0.182, True)}
+    out = relative_to_optimum(closest, vs, {"continuous": ok, "hqp-daqp": ok})
+    assert math.isclose(out["continuous"].value, 0.284 / 0.182) and not out["continuous"].holds
+    assert out["hqp-daqp"].value == 1.0 and out["hqp-daqp"].holds
+    alone = relative_to_optimum(closest, {"continuous": vs["continuous"]}, {"continuous": ok})
+    assert alone["continuous"].holds is None
+
+
 def test_verdicts_in_words_a_summary_per_law_and_html_cells() -> None:
     """A verdict reads "holds"/"fails" and "as the paper"/"unlike the paper" (no
     "2: no" double negative); the per-law summary counts them; HTML table cells render

@@ -238,6 +238,28 @@ def _error_before_return(m: dict[str, Any], tr: Trace | None) -> float | None:
     return float(tr[0]["task_error"][k, int(m["main_level"])])
 
 
+def _held_before_return(m: dict[str, Any], tr: Trace | None) -> float | None:
+    """Over the last 20 % of the time before the target returns, the smallest value of
+    the most active limit row's activation (the row most active over that window)."""
+    if tr is None or (k := _before_return(tr)) is None:
+        return None
+    a = np.nan_to_num(tr[0]["activations"][int(0.8 * k) : k + 1], nan=0.0)
+    if a.size == 0:
+        return None
+    return float(a[:, int(np.argmax(a.mean(axis=0)))].min())
+
+
+def _activation_at_end(m: dict[str, Any], tr: Trace | None) -> float | None:
+    """Largest activation of any limit row over the last 10 % of a run whose target
+    returned (0: every joint out of its band)."""
+    if tr is None or _before_return(tr) is None:
+        return None
+    a = np.nan_to_num(tr[0]["activations"], nan=0.0)
+    if a.size == 0:
+        return None
+    return float(a[int(0.9 * a.shape[0]) :].max())
+
+
 def _returned(m: dict[str, Any], tr: Trace | None) -> float | None:
     """Final main-task error over the error just before the target returned."""
     if tr is None or (k := _before_return(tr)) is None or m.get("main_level") is None:
@@ -368,6 +390,34 @@ CLAIMS: tuple[Claim, ...] = (
         counterfactual="limits_priority=none",
     ),
     Claim(
+        "force-task-kept",
+        "force",
+        "torque",
+        "During the push the task is kept",
+        "Fig. 4",
+        "largest visual-task error during the push",
+        push.task_error_in_push,
+        0.1,
+        False,
+        {"continuous": True},
+    ),
+    Claim(
+        "force-band-left",
+        "force",
+        "torque",
+        "The joint that locks the motion (S3 here, Joint 7 in the paper: see the "
+        "departures) stays in its band while pushed and leaves it after",
+        "Fig. 4",
+        "S3's activation at the end of the run (0: out of its band)",
+        push.activation_at_end("S3"),
+        0.0,
+        False,
+        {"continuous": True},
+        requires=Requirement(
+            "S3 in its band over the push's last fifth", push.in_band_at_end(("S3",))
+        ),
+    ),
+    Claim(
         "force-recovers",
         "force",
         "torque",
@@ -445,6 +495,31 @@ CLAIMS: tuple[Claim, ...] = (
             push.in_band_at_end(("J3", "J4")),
         ),
         counterfactual="limits_priority=none",
+    ),
+    Claim(
+        "puma-task-kept",
+        "puma_force",
+        "torque",
+        "The wrist keeps the task during the push",
+        "Fig. 8",
+        "largest visual-task error during the push",
+        push.task_error_in_push,
+        0.1,
+        False,
+        {"continuous": True},
+    ),
+    Claim(
+        "puma-resists-after-j6",
+        "puma_force",
+        "torque",
+        "The resistance starts when Joint 6 reaches its limit",
+        "Fig. 8",
+        "when J3 stops (speed under 10 % of its peak) minus when J6 is held (h > 0.5) "
+        "[s] (-inf: J6 never is)",
+        push.stop_after_held("J3", after="J6"),
+        0.0,
+        True,
+        {"continuous": True},
     ),
     Claim(
         "puma-recovers",
@@ -526,6 +601,31 @@ CLAIMS: tuple[Claim, ...] = (
         optimum=True,
     ),
     Claim(
+        "exp2-at-limit",
+        "exp2",
+        "velocity",
+        "While the target is infeasible the joint sits at its limit",
+        "Fig. 7",
+        "smallest activation of the most active limit row over the last 20 % before "
+        "the return (h > 0.5: held at its limit)",
+        _held_before_return,
+        0.5,
+        True,
+        {"continuous": True},
+    ),
+    Claim(
+        "exp2-leaves-limits",
+        "exp2",
+        "velocity",
+        "Once the target is back inside the domain, the robot moves away from its limits",
+        "Fig. 7",
+        "largest activation of a limit row over the last 10 % of the run",
+        _activation_at_end,
+        0.0,
+        False,
+        {"continuous": True},
+    ),
+    Claim(
         "exp2-returns",
         "exp2",
         "velocity",
@@ -553,6 +653,8 @@ TORQUE_TWINS = (
     "exp2-chatter",
     "exp2-stops",
     "exp2-closest",
+    "exp2-at-limit",
+    "exp2-leaves-limits",
     "exp2-returns",
 )
 CLAIMS = CLAIMS + tuple(

@@ -183,3 +183,61 @@ def in_band_at_end(joints: tuple[str, ...] = ()) -> Any:
         return bool(a.size) and bool(np.all(np.nan_to_num(a, nan=0.0).max(axis=1) > IN_BAND))
 
     return test
+
+
+def task_error_in_push(m: dict[str, Any], tr: Trace | None) -> float | None:
+    """``measure``: the main task's largest error during the push (the task is kept)."""
+    if tr is None or (w := push_window(tr)) is None or m.get("main_level") is None:
+        return None
+    e = tr[0].get("task_error")
+    if e is None or w[1] > e.shape[0]:
+        return None
+    return float(np.nanmax(e[w[0] : w[1], int(m["main_level"])]))
+
+
+def activation_at_end(joint: str) -> Any:
+    """``measure``: ``joint``'s activation at the last sample of the run (0: it has left
+    its band)."""
+
+    def measure(m: dict[str, Any], tr: Trace | None) -> float | None:
+        if tr is None or push_window(tr) is None:
+            return None
+        h = activation_of(tr, joint)
+        return None if h is None or h.size == 0 else float(h[-1])
+
+    return measure
+
+
+#: Fraction of its peak speed under which a pushed joint counts as stopped.
+STOPPED = 0.1
+
+
+def stop_after_held(joint: str, after: str) -> Any:
+    """``measure``: when ``joint`` stops (its speed under :data:`STOPPED` of its peak in
+    the push, for good) minus when ``after`` is held by its limit (activation above
+    :data:`HELD`) [s]: >= 0 when the resistance starts once ``after`` is at its limit;
+    -inf when ``after`` is never held, None when ``joint`` never stops."""
+
+    def measure(m: dict[str, Any], tr: Trace | None) -> float | None:
+        if tr is None or (w := push_window(tr)) is None:
+            return None
+        k0, k1, _ = w
+        j = joint_index(tr[1], joint)
+        dq = tr[0]["dq"]
+        if j is None or k1 > dq.shape[0]:
+            return None
+        speed = np.abs(dq[k0:k1, j])
+        peak = float(speed.max())
+        if peak <= 0:
+            return None
+        moving = np.flatnonzero(speed >= STOPPED * peak)
+        stop = k0 + int(moving[-1]) + 1
+        if stop >= k1:
+            return None
+        k = band_entry(tr, after, HELD)
+        if k is None:
+            return -math.inf
+        t = tr[0]["t"]
+        return float(t[stop] - t[k])
+
+    return measure
