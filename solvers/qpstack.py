@@ -240,6 +240,11 @@ class QPStackSolver(StackSolver):
         undamped at torque level: 254 s for 7000 steps, where the unrescued run stopped
         at t = 1.6 s); with it, such runs complete with certified answers (the quick
         report's two failed runs among them).
+    defaults_fallback : bool
+        After the backend fails twice with contopt's settings, solve the QP once more
+        with the backend's own defaults through ``qpsolvers`` (what its users would
+        write) and keep that answer when it passes the same checks. On by default: a
+        failure that the backend's own settings avoid is not the backend's.
     **settings
         Passed to the backend (e.g. ``eps_abs`` for ProxQP or OSQP).
     """
@@ -251,6 +256,7 @@ class QPStackSolver(StackSolver):
         tolerance: float | None = None,
         check_kkt: bool = False,
         rescue: bool = False,
+        defaults_fallback: bool = True,
         **settings: Any,
     ) -> None:
         check_settings(settings, f"{self.backend_name} backend")
@@ -268,6 +274,7 @@ class QPStackSolver(StackSolver):
         self.tol = default if tolerance is None else as_positive(tolerance, "tolerance")
         self.check_kkt = as_flag(check_kkt, "check_kkt")
         self.rescue = as_flag(rescue, "rescue")
+        self.defaults_fallback = as_flag(defaults_fallback, "defaults_fallback")
 
     def _own_options(self) -> str:
         """The names of the options of the solver itself (not its backend's)."""
@@ -385,19 +392,42 @@ class QPStackSolver(StackSolver):
         A failed attempt is retried once with the backend's robust settings
         (``retry=True``; every attempt starts cold, see :class:`~.backends.base.Backend`):
         OSQP stops "inaccurate" at its iteration limit on degenerate levels; quadprog calls
-        some feasible sets "inconsistent".
+        some feasible sets "inconsistent". A second failure is tried once more with the
+        backend's own defaults, through ``qpsolvers`` as its users would call it
+        (:attr:`defaults_fallback`; the answer passes the same checks): DAQP at
+        ``primal_tol`` 1e-9 calls the least-norm level of an undamped exp2 step
+        infeasible (exit flag -1, 6 iterations) that its default 1e-6 solves to a
+        residual of 4e-17, so a failure that the backend's own settings would not have
+        stays out of the comparison (issue 27: no failure of contopt's making).
         A call that still fails is rescued when its optimum can be certified
         (:meth:`_rescue`; ``start``: a feasible point of the QP to polish from as well).
         """
         res, reason = self._attempt(slot, qp, what, False)
         if reason is not None:
             res, reason = self._attempt(slot, qp, what, True)
+        if reason is not None and self.defaults_fallback:
+            alt = self._with_defaults(qp)
+            if alt is not None:
+                return alt
         if reason is not None:
             rescued = self._rescue(qp, res, start) if self.rescue else None
             if rescued is not None:
                 return rescued
             raise diagnose(f"{self.name}: {what}", level, qp, res, reason)
         return res
+
+    def _with_defaults(self, qp: LevelQP) -> QPResult | None:
+        """``qp`` solved with the backend's own defaults through qpsolvers, when the
+        answer passes contopt's checks (:meth:`_check`); None otherwise."""
+        from contopt.solvers.replay import solve_with_defaults
+
+        x, found, status = solve_with_defaults(qp, self.backend.name)
+        if x is None or not found:
+            return None
+        res = QPResult(
+            np.asarray(x, dtype=float), True, False, 0, f"{status} (backend's defaults)", None
+        )
+        return res if self._check(qp, res) is None else None
 
     def _rescue(
         self, qp: LevelQP, res: QPResult, start: FloatArray | None = None
@@ -439,27 +469,31 @@ class QPStackSolver(StackSolver):
                 problem=qp.as_dict(),
                 result=exc,
             ) from exc
+        return res, self._check(qp, res)
+
+    def _check(self, qp: LevelQP, res: QPResult) -> str | None:
+        """Why a backend's result fails contopt's checks (None: it passes)."""
         z = res.z
         finite = z is not None and bool(np.isfinite(z).all())
         if not res.ok or not finite:
-            return res, f"backend status {res.status!r}" + (
+            return f"backend status {res.status!r}" + (
                 "" if finite or z is None else " with a non-finite point"
             )
         pk = self._primal_kernel
         err = primal_error(qp, z) if pk is None else pk(qp.K, qp.kl, qp.ku, z)  # type: ignore[arg-type]
         if not err <= self.tol:  # NaN fails too
-            return res, (
+            return (
                 f"constraint residual {err:.3g} above the tolerance {self.tol:g} "
                 f"although the backend reported {res.status!r}"
             )
         if self.check_kkt:
             err = kkt_error(qp, z, self.tol)  # type: ignore[arg-type]
             if not err <= self.tol:
-                return res, (
+                return (
                     f"stationarity error {err:.3g} above the tolerance {self.tol:g}: not an "
                     f"optimum although the backend reported {res.status!r}"
                 )
-        return res, None
+        return None
 
 
 def check_settings(settings: dict[str, Any], what: str) -> dict[str, Any]:

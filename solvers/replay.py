@@ -81,17 +81,16 @@ def replay_adapter(
     return _judged(qp, res.z, res.ok, str(res.status), tol)
 
 
-def replay_defaults(problem: dict[str, Any], backend: str) -> dict[str, Any]:
-    """The QP through ``qpsolvers.solve_problem`` with the backend's own defaults."""
-    from contopt.solvers.backends import TOLERANCES
-
+def solve_with_defaults(qp: LevelQP, backend: str) -> tuple[Any, bool, str]:
+    """``qp`` through ``qpsolvers.solve_problem`` with ``backend``'s own defaults (what
+    that backend's users would write): ``(x, found, status)``; ``x`` None when
+    qpsolvers cannot reach the backend or the call raises."""
     try:
         import qpsolvers
     except ImportError:
-        return {"solved": False, "status": "not replayed: qpsolvers is not installed"}
+        return None, False, "not replayed: qpsolvers is not installed"
     if backend not in qpsolvers.available_solvers:
-        return {"solved": False, "status": f"not replayed: qpsolvers cannot reach {backend!r}"}
-    qp = _qp(problem)
+        return None, False, f"not replayed: qpsolvers cannot reach {backend!r}"
     H, g = quadratic(qp)
     fu, fl = np.isfinite(qp.u), np.isfinite(qp.l)
     G = np.vstack([qp.G[fu], -qp.G[fl]])
@@ -102,10 +101,20 @@ def replay_defaults(problem: dict[str, Any], backend: str) -> dict[str, Any]:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             sol = qpsolvers.solve_problem(prob, solver=backend)
-    except Exception as exc:
-        return {"solved": False, "status": f"raised {type(exc).__name__}: {exc}"}
-    status = "found" if sol.found else "not found"
-    return _judged(qp, sol.x, bool(sol.found), status, TOLERANCES.get(backend, 1e-6))
+    except Exception as exc:  # noqa: BLE001 - a backend's own failure, reported
+        return None, False, f"raised {type(exc).__name__}: {exc}"
+    return sol.x, bool(sol.found), "found" if sol.found else "not found"
+
+
+def replay_defaults(problem: dict[str, Any], backend: str) -> dict[str, Any]:
+    """The QP through ``qpsolvers.solve_problem`` with the backend's own defaults."""
+    from contopt.solvers.backends import TOLERANCES
+
+    qp = _qp(problem)
+    x, found, status = solve_with_defaults(qp, backend)
+    if x is None and not found and status.startswith(("not replayed", "raised")):
+        return {"solved": False, "status": status}
+    return _judged(qp, x, found, status, TOLERANCES.get(backend, 1e-6))
 
 
 def explain(exc: BaseException, solver: Any) -> dict[str, Any]:

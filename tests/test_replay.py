@@ -15,6 +15,8 @@ from contopt.exceptions import SolverError
 from contopt.solvers import replay
 from contopt.solvers.qp import make_qp
 
+DATA = Path(__file__).parent / "data"
+
 
 def _need(name: str) -> None:
     if name not in contopt.available_solvers():
@@ -79,3 +81,26 @@ def test_the_replay_command_names_a_bad_file(tmp_path: Path) -> None:
     cmd = [sys.executable, "-m", "contopt.solvers.replay", str(bad)]
     p = subprocess.run(cmd, capture_output=True, text=True, timeout=60)
     assert p.returncode == 2 and str(bad) in p.stderr and "Traceback" not in p.stderr
+
+
+def test_a_qp_the_backends_defaults_solve_is_solved_by_the_law() -> None:
+    """The least-norm level of an undamped exp2 step (saved from a full-length report):
+    DAQP at contopt's primal_tol 1e-9 calls it infeasible (exit flag -1), its own
+    defaults solve it to 4e-17; the cascade's last attempt takes the defaults' answer,
+    checked, so the run does not fail by contopt's settings. Without the fallback the
+    failure is there, and its cause is 'contopt settings'."""
+    import contopt
+    from contopt.exceptions import SolverError
+    from contopt.solvers.qp import kkt_error, primal_error
+
+    problem, meta = replay.load(DATA / "daqp_least_norm_exp2_undamped.npz")
+    assert meta["failure_cause"] == "contopt settings"
+    qp = replay._qp(problem)
+    law = contopt.make_solver("hqp-daqp")
+    res = law._solve_qp(("test",), qp, 2, "level 2")
+    assert "defaults" in res.status
+    assert primal_error(qp, res.z) <= 1e-9 and kkt_error(qp, res.z, 1e-7) <= 1e-7
+    strict = contopt.make_solver("hqp-daqp", defaults_fallback=False)
+    with pytest.raises(SolverError) as info:
+        strict._solve_qp(("test",), qp, 2, "level 2")
+    assert replay.explain(info.value, strict)["failure_cause"] == "contopt settings"
