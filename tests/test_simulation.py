@@ -469,6 +469,20 @@ def test_an_override_gets_the_checks_of_the_file() -> None:
     assert load_scenario("exp1:servo_gain=100").servo_gain == 100.0
 
 
+def test_control_period_and_timestep_overrides() -> None:
+    """A control period below the model's 1 ms step needs MuJoCo's step set with it;
+    the loop then runs twice the steps in the same time."""
+    from contopt.sim.scenario import load_scenario
+
+    sc = load_scenario("exp1:control_period=0.0005,timestep=0.0005")
+    assert (sc.control_period, sc.timestep) == (0.0005, 0.0005)
+    assert load_scenario("exp1").timestep is None
+    with pytest.raises(ScenarioError, match="control_period: expected a multiple"):
+        simulate("exp1:control_period=0.0005", "pinv", duration=0.01)
+    res = simulate("exp1:control_period=0.0005,timestep=0.0005", "pinv", duration=0.01)
+    assert res.metrics["steps"] == 20 and res.meta["control_period"] == 0.0005
+
+
 @pytest.mark.parametrize("level", ["velocity", "torque"])
 def test_the_loops_fast_paths_answer_as_the_general_path(level: str) -> None:
     """Along exp1's first steps, the answer of each law on the controller's prepared

@@ -133,6 +133,8 @@ def run_loop(
     m = robot.mj_model
     if not scenario.hard_stops:
         m.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_LIMIT)
+    if scenario.timestep is not None:
+        m.opt.timestep = scenario.timestep
     d = mujoco.MjData(m)
     n = robot.n
     step = float(m.opt.timestep)

@@ -22,6 +22,8 @@ Layout (every key except ``stack`` has a default)::
     level = "velocity"            # "velocity" | "torque"
     duration = 10.0               # [s]
     control_period = 0.001        # [s], a multiple of the model's timestep
+    timestep = 0.0005             # [s], MuJoCo's step (default: the model's, 1 ms for the
+                                  # bundled robots); a control period below 1 ms needs it
     angle_unit = "deg"            # unit of q0 and posture q_ref: "deg" | "rad"
     q0 = [0, 30, 0, 60, 0, 45, 0]  # or "neutral" (mid-range) / "random" (seeded, in the
                                   # middle 60 % of each range): any robot's
@@ -109,6 +111,7 @@ _TOP_KEYS = {
     "level",
     "duration",
     "control_period",
+    "timestep",
     "angle_unit",
     "q0",
     "seed",
@@ -191,6 +194,8 @@ class Scenario:
     source: str | None = None
     time_scale: float = 1.0
     overrides: dict[str, Any] = field(default_factory=dict)
+    #: MuJoCo's step [s]; None: the model's own (1 ms for the bundled robots).
+    timestep: float | None = None
 
     # -------------------------------------------------------------- variants
     def time_scaled(self, scale: float) -> Scenario:
@@ -433,6 +438,7 @@ def parse_scenario(text: str, source: str | Path | None = None) -> Scenario:
         level=level,
         duration=r.number("duration", None, positive=True),
         control_period=period,
+        timestep=r.number("timestep", None, positive=True, optional=True),
         q0=q0,
         seed=r.integer("seed", 0),
         limits_priority=r.choice("limits_priority", LIMITS_PRIORITIES, "as_written"),
@@ -609,6 +615,8 @@ def _apply_overrides(sc: Scenario, options: dict[str, Any], where: str) -> Scena
         "level": ("level", lambda v: _choice(v, LEVELS)),
         "limits_priority": ("limits_priority", lambda v: _choice(v, LIMITS_PRIORITIES)),
         "duration": ("duration", _positive),
+        "control_period": ("control_period", _positive),
+        "timestep": ("timestep", _positive),
         "damping": ("damping", _nonneg),
         "servo": ("servo_kind", lambda v: _choice(v, SERVO_KINDS)),
         "servo_gain": ("servo_gain", _positive),
