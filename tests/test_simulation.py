@@ -447,6 +447,28 @@ def test_activation_switch_count() -> None:
     assert activation_switches(a) == 4
 
 
+def test_command_discontinuity_tells_a_jump_from_a_ramp() -> None:
+    """A steep smooth ramp changes per step in proportion to the period and its residual
+    vanishes (third order); a jump keeps its size at every period, chattering too."""
+    from contopt.sim.metrics import command_discontinuity
+
+    def ramp(t: np.ndarray) -> np.ndarray:  # 3 rad/s in about 20 ms, as exp2's S2
+        return (3.0 * 0.5 * (1.0 + np.tanh((t - 0.05) / 0.005)))[:, None]
+
+    residual = []
+    for dt, per_step in ((1e-3, 0.3), (5e-4, 0.15)):
+        t = np.arange(0.0, 0.1, dt)
+        assert np.abs(np.diff(ramp(t), axis=0)).max() == pytest.approx(per_step, rel=0.02)
+        residual.append(command_discontinuity(ramp(t)).max())
+        jump = ramp(t) + 0.5 * (t >= 0.0305)[:, None]
+        assert command_discontinuity(jump).max() == pytest.approx(0.5, abs=0.01)
+    assert residual[0] < 0.1 * 0.3 and residual[0] / residual[1] > 6  # third order
+    chatter = np.where(np.arange(40) % 2, 0.4, 0.0)[:, None] + np.linspace(0, 1, 40)[:, None]
+    assert command_discontinuity(chatter)[2:-2] == pytest.approx(0.4, abs=1e-12)
+    assert command_discontinuity(np.zeros((1, 3))).shape == (0,)
+    assert command_discontinuity(np.array([[0.0], [1.0]])).tolist() == [1.0]
+
+
 def test_a_bad_budget_is_an_input_error() -> None:
     from contopt.sim import Budget
 

@@ -261,7 +261,10 @@ def page(
     notes = [
         "Metric definitions: `contopt.sim.metrics` (jumps are the infinity norm of the "
         "command's change between consecutive control steps, including the steps where the "
-        "target moves; `max_command_jump_outside_events` in metrics.csv leaves those out).",
+        "target moves; `max_command_jump_outside_events` in metrics.csv leaves those out; "
+        "the discontinuity is a step's change minus the median of its four neighbours' "
+        "changes, outside those steps: a jump keeps its size, a smooth ramp's residual "
+        "falls as the cube of the period, and the claims on jumps test it).",
         "Pictures: " + (gl.describe() if gl is not None else "not rendered") + ".",
         "Runs are cached in `runs/` by a hash of the scenario text, solver, level, duration "
         "and the simulation code: a run whose configuration has not changed is reused.",

@@ -44,6 +44,8 @@ class Column:
 #: compute times are apart, in :data:`TIMING_COLUMNS`: they are the machine's, not the law's).
 COLUMNS = (
     Column("max_command_jump", "max command jump", "smoothness"),
+    # the part of a step's change no smooth command makes (sim.metrics.command_discontinuity)
+    Column("max_command_discontinuity_outside_events", "max command discontinuity", "smoothness"),
     Column("activation_switches", "activation switches", "smoothness", integer=True),
     Column("max_limit_violation", "max limit violation [rad]", "safety"),
     Column("min_limit_distance", "closest to a limit [range]", "use of the domain"),
@@ -201,7 +203,7 @@ def summary_table(
     headers = ["solver"]
     for col in COLUMNS:
         h = col.header
-        if col.key == "max_command_jump" and unit:
+        if col.key.startswith("max_command_") and unit:
             h = f"{h} [{unit}]"
         headers.append(f"{h} ({col.criterion})")
     obstacles = any(_value(r.metrics, "min_obstacle_distance") is not None for r in records)

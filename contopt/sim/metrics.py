@@ -28,6 +28,7 @@ METRIC_KEYS = (
     "min_limit_distance",
     "max_command_jump",
     "max_command_jump_outside_events",
+    "max_command_discontinuity_outside_events",
     "command_total_variation",
     "activation_switches",
     "max_activation",
@@ -83,6 +84,60 @@ def activation_switches(a: FloatArray) -> int:
     return int(np.count_nonzero(on[1:] != on[:-1]))
 
 
+def command_discontinuity(command: FloatArray) -> FloatArray:
+    r"""Per step, the part of the command's change that no smooth command makes, (T-1,).
+
+    With :math:`\Delta_k = u_k - u_{k-1}` the change into step ``k`` (a row of
+    ``np.diff(command, axis=0)``), the value for that change is the inf-norm of
+
+    .. math:: \delta_k = \Delta_k - \operatorname{med}(\Delta_{k-2}, \Delta_{k-1},
+              \Delta_{k+1}, \Delta_{k+2})
+
+    (the median per joint; fewer neighbours at the ends of the trace): the change
+    minus the local trend that its neighbours show. With a control period
+    :math:`\delta t`:
+
+    * a smooth command (three times differentiable) has :math:`\Delta_{k+j} =
+      \Delta_k + j\,\delta t^2 \ddot u + O(\delta t^3)`, and the median of an affine
+      function of ``j`` over the symmetric set ``{-2, -1, 1, 2}`` is its value at 0:
+      :math:`\delta_k = O(\delta t^3\,\dddot u)`, while the step's change itself is
+      :math:`\dot u\,\delta t`;
+    * a discontinuity of size ``J`` between two samples gives :math:`\delta_k = J +
+      O(\delta t)`: it does not shrink with the period (one outlier among four
+      neighbours leaves their median between the other three: the steps next to the
+      jump stay small);
+    * chattering, changes of alternating sign :math:`\pm J` at every step, gives
+      neighbours of median 0: :math:`\delta_k = J` (their mean would give ``2 J``).
+
+    Under a time scaling (:meth:`~contopt.sim.scenario.Scenario.time_scaled`) the
+    velocity command of the run at scale ``s`` is :math:`u_s(t) = u(t/s)/s`: a
+    discontinuity ``J`` becomes ``J/s`` whatever the period, the smooth part
+    :math:`\delta t^3 \dddot u(t/s)/s^4`. So ``s`` times this metric is ``J`` for a
+    jump and :math:`c\,(\delta t/s)^3` for a smooth command, and a threshold divided
+    by ``s`` gives the same verdict at every scale and period as long as
+    :math:`\delta t/s` resolves the command's fastest smooth transient. The one-step
+    change (``max_command_jump*``) is instead :math:`\dot u\,\delta t/s^2` on a
+    smooth ramp: ``s`` times it grows as ``1/s`` and with the period, and a steep
+    continuous ramp fails a test that a short run or a long period makes harder.
+    Measured on exp2, where the continuous law's activation of S2 rises from 0.07 to
+    0.88 in about 20 ms x s and its command by 2.7 rad/s / s: ``s`` times this metric
+    is 0.002, 0.013, 0.053, 0.092, 0.34 at :math:`\delta t/s` = 0.5, 1, 1.67, 2,
+    3.3 ms (``s`` times the one-step change: 0.12, 0.24, 0.47, 0.53, 0.94), the
+    pseudo-inverse's 6.8 to 9.0 at all of them (its one-step change 6.8 to 7.0).
+    """
+    D = np.diff(np.asarray(command, dtype=float), axis=0)
+    n = D.shape[0]
+    if n == 0:
+        return np.zeros(0)
+    if n == 1:
+        return np.abs(D).max(axis=1)  # no neighbour tells a jump from a trend
+    pad = np.full((2, D.shape[1]), np.nan)
+    P = np.concatenate([pad, D, pad])
+    neighbours = np.stack([P[0:n], P[1 : n + 1], P[3 : n + 3], P[4 : n + 4]])
+    trend = np.nanmedian(neighbours, axis=0)
+    return np.abs(D - trend).max(axis=1)
+
+
 def compute_metrics(
     outcome: LoopOutcome,
     *,
@@ -95,7 +150,10 @@ def compute_metrics(
     """The run's metrics (the part that depends on the trace and the loop's timing).
 
     ``event_steps`` are the control steps at which the reference jumps (target moves):
-    ``max_command_jump_outside_events`` leaves the jumps into those steps out.
+    ``max_command_jump_outside_events`` leaves the jumps into those steps out, and so
+    does ``max_command_discontinuity_outside_events`` (:func:`command_discontinuity`,
+    the part of a step's change that a smooth command cannot make: what the claims on
+    jumps test).
     """
     tr = outcome.trace
     T = tr.t.size
@@ -117,10 +175,15 @@ def compute_metrics(
             if 1 <= k < T:
                 keep[k - 1] = False
         m["max_command_jump_outside_events"] = float(jumps[keep].max()) if keep.any() else 0.0
+        steps = command_discontinuity(tr.command)
+        m["max_command_discontinuity_outside_events"] = (
+            float(steps[keep].max()) if keep.any() else 0.0
+        )
         m["command_total_variation"] = float(jumps.sum())
     else:
         m["max_command_jump"] = 0.0
         m["max_command_jump_outside_events"] = 0.0
+        m["max_command_discontinuity_outside_events"] = 0.0
         m["command_total_variation"] = 0.0
     m["activation_switches"] = activation_switches(tr.activations)
     acts = tr.activations

@@ -45,6 +45,11 @@ from contopt.sweep.spec import SweepSpec
 #: The metrics whose distributions the page shows: (key, header, what it tells).
 METRICS = (
     ("max_command_jump_outside_events", "max command jump outside events", "smoothness"),
+    (
+        "max_command_discontinuity_outside_events",
+        "max command discontinuity outside events",
+        "smoothness",
+    ),
     ("command_total_variation", "command total variation", "smoothness"),
     ("activation_switches", "activation switches", "smoothness"),
     ("max_limit_violation", "max limit violation [rad]", "violations"),
