@@ -682,8 +682,11 @@ def test_claim_verdicts_and_their_thresholds() -> None:
     assert verdict(claims["exp1-chatter"], rec(activation_switches=2)).holds is False
     jumps = claims["exp1-jumps"]
     assert jumps.limit(0.5) == 2 * jumps.limit(1.0)
-    assert verdict(jumps, rec(max_command_jump_outside_events=0.4)).holds is False  # < 0.5
-    assert verdict(jumps, rec(max_command_jump_outside_events=0.6)).holds is True
+    key = "max_command_discontinuity_outside_events"
+    assert verdict(jumps, rec(**{key: 0.4})).holds is False  # < 0.5
+    smooth = verdict(jumps, rec(**{key: 0.01, "max_command_jump_outside_events": 1.06}))
+    assert smooth.holds is False and smooth.aside == 1.06  # a steep ramp: not a jump
+    assert verdict(jumps, rec(**{key: 0.6})).holds is True
     err = rec(run_error="not available", activation_switches=None)
     assert verdict(claims["exp1-chatter"], err).holds is None
     assert base_name("exp2:limits_priority=bottom,damping=0.0") == "exp2:limits_priority=bottom"

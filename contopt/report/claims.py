@@ -1,4 +1,4 @@
-"""The paper's claims, one row each: the metric that tests it, its threshold, a verdict
+r"""The paper's claims, one row each: the metric that tests it, its threshold, a verdict
 per solver.
 
 Section VI of Mansard & Khatib (ICRA 2008) makes claims about the laws, not a ranking:
@@ -17,8 +17,22 @@ what the paper says for the continuous law and the pseudo-inverse.
 
 Thresholds on command jumps scale with the time scale of the run: a time-scaled
 scenario (:meth:`~contopt.sim.scenario.Scenario.time_scaled`) divides its gains by the
-scale ``s``, so a velocity command and its jumps grow as ``1/s`` (an acceleration as
-``1/s^2``); the threshold is written for ``s = 1`` and divided by ``s``.
+scale ``s``, so its velocity command is :math:`u_s(t) = u(t/s)/s` and a discontinuity of
+it grows as ``1/s``; the threshold is written for ``s = 1`` and divided by ``s``. The
+claims on jumps test the command's discontinuity
+(:func:`contopt.sim.metrics.command_discontinuity`: a step's change minus the trend of
+its neighbours), not its change per step: on a smooth ramp the change per step is
+:math:`\dot u\,\delta t/s^2` for a control period :math:`\delta t`, so a threshold in
+``1/s`` failed the continuous law's steep but continuous ramps in short runs and at long
+periods (exp2: 0.24 against 0.25 at ``s = 1``, 1.06 against 0.5 at ``s = 0.5``),
+whereas its discontinuity times ``s`` is a function of :math:`\delta t/s` alone, of
+order :math:`(\delta t/s)^3` (0.013 at :math:`\delta t/s` = 1 ms, 0.092 at 2 ms), and
+a jump's is its size at ``s = 1`` (the pseudo-inverse: 6.8 to 9.0 on exp2, 0.88 to 1.1
+on exp1). The one-step change stays beside the value in the table. The verdicts are
+the same at ``s`` = 0.5 and 1 and control periods of 1 and 0.5 ms
+(``tests/test_claims_invariance.py``); they need :math:`\delta t/s` to resolve the
+command's fastest smooth transient (on exp2 the continuous law reaches 0.34, a fail,
+at 3.3 ms).
 """
 
 from __future__ import annotations
@@ -65,6 +79,9 @@ class Claim:
         diverged or whose law failed too (the others need a run that went to its end).
     divergence_holds : bool
         A divergence makes the claim hold ("jerky": a run that diverged is).
+    aside : tuple of str, optional
+        ``(label, metrics key)`` of a number shown beside the value and not tested (the
+        command's one-step change beside its discontinuity).
     """
 
     key: str
@@ -80,6 +97,7 @@ class Claim:
     per_time_scale: bool = False
     on_stopped: bool = False
     divergence_holds: bool = False
+    aside: tuple[str, str] | None = None
 
     @property
     def needs_trace(self) -> bool:
@@ -209,6 +227,12 @@ def _returned(m: dict[str, Any], tr: Trace | None) -> float | None:
 
 
 _BOTH = {"continuous": True, "pinv": True}
+#: The claims on jumps: what they test, and the one-step change shown beside it.
+_DISCONTINUITY = (
+    "largest discontinuity of the command outside scheduled events (a step's change "
+    "minus its neighbours' trend) [rad/s]"
+)
+_ONE_STEP = ("one-step change", "max_command_jump_outside_events")
 
 #: The claims of section VI (see the module docstring).
 CLAIMS: tuple[Claim, ...] = (
@@ -243,13 +267,14 @@ CLAIMS: tuple[Claim, ...] = (
         "velocity",
         "The pseudo-inverse's command jumps; the continuous law is smooth",
         "Figs. 2-3",
-        "largest command jump outside scheduled events [rad/s]",
-        _metric("max_command_jump_outside_events"),
-        0.25,
+        _DISCONTINUITY,
+        _metric("max_command_discontinuity_outside_events"),
+        0.25,  # s x value: continuous <= 0.002, pinv >= 0.88 (module docstring)
         True,
         {"continuous": False, "pinv": True},
         per_time_scale=True,
         on_stopped=True,
+        aside=_ONE_STEP,
     ),
     Claim(
         "exp1-stuck",
@@ -430,14 +455,15 @@ CLAIMS: tuple[Claim, ...] = (
         "velocity",
         "At the infeasible target the pseudo-inverse is jerky (a divergence counts)",
         "Fig. 6",
-        "largest command jump outside scheduled events [rad/s]",
-        _metric("max_command_jump_outside_events"),
-        0.25,
+        _DISCONTINUITY,
+        _metric("max_command_discontinuity_outside_events"),
+        0.25,  # s x value: continuous <= 0.092 at dt/s <= 2 ms, pinv >= 6.8
         True,
         {"continuous": False, "pinv": True},
         per_time_scale=True,
         on_stopped=True,
         divergence_holds=True,
+        aside=_ONE_STEP,
     ),
     Claim(
         "exp2-chatter",
@@ -489,6 +515,7 @@ class Verdict:
     value: float | None
     holds: bool | None
     note: str = ""
+    aside: float | None = None
 
 
 def base_name(scenario: str) -> str:
@@ -506,18 +533,19 @@ def verdict(claim: Claim, rec: RunRecord) -> Verdict:
     m = rec.metrics
     if m.get("run_error"):
         return Verdict(None, None, "not run")
+    aside = _metric(claim.aside[1])(m, None) if claim.aside else None
     if claim.divergence_holds and m.get("diverged"):
-        return Verdict(None, True, "diverged")
+        return Verdict(None, True, "diverged", aside)
     trace = rec.load_trace() if claim.needs_trace else None
     value = claim.measure(m, trace)
     st = status_of(m)
     if value is None or math.isnan(value):  # inf is a value (a measure's "never")
-        return Verdict(None, None, st.split(":")[0] if st else "n/a")
+        return Verdict(None, None, st.split(":")[0] if st else "n/a", aside)
     if st and not claim.on_stopped:
-        return Verdict(value, None, st.split(":")[0])  # a stopped run tests nothing else
+        return Verdict(value, None, st.split(":")[0], aside)  # a stopped run tests nothing
     limit = claim.limit(float(m.get("time_scale") or 1.0))
     holds = value >= limit if claim.above else value <= limit
-    return Verdict(value, holds, st.split(":")[0] if st else "")
+    return Verdict(value, holds, st.split(":")[0] if st else "", aside)
 
 
 @dataclass(frozen=True)
@@ -573,6 +601,8 @@ def claims_table(rows: Sequence[ClaimRow], solvers: Sequence[str]) -> Any:
                 cells.append(Cell("-"))
                 continue
             shown = fmt(v.value) if v.value is not None else ""
+            if c.aside and v.aside is not None:
+                shown = f"{shown} ({c.aside[0]} {fmt(v.aside)})".lstrip()
             word = {True: "yes", False: "no", None: "n/a"}[v.holds]
             note = f" ({v.note})" if v.note else ""
             text = f"{shown}: {word}{note}" if shown else f"{word}{note}"
