@@ -90,8 +90,10 @@ def command_discontinuity(command: FloatArray) -> FloatArray:
     With :math:`\Delta_k = u_k - u_{k-1}` the change into step ``k`` (a row of
     ``np.diff(command, axis=0)``), the value for that change is the inf-norm of
 
-    .. math:: \delta_k = \Delta_k - \operatorname{med}(\Delta_{k-2}, \Delta_{k-1},
-              \Delta_{k+1}, \Delta_{k+2})
+    .. math::
+
+        \delta_k = \Delta_k - \operatorname{med}(\Delta_{k-2}, \Delta_{k-1},
+        \Delta_{k+1}, \Delta_{k+2})
 
     (the median per joint; fewer neighbours at the ends of the trace): the change
     minus the local trend that its neighbours show. With a control period
