@@ -482,3 +482,17 @@ def test_sessions_record_not_utf8(tmp_path: Path) -> None:
         read_sessions(tmp_path)
     (tmp_path / "sessions.jsonl").write_bytes(b'{"done": 1}\n{"cut')
     assert read_sessions(tmp_path) == [{"done": 1}]  # a line cut short is skipped
+
+
+def test_the_box_figure_has_a_panel_per_metric(tmp_path: Path) -> None:
+    """Every metric of the page gets its panel, however many there are (a fixed 2 x 3
+    grid zipped strictly with seven metrics raised)."""
+    from contopt.sweep.page import METRICS, box_figure
+
+    rows = [
+        {"status": "ok", "solver": s, **{k: 0.1 * (i + 1) for k, _, _ in METRICS}}
+        for s in ("continuous", "pinv")
+        for i in range(5)
+    ]
+    path = box_figure(rows, ["continuous", "pinv"], tmp_path / "box.png")
+    assert path is not None and path.stat().st_size > 0

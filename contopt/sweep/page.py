@@ -266,9 +266,12 @@ def box_figure(rows: Sequence[dict[str, Any]], solvers: Sequence[str], path: Pat
     from contopt.report.figures import FONT, solver_colours
 
     colours = solver_colours(solvers)
-    fig, axes = plt.subplots(2, 3, figsize=(11, 5.6))
+    cols = (len(METRICS) + 1) // 2
+    fig, axes = plt.subplots(2, cols, figsize=(3.7 * cols, 5.6))
+    for ax in axes.flat[len(METRICS) :]:
+        ax.set_axis_off()
     drawn = False
-    for ax, (key, header, _) in zip(axes.flat, METRICS, strict=True):
+    for ax, (key, header, _) in zip(axes.flat, METRICS, strict=False):
         data, names = [], []
         for s in solvers:
             x = [v for r in _ran(rows) if r["solver"] == s and (v := _num(r.get(key))) is not None]
