@@ -15,24 +15,24 @@ where needed, its trace) and a threshold; :func:`evaluate` gives, for each claim
 each run of its scenario, the value and whether the claim holds for that run, beside
 what the paper says for the continuous law and the pseudo-inverse.
 
-Thresholds on command jumps scale with the time scale of the run: a time-scaled
-scenario (:meth:`~contopt.sim.scenario.Scenario.time_scaled`) divides its gains by the
-scale ``s``, so its velocity command is :math:`u_s(t) = u(t/s)/s` and a discontinuity of
-it grows as ``1/s``; the threshold is written for ``s = 1`` and divided by ``s``. The
+Thresholds on command jumps scale with the time scale of the run: a time-scaled scenario
+(:meth:`~contopt.sim.scenario.Scenario.time_scaled`) divides its gains by the scale
+``s``, so its velocity command is :math:`u_s(t) = u(t/s)/s` and a discontinuity of it
+grows as ``1/s``; the threshold is written for ``s = 1`` and divided by ``s``. The
 claims on jumps test the command's discontinuity
 (:func:`contopt.sim.metrics.command_discontinuity`: a step's change minus the trend of
 its neighbours), not its change per step: on a smooth ramp the change per step is
-:math:`\dot u\,\delta t/s^2` for a control period :math:`\delta t`, so a threshold in
-``1/s`` failed the continuous law's steep but continuous ramps in short runs and at long
-periods (exp2: 0.24 against 0.25 at ``s = 1``, 1.06 against 0.5 at ``s = 0.5``),
-whereas its discontinuity times ``s`` is a function of :math:`\delta t/s` alone, of
-order :math:`(\delta t/s)^3` (0.013 at :math:`\delta t/s` = 1 ms, 0.092 at 2 ms), and
-a jump's is its size at ``s = 1`` (the pseudo-inverse: 6.8 to 9.0 on exp2, 0.88 to 1.1
-on exp1). The one-step change stays beside the value in the table. The verdicts are
-the same at ``s`` = 0.5 and 1 and control periods of 1 and 0.5 ms
-(``tests/test_claims_invariance.py``); they need :math:`\delta t/s` to resolve the
-command's fastest smooth transient (on exp2 the continuous law reaches 0.34, a fail,
-at 3.3 ms).
+:math:`\dot u\,\delta t/s^2` for a control period :math:`\delta t`, so against a
+threshold in ``1/s`` the verdict on the continuous law's steep but continuous ramps
+followed the scale and the period (exp2 at 1 ms: 0.24 against 0.25 at ``s = 1``, smooth
+by 3 %; 1.06 against 0.5 at ``s = 0.5``, jerky), whereas its discontinuity times ``s``
+is a function of :math:`\delta t/s` alone, of order :math:`(\delta t/s)^3` (0.013 at
+:math:`\delta t/s` = 1 ms, 0.092 at 2 ms), and a jump's is its size at ``s = 1`` (the
+pseudo-inverse: 6.8 to 9.0 on exp2, 0.88 to 1.1 on exp1). The one-step change stays
+beside the value in the table. The verdicts are the same at ``s`` = 0.5 and 1 and
+control periods of 1 and 0.5 ms (``tests/test_claims_invariance.py``); they need
+:math:`\delta t/s` to resolve the command's fastest smooth transient (on exp2 the
+continuous law reaches 0.34, a fail, at 3.3 ms).
 """
 
 from __future__ import annotations
