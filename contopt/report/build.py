@@ -61,6 +61,7 @@ import contopt
 from contopt.exceptions import InputError, SolverNotAvailable
 from contopt.report import figures as figs
 from contopt.report.config import make_config
+from contopt.report.departures import check_claim_keys
 from contopt.report.page import page, stem
 from contopt.report.paper import draw_paper_figures
 from contopt.report.render import GLStatus, key_instants, probe_gl, render_strips
@@ -489,6 +490,7 @@ def make_plan(
     plans = []
     for src in names:
         variants = [(src, load_scenario(src))]
+        check_claim_keys(variants[0][1])
         if not scenarios and not quick and variants[0][1].damping > 0:
             # every law both ways: with the scenario's damping and undamped
             undamped = f"{src},damping=0.0" if ":" in src else f"{src}:damping=0.0"

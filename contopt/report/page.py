@@ -8,6 +8,8 @@ from typing import TYPE_CHECKING, Any
 
 import contopt
 from contopt.report.claims import claims_table, evaluate
+from contopt.report.departures import ANCHOR as DEPARTURES
+from contopt.report.departures import section as departures_section
 from contopt.report.render import GLStatus
 from contopt.report.runs import RunRecord
 from contopt.report.solvers import solvers_table
@@ -120,7 +122,11 @@ def page(
                 f"{sp.scenario.description or _header_comment(sp.scenario.text)}"
                 for sp in plan.scenarios
             ]
-            + ["[Compute time](#compute-time)", "[Verification](#verification)"]
+            + [
+                f"[Departures from the paper](#{DEPARTURES})",
+                "[Compute time](#compute-time)",
+                "[Verification](#verification)",
+            ]
         ),
         Heading(2, "Solvers", "solvers"),
         Para(
@@ -144,6 +150,7 @@ def page(
         ),
         claims_table(evaluate(groups, plan.solvers), plan.solvers),
     ]
+    b += departures_section([(sp.name, sp.scenario) for sp in plan.scenarios])
     b += _paper_section(figures.get("paper", {}))
     written = {str(Path(p).name) for p in pictures.get("written", [])}
     for sp in plan.scenarios:

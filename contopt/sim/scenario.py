@@ -59,6 +59,26 @@ Layout (every key except ``stack`` has a default)::
     force = [0.0, 40.0, 0.0]      # [N], world axes, at the body's centre of mass
     torque = [0.0, 0.0, 0.0]      # [N m]
 
+    [paper]                       # optional: where this scenario departs from the paper
+    departures = [                # each a measured departure, with its numbers; a string,
+      "J1 keeps moving ...",      #   or a table naming the claim rows it concerns (each
+      { text = "...", claims = ["puma-takeover"] },  # needs an explanation below)
+    ]
+
+    [paper.explanations]          # why a claim row reads as it does, by claim key
+    puma-takeover = "..."         #   (a key of contopt.report.claims.CLAIMS)
+
+    [[paper.searches]]            # every search that chose a part of the set-up
+    what = "static screening of postures ..."
+    size = 1774                   # how many were tried (omitted: not recorded)
+    unit = "configurations"       # "simulations" | "configurations"
+
+The ``[paper]`` table is prose, not set-up: ``contopt report`` lists it in its section
+"Departures from the paper". A departure that names a claim needs that claim's
+explanation; the report refuses a claim key (in ``explanations`` or in a departure's
+``claims``) that is not one of :data:`contopt.report.claims.CLAIMS`
+(:func:`contopt.report.departures.check_claim_keys`, when it loads the scenario).
+
 Task kinds are a registry (:mod:`contopt.robot.tasks.kinds`): each kind declares its
 parameters next to its builder, and this reader checks a ``[[stack]]`` table against
 them. The built-in kinds and their parameters (gains are :math:`\lambda` [1/s]; at
@@ -121,7 +141,9 @@ _TOP_KEYS = {
     "stack",
     "events",
     "notes",
+    "paper",
 }
+SEARCH_UNITS = ("simulations", "configurations")
 _EVENT_KEYS = {
     "move_target": {"kind", "at", "offset", "task"},
     "force": {"kind", "body", "start", "stop", "force", "torque"},
@@ -159,6 +181,43 @@ class Force:
 
 
 @dataclass(frozen=True)
+class Departure:
+    """A measured departure from the paper (``text``, with its numbers) and the keys of
+    the claim rows it concerns (:data:`contopt.report.claims.CLAIMS`)."""
+
+    text: str
+    claims: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class Search:
+    """A search that chose part of the set-up: what was searched and how many
+    ``unit`` (``"simulations"`` or ``"configurations"``) were tried; ``size`` None: the
+    count was not recorded."""
+
+    what: str
+    size: int | None
+    unit: str
+
+    def describe(self) -> str:
+        """``"1774 configurations"``, or ``"size not recorded"``."""
+        return "size not recorded" if self.size is None else f"{self.size} {self.unit}"
+
+
+@dataclass(frozen=True)
+class PaperNotes:
+    """The ``[paper]`` table of a scenario file: its departures from the paper, the
+    explanation of claim rows by claim key, and the searches that chose the set-up."""
+
+    departures: tuple[Departure, ...] = ()
+    explanations: dict[str, str] = field(default_factory=dict)
+    searches: tuple[Search, ...] = ()
+
+    def __bool__(self) -> bool:
+        return bool(self.departures or self.explanations or self.searches)
+
+
+@dataclass(frozen=True)
 class Scenario:
     """A checked scenario. Build it with :func:`load_scenario` (or :func:`parse_scenario`).
 
@@ -191,6 +250,7 @@ class Scenario:
     source: str | None = None
     time_scale: float = 1.0
     overrides: dict[str, Any] = field(default_factory=dict)
+    paper: PaperNotes = field(default_factory=PaperNotes)
 
     # -------------------------------------------------------------- variants
     def time_scaled(self, scale: float) -> Scenario:
@@ -424,6 +484,7 @@ def parse_scenario(text: str, source: str | Path | None = None) -> Scenario:
     levels = _read_stack(r, to_rad, len(q0) if q0 else None)
     moves, forces = _read_events(r)
     period = r.number("control_period", 0.001, positive=True)
+    paper = _read_paper(r)
     sc = Scenario(
         name=name,
         description=r.string("description", ""),
@@ -448,6 +509,7 @@ def parse_scenario(text: str, source: str | Path | None = None) -> Scenario:
         forces=forces,
         text=text,
         source=None if source is None else str(source),
+        paper=paper,
     )
     _check_whole(sc, where)
     if not is_builtin(sc.robot) and source is not None and not Path(sc.robot).is_absolute():
@@ -602,6 +664,76 @@ def _read_events(r: TableReader) -> tuple[tuple[MoveTarget, ...], tuple[Force, .
             )
     moves.sort(key=lambda m: m.at)
     return tuple(moves), tuple(forces)
+
+
+def _prose(r: TableReader, key: str, v: Any) -> str:
+    if not isinstance(v, str) or not v.strip():
+        raise r.fail(key, "a non-empty string", v)
+    return " ".join(v.split())
+
+
+def _read_paper(r: TableReader) -> PaperNotes:
+    """The ``[paper]`` table: departures, explanations by claim key, searches."""
+    p = r.table("paper")
+    p.only({"departures", "explanations", "searches"})
+    if not p.data:
+        return PaperNotes()
+
+    def claim_key(reader: TableReader, key: str, k: Any) -> str:
+        # the keys themselves are checked against the claims by the report
+        # (contopt.report.departures.check_claim_keys): the claims are a higher layer
+        if not isinstance(k, str) or not k:
+            raise reader.fail(key, "a claim key (a string)", k)
+        return k
+
+    raw = p.get("explanations")
+    if raw is not None and not isinstance(raw, dict):
+        raise p.fail("explanations", "a table of claim key = explanation", raw)
+    ex = p.table("explanations")
+    explanations = {claim_key(ex, k, k): _prose(ex, k, text) for k, text in (raw or {}).items()}
+
+    raw = p.get("departures")
+    if raw is not None and not isinstance(raw, list):
+        raise p.fail("departures", "a list of strings or {text, claims} tables", raw)
+    departures = []
+    for i, d in enumerate(raw or []):
+        key = f"departures[{i}]"
+        if isinstance(d, str):
+            departures.append(Departure(_prose(p, key, d)))
+            continue
+        if not isinstance(d, dict):
+            raise p.fail(key, "a string or a {text, claims} table", d)
+        dr = TableReader(r.where, d, p.field(key))
+        dr.only({"text", "claims"})
+        claims = dr.get("claims")
+        if claims is None:
+            claims = []
+        if not isinstance(claims, list):
+            raise dr.fail("claims", "a list of claim keys", claims)
+        keys = tuple(claim_key(dr, f"claims[{j}]", k) for j, k in enumerate(claims))
+        for j, k in enumerate(keys):
+            if k not in explanations:
+                raise dr.fail(
+                    f"claims[{j}]",
+                    "a claim with an entry in paper.explanations (why its row reads as it does)",
+                    k,
+                )
+        departures.append(Departure(_prose(dr, "text", d.get("text")), keys))
+
+    raw = p.get("searches")
+    if raw is not None and not isinstance(raw, list):
+        raise p.fail("searches", "a list of [[paper.searches]] tables", raw)
+    searches = []
+    for i, s in enumerate(raw or []):
+        sr = TableReader(r.where, s, p.field(f"searches[{i}]"))
+        sr.only({"what", "size", "unit"})
+        size = sr.get("size")
+        if size is not None and (isinstance(size, bool) or not isinstance(size, int) or size < 1):
+            raise sr.fail("size", "an integer >= 1 (how many were tried)", size)
+        # a count needs its unit; a search whose count was not recorded may name one
+        unit = sr.choice("unit", SEARCH_UNITS, None if size is not None else "")
+        searches.append(Search(_prose(sr, "what", s.get("what")), size, unit))
+    return PaperNotes(tuple(departures), explanations, tuple(searches))
 
 
 def _apply_overrides(sc: Scenario, options: dict[str, Any], where: str) -> Scenario:
