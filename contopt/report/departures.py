@@ -117,8 +117,10 @@ def section(scenarios: Sequence[tuple[str, Any]]) -> list[Block]:
             )
         )
     for sc, names in with_notes:
-        shown = ", ".join(f"`{n}`" for n in names)
-        out.append(Heading(3, f"{sc.name} ({shown})", anchor(f"departures {sc.name}")))
+        title = sc.name
+        if names != [sc.name]:
+            title += " (as run: " + ", ".join(f"`{n}`" for n in names) + ")"
+        out.append(Heading(3, title, anchor(f"departures {sc.name}")))
         notes = sc.paper
         if notes.departures:
             out.append(Para("**Departures**"))
