@@ -234,6 +234,32 @@ def test_no_ranking_and_the_claims_table(built: report.ReportResult) -> None:
     assert "## Compute time (measured on this machine)" in md
 
 
+def test_the_departures_from_the_paper_follow_the_claims(built: report.ReportResult) -> None:
+    """The section generated from the scenario files' [paper] tables sits after the
+    claims table, in the Markdown and the HTML, with every departure, explanation and
+    search of the report's scenarios (tests/test_departures.py checks the section
+    itself on every built-in scenario)."""
+    from contopt.report.departures import ANCHOR
+    from contopt.report.write import _html_inline
+    from contopt.sim.scenario import load_scenario
+
+    md = (built.out / "report.md").read_text()
+    page = (built.out / "index.html").read_text()
+    heading = "## Departures from the paper"
+    assert heading in md and f'<h2 id="{ANCHOR}">' in page
+    assert md.index("## Claims of the paper") < md.index(heading)
+    assert md.index(heading) < md.index("## The paper's figures")
+    part = md.split(heading, 1)[1].split("\n## ", 1)[0]
+    files = {r.spec.scenario.partition(":")[0] for r in built.records}
+    notes = [load_scenario(n).paper for n in files]
+    assert any(p.departures for p in notes), files
+    for p in notes:
+        for text in [d.text for d in p.departures] + list(p.explanations.values()):
+            assert text in part and _html_inline(text) in page
+        for s in p.searches:
+            assert f"**{s.describe()}**: {s.what}" in part
+
+
 def test_second_report_reuses_runs_and_goes_on_without_gl(
     built: report.ReportResult, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
