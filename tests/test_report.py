@@ -384,6 +384,32 @@ def test_only_a_full_length_report_has_no_preview_note() -> None:
     assert "0.3, 0.5" in note.text and "preview" in note.text
 
 
+def test_the_departures_from_the_paper_follow_the_claims(built: report.ReportResult) -> None:
+    """The section generated from the scenario files' [paper] tables sits after the
+    claims table, in the Markdown and the HTML, with every departure, explanation and
+    search of the report's scenarios (tests/test_departures.py checks the section
+    itself on every built-in scenario)."""
+    from contopt.report.departures import ANCHOR
+    from contopt.report.write import _html_inline
+    from contopt.sim.scenario import load_scenario
+
+    md = (built.out / "report.md").read_text()
+    page = (built.out / "index.html").read_text()
+    heading = "## Departures from the paper"
+    assert heading in md and f'<h2 id="{ANCHOR}">' in page
+    assert md.index("## Claims of the paper") < md.index(heading)
+    assert md.index(heading) < md.index("## The paper's figures")
+    part = md.split(heading, 1)[1].split("\n## ", 1)[0]
+    files = {r.spec.scenario.partition(":")[0] for r in built.records}
+    notes = [load_scenario(n).paper for n in files]
+    assert any(p.departures for p in notes), files
+    for p in notes:
+        for text in [d.text for d in p.departures] + list(p.explanations.values()):
+            assert text in part and _html_inline(text) in page
+        for s in p.searches:
+            assert f"**{s.describe()}**: {s.what}" in part
+
+
 def test_second_report_reuses_runs_and_goes_on_without_gl(
     built: report.ReportResult, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
@@ -1038,3 +1064,23 @@ def test_switches_at_the_infeasible_target_count_only_that_phase() -> None:
     meta = {"events": {"move_target": [{"at": 0.3}, {"at": 0.7}], "force": []}}
     assert claim.measure({}, ({"t": t, "activations": a}, meta)) == 20.0
     assert claim.measure({}, None) is None
+
+
+def test_a_departure_or_a_comment_edited_keeps_the_runs() -> None:
+    """The run key reads the scenario's content, not its notes: editing a departure,
+    an explanation or a comment keeps every cached run; a change of the set-up does not."""
+    from contopt.report.runs import RunSpec
+
+    base = 'duration = 2.0  # s\n[paper]\ndepartures = ["a"]\n'
+    spec = RunSpec("s", "s", "continuous", "velocity", 2.0, 1.0, base)
+    notes = RunSpec(
+        "s",
+        "s",
+        "continuous",
+        "velocity",
+        2.0,
+        1.0,
+        '# new comment\nduration = 2.0\n[paper]\ndepartures = ["b", "c"]\n',
+    )
+    setup = RunSpec("s", "s", "continuous", "velocity", 2.0, 1.0, "duration = 3.0\n")
+    assert spec.key() == notes.key() != setup.key()

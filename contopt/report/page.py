@@ -8,6 +8,8 @@ from typing import TYPE_CHECKING, Any
 
 import contopt
 from contopt.report.claims import claims_table, evaluate, law_summary
+from contopt.report.departures import ANCHOR as DEPARTURES
+from contopt.report.departures import section as departures_section
 from contopt.report.render import GLStatus
 from contopt.report.runs import RunRecord
 from contopt.report.solvers import solvers_table
@@ -143,7 +145,11 @@ def page(
                 f"{sp.scenario.description or _header_comment(sp.scenario.text)}"
                 for sp in plan.scenarios
             ]
-            + ["[Compute time](#compute-time)", "[Verification](#verification)"]
+            + [
+                f"[Departures from the paper](#{DEPARTURES})",
+                "[Compute time](#compute-time)",
+                "[Verification](#verification)",
+            ]
         ),
         Heading(2, "Solvers", "solvers"),
         Para(
@@ -155,6 +161,7 @@ def page(
         ),
         solvers_table(plan.solvers, plan.scenarios),
     ]
+    b += departures_section([(sp.name, sp.scenario) for sp in plan.scenarios])
     b += _paper_section(figures.get("paper", {}))
     written = {str(Path(p).name) for p in pictures.get("written", [])}
     for sp in plan.scenarios:

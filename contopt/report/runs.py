@@ -69,6 +69,26 @@ MAIN_KEYS = (
 _NOT_RUN_CODE = ("report", "bench", "runtime", "cli.py", "__main__.py")
 
 
+#: Tables of a scenario file that do not change its runs: what the page says about
+#: them (departures, explanations, searches).
+NOT_RUN_TABLES = ("paper",)
+
+
+def run_text(text: str) -> str:
+    """The part of a scenario file's text that decides its runs: its parsed content
+    without :data:`NOT_RUN_TABLES` (and without comments), so that editing a departure or
+    an explanation keeps every run of the cache."""
+    from contopt.sim.scenario import tomllib
+
+    try:
+        data = tomllib.loads(text)
+    except (tomllib.TOMLDecodeError, TypeError):
+        return text
+    for k in NOT_RUN_TABLES:
+        data.pop(k, None)
+    return json.dumps(data, sort_keys=True, default=str)
+
+
 @dataclass(frozen=True)
 class RunSpec:
     """One run of the report: what to simulate and the identity of its result.
@@ -113,7 +133,7 @@ class RunSpec:
     def key(self) -> str:
         """Hash of everything that decides this run's result (16 hex digits)."""
         ident = {
-            "text": self.text,
+            "text": run_text(self.text),
             "overrides": self.overrides,
             "solver": self.solver,
             "level": self.level,
