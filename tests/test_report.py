@@ -1084,3 +1084,19 @@ def test_a_departure_or_a_comment_edited_keeps_the_runs() -> None:
     )
     setup = RunSpec("s", "s", "continuous", "velocity", 2.0, 1.0, "duration = 3.0\n")
     assert spec.key() == notes.key() != setup.key()
+
+
+def test_torque_jump_claims_in_newton_metres_scale_as_an_acceleration() -> None:
+    """Law (31)'s claims on jumps: thresholds in N m, divided by the time scale squared
+    (a torque is an acceleration: 1/s^2 under a time scaling), one per experiment."""
+    from contopt.report.claims import CLAIMS, TORQUE_JUMP
+
+    claims = {c.key: c for c in CLAIMS}
+    for key in ("exp1-jumps-torque", "exp2-jerky-torque", "force-jumps"):
+        c = claims[key]
+        assert c.level == "torque" and "[N m]" in c.metric and c.threshold == TORQUE_JUMP
+        assert math.isclose(c.limit(0.5), 4 * c.limit(1.0))
+        assert "time scale^2" in c.condition(0.5)
+    assert math.isclose(claims["exp1-jumps"].limit(0.5), 2 * claims["exp1-jumps"].limit(1.0))
+    twins = {c.key for c in CLAIMS if c.key.endswith("-torque")}
+    assert {"exp1-task-torque", "exp2-returns-torque", "exp2-closest-torque"} <= twins

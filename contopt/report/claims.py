@@ -106,6 +106,10 @@ class Claim:
         hierarchical QPs' runs of the same scenario that went to their end (an exact
         lexicographic solve at each step: the QPs' answer). "As close as possible" is
         then a ratio to the best a law that keeps the limits reaches.
+    time_scale_power : int
+        With ``per_time_scale``, the threshold is divided by the time scale to this
+        power: 1 for a velocity command (its jumps grow as ``1/s``), 2 for a torque
+        (an acceleration, ``1/s^2``).
     aside : tuple of str, optional
         ``(label, metrics key)`` of a number shown beside the value and not tested (the
         command's one-step change beside its discontinuity).
@@ -128,6 +132,7 @@ class Claim:
     counterfactual: str | None = None
     optimum: bool = False
     aside: tuple[str, str] | None = None
+    time_scale_power: int = 1
 
     @property
     def needs_trace(self) -> bool:
@@ -135,12 +140,15 @@ class Claim:
         return getattr(self.measure, "needs_trace", True)
 
     def limit(self, time_scale: float) -> float:
-        return self.threshold / time_scale if self.per_time_scale else self.threshold
+        if not self.per_time_scale:
+            return self.threshold
+        return self.threshold / time_scale**self.time_scale_power
 
     def condition(self, time_scale: float = 1.0) -> str:
         op = ">=" if self.above else "<="
         t = self.limit(time_scale)
-        return f"{op} {t:.3g}" + (" (/ time scale)" if self.per_time_scale else "")
+        per = "" if self.time_scale_power == 1 else f"^{self.time_scale_power}"
+        return f"{op} {t:.3g}" + (f" (/ time scale{per})" if self.per_time_scale else "")
 
 
 # ---------------------------------------------------------------------- measures
@@ -685,6 +693,48 @@ TORQUE_TWINS = (
 )
 CLAIMS = CLAIMS + tuple(
     replace(c, key=f"{c.key}-torque", level="torque") for c in CLAIMS if c.key in TORQUE_TWINS
+)
+
+#: Threshold of the torque-level jump claims [N m per control step, at time scale 1]:
+#: about a tenth of the PA-10's joint torques in one millisecond. Measured at full
+#: length (discontinuity): exp1 continuous and the QPs <= 0.05, pinv 32.5; force
+#: continuous 0.1, pinv 133; exp2 continuous 889 (a steep torque swing at t = 2.6 s
+#: that shrinks with damping: 130 at damping 0.05, 13 at 0.1), pinv 4141.
+TORQUE_JUMP = 10.0
+_DISCONTINUITY_NM = _DISCONTINUITY.replace("[rad/s]", "[N m]")
+CLAIMS = (
+    CLAIMS
+    + tuple(
+        replace(
+            c,
+            key=f"{c.key}-torque",
+            level="torque",
+            text=c.text.replace("command", "torque"),
+            metric=_DISCONTINUITY_NM,
+            threshold=TORQUE_JUMP,
+            time_scale_power=2,
+        )
+        for c in CLAIMS
+        if c.key in ("exp1-jumps", "exp2-jerky")
+    )
+    + (
+        Claim(
+            "force-jumps",
+            "force",
+            "torque",
+            "The pseudo-inverse's torque jumps; the continuous law's is smooth",
+            "Figs. 3-4",
+            _DISCONTINUITY_NM,
+            _metric("max_command_discontinuity_outside_events"),
+            TORQUE_JUMP,
+            True,
+            {"continuous": False, "pinv": True},
+            per_time_scale=True,
+            on_stopped=True,
+            aside=_ONE_STEP,
+            time_scale_power=2,
+        ),
+    )
 )
 
 

@@ -93,6 +93,7 @@ PAPER_FIGURES: tuple[PaperFigure, ...] = (
         "a push on the forearm: the pushed joint, the joint that enters its band",
         (
             "force-free",
+            "force-jumps",
             "force-band",
             "force-locked",
             "force-task-kept",
@@ -155,7 +156,13 @@ PAPER_FIGURES: tuple[PaperFigure, ...] = (
         "torque",
         "joint+command",
         "exp1 at torque level, law (31): the joint that reaches its band, and its torque",
-        ("exp1-chatter-torque", "exp1-stuck-torque", "exp1-task-torque", "exp1-limits-torque"),
+        (
+            "exp1-chatter-torque",
+            "exp1-jumps-torque",
+            "exp1-stuck-torque",
+            "exp1-task-torque",
+            "exp1-limits-torque",
+        ),
     ),
     PaperFigure(
         "fig7-torque",
@@ -165,6 +172,7 @@ PAPER_FIGURES: tuple[PaperFigure, ...] = (
         "error+command",
         "exp2 at torque level, law (31): the task error and the torque",
         (
+            "exp2-jerky-torque",
             "exp2-chatter-torque",
             "exp2-stops-torque",
             "exp2-closest-torque",
