@@ -277,7 +277,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--duration-scale",
         type=float,
         default=None,
-        help="time scale of the scenarios (default: each scenario's own quick scale; 1 = full)",
+        help="time scale of the scenarios (default 1: full length, the paper's claims; "
+        "below 1 the verdicts are a preview; --quick: each scenario's own quick scale)",
     )
     rep.add_argument(
         "--timeout",

@@ -20,15 +20,15 @@ the limits under the task, Fig. 5; the pushes without their limits, the counterf
 runs of the claims "locked because of the limit"; and, for a scenario with damping, the
 same undamped, every law both ways) at its own level and at the other one where it makes
 sense (:func:`default_levels`), with the solvers of :data:`DEFAULT_SOLVERS` that are
-installed (``--solvers all``: every available one). Every run uses its scenario's
-``[quick] duration_scale`` (:data:`DEFAULT_SCALE`): :meth:`Scenario.time_scaled` keeps
-the path in configuration space and the claims of the scenario while the simulated time
-shrinks (the full-length default takes about half an hour on two cores, this one a sixth
-of it). Every run is simulated to its end, whatever the machine's speed or load;
+installed (``--solvers all``: every available one). Every run is at full length
+(:data:`DEFAULT_SCALE` 1: the paper's durations, forces and gains); ``--duration-scale
+S`` shortens every scenario by :meth:`Scenario.time_scaled` (the same path in
+configuration space in a fraction of the time), and the page then says that its verdicts
+are a preview. Every run is simulated to its end, whatever the machine's speed or load;
 ``--timeout S`` is a safety net (a run slower than S seconds of wall time is an error,
-and the report exits non-zero). ``--quick``: the same time scale, each scenario at its
-own level only, the main solvers (:data:`QUICK_SOLVERS`).
-``build_report(duration_scale=1)`` runs the experiments at their full length.
+and the report exits non-zero). ``--quick``: each scenario at its own ``[quick]
+duration_scale`` and its own level only, the main solvers (:data:`QUICK_SOLVERS`), a
+preview.
 
 A report killed half-way does not look complete: ``index.html`` and ``report.md`` are
 removed when a report starts and written last, through a temporary file and a rename.
@@ -101,8 +101,10 @@ DEFAULT_VARIANTS = {
 #: portable demonstration that runs on any arm (``--scenarios reach`` or ``--robot``).
 NOT_IN_DEFAULT = ("reach",)
 #: Time scale of the default report: a number, or "quick" for each scenario's own
-#: ``[quick] duration_scale``.
-DEFAULT_SCALE: float | str = "quick"
+#: ``[quick] duration_scale``. 1: the paper's claims are about its experiments at full
+#: length (durations, forces, gains); a shortened run's verdicts are a preview (its page
+#: says so), ``--quick`` or ``--duration-scale``.
+DEFAULT_SCALE: float | str = 1.0
 #: The main solvers of ``--quick`` (those installed are used).
 QUICK_SOLVERS = ("continuous", "pinv", "hqp-daqp", "hqp-proxqp", "wqp-daqp")
 #: The solvers of the default report: the two laws of the paper, the hierarchical QP on

@@ -66,7 +66,7 @@ MAIN_KEYS = (
 
 #: Subpackages and modules of ``contopt`` that do not change a simulated run (excluded
 #: from the fingerprint, with the verification suite).
-_NOT_RUN_CODE = ("report", "bench", "runtime", "cli.py", "__main__.py")
+_NOT_RUN_CODE = ("report", "bench", "runtime", "sweep", "cli.py", "__main__.py")
 
 
 #: Tables of a scenario file that do not change its runs: what the page says about
