@@ -21,6 +21,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 pytest.importorskip("distributed")
@@ -482,3 +483,27 @@ def test_sessions_record_not_utf8(tmp_path: Path) -> None:
         read_sessions(tmp_path)
     (tmp_path / "sessions.jsonl").write_bytes(b'{"done": 1}\n{"cut')
     assert read_sessions(tmp_path) == [{"done": 1}]  # a line cut short is skipped
+
+
+# ------------------------------------------------------------ the sweep as evidence
+
+
+def test_wilson_interval_is_never_of_zero_width() -> None:
+    """0/n and n/n get an interval of non-zero width (a bootstrap one has none), the
+    same as scipy's Wilson score interval, and the page's text keeps its bounds apart."""
+    from scipy.stats import binomtest
+
+    from contopt.sweep import stats
+
+    for n in (1, 6, 200, 10_000):
+        for k in sorted({0, 1, n // 2, n - 1, n}):
+            low, high = stats.wilson(k, n)
+            ci = binomtest(k, n).proportion_ci(confidence_level=stats.LEVEL, method="wilson")
+            assert low == pytest.approx(ci.low, abs=1e-12)
+            assert high == pytest.approx(ci.high, abs=1e-12)
+            assert high > low
+    e = stats.rate(np.zeros(200))
+    assert (e.k, e.n, e.low) == (0, 200, 0.0) and e.high == pytest.approx(3.8415 / 203.8415, 1e-4)
+    assert stats.rate(np.ones(6)).low < 1.0 == stats.rate(np.ones(6)).high
+    assert stats.rate(np.zeros(1000)).percent() == "0.0 % (0.0-0.4 %), 0/1000"
+    assert math.isnan(stats.rate(np.zeros(0)).value)

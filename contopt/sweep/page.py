@@ -5,7 +5,7 @@ the same content) and :func:`contopt.report.figures.solver_colours`. Sections:
 
 * the runs that could not be made, at the top, each with its ``contopt run`` command;
 * what was drawn;
-* the paper's claims as rates over the samples, with bootstrap intervals
+* the paper's claims as rates over the samples, with Wilson score intervals
   (:mod:`contopt.sweep.stats`): every claim of :data:`contopt.report.claims.CLAIMS`
   written for the base scenario at the sample's level, measured on the worker from the
   run's trace (the claims that need it too) with the report's rules (a run that
@@ -112,7 +112,7 @@ def claims_table(rows: Sequence[dict[str, Any]], solvers: Sequence[str], scale_:
     return Table(
         ["claim (figure, key)", "metric and threshold", "paper", *solvers],
         out,
-        caption="share of the samples where the claim holds, 95 % bootstrap interval, count",
+        caption="share of the samples where the claim holds, 95 % Wilson score interval, count",
         attrs={"class": "claims"},
     )
 
@@ -167,7 +167,7 @@ def status_table(rows: Sequence[dict[str, Any]], solvers: Sequence[str]) -> Tabl
     return Table(
         ["solver", "runs", "diverged", "law failed", "error (not made)", "lost (worker died)"],
         out,
-        caption="share of the runs, 95 % bootstrap interval, count",
+        caption="share of the runs, 95 % Wilson score interval, count",
     )
 
 
@@ -369,11 +369,11 @@ def write_page(
         Para(
             "Each claim of the main report written for this scenario and level, tested on "
             "every run (thresholds on command jumps divided by the time scale), as a rate "
-            "with its 95 % bootstrap interval (percentile bootstrap over the samples, "
-            f"{stats.N_BOOT} resamples). The claims that need the trace are measured on "
-            "the worker, which has it. A rate of 0 or 100 % has an interval of zero "
-            "width; with k = 0 of n, the rule of three bounds it by 3/n. Untested: a run "
-            "that stopped (diverged, failed) tests only the claims about smoothness."
+            "k/n with its 95 % Wilson score interval, which is not of zero width at 0/n "
+            "nor at n/n (at 0/n its upper bound is 3.84/(n + 3.84), near the rule of "
+            "three's 3/n). The claims that need the trace are measured on the worker, "
+            "which has it. Untested: a run that stopped (diverged, failed) tests only the "
+            "claims about smoothness."
         ),
         claims_table(ran, solvers, spec.duration_scale),
     ]
