@@ -294,6 +294,11 @@ def test_interrupt_and_resume(reference: tuple[Path, dict[str, dict]], tmp_path:
     partial = rows_by_id(out)
     assert proc.returncode == 130, stderr
     assert 0 < len(partial) < len(want), "the interruption came too late to test a resume"
+    from contopt.sweep.cli import read_sessions
+
+    (session,) = read_sessions(out)
+    assert session["interrupted"] is True and session["interrupted_by"] == "KeyboardInterrupt"
+    assert 0 < session["done"] <= len(partial)
     for k, row in partial.items():
         assert stable(row) == stable(want[k])
     # a part cut short is detected, set aside, and its runs are made again
@@ -507,3 +512,234 @@ def test_wilson_interval_is_never_of_zero_width() -> None:
     assert stats.rate(np.ones(6)).low < 1.0 == stats.rate(np.ones(6)).high
     assert stats.rate(np.zeros(1000)).percent() == "0.0 % (0.0-0.4 %), 0/1000"
     assert math.isnan(stats.rate(np.zeros(0)).value)
+
+
+def raw_parquet_rows(out: Path) -> list[dict[str, Any]]:
+    """The dataset's rows straight from its Parquet files (the latest part per run)."""
+    import pyarrow.parquet as pq
+
+    latest: dict[str, dict[str, Any]] = {}
+    for p in sorted((out / "results").glob("part-*.parquet")):
+        for r in pq.read_table(p).to_pylist():
+            latest[r["run_id"]] = r
+    return list(latest.values())
+
+
+def test_rows_record_provenance(reference: tuple[Path, dict[str, dict]]) -> None:
+    """Every row records the code revision, the code's fingerprint and the package
+    versions, its seed; every Parquet part the same in its metadata."""
+    import json
+
+    import pyarrow.parquet as pq
+
+    from contopt.sweep import provenance
+
+    spec, rows = reference
+    out = spec.parent / "out"
+    now = provenance.current(out)
+    for r in rows.values():
+        assert {c: r[c] for c in provenance.COLUMNS} == now
+        assert r["sweep_seed"] == 3
+    versions = json.loads(now["package_versions"])
+    assert {"python", "numpy", "mujoco"} <= set(versions)
+    parts = sorted((out / "results").glob("part-*.parquet"))
+    assert parts
+    for p in parts:
+        meta = json.loads(pq.read_schema(p).metadata[provenance.METADATA_KEY])
+        assert meta["writer"] == now and meta["rows"] == [now]
+
+
+def copy_out(reference: tuple[Path, dict[str, dict]], tmp_path: Path) -> tuple[Path, Path]:
+    """A copy of the reference sweep's folder, and a sweep file one sample larger (so
+    that a sweep on the copy has a run to make)."""
+    import shutil
+
+    spec, _ = reference
+    out = tmp_path / "out"
+    shutil.copytree(spec.parent / "out", out)
+    return out, spec_file(tmp_path, samples=7)
+
+
+def rewrite_rows(out: Path, change: Any) -> None:
+    """Rewrite the dataset's rows through ``change(rows)`` (one part)."""
+    from contopt.sweep.store import write_part
+
+    rows = raw_parquet_rows(out)
+    for p in (out / "results").glob("part-*.parquet"):
+        p.unlink()
+    change(rows)
+    write_part(out, rows)
+
+
+def test_resume_across_code_is_refused(
+    reference: tuple[Path, dict[str, dict]], tmp_path: Path
+) -> None:
+    """Rows made by other code: a sweep with runs to make is refused before any cluster
+    (the unreachable --scheduler is never tried), naming both codes."""
+    out, bigger = copy_out(reference, tmp_path)
+
+    def other_code(rows: list[dict[str, Any]]) -> None:
+        for r in rows[: len(rows) // 2]:
+            r["code_revision"], r["code_fingerprint"] = "0ld0ld0", "0.1.0+000000000000"
+
+    rewrite_rows(out, other_code)
+    before = sorted(p.name for p in (out / "results").iterdir())
+    r = sweep(str(bigger), "--out", str(out), "--scheduler", "tcp://127.0.0.1:1")
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.count("\n") == 1, r.stderr
+    assert "resuming across code is refused: 6 rows" in r.stderr, r.stderr
+    assert "0ld0ld0" in r.stderr and "0.1.0+000000000000" in r.stderr
+    assert "cannot reach" not in r.stderr
+    assert sorted(p.name for p in (out / "results").iterdir()) == before
+
+
+def test_resume_across_revisions_of_the_same_code_is_marked(tmp_path: Path) -> None:
+    """Another git revision with the same code and packages is no refusal; other code,
+    other packages and rows without provenance are."""
+    from contopt.exceptions import ContoptError
+    from contopt.sweep import provenance
+    from contopt.sweep.spec import FolderMismatch
+
+    now = provenance.current(tmp_path)
+    same_code = [{"run_id": "a", **now, "code_revision": "1234567"}]
+    provenance.check_resume(same_code, now, tmp_path)
+    for bad in (
+        {**now, "code_fingerprint": "0.1.0+ffffffffffff"},
+        {**now, "package_versions": '{"numpy": "0.0.1"}'},
+        {"run_id": "b"},
+    ):
+        with pytest.raises(FolderMismatch) as err:
+            provenance.check_resume([*same_code, bad], now, tmp_path)
+        assert isinstance(err.value, ContoptError) and err.value.argument == "code revision"
+        assert err.value.got == now["code_fingerprint"]
+    assert "no provenance recorded" in str(err.value)
+
+
+def test_seed_other_than_the_folders_is_refused(
+    reference: tuple[Path, dict[str, dict]], tmp_path: Path
+) -> None:
+    """A sweep file of another seed on a folder of rows: a contopt error naming the
+    argument and both values, before anything is written (sweep.toml kept)."""
+    from contopt.exceptions import ContoptError
+    from contopt.sweep import provenance
+    from contopt.sweep.spec import FolderMismatch
+
+    out, _ = copy_out(reference, tmp_path)
+    other = tmp_path / "seed4.toml"
+    other.write_text(SWEEP.format(duration=0.6, samples=6).replace("seed = 3", "seed = 4"))
+    toml_before = (out / "sweep.toml").read_text()
+    for extra in ((), ("--plan",), ("--report-only",)):
+        r = sweep(str(other), "--out", str(out), *extra)
+        assert r.returncode == 2, r.stderr
+        assert r.stderr.count("\n") == 1, r.stderr
+        assert f"{other}: seed: expected 3" in r.stderr and "got 4" in r.stderr, r.stderr
+    assert (out / "sweep.toml").read_text() == toml_before
+    rows = read_rows(out, quiet=True).rows
+    with pytest.raises(FolderMismatch) as err:
+        provenance.check_seed(rows, 4, out, str(other))
+    assert isinstance(err.value, ContoptError)
+    assert (err.value.argument, err.value.folder, err.value.got) == ("seed", [3], 4)
+    # rows written before the seed was recorded: the folder's sweep.toml says it
+    for r in rows:
+        r.pop("sweep_seed")
+    with pytest.raises(FolderMismatch):
+        provenance.check_seed(rows, 4, out, str(other))
+    provenance.check_seed(rows, 3, out, str(other))
+
+
+def snapshot(folder: Path) -> dict[str, tuple[int, int]]:
+    return {
+        str(p.relative_to(folder)): (p.stat().st_size, p.stat().st_mtime_ns)
+        for p in folder.rglob("*")
+    }
+
+
+def test_plan_writes_nothing(reference: tuple[Path, dict[str, dict]], tmp_path: Path) -> None:
+    """--plan creates no folder; on a sweep's folder (a corrupt part included) it
+    changes no file, moves none and creates none."""
+    spec, _ = reference
+    fresh = tmp_path / "fresh" / "out"
+    r = sweep(str(spec), "--out", str(fresh), "--plan")
+    assert r.returncode == 0, r.stderr
+    assert not fresh.exists() and not fresh.parent.exists()
+    out, bigger = copy_out(reference, tmp_path)
+    bad = out / "results" / "part-00000000000000000001-1-000000.parquet"
+    bad.write_bytes(b"not parquet")
+    before = snapshot(out)
+    r = sweep(str(bigger), "--out", str(out), "--plan")
+    assert r.returncode == 0, r.stderr
+    assert "unreadable part" in r.stderr
+    assert snapshot(out) == before
+
+
+@pytest.mark.parametrize("blocker", ["file", "loop"])
+def test_unwritable_results_found_before_the_cluster(tmp_path: Path, blocker: str) -> None:
+    """results/ a file, or a symbolic link to itself: one line naming it, before any
+    cluster (the unreachable --scheduler is never tried)."""
+    out = tmp_path / "out"
+    out.mkdir()
+    if blocker == "file":
+        (out / "results").write_text("in the way")
+    else:
+        (out / "results").symlink_to(out / "results")
+    spec = spec_file(tmp_path, samples=1)
+    r = sweep(str(spec), "--out", str(out), "--scheduler", "tcp://127.0.0.1:1")
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr, r.stderr
+    assert "cannot write the sweep's results" in r.stderr and "results" in r.stderr
+    assert "cannot reach" not in r.stderr
+    assert not (out / "sessions.jsonl").exists()
+
+
+class _Interrupting:
+    """A stand-in for a Dask client whose first call on the workers is interrupted."""
+
+    def __init__(self, exc: BaseException) -> None:
+        self.exc = exc
+        self.scheduler = type("S", (), {"address": "tcp://fake:1"})()
+
+    def scheduler_info(self) -> dict[str, Any]:
+        return {"workers": {"tcp://fake:2": {"nthreads": 1}}}
+
+    def run(self, f: Any) -> Any:
+        raise self.exc
+
+    def cancel(self, futures: Any) -> None:
+        pass
+
+
+@pytest.mark.parametrize("signal_name", ["KeyboardInterrupt", "Terminated"])
+def test_interrupted_session_is_recorded(tmp_path: Path, signal_name: str) -> None:
+    from contopt.cli import Terminated
+    from contopt.sweep.cli import read_sessions
+    from contopt.sweep.run import execute
+
+    spec = read_sweep(spec_file(tmp_path, samples=1))
+    exc = KeyboardInterrupt() if signal_name == "KeyboardInterrupt" else Terminated()
+    with pytest.raises(type(exc)):
+        execute(spec, make_plan(spec), tmp_path, _Interrupting(exc), earlier=0, total=2)
+    (s,) = read_sessions(tmp_path)
+    assert s["interrupted"] is True and s["interrupted_by"] == signal_name
+    assert s["done"] == 0 and s["code_fingerprint"]
+
+
+def test_sigterm_session_is_recorded(tmp_path: Path) -> None:
+    """SIGTERM as the cluster starts or runs: exit 143 and the session recorded."""
+    from contopt.sweep.cli import read_sessions
+
+    spec = spec_file(tmp_path, samples=2)
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        sweep_command(str(spec), "--out", str(out), "--workers", "1"),
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd="/tmp",
+    )  # fmt: skip
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not (out / "sessions.jsonl").exists():
+        time.sleep(0.02)
+    time.sleep(0.5)
+    proc.send_signal(signal.SIGTERM)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 143, stderr
+    sessions = read_sessions(out)
+    assert sessions and sessions[-1]["interrupted"] is True, sessions
+    assert sessions[-1]["interrupted_by"] == "Terminated"

@@ -6,10 +6,16 @@ sub-command's, or ``python -m contopt.sweep``'s); :func:`main` runs the command:
 1. read the sweep file and plan its runs (every sample with every solver);
 2. read ``DIR``'s dataset: the runs whose rows are there are done (``--retry-failed``:
    except those recorded ``error`` or ``lost``); ``--plan`` prints the plan, what is
-   missing and the projection of a 10,000-run sweep, and stops;
+   missing and the projection of a 10,000-run sweep, and stops, having written nothing
+   (not even ``DIR``). A sweep file whose ``seed`` is not that of ``DIR``'s rows is
+   refused (:func:`contopt.sweep.provenance.check_seed`), and so, when runs are to be
+   made, are rows made by other code (:func:`~contopt.sweep.provenance.check_resume`)
+   and a ``DIR/results/`` that cannot be written (:func:`check_writable`): before any
+   cluster starts;
 3. run the missing ones on Dask (a LocalCluster of ``--workers`` processes, or the
    cluster at ``--scheduler``), writing rows as they finish; the session's figures
-   (throughput, memory per worker, per-task overhead) go to ``DIR/sessions.jsonl``;
+   (throughput, memory per worker, per-task overhead) go to ``DIR/sessions.jsonl``, an
+   interrupted session's too (``interrupted``, ``interrupted_by``, ``stage``);
 4. write each non-``ok`` sample's scenario to ``DIR/samples/<sample_id>.toml``, the
    page ``DIR/index.html`` (and ``report.md``), and print the re-run commands of the
    runs that could not be made.
@@ -27,14 +33,19 @@ import logging
 import os
 import sys
 import time
-from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
 from contopt.sweep.options import CONNECT_TIMEOUT
 from contopt.sweep.plan import RunTask, make_plan
 from contopt.sweep.spec import SweepError, SweepSpec, read_sweep
-from contopt.sweep.store import FolderLock, compact, read_rows, remove_temporaries
+from contopt.sweep.store import (
+    FolderLock,
+    compact,
+    read_rows,
+    remove_temporaries,
+    results_dir,
+)
 
 #: Statuses that are results (not made again by ``--retry-failed``).
 RESULTS = ("ok", "diverged", "failed")
@@ -144,30 +155,55 @@ async def _handshake(address: str, timeout: float) -> None:
     await comm.close()
 
 
+def check_writable(folder: Path) -> None:
+    """Make sure the sweep can write its rows (``DIR/results/``) and its session record
+    before a cluster is started for it: a :class:`SweepError` naming the path if not."""
+    d = results_dir(folder)
+    try:
+        d.mkdir(parents=True, exist_ok=True)
+        probe = d / f".probe-{os.getpid()}.tmp"
+        probe.write_bytes(b"")
+        probe.unlink()
+        with (folder / "sessions.jsonl").open("a"):
+            pass
+    except OSError as exc:
+        where = exc.filename if exc.filename is not None else d
+        why = exc.strerror or type(exc).__name__
+        raise SweepError(
+            f"{where}: cannot write the sweep's results ({why}); nothing was run: make "
+            f"{d} a writable folder or choose another --out"
+        ) from exc
+
+
 def main(args: argparse.Namespace) -> int:
     """Run ``contopt sweep`` with parsed ``args`` (see the module docstring)."""
+    from contopt.sweep import provenance
+
     spec = read_sweep(args.spec)
     folder = Path(args.out) if args.out else default_out(spec)
     if args.resume and not (folder / "sweep.toml").is_file():
         raise SweepError(f"{folder}: --resume: no sweep here (no sweep.toml)")
     tasks = make_plan(spec)
-    folder.mkdir(parents=True, exist_ok=True)
-    (folder / "sweep.toml").write_text(spec.text, encoding="utf-8")
-    rows = read_rows(folder).rows
+    rows = read_rows(folder, readonly=args.plan).rows
+    provenance.check_seed(rows, spec.seed, folder, spec.source)
     todo = missing_runs(tasks, rows, args.retry_failed)
     planned = {t.run_id for t in tasks}
     earlier = len(tasks) - len(todo)
-    if args.plan:
+    if args.plan:  # writes nothing, not even the folder
         from contopt.sweep.scale import plan_text
 
         print(plan_text(spec, tasks, todo, rows, read_sessions(folder), folder))
         return 0
-    if todo and not args.report_only:
+    run = bool(todo) and not args.report_only
+    if run:  # refused before the folder is touched and before a cluster starts
+        provenance.check_resume(rows, provenance.current(folder), folder)
+        check_writable(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    (folder / "sweep.toml").write_text(spec.text, encoding="utf-8")
+    if run:
         with FolderLock(folder):
             remove_temporaries(folder)
-            session = _run(spec, todo, folder, args, earlier, len(tasks))
-            with (folder / "sessions.jsonl").open("a") as fh:
-                fh.write(json.dumps(asdict(session)) + "\n")
+            _run(spec, todo, folder, args, earlier, len(tasks))  # records its session
             compact(folder)
         rows = read_rows(folder).rows
     mine = [r for r in rows if r["run_id"] in planned]
@@ -207,22 +243,32 @@ def _run(
     import dask
     from distributed import Client, LocalCluster
 
-    from contopt.sweep.run import execute
+    from contopt.sweep.run import Session, execute, record_session
 
     cluster = None
-    if args.scheduler:
-        client = connect(args.scheduler, getattr(args, "connect_timeout", CONNECT_TIMEOUT))
-    else:
-        n = args.workers or os.cpu_count() or 1
-        with dask.config.set({"distributed.scheduler.allowed-failures": spec.retries}):
-            cluster = LocalCluster(
-                n_workers=n,
-                threads_per_worker=1,
-                processes=True,
-                dashboard_address=None,
-                silence_logs=logging.ERROR,
-            )
-        client = Client(cluster)
+    started = time.time()
+    try:
+        if args.scheduler:
+            client = connect(args.scheduler, getattr(args, "connect_timeout", CONNECT_TIMEOUT))
+        else:
+            n = args.workers or os.cpu_count() or 1
+            with dask.config.set({"distributed.scheduler.allowed-failures": spec.retries}):
+                cluster = LocalCluster(
+                    n_workers=n,
+                    threads_per_worker=1,
+                    processes=True,
+                    dashboard_address=None,
+                    silence_logs=logging.ERROR,
+                )
+            client = Client(cluster)
+    except BaseException as exc:
+        if not isinstance(exc, Exception):  # Ctrl-C, SIGTERM: an interrupted session
+            if cluster is not None:
+                cluster.close()
+            s = Session(started, args.scheduler or "LocalCluster", 0, 0, interrupted=True)
+            s.interrupted_by, s.stage = type(exc).__name__, "starting the cluster"
+            record_session(folder, s)
+        raise
     try:
         return execute(
             spec,

@@ -2,7 +2,8 @@
 
 ``run_id`` is a hash of the sample (its ``sample_id``, itself a hash of the sample's
 scenario file) and the solver: what decides the run's outcome, nothing else (not the
-sweep's name, nor the code's revision, which each row records in ``contopt_version``).
+sweep's name, nor the code's revision, which each row records: ``code_revision``,
+``code_fingerprint``, ``package_versions``, see :mod:`contopt.sweep.provenance`).
 The store (:mod:`contopt.sweep.store`) keeps rows by ``run_id``; a run whose row is
 there is not run again.
 """
@@ -31,8 +32,9 @@ class RunTask:
     solver: str
     level: str
 
-    def payload(self, spec: SweepSpec) -> dict[str, Any]:
-        """The task as sent to a worker (:func:`contopt.sweep.worker.run_one`)."""
+    def payload(self, spec: SweepSpec, folder: str | None = None) -> dict[str, Any]:
+        """The task as sent to a worker (:func:`contopt.sweep.worker.run_one`); ``folder``,
+        the sweep's output, is left out of the worker's ``+dirty`` count."""
         return {
             "run_id": self.run_id,
             "sample_id": self.sample.sample_id,
@@ -44,6 +46,8 @@ class RunTask:
             "base": spec.base.name,
             "base_priority": spec.base.limits_priority,
             "time_scale": spec.duration_scale,
+            "seed": spec.seed,
+            "out": folder,
             "values": self.sample.values,
             "text": self.sample.text,
         }

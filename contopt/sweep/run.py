@@ -11,16 +11,21 @@ default LocalCluster; an existing cluster keeps its own), after which the run's 
 raises ``KilledWorker`` and its row is recorded ``lost``, with the cause. A run whose
 function raised on every attempt is recorded ``error`` with the exception. Interrupted
 (Ctrl-C, SIGTERM), the client writes the rows it holds, cancels the runs in flight
-(they are missing, not failed: the next sweep makes them) and re-raises.
+(they are missing, not failed: the next sweep makes them) and re-raises. Whatever the
+ending, the session is appended to ``DIR/sessions.jsonl`` (:func:`record_session`),
+an interrupted one with ``interrupted = true`` and what stopped it (``interrupted_by``:
+``KeyboardInterrupt`` for Ctrl-C, ``Terminated`` for SIGTERM).
 """
 
 from __future__ import annotations
 
+import json
 import os
+import sys
 import time
 import uuid
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -49,10 +54,31 @@ class Session:
     load_start: tuple[float, float, float] = (0.0, 0.0, 0.0)
     load_end: tuple[float, float, float] = (0.0, 0.0, 0.0)
     interrupted: bool = False
+    interrupted_by: str | None = None  # the exception's class: KeyboardInterrupt, Terminated
+    stage: str = "running"  # where it ended: "starting the cluster" or "running"
+    ended: float = 0.0
+    code_revision: str = ""
+    code_fingerprint: str = ""
 
     @property
     def throughput(self) -> float | None:
         return self.done / self.wall_s if self.wall_s > 0 and self.done else None
+
+
+def record_session(folder: Path, session: Session) -> None:
+    """Append ``session`` to ``folder/sessions.jsonl`` (one JSON object a line)."""
+    from contopt.sweep.provenance import current
+
+    if not session.ended:
+        session.ended = time.time()
+    if not session.code_fingerprint:
+        now = current(folder)
+        session.code_revision = now["code_revision"]
+        session.code_fingerprint = now["code_fingerprint"]
+    with (folder / "sessions.jsonl").open("a") as fh:
+        fh.write(json.dumps(asdict(session)) + "\n")
+        fh.flush()
+        os.fsync(fh.fileno())
 
 
 def _noop(i: int) -> int:
@@ -109,8 +135,6 @@ def execute(
     workers, threads = cluster_size(client)
     session = Session(time.time(), str(client.scheduler.address), workers, threads)
     session.load_start = os.getloadavg()
-    client.run(_warm)
-    session.overhead_s = measure_overhead(client)
     writer = PartWriter(folder, seconds=flush_seconds)
     progress = Progress(spec.name, total, earlier)
     todo = list(reversed(tasks))  # popped from the end: in plan order
@@ -125,7 +149,7 @@ def execute(
             t = todo.pop()
             f = client.submit(
                 run_one,
-                t.payload(spec),
+                t.payload(spec, str(folder)),
                 key=f"run-{t.run_id}-{nonce}",
                 retries=spec.retries,
                 pure=False,
@@ -134,6 +158,9 @@ def execute(
             session.submitted += 1
 
     try:
+        client.run(_warm)
+        session.overhead_s = measure_overhead(client)
+        t0 = time.perf_counter()
         submit()
         while running:
             try:
@@ -142,7 +169,7 @@ def execute(
                 done = set()
             for f in done:
                 t = running.pop(f)
-                row = _row(f, t, spec)
+                row = _row(f, t, spec, folder)
                 f.release()
                 if row is None:  # cancelled from elsewhere: missing, made next time
                     continue
@@ -157,10 +184,13 @@ def execute(
                 writer.flush()
             submit()
         writer.flush()
-    except BaseException:
+    except BaseException as exc:
         session.interrupted = True
-        writer.flush()
-        client.cancel(list(running))
+        session.interrupted_by = type(exc).__name__
+        try:
+            writer.flush()
+        finally:
+            client.cancel(list(running))
         raise
     finally:
         session.wall_s = time.perf_counter() - t0
@@ -174,14 +204,20 @@ def execute(
                 }
             except Exception:  # noqa: BLE001 - a measurement, not the sweep's result
                 session.peak_rss_mb = {}
+        try:
+            record_session(folder, session)
+        except OSError as exc:  # not to hide the exception that ends the sweep, if one
+            if not session.interrupted:
+                raise
+            print(f"contopt sweep: warning: session not recorded ({exc})", file=sys.stderr)
     return session
 
 
-def _row(f: Any, t: RunTask, spec: SweepSpec) -> dict[str, Any] | None:
+def _row(f: Any, t: RunTask, spec: SweepSpec, folder: Path) -> dict[str, Any] | None:
     """The row of a finished future: the worker's, or the failure's (None: cancelled)."""
     from distributed.scheduler import KilledWorker
 
-    payload = t.payload(spec)
+    payload = t.payload(spec, str(folder))
     if f.status == "finished":
         return dict(f.result())
     if f.status == "cancelled":

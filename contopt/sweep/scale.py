@@ -103,6 +103,10 @@ def dataset_bytes(folder: Path) -> int:
 def session_lines(sessions: Sequence[dict[str, Any]]) -> list[str]:
     out = []
     for s in sessions:
+        by = f" by {s['interrupted_by']}" if s.get("interrupted_by") else ""
+        if s.get("stage") == "starting the cluster":
+            out.append(f"interrupted{by} while starting the cluster at {s.get('scheduler')}")
+            continue
         rss = list(s.get("peak_rss_mb", {}).values())
         thr = s["done"] / s["wall_s"] if s.get("wall_s") and s.get("done") else 0.0
         load = ", ".join(
@@ -115,7 +119,7 @@ def session_lines(sessions: Sequence[dict[str, Any]]) -> list[str]:
             + (f", {s['run_cost_s']:.2f} s per run" if s.get("run_cost_s") else "")
             + (f", per-task overhead {1e3 * s['overhead_s']:.2f} ms" if s.get("overhead_s") else "")
             + f", load average (start, end) {load}"
-            + (" (interrupted)" if s.get("interrupted") else "")
+            + (f" (interrupted{by})" if s.get("interrupted") else "")
         )
     return out
 

@@ -77,6 +77,21 @@ class SweepError(ScenarioError):
     """
 
 
+class FolderMismatch(SweepError):
+    """A sweep that does not match the rows already in its folder (another ``seed``,
+    rows made by other code): ``argument`` names what differs, ``folder`` is the value
+    (or values) of the folder's rows, ``got`` this sweep's."""
+
+    def __init__(self, argument: str, message: str, folder: Any, got: Any) -> None:
+        super().__init__(message)
+        self.argument = argument
+        self.folder = folder
+        self.got = got
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (type(self), (self.argument, str(self), self.folder, self.got))
+
+
 _TOP_KEYS = {
     "name",
     "description",

@@ -2,7 +2,9 @@
 
 ``DIR/results/`` holds the parts, ``part-<time>-<pid>-<seq>.parquet``, each written to a
 hidden temporary file and renamed into place when complete (so a part is whole or
-absent, whenever the sweep is killed), with Parquet page checksums. The client writes a
+absent, whenever the sweep is killed), with Parquet page checksums and, in its key-value
+metadata, the provenance of its writer and of its rows
+(:data:`contopt.sweep.provenance.METADATA_KEY`). The client writes a
 part as soon as runs finish (:class:`PartWriter`: at most ``rows`` rows or ``seconds``
 after the first row waiting), so a sweep killed at any moment loses at most the runs
 finished in the last ``seconds`` (1 s by default), and an interrupted one (Ctrl-C,
@@ -11,8 +13,10 @@ SIGTERM) none: it writes what it holds before it stops.
 Reading (:func:`read_rows`) checks every part: a file that Parquet cannot read (cut
 short, overwritten, a page whose checksum fails) or that lacks the identity columns is
 **moved to** ``DIR/results/corrupt/`` with a warning on stderr, and its runs are
-missing, so the next sweep runs them again (skipped-and-rerun). Reading removes nothing
-else and may run while a sweep writes (``--plan``, the tests); a sweep removes the
+missing, so the next sweep runs them again (skipped-and-rerun); read with
+``readonly=True`` (``--plan``), such a part is only reported, nothing is moved. Reading
+removes nothing else and may run while a sweep writes (``--plan``, the tests); a sweep
+removes the
 temporary files that a dead writer left (:func:`remove_temporaries`) and holds
 ``DIR/.lock`` while it writes (:class:`FolderLock`: a second sweep on the same folder is
 refused). A run that appears in several parts (a compaction interrupted between its
@@ -50,9 +54,12 @@ def results_dir(folder: Path) -> Path:
     return folder / "results"
 
 
-def _table(rows: list[dict[str, Any]]) -> pa.Table:
+def _table(rows: list[dict[str, Any]], folder: Path | None = None) -> pa.Table:
+    from contopt.sweep.provenance import metadata
+
     keys = list(dict.fromkeys(k for r in rows for k in r))
-    return pa.Table.from_pylist([{k: r.get(k) for k in keys} for r in rows])
+    t = pa.Table.from_pylist([{k: r.get(k) for k in keys} for r in rows])
+    return t.replace_schema_metadata({**(t.schema.metadata or {}), **metadata(rows, folder)})
 
 
 def write_part(folder: Path, rows: list[dict[str, Any]], seq: int = 0) -> Path | None:
@@ -63,7 +70,7 @@ def write_part(folder: Path, rows: list[dict[str, Any]], seq: int = 0) -> Path |
     d.mkdir(parents=True, exist_ok=True)
     name = f"part-{time.time_ns():020d}-{os.getpid()}-{seq:06d}.parquet"
     tmp = d / f".{name}.tmp"
-    pq.write_table(_table(rows), tmp, write_page_checksum=True, compression="zstd")
+    pq.write_table(_table(rows, folder), tmp, write_page_checksum=True, compression="zstd")
     with open(tmp, "rb") as fh:
         os.fsync(fh.fileno())
     tmp.replace(d / name)
@@ -147,9 +154,9 @@ def _read_part(path: Path) -> pa.Table:
     return t
 
 
-def read_rows(folder: Path, quiet: bool = False) -> ReadResult:
+def read_rows(folder: Path, quiet: bool = False, readonly: bool = False) -> ReadResult:
     """Every row of the dataset in ``folder``, the latest per ``run_id`` (see the
-    module docstring for what happens to a corrupt part)."""
+    module docstring for what happens to a corrupt part; ``readonly``: it stays)."""
     tables, corrupt = [], []
     parts = _parts(folder)
     for p in parts:
@@ -163,6 +170,14 @@ def read_rows(folder: Path, quiet: bool = False) -> ReadResult:
             why = " ".join(str(exc).split())[:200] or type(exc).__name__
             corrupt.append((p.name, why))
             quarantine = results_dir(folder) / "corrupt"
+            if readonly:
+                if not quiet:
+                    print(
+                        f"contopt sweep: warning: {p}: unreadable part ({why}); its runs "
+                        "count as missing (a sweep sets it aside)",
+                        file=sys.stderr,
+                    )
+                continue
             quarantine.mkdir(exist_ok=True)
             p.replace(quarantine / p.name)
             if not quiet:

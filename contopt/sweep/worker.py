@@ -43,7 +43,10 @@ VOLATILE = (
 
 
 def identity(task: dict[str, Any]) -> dict[str, Any]:
-    """The columns that name a run and its draw (every row has them, a lost run too)."""
+    """The columns that name a run and its draw, and the provenance of the process that
+    writes the row (every row has them, a lost run too)."""
+    from contopt.sweep import provenance
+
     row: dict[str, Any] = {
         "run_id": task["run_id"],
         "sample_id": task["sample_id"],
@@ -53,6 +56,7 @@ def identity(task: dict[str, Any]) -> dict[str, Any]:
         "solver": task["solver"],
         "base_scenario": task["base"],
         "sweep_time_scale": task["time_scale"],
+        "sweep_seed": task.get("seed"),
     }
     for name, v in task["values"].items():
         if isinstance(v, list):
@@ -60,6 +64,7 @@ def identity(task: dict[str, Any]) -> dict[str, Any]:
                 row[f"p.{name}[{i}]"] = x
         else:
             row[f"p.{name}"] = v
+    row.update(provenance.current(task.get("out")))
     return row
 
 
