@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 import signal
 import socket
 import subprocess
@@ -514,6 +515,11 @@ def test_wilson_interval_is_never_of_zero_width() -> None:
     assert math.isnan(stats.rate(np.zeros(0)).value)
 
 
+_CELL = re.compile(
+    r"^(?P<rate>[\d.]+) % \((?P<low>[\d.]+)-(?P<high>[\d.]+) %\), (?P<k>\d+)/(?P<n>\d+)"
+)
+
+
 def raw_parquet_rows(out: Path) -> list[dict[str, Any]]:
     """The dataset's rows straight from its Parquet files (the latest part per run)."""
     import pyarrow.parquet as pq
@@ -523,6 +529,85 @@ def raw_parquet_rows(out: Path) -> list[dict[str, Any]]:
         for r in pq.read_table(p).to_pylist():
             latest[r["run_id"]] = r
     return list(latest.values())
+
+
+def page_claim_cells(html_text: str) -> dict[tuple[str, str], str]:
+    """``{(claim key, solver): cell text}`` of the page's first claims table."""
+    import html as html_mod
+
+    table = html_text.split('<table class="claims">', 1)[1].split("</table>", 1)[0]
+    heads = re.findall(r"<th>(.*?)</th>", table)
+    out = {}
+    for tr in re.findall(r"<tr>(.*?)</tr>", table.split("<tbody>", 1)[1]):
+        tds = re.findall(r"<td([^>]*)>(.*?)</td>", tr)
+        for (attrs, text), head in zip(tds, heads, strict=True):
+            m = re.search(r'data-key="claim\.(.+?)\.holds"', attrs)
+            if m:
+                out[(m.group(1), html_mod.unescape(head))] = html_mod.unescape(text)
+    return out
+
+
+def test_rates_recomputed_from_raw_parquet(reference: tuple[Path, dict[str, dict]]) -> None:
+    """The claims' rates and intervals, recomputed from the raw Parquet rows with scipy's
+    Wilson interval, are those of rates.csv, rates.json and the page's table; the page
+    shows (and links) the figure of the rates."""
+    import csv
+    import json
+
+    from scipy.stats import binomtest
+
+    spec, _ = reference
+    out = spec.parent / "out"
+    raw = raw_parquet_rows(out)
+    ran = [r for r in raw if r["status"] in ("ok", "diverged", "failed")]
+    claims = sorted({c.split(".")[1] for r in raw for c in r if c.startswith("claim.")})
+    assert claims
+    want = {}
+    for key in claims:
+        for solver in ("continuous", "pinv"):
+            flags = [r[f"claim.{key}.holds"] for r in ran if r["solver"] == solver]
+            tested = [f for f in flags if f is not None]
+            k, n = sum(tested), len(tested)
+            ci = binomtest(k, n).proportion_ci(method="wilson")
+            want[(key, solver)] = (k, n, len(flags) - n, k / n, ci.low, ci.high)
+    with (out / "rates.csv").open() as fh:
+        rows = [r for r in csv.DictReader(fh) if r["kind"] == "claim" and r["cell"] == "all"]
+    doc = json.loads((out / "rates.json").read_text())
+    recs = [r for r in doc["rates"] if r["kind"] == "claim" and r["cell"] == "all"]
+    assert doc["seed"] == 3 and doc["provenance"] and len(rows) == len(recs) == len(want)
+    for got in (
+        {(r["key"], r["solver"]): tuple(float(r[c]) for c in ("k", "n", "untested", "rate",
+         "low", "high")) for r in rows},
+        {(r["key"], r["solver"]): tuple(float(r[c]) for c in ("k", "n", "untested", "rate",
+         "low", "high")) for r in recs},
+    ):  # fmt: skip
+        assert got.keys() == want.keys()
+        for key, w in want.items():
+            assert got[key][:3] == w[:3], key
+            assert got[key][3:] == pytest.approx(w[3:], abs=1e-12), key
+            assert got[key][5] > got[key][4], key  # 0/n and n/n included
+    page = (out / "index.html").read_text()
+    cells = page_claim_cells(page)
+    assert cells.keys() == want.keys()
+    for key, (k, n, untested, rate, low, high) in want.items():
+        m = _CELL.match(cells[key])
+        assert m, cells[key]
+        assert (int(m["k"]), int(m["n"])) == (k, n)
+        digits = len(m["rate"].partition(".")[2])
+        for name, v in (("rate", rate), ("low", low), ("high", high)):
+            assert float(m[name]) == pytest.approx(100 * v, abs=0.5 * 10**-digits + 1e-9), key
+        assert ("untested" in cells[key]) == bool(untested)
+    assert 'href="figures/claims.png"' in page and (out / "figures" / "claims.png").is_file()
+    assert 'href="rates.csv"' in page and 'href="rates.json"' in page
+    # the statuses' shares too
+    with (out / "rates.csv").open() as fh:
+        status = {(r["key"], r["solver"]): r for r in csv.DictReader(fh) if r["kind"] == "status"}
+    for (st, solver), r in status.items():
+        n = sum(1 for x in raw if x["solver"] == solver)
+        k = sum(1 for x in raw if x["solver"] == solver and x["status"] == st)
+        ci = binomtest(k, n).proportion_ci(method="wilson")
+        assert (int(r["k"]), int(r["n"])) == (k, n)
+        assert (float(r["low"]), float(r["high"])) == pytest.approx((ci.low, ci.high), abs=1e-12)
 
 
 def test_rows_record_provenance(reference: tuple[Path, dict[str, dict]]) -> None:
@@ -575,7 +660,8 @@ def test_resume_across_code_is_refused(
     reference: tuple[Path, dict[str, dict]], tmp_path: Path
 ) -> None:
     """Rows made by other code: a sweep with runs to make is refused before any cluster
-    (the unreachable --scheduler is never tried), naming both codes."""
+    (the unreachable --scheduler is never tried), naming both codes; with no run to make
+    the page is written and marks the two provenances."""
     out, bigger = copy_out(reference, tmp_path)
 
     def other_code(rows: list[dict[str, Any]]) -> None:
@@ -591,6 +677,12 @@ def test_resume_across_code_is_refused(
     assert "0ld0ld0" in r.stderr and "0.1.0+000000000000" in r.stderr
     assert "cannot reach" not in r.stderr
     assert sorted(p.name for p in (out / "results").iterdir()) == before
+    spec, _ = reference
+    r = sweep(str(spec), "--out", str(out))  # nothing to run: the page, marked
+    assert r.returncode == 0, r.stderr
+    page = (out / "index.html").read_text()
+    assert "Rows from more than one revision" in page and "<strong>different code</strong>" in page
+    assert "0ld0ld0" in page
 
 
 def test_resume_across_revisions_of_the_same_code_is_marked(tmp_path: Path) -> None:

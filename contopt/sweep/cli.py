@@ -17,7 +17,8 @@ sub-command's, or ``python -m contopt.sweep``'s); :func:`main` runs the command:
    (throughput, memory per worker, per-task overhead) go to ``DIR/sessions.jsonl``, an
    interrupted session's too (``interrupted``, ``interrupted_by``, ``stage``);
 4. write each non-``ok`` sample's scenario to ``DIR/samples/<sample_id>.toml``, the
-   page ``DIR/index.html`` (and ``report.md``), and print the re-run commands of the
+   page ``DIR/index.html`` (and ``report.md``), the rates as ``DIR/rates.csv`` and
+   ``DIR/rates.json``, and print the re-run commands of the
    runs that could not be made.
 
 Exit status: 0, or 1 when some runs could not be made (``error`` / ``lost``: the page

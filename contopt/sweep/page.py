@@ -5,8 +5,12 @@ the same content) and :func:`contopt.report.figures.solver_colours`. Sections:
 
 * the runs that could not be made, at the top, each with its ``contopt run`` command;
 * what was drawn;
+* where the rows come from (code revision, fingerprint, package versions: every
+  provenance of the rows, marked when there is more than one);
 * the paper's claims as rates over the samples, with Wilson score intervals
-  (:mod:`contopt.sweep.stats`): every claim of :data:`contopt.report.claims.CLAIMS`
+  (:mod:`contopt.sweep.stats`), in a table and a figure (``figures/claims.png``) and
+  written as ``DIR/rates.csv`` and ``DIR/rates.json`` (:func:`rate_records`, the same
+  numbers as the table): every claim of :data:`contopt.report.claims.CLAIMS`
   written for the base scenario at the sample's level, measured on the worker from the
   run's trace (the claims that need it too) with the report's rules (a run that
   stopped tests only the claims about smoothness; a divergence counts as "jerky");
@@ -19,6 +23,9 @@ the same content) and :func:`contopt.report.figures.solver_colours`. Sections:
 
 from __future__ import annotations
 
+import csv
+import io
+import json
 import math
 from collections.abc import Sequence
 from pathlib import Path
@@ -38,7 +45,7 @@ from contopt.report.write import (
     to_markdown,
     write_atomic,
 )
-from contopt.sweep import scale, stats
+from contopt.sweep import provenance, scale, stats
 from contopt.sweep.plan import RunTask
 from contopt.sweep.spec import SweepSpec
 
@@ -88,13 +95,96 @@ def _show(v: Any) -> str:
     return fmt(v) if isinstance(v, float) else str(v)
 
 
-def claims_table(rows: Sequence[dict[str, Any]], solvers: Sequence[str], scale_: float) -> Table:
+#: The columns of ``rates.csv`` (and of each record of ``rates.json``).
+RATE_COLUMNS = (
+    "kind", "key", "cell", "solver", "k", "n", "untested", "rate", "low", "high",
+    "interval", "level",
+)  # fmt: skip
+#: Statuses whose shares per solver the page shows (and ``rates.csv`` holds).
+STATUS_RATES = ("diverged", "failed", "error", "lost")
+
+
+def _record(kind: str, key: str, cell: str, solver: str, e: stats.Estimate) -> dict[str, Any]:
+    def num(x: float) -> float | None:
+        return None if math.isnan(x) else x
+
+    return {
+        "kind": kind, "key": key, "cell": cell, "solver": solver, "k": e.k, "n": e.n,
+        "untested": None, "rate": num(e.value), "low": num(e.low), "high": num(e.high),
+        "interval": "wilson", "level": stats.LEVEL,
+    }  # fmt: skip
+
+
+def claim_order(rows: Sequence[dict[str, Any]]) -> list[Any]:
+    """The claims (:data:`contopt.report.claims.CLAIMS`) that ``rows`` test, in order."""
     from contopt.report.claims import CLAIMS
 
-    keys = sorted({k.split(".")[1] for r in rows for k in r if k.startswith("claim.")})
-    order = [c for c in CLAIMS if c.key in keys]
+    keys = {k.split(".")[1] for r in rows for k in r if k.startswith("claim.")}
+    return [c for c in CLAIMS if c.key in keys]
+
+
+def claim_records(
+    rows: Sequence[dict[str, Any]], solvers: Sequence[str], cell: str = "all"
+) -> list[dict[str, Any]]:
+    """Per claim and solver: the samples where it holds (``k``) of those that test it
+    (``n``), the untested ones, the rate and its Wilson score interval."""
     out = []
-    for c in order:
+    for c in claim_order(rows):
+        col = f"claim.{c.key}.holds"
+        for s in solvers:
+            mine = [r for r in rows if r.get("solver") == s]
+            flags = [bool(r[col]) for r in mine if r.get(col) is not None]
+            rec = _record("claim", c.key, cell, s, stats.rate(np.array(flags, dtype=bool)))
+            rec["untested"] = len(mine) - len(flags)
+            out.append(rec)
+    return out
+
+
+def status_records(
+    rows: Sequence[dict[str, Any]], solvers: Sequence[str], cell: str = "all"
+) -> list[dict[str, Any]]:
+    """Per solver and status of :data:`STATUS_RATES`: its share of the solver's runs."""
+    out = []
+    for s in solvers:
+        mine = [r for r in rows if r.get("solver") == s]
+        for status in STATUS_RATES:
+            flags = np.array([r.get("status") == status for r in mine], dtype=bool)
+            out.append(_record("status", status, cell, s, stats.rate(flags)))
+    return out
+
+
+def rate_records(
+    rows: Sequence[dict[str, Any]], spec: SweepSpec, ran: Sequence[dict[str, Any]]
+) -> list[dict[str, Any]]:
+    """Every rate of the page: the claims over the runs made (``ran``), pooled and per
+    cell of the grid when there are several, and the statuses over every row."""
+    solvers = list(spec.solvers)
+    out = claim_records(ran, solvers)
+    cells = spec.cells()
+    if len(cells) > 1:
+        for c in range(len(cells)):
+            out += claim_records([r for r in ran if r.get("cell") == c], solvers, str(c))
+    return out + status_records(rows, solvers)
+
+
+def _estimate(rec: dict[str, Any]) -> stats.Estimate:
+    nan = float("nan")
+    return stats.Estimate(
+        nan if rec["rate"] is None else rec["rate"],
+        nan if rec["low"] is None else rec["low"],
+        nan if rec["high"] is None else rec["high"],
+        rec["n"],
+        rec["k"],
+    )
+
+
+def claims_table(records: Sequence[dict[str, Any]], solvers: Sequence[str], scale_: float) -> Table:
+    """The claims' rates of ``records`` (:func:`claim_records`, one cell of the grid)."""
+    from contopt.report.claims import CLAIMS
+
+    by = {(r["key"], r["solver"]): r for r in records if r["kind"] == "claim"}
+    out = []
+    for c in [c for c in CLAIMS if any(k == c.key for k, _ in by)]:
         col = f"claim.{c.key}.holds"
         paper = ", ".join(f"{law}: {'yes' if v else 'no'}" for law, v in c.paper.items())
         cells = [
@@ -103,9 +193,9 @@ def claims_table(rows: Sequence[dict[str, Any]], solvers: Sequence[str], scale_:
             Cell(paper),
         ]
         for s in solvers:
-            flags = [r[col] for r in rows if r.get("solver") == s and r.get(col) is not None]
-            e = stats.rate(np.array(flags, dtype=float))
-            untested = sum(1 for r in rows if r.get("solver") == s and r.get(col) is None)
+            rec = by[(c.key, s)]
+            e = _estimate(rec)
+            untested = rec["untested"]
             text = e.percent() + (f" ({untested} untested)" if untested else "")
             cells.append(Cell(text, key=col, value=e.value if e.n else None))
         out.append(cells)
@@ -115,6 +205,110 @@ def claims_table(rows: Sequence[dict[str, Any]], solvers: Sequence[str], scale_:
         caption="share of the samples where the claim holds, 95 % Wilson score interval, count",
         attrs={"class": "claims"},
     )
+
+
+def write_rates(
+    folder: Path, spec: SweepSpec, rows: Sequence[dict[str, Any]], records: list[dict[str, Any]]
+) -> tuple[Path, Path]:
+    """``folder/rates.csv`` and ``folder/rates.json``: ``records`` (:func:`rate_records`)."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=RATE_COLUMNS, lineterminator="\n")
+    w.writeheader()
+    for r in records:
+        w.writerow({k: "" if r[k] is None else r[k] for k in RATE_COLUMNS})
+    doc = {
+        "sweep": spec.name,
+        "seed": spec.seed,
+        "level": stats.LEVEL,
+        "interval": "Wilson score interval of k successes in n (contopt.sweep.stats.wilson)",
+        "provenance": provenance.of_rows(rows),
+        "rates": records,
+    }
+    return (
+        write_atomic(folder / "rates.csv", buf.getvalue()),
+        write_atomic(folder / "rates.json", json.dumps(doc, indent=1) + "\n"),
+    )
+
+
+def claims_figure(
+    records: Sequence[dict[str, Any]], solvers: Sequence[str], path: Path
+) -> Path | None:
+    """The claims' rates of ``records`` per law, each with its Wilson interval: one row
+    per claim, one marker and bar per law."""
+    import matplotlib.pyplot as plt
+
+    from contopt.report.figures import FONT, solver_colours
+
+    recs = [r for r in records if r["kind"] == "claim" and r["n"]]
+    keys = list(dict.fromkeys(r["key"] for r in records if r["kind"] == "claim"))
+    if not recs:
+        return None
+    colours = solver_colours(solvers)
+    fig, ax = plt.subplots(figsize=(7.0, 1.0 + 0.42 * len(keys) * max(1, len(solvers)) / 2))
+    step = 0.8 / max(len(solvers), 1)
+    for j, s in enumerate(solvers):
+        mine = [r for r in recs if r["solver"] == s]
+        if not mine:
+            continue
+        y = [keys.index(r["key"]) - 0.4 + step * (j + 0.5) for r in mine]
+        x = [100 * r["rate"] for r in mine]
+        err = [
+            [100 * (r["rate"] - r["low"]) for r in mine],
+            [100 * (r["high"] - r["rate"]) for r in mine],
+        ]
+        ax.errorbar(
+            x, y, xerr=err, fmt="o", ms=3.5, capsize=2, lw=1, color=colours.get(s, "0.4"), label=s
+        )
+    ax.set_yticks(range(len(keys)), keys, fontsize=FONT - 1)
+    ax.invert_yaxis()
+    ax.set_xlim(-3, 103)
+    ax.set_xlabel("samples where the claim holds [%] (95 % Wilson score interval)", fontsize=FONT)
+    ax.grid(True, axis="x", alpha=0.3)
+    ax.legend(
+        fontsize=FONT - 1,
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.12 - 0.6 / len(keys)),
+        ncol=len(solvers),
+        frameon=False,
+    )
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=300, bbox_inches="tight")
+    plt.close(fig)
+    return path
+
+
+def provenance_blocks(rows: Sequence[dict[str, Any]]) -> list[Any]:
+    """Where the rows come from; more than one provenance is marked with its rows."""
+    kinds = provenance.of_rows(rows)
+    if not kinds:
+        return []
+
+    def one(p: dict[str, Any]) -> str:
+        if p["code_fingerprint"] is None:
+            return "no provenance recorded (rows written before contopt recorded it)"
+        try:
+            pk = ", ".join(f"{k} {v}" for k, v in json.loads(p["package_versions"]).items())
+        except (TypeError, ValueError):
+            pk = "unknown"
+        return f"revision `{p['code_revision']}`, code `{p['code_fingerprint']}`; {pk}"
+
+    if len(kinds) == 1:
+        return [Para(f"Every row was made by {one(kinds[0])}.")]
+    count = [
+        sum(1 for r in rows if all(r.get(c) == p[c] for c in provenance.COLUMNS)) for p in kinds
+    ]
+    same = len({(p["code_fingerprint"], p["package_versions"]) for p in kinds}) == 1
+    return [
+        Heading(2, "Rows from more than one revision", "provenance"),
+        Para(
+            "The rows pooled below were made by "
+            + ("the same code under different revisions" if same else "**different code**")
+            + " (a sweep refuses to resume across code; these rows were put together "
+            "otherwise, e.g. by workers of another installation):"
+        ),
+        Bullets([f"{n} rows: {one(p)}" for p, n in zip(kinds, count, strict=True)]),
+    ]
 
 
 def distribution_table(rows: Sequence[dict[str, Any]], solvers: Sequence[str]) -> list[Any]:
@@ -155,13 +349,13 @@ def distribution_table(rows: Sequence[dict[str, Any]], solvers: Sequence[str]) -
     return blocks
 
 
-def status_table(rows: Sequence[dict[str, Any]], solvers: Sequence[str]) -> Table:
+def status_table(records: Sequence[dict[str, Any]], solvers: Sequence[str]) -> Table:
+    by = {(r["key"], r["solver"]): r for r in records if r["kind"] == "status"}
     out = []
     for s in solvers:
-        mine = [r for r in rows if r.get("solver") == s]
-        cells = [Cell(s), Cell(str(len(mine)))]
-        for status in ("diverged", "failed", "error", "lost"):
-            e = stats.rate(np.array([r.get("status") == status for r in mine], dtype=float))
+        cells = [Cell(s), Cell(str(by[(STATUS_RATES[0], s)]["n"]))]
+        for status in STATUS_RATES:
+            e = _estimate(by[(status, s)])
             cells.append(Cell(e.percent(), key=f"rate.{status}", value=e.value if e.n else None))
         out.append(cells)
     return Table(
@@ -362,8 +556,12 @@ def write_page(
             for r in unmade
         ]
         blocks += [Heading(2, "Runs not made", "not-made"), Bullets(items)]
+    blocks += provenance_blocks(rows)
     if spec.draws:
         blocks += [Heading(2, "Drawn", "drawn"), drawn_table(spec)]
+    records = rate_records(rows, spec, ran)
+    write_rates(folder, spec, rows, records)
+    pooled = [r for r in records if r["kind"] == "claim" and r["cell"] == "all"]
     blocks += [
         Heading(2, "The paper's claims, over the samples", "claims"),
         Para(
@@ -373,14 +571,17 @@ def write_page(
             "nor at n/n (at 0/n its upper bound is 3.84/(n + 3.84), near the rule of "
             "three's 3/n). The claims that need the trace are measured on the worker, "
             "which has it. Untested: a run that stopped (diverged, failed) tests only the "
-            "claims about smoothness."
+            "claims about smoothness. Every rate of this page is in "
+            "[rates.csv](rates.csv) and [rates.json](rates.json)."
         ),
-        claims_table(ran, solvers, spec.duration_scale),
+        claims_table(pooled, solvers, spec.duration_scale),
     ]
+    if claims_figure(pooled, solvers, folder / "figures" / "claims.png") is not None:
+        blocks.append(Image("figures/claims.png", "the claims' rates per law, with intervals"))
     cells = spec.cells()
     if len(cells) > 1:  # the grid's cells apart, then (above) pooled
         for c, cell in enumerate(cells):
-            mine = [r for r in ran if r.get("cell") == c]
+            mine = [r for r in records if r["kind"] == "claim" and r["cell"] == str(c)]
             where = ", ".join(f"{k} = {_show(v)}" for k, v in cell.items())
             blocks += [
                 Heading(3, f"Cell {c}: {where}"),
@@ -389,7 +590,7 @@ def write_page(
         blocks.append(Para("The first table pools the cells of the grid; the others are per cell."))
     blocks += [
         Heading(2, "Distributions per solver", "distributions"),
-        status_table(rows, solvers),
+        status_table(records, solvers),
     ]
     fig = box_figure(rows, solvers, folder / "figures" / "distributions.png")
     if fig is not None:
