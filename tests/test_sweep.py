@@ -835,3 +835,17 @@ def test_sigterm_session_is_recorded(tmp_path: Path) -> None:
     sessions = read_sessions(out)
     assert sessions and sessions[-1]["interrupted"] is True, sessions
     assert sessions[-1]["interrupted_by"] == "Terminated"
+
+
+def test_page_says_where_the_rows_come_from(tmp_path: Path) -> None:
+    from contopt.sweep import provenance
+    from contopt.sweep.page import provenance_blocks
+
+    now = provenance.current(tmp_path)
+    (one,) = provenance_blocks([{"run_id": "a", **now}])
+    assert now["code_revision"] in one.text and now["code_fingerprint"] in one.text
+    (old,) = provenance_blocks([{"run_id": "a"}])
+    assert old.text.startswith("The rows record no provenance")
+    same_code = provenance_blocks([{**now}, {**now, "code_revision": "1234567"}])
+    assert same_code[0].text == "Rows from more than one revision"
+    assert "the same code under different revisions" in same_code[1].text

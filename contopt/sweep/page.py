@@ -293,6 +293,13 @@ def provenance_blocks(rows: Sequence[dict[str, Any]]) -> list[Any]:
             pk = "unknown"
         return f"revision `{p['code_revision']}`, code `{p['code_fingerprint']}`; {pk}"
 
+    if len(kinds) == 1 and kinds[0]["code_fingerprint"] is None:
+        return [
+            Para(
+                "The rows record no provenance (written before contopt recorded it): "
+                "nothing says which code made them, and a sweep refuses to add rows here."
+            )
+        ]
     if len(kinds) == 1:
         return [Para(f"Every row was made by {one(kinds[0])}.")]
     count = [
