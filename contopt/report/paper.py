@@ -267,27 +267,28 @@ def _joint_axes(ax: Any, runs: list[Run], j: int) -> None:
         lo, hi = min(vmin, edge - 0.3 * band), min(max(vmax, inner + band), inner + 4 * band)
     pad = 0.05 * (hi - lo)
     ax.set_ylim(lo - pad, hi + pad)
-    ax.axhspan(min(edge, inner), max(edge, inner), color="tab:orange", alpha=0.15, lw=0)
-    ax.axhline(edge, color="black", lw=1.4)
+    # the band and the limit in the legend, not as text over the curves (a chattering
+    # law's lines fill the band)
+    ax.axhspan(
+        min(edge, inner),
+        max(edge, inner),
+        color="tab:orange",
+        alpha=0.15,
+        lw=0,
+        label="activation band",
+    )
+    ax.axhline(edge, color="black", lw=1.4, label="the limit")
     name = meta0["joint_names"][j]
     ax.set_ylabel(f"{name} / range")
-    ax.text(
-        0.99,
-        0.03 if upper else 0.97,
-        "shaded: activation band; black: the limit",
-        transform=ax.transAxes,
-        ha="right",
-        va="bottom" if upper else "top",
-        fontsize=figs.FONT,
-        color="0.3",
-    )
 
 
-def _lock_marks(axs: list[Any], runs: list[Run]) -> None:
+def _lock_marks(axs: list[Any], runs: list[Run]) -> list[str]:
     """Where the first limit row enters its band during the push, for each law (the
     event that locks the pushed joint): a dotted line in the law's colour on every
-    panel, labelled with the row and the time."""
-    for i, (law, _, arrays, meta) in enumerate(runs):
+    panel; the row and the time are returned for the figure's header (text over the
+    curves would be overprinted by them)."""
+    notes = []
+    for law, _, arrays, meta in runs:
         hit = band_entry_in_push(arrays, meta)
         if hit is None:
             continue
@@ -295,16 +296,8 @@ def _lock_marks(axs: list[Any], runs: list[Run]) -> None:
         color = _style(law, arrays["t"].size).get("color", "0.2")
         for ax in axs:
             ax.axvline(t, color=color, lw=0.9, ls=":")
-        axs[-1].text(  # right, mid-height: clear of the curves (0 or 1 there) and the label
-            0.99,
-            0.66 - 0.1 * i,
-            f"{law}: {row} enters its band, t = {t:.2f} s",
-            transform=axs[-1].transAxes,
-            fontsize=figs.FONT,
-            color=color,
-            ha="right",
-            va="top",
-        )
+        notes.append(f"{law}: {row} enters its band at t = {t:.2f} s (dotted)")
+    return notes
 
 
 _STORY_STYLES = (
@@ -370,6 +363,7 @@ def paper_figure(
     if not runs:
         return None
     meta0 = runs[0][3]
+    marks: list[str] = []
     k = width / WIDTH  # a one-column variant: the same panels, 9 pt text, less height
     hk = 1.0 if k >= 1.0 else 0.8
     if spec.kind == "joint":
@@ -404,7 +398,7 @@ def paper_figure(
         ax2.set_ylabel("largest h (limits)")
         ax2.set_ylim(-0.05, 1.1)
         axs = [ax, ax2]
-        _lock_marks(axs, runs)
+        marks = _lock_marks(axs, runs)
         if spec.story:
             axs.append(_story_axes(axes[2][0], runs, spec.story))
     else:  # error+command
@@ -419,16 +413,17 @@ def paper_figure(
         ax.grid(True, lw=0.3, color="0.85")
     axs[-1].set_xlabel("t [s]")
     ncol = 3 if k >= 1.0 else 1 if any("(" in r[1] for r in runs) else 2
-    chars = int(98 * k)  # characters per line of 9 pt text across the figure
+    chars = int(80 * k)  # characters per line of the title across the figure
     head = textwrap.wrap(f"{spec.paper}: {spec.title}", chars)
-    events = textwrap.wrap(event_text(meta0), int(chars * 1.1))
+    events = textwrap.wrap("; ".join([event_text(meta0), *marks]).strip("; "), int(86 * k))
     height = fig.get_size_inches()[1]
     line = 1.45 * figs.FONT / 72 / height  # one line of text, in figure fraction
     fig.suptitle("\n".join(head), x=0.01, ha="left", y=0.995, va="top")
     if events:
         y = 0.995 - len(head) * line * 1.1
         fig.text(0.01, y, "\n".join(events), ha="left", va="top", fontsize=figs.FONT, color="0.25")
-    legend_rows = -(-len(runs) // ncol)
+    entries = len(axs[0].get_legend_handles_labels()[1])
+    legend_rows = -(-entries // ncol)
     top = 0.99 - (len(head) * 1.1 + len(events) + legend_rows + 0.6) * line
     axs[0].legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=ncol, frameon=False)
     fig.subplots_adjust(
