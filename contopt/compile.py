@@ -90,6 +90,15 @@ class InequalityRows:
         the same array; call this when that array may have changed in place)."""
         self._J = None
 
+    def refresh_bounds(self) -> None:
+        """Take the entry's current bounds and bands (after
+        :meth:`~contopt.prepared.PreparedStack.update` gave new ones; which bounds are
+        infinite, the masks, stays as it was)."""
+        t = self.t
+        self.lo_t = t.lower + t.buffer
+        self.up_t = t.upper - t.buffer
+        self.buf2 = np.concatenate((t.buffer, t.buffer))
+
     def rows(
         self, level: Level
     ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:

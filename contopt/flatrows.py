@@ -98,6 +98,13 @@ class FlatRows:
                 rows.t = g[0]
                 rows.forget_jacobian()
 
+    def refresh_bounds(self) -> None:
+        """Take the kept inequalities' current bounds and bands (after
+        :meth:`~contopt.prepared.PreparedStack.update` gave new ones)."""
+        for kind, _, _, rows in self.slots:
+            if kind == _BOUNDED:
+                rows.refresh_bounds()
+
     def fill(self, level: Level) -> None:
         """Refresh :attr:`J`, :attr:`ref`, :attr:`h` from the entries' current numbers."""
         J, ref, h = self.J, self.ref, self.h

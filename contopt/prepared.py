@@ -16,8 +16,12 @@ wherever it accepts a stack::
         dq = solver.solve_velocity(prepared).dq
 
 What may change: a task's ``J``, ``ref`` and ``activation`` (if it had one); an
-inequality's ``J``, ``value``, ``velocity`` and ``drift`` (if given when prepared).
-Bounds, bands, gains, weights and names are the structure: prepare again to change them.
+inequality's ``J``, ``value``, ``velocity`` and ``drift`` (if given when prepared), and
+its ``lower``, ``upper`` and ``buffer`` (bounds that move with the state, as those of
+pink's and mink's limits do: checked as :class:`~contopt.stack.Inequality` checks them,
+with which bounds are infinite kept as prepared). Which bounds are infinite, gains,
+weights and names are the structure: prepare again to change them (a
+:class:`~contopt.stack.VelocityLimit`'s bounds too).
 The compiled levels are rebuilt from the entries at each solve, by the code of
 :func:`~contopt.compile.compile_stack`; an entry alone on its level keeps what does not
 change between steps (its :class:`~contopt.compile.InequalityRows`, its compiled task).
@@ -44,6 +48,7 @@ from numpy.typing import ArrayLike
 
 from contopt._signature import checked, checked_init
 from contopt._validate import as_activation, as_matrix, as_vector
+from contopt.activation import check_bounds
 from contopt.compile import (
     CompiledLevel,
     InequalityRows,
@@ -59,7 +64,7 @@ from contopt.stack import Inequality, Level, StackEntry, Task, VelocityLimit, to
 #: The numbers an :meth:`PreparedStack.update` may change, per kind of entry.
 UPDATABLE = {
     Task: ("J", "ref", "activation"),
-    Inequality: ("J", "value", "velocity", "drift"),
+    Inequality: ("J", "value", "velocity", "drift", "lower", "upper", "buffer"),
     VelocityLimit: ("J",),
 }
 
@@ -155,6 +160,9 @@ def _sum_of_numbers(t: Task | Inequality) -> float:
 
 
 _reduce = np.add.reduce
+
+#: The names of :data:`UPDATABLE` that are an inequality's bounds (checked together).
+_BOUNDS = ("lower", "upper", "buffer")
 
 
 @checked_init
@@ -328,12 +336,16 @@ class PreparedStack:
         else:
             t = self.entry(index)
         allowed = UPDATABLE[type(t)]
+        bounds: dict[str, ArrayLike] = {}
         for name, value in numbers.items():
             where = f"update({index!r}).{name}"
             if name not in allowed:
                 raise InputError(
                     where, f"one of {', '.join(allowed)} (prepare again to change the rest)", name
                 )
+            if name in _BOUNDS:
+                bounds[name] = value
+                continue
             old = getattr(t, name)
             if old is None:  # the structure: an activation, velocity or drift given or not
                 raise InputError(where, f"a {name} only where one was given when prepared", name)
@@ -349,6 +361,39 @@ class PreparedStack:
             setattr(t, name, arr)
             if name == "J" and isinstance(t, Inequality):
                 self._forget_jacobian(t)
+        if bounds:
+            self._update_bounds(index, cast(Inequality, t), bounds)
+
+    def _update_bounds(self, index: object, t: Inequality, given: dict[str, ArrayLike]) -> None:
+        """New ``lower`` / ``upper`` / ``buffer`` of inequality ``t``, checked together as
+        the constructor checks them (:func:`~contopt.activation.check_bounds`), which
+        bounds are infinite kept as prepared; the kept rows' targets and bands refreshed."""
+        where = f"update({index!r})"
+        m = t.value.size
+        try:
+            lo, up, buf = check_bounds(
+                given.get("lower", t.lower), given.get("upper", t.upper),
+                given.get("buffer", t.buffer), m,
+            )  # fmt: skip
+        except InputError as exc:
+            raise InputError(f"{where}.{exc.argument}", exc.expected, exc.got) from exc
+        for name, new, old in (("lower", lo, t.lower), ("upper", up, t.upper)):
+            if not np.array_equal(np.isinf(new), np.isinf(old)):
+                raise InputError(
+                    f"{where}.{name}",
+                    "infinite where the prepared bound is infinite, and only there (which "
+                    "bounds exist is the structure: prepare again)",
+                    repr(new),
+                )
+        t.lower, t.upper, t.buffer = lo, up, buf
+        for g, sg, fast in zip(self.groups, self._structure, self._fast, strict=True):
+            for u, st in zip(g, sg, strict=True):
+                if u is t:  # what adopt() compares a new entry's bounds with
+                    st.bounds = (lo.tobytes(), up.tobytes(), buf.tobytes())
+            if isinstance(fast, _FastInequality) and fast.t is t:
+                fast.rows.refresh_bounds()
+        if self._flat is not None:
+            self._flat.refresh_bounds()
 
     def _forget_jacobian(self, t: Inequality) -> None:
         """Drop the stacked Jacobian kept for ``t`` (its ``J`` may be the same array,

@@ -72,7 +72,10 @@ def test_structure_is_checked_when_prepared() -> None:
     [
         (0, {"value": np.full(7, np.nan)}, "finite"),
         (0, {"value": np.zeros(6)}, "shape"),
-        (0, {"lower": np.zeros(7)}, "prepare again"),
+        (0, {"lower": np.full(7, -np.inf)}, "prepare again"),
+        (0, {"lower": np.full(7, 9.0)}, "lower <= upper"),
+        (0, {"buffer": np.full(7, 5.0)}, "half of upper - lower"),
+        (0, {"gain": 2.0}, "prepare again"),
         (1, {"J": np.zeros((2, 7))}, "shape"),
         (1, {"ref": [np.inf, 0.0, 0.0]}, "finite"),
         (1, {"activation": np.ones(3)}, "only where one was given"),
@@ -420,3 +423,51 @@ def test_a_torque_stack_is_checked_at_torque_level_when_first_prepared() -> None
         if law in contopt.available_solvers():
             with pytest.raises(InputError, match=r"tasks\[0\]"):
                 contopt.make_solver(law).solve_torque(stack, np.eye(n))
+
+
+@pytest.mark.parametrize("level", ["velocity", "torque"])
+def test_bounds_updated_in_place_answer_as_a_new_stack(level: str) -> None:
+    """Bounds that move with the state (pink's and mink's limits) are numbers: a
+    prepared stack given new ``lower``, ``upper`` and ``buffer`` compiles as a stack
+    built anew with them, bit for bit, and every solver answers as on that stack
+    (``continuous`` reads the bands, the QP laws the bounds, on their fast paths)."""
+    rng = np.random.default_rng(5)
+    ineq, task, part, posture = _entries(rng)
+    two = Inequality(rng.standard_normal((2, 7)), np.zeros(2), [-1.0, -2.0], [1.0, 2.0])
+    alone = Inequality(np.eye(7), ineq.value, ineq.lower, ineq.upper, buffer=0.1, gain=10.0)
+    prepared = PreparedStack([[ineq, two], alone, task, [part, posture]])
+    names = [
+        n
+        for n in ("continuous", "pinv", "hqp-daqp", "wqp-daqp")
+        if n in contopt.available_solvers()
+    ]
+    kept = {n: contopt.make_solver(n) for n in names}
+    A = np.eye(7) + 0.1 * np.ones((7, 7))
+    for _ in range(8):
+        q = rng.uniform(-1.0, 1.0, 7)
+        lo, up = q - rng.uniform(0.12, 1.0, 7), q + rng.uniform(0.12, 1.0, 7)
+        buf = rng.uniform(0.01, 0.06, 7)
+        lo2, up2 = -rng.uniform(0.5, 2.0, 2), rng.uniform(0.5, 2.0, 2)
+        prepared.update((0, 0), value=q, lower=lo, upper=up, buffer=buf)
+        prepared.update((0, 1), lower=lo2, upper=up2)
+        prepared.update(1, value=q, lower=lo + 0.01, upper=up - 0.01, buffer=buf)
+        fresh = [
+            [
+                Inequality(np.eye(7), q, lo, up, buffer=buf, gain=10.0, velocity=np.zeros(7)),
+                Inequality(two.J, two.value, lo2, up2),
+            ],
+            Inequality(np.eye(7), q, lo + 0.01, up - 0.01, buffer=buf, gain=10.0),
+            task,
+            [part, posture],
+        ]
+        for a, b in zip(prepared.levels(level), compile_stack(fresh, level), strict=True):
+            for name in ("J", "ref", "h", "C", "lo", "up"):
+                np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+        for n in names:
+            if level == "velocity":
+                got = kept[n].solve_velocity(prepared).dq
+                want = contopt.make_solver(n).solve_velocity(fresh).dq
+            else:
+                got = kept[n].solve_torque(prepared, A).tau
+                want = contopt.make_solver(n).solve_torque(fresh, A).tau
+            np.testing.assert_array_equal(got, want, err_msg=n)
