@@ -15,6 +15,10 @@ entries' current numbers:
   at velocity level and :math:`k = \lambda^2`, :math:`v = 2\lambda\dot e + \text{drift}` at
   torque level (the velocity damper and its PD form, as
   :meth:`~contopt.compile.InequalityRows.rows` computes them, in the same order);
+- a level of several tasks, none with an activation: their :math:`J` and :math:`r`
+  stacked, and a level of several inequalities, each bounded on both sides: their
+  rows as above, stacked (the rows :func:`~contopt.compile.compile_level` gives them,
+  written in place: a pink or mink user's one task level and one limits level);
 - any other level: the rows of :func:`~contopt.compile.compile_level`, as
   :class:`~contopt.solvers.qpstack.StackRows` takes them (:func:`level_rows`).
 
@@ -35,7 +39,7 @@ from contopt.compile import InequalityRows, compile_level
 from contopt.solvers.qpstack import LevelViews
 from contopt.stack import Inequality, Level, Task
 
-_TASK, _BOUNDED, _GENERIC = 0, 1, 2
+_TASK, _BOUNDED, _GENERIC, _TASKS, _BOUNDS = 0, 1, 2, 3, 4
 _NO_ROWS = np.zeros((0, 1))
 
 
@@ -80,6 +84,20 @@ class QPRows(LevelViews):
                 me_k.append(0)
                 mc_k.append(t.J.shape[0])
                 self.c_rows.append(t.J.shape[0])
+                self.keep.append(None)
+            elif all(isinstance(u, Task) and u.activation is None for u in g):
+                kinds.append(_TASKS)  # several tasks, none activated
+                rows = sum(u.J.shape[0] for u in g)
+                me_k.append(rows)
+                mc_k.append(0)
+                self.c_rows.append(0)
+                self.keep.append(None)
+            elif all(isinstance(u, Inequality) and InequalityRows(u).finite for u in g):
+                kinds.append(_BOUNDS)  # several inequalities, each bounded on both sides
+                rows = sum(u.J.shape[0] for u in g)
+                me_k.append(0)
+                mc_k.append(rows)
+                self.c_rows.append(rows)
                 self.keep.append(None)
             else:
                 lv = compile_level(g, n, "velocity")
@@ -164,17 +182,7 @@ class QPRows(LevelViews):
                 eu[:] = e
             elif kind == _BOUNDED:
                 t = g[0]
-                lam = t.gain
-                kk = lam * lam if torque else lam
-                np.subtract(t.lower, t.value, out=cl)
-                np.subtract(t.upper, t.value, out=cu)
-                cl *= kk
-                cu *= kk
-                if torque:
-                    for v in (None if t.velocity is None else (2.0 * lam) * t.velocity, t.drift):
-                        if v is not None:
-                            cl -= v
-                            cu -= v
+                _bounds(t, torque, cl, cu)
                 key = t.J.tobytes()
                 if key != raw[k]:
                     raw[k] = key
@@ -186,6 +194,25 @@ class QPRows(LevelViews):
                 if f != 1.0:
                     cl *= f
                     cu *= f
+            elif kind == _TASKS or kind == _BOUNDS:
+                r = 0
+                for t in g:
+                    m = t.J.shape[0]
+                    if kind == _TASKS:
+                        E[r : r + m] = t.J
+                        e[r : r + m] = t.ref
+                    else:
+                        C[r : r + m] = t.J
+                        _bounds(t, torque, cl[r : r + m], cu[r : r + m])
+                    r += m
+                f = factors[k] = _rms_factor(E, C) if norm else 1.0
+                if f != 1.0:
+                    E *= f
+                    e *= f
+                    C *= f
+                    cl *= f
+                    cu *= f
+                eu[:] = e
             else:
                 lv = compile_level(g, self.n, level)
                 Eg, eg, Cg, lg, ug, keep = level_rows(lv)
@@ -229,3 +256,19 @@ class QPRows(LevelViews):
                 a[keep] = full
             acts[k] = a
         return acts
+
+
+def _bounds(t: Inequality, torque: bool, cl: FloatArray, cu: FloatArray) -> None:
+    """The damper's bounds of ``t`` into ``cl``, ``cu``: :math:`k(l - e) - v`,
+    :math:`k(u - e) - v`, in the order of :meth:`~contopt.compile.InequalityRows.rows`."""
+    lam = t.gain
+    kk = lam * lam if torque else lam
+    np.subtract(t.lower, t.value, out=cl)
+    np.subtract(t.upper, t.value, out=cu)
+    cl *= kk
+    cu *= kk
+    if torque:
+        for v in (None if t.velocity is None else (2.0 * lam) * t.velocity, t.drift):
+            if v is not None:
+                cl -= v
+                cu -= v
