@@ -205,3 +205,35 @@ def test_compiled_primal_error_is_numpys(seed: int) -> None:
     assert _qp_checks.primal_error(K, kl, ku, z) == pytest.approx(want, rel=1e-12, abs=1e-15)
     assert _qp_checks.primal_error(K[:0], kl[:0], ku[:0], z) == 0.0
     assert _qp_checks.primal_error(K, kl, ku, np.full(4, np.nan)) == np.inf
+
+
+@pytest.mark.parametrize("level", ["velocity", "torque"])
+@pytest.mark.parametrize("normalise", [True, False])
+def test_levels_of_several_tasks_or_bounded_inequalities_bit_for_bit(level, normalise):
+    """The peers' layout, a level of two bounded inequalities over a level of two tasks:
+    written in place (not compiled), bit for bit the rows of StackRows."""
+    rng = np.random.default_rng(0)
+    n = 7
+    for _ in range(5):
+        stack = [
+            [
+                Inequality(
+                    np.eye(n),
+                    rng.uniform(-0.1, 0.1, n),
+                    -1.0,
+                    1.0,
+                    gain=3.0,
+                    velocity=rng.standard_normal(n),
+                ),  # fmt: skip
+                Inequality(rng.standard_normal((2, n)), np.zeros(2), [-1.0, -2.0], [1.0, 2.0]),
+            ],
+            [
+                Task(rng.standard_normal((6, n)), rng.standard_normal(6)),
+                Task(1e-2 * np.eye(n), rng.standard_normal(n), weight=0.5),
+            ],
+        ]
+        rows = QPRows(PreparedStack(stack).groups, n, normalise=normalise)
+        assert rows.fill(level)
+        want = StackRows(compile_stack(stack, level), normalise=normalise)
+        for name in ("W", "lo", "up", "factors"):
+            np.testing.assert_array_equal(getattr(rows, name), getattr(want, name), err_msg=name)
