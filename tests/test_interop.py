@@ -994,3 +994,169 @@ def test_a_task_attribute_out_of_range_is_named(attribute, value, peer, robots):
     assert {"cost": ">= 0", "gain": "[0, 1]", "lm_damping": ">= 0"}[attribute] in e.expected
     # the same task in a list of levels is named there
     _raises(f"tasks[0][0].{attribute}", adapter.build_stack, conf, [[posture]], 0.01)
+
+
+# ------------------------------------------ the kept stack between calls (issue 28, item 5)
+def _fresh(module, conf, tasks, dt, limits=None):
+    """The adapter's answer on a stack and a solver built for this call alone."""
+    return module.solve_ik(
+        conf, tasks, dt, contopt.make_solver("wqp-daqp"), limits=limits, keep_stack=False
+    )
+
+
+def _kept_count() -> int:
+    from contopt.interop import KEPT
+
+    return len(KEPT)
+
+
+def _pink_loop_case(relative: str, frame_name: str, lm: float):
+    model = _erd_model(relative)
+    lo, up = model.lowerPositionLimit, model.upperPositionLimit
+    q = 0.5 * (lo + up)
+    conf = pink.Configuration(model, model.createData(), q)
+    frame = pink.tasks.FrameTask(frame_name, position_cost=1.0, orientation_cost=1.0, lm_damping=lm)
+    posture = pink.tasks.PostureTask(cost=1e-2)
+    posture.set_target(q.copy())
+    return model, conf, frame, posture, conf.get_transform_frame_to_world(frame_name).copy()
+
+
+@pytest.mark.parametrize("lm", [0.0, 1.0])
+def test_pink_kept_stack_answers_as_a_fresh_solve_over_a_loop(lm):
+    """pink's loop, 200 steps on the Panda of example-robot-data: the target moves
+    (set_target each step), the configuration follows the answer (configuration.update),
+    pink's default limits (their bounds move with q). The adapter's call, on its kept
+    stack (one stack for the whole loop), answers as a stack and a solver built anew
+    for each step, to 1e-12, and as pink.solve_ik to the QP's conditioning."""
+    from contopt.interop import KEPT
+
+    model, conf, frame, posture, T0 = _pink_loop_case(PANDA, "panda_hand_tcp", lm)
+    dt, worst, worst_pink = 1e-3, 0.0, 0.0
+    KEPT.clear()
+    first = None
+    for t in range(200):
+        T = T0.copy()
+        T.translation = T0.translation + 0.2 * np.array([np.sin(t / 20), np.cos(t / 20) - 1, 0])
+        frame.set_target(T)
+        v = cpink.solve_ik(conf, [frame, posture], dt, solver="daqp")
+        ref = _fresh(cpink, conf, [frame, posture], dt)
+        worst = max(worst, float(np.abs(v - ref).max()) / (1.0 + float(np.abs(ref).max())))
+        vp = pink.solve_ik(conf, [frame, posture], dt, solver="daqp")
+        worst_pink = max(worst_pink, float(np.abs(v - vp).max()) / (1 + np.abs(vp).max()))
+        stacks = list(KEPT._store().values())
+        first = first or stacks[0]
+        assert stacks == [first]  # the one stack, kept for the whole loop
+        conf.update(pin.integrate(model, conf.q, v * dt))
+    print(f"pink loop, lm {lm}: kept vs fresh {worst:.1e}, vs pink.solve_ik {worst_pink:.1e}")
+    assert worst <= 1e-12
+    assert worst_pink <= 1e-8
+
+
+def test_mink_kept_stack_answers_as_a_fresh_solve_over_a_loop(robots):
+    """mink's loop on the PA-10 (its MuJoCo model), 200 steps, a moving target, mink's
+    default limit (a ConfigurationLimit, bounds moving with q) and a velocity limit:
+    the kept stack answers as a fresh solve to 1e-12."""
+    from contopt.interop import KEPT
+
+    robot = robots["pa10"]
+    q = robot.neutral()
+    conf = mink.Configuration(robot.mj_model, q)
+    frame = mink.FrameTask(robot.end_effector, "site", position_cost=1.0, orientation_cost=1.0)
+    posture = mink.PostureTask(robot.mj_model, cost=1e-2)
+    posture.set_target(q.copy())
+    names = robot.joint_names
+    limits = [
+        mink.ConfigurationLimit(robot.mj_model),
+        mink.VelocityLimit(robot.mj_model, dict(zip(names, np.full(robot.n, 2.0), strict=True))),
+    ]
+    T0 = conf.get_transform_frame_to_world(robot.end_effector, "site")
+    dt, worst = 1e-3, 0.0
+    KEPT.clear()
+    for t in range(200):
+        offset = np.array([0.1 * np.sin(t / 20), 0.1 * (np.cos(t / 20) - 1), 0.0])
+        frame.set_target(mink.SE3.from_translation(offset) @ T0)
+        for lim in (None, limits):
+            v = cmink.solve_ik(conf, [frame, posture], dt, solver="daqp", limits=lim)
+            ref = _fresh(cmink, conf, [frame, posture], dt, limits=lim)
+            worst = max(worst, float(np.abs(v - ref).max()) / (1.0 + float(np.abs(ref).max())))
+        conf.integrate_inplace(v, dt)
+    assert len(KEPT) == 2  # one stack per structure (the two limit lists), both kept
+    assert worst <= 1e-12
+
+
+def test_the_kept_stack_is_left_when_the_structure_changes(pink_case, robots):
+    """A task added, a limit removed, another robot (another nv), an LM term appearing,
+    another dt: each is a new structure, solved on a new stack (every check) and
+    answering as a fresh solve; going back finds the earlier stack again."""
+    from contopt.interop import KEPT
+
+    c = pink_case
+    other = PinkCase(robots["puma560"], np.random.default_rng(3))
+    extra = pink.tasks.PostureTask(cost=1e-1)
+    extra.set_target(c.robot.neutral())
+    lm = pink.tasks.FrameTask(c.robot.end_effector, position_cost=1.0, orientation_cost=1.0,
+                              lm_damping=1.0)  # fmt: skip
+    lm.set_target(c.frame.transform_target_to_world)
+    limits = c.limits("explicit", np.random.default_rng(4))
+    calls = [
+        (c.conf, [c.frame, c.posture], 0.01, limits),
+        (c.conf, [c.frame, c.posture, extra], 0.01, limits),  # a task added
+        (c.conf, [c.frame, c.posture], 0.01, limits[:1]),  # a limit removed
+        (other.conf, [other.frame, other.posture], 0.01, None),  # another nv
+        (c.conf, [lm, c.posture], 0.01, limits),  # an LM term
+        (c.conf, [c.frame, c.posture], 0.02, limits),  # another dt
+        (c.conf, [[c.frame], [c.posture]], 0.01, limits),  # another level layout
+    ]
+    KEPT.clear()
+    seen = []
+    for conf, tasks, dt, lim in calls + calls:
+        v = cpink.solve_ik(conf, tasks, dt, solver="wqp-daqp", limits=lim, safety_break=False)
+        ref = cpink.solve_ik(
+            conf, tasks, dt, contopt.make_solver("wqp-daqp"), limits=lim, safety_break=False,
+            keep_stack=False,
+        )  # fmt: skip
+        np.testing.assert_allclose(v, ref, rtol=0, atol=1e-12 * (1 + np.abs(ref).max()))
+        seen.append(set(map(id, KEPT._store().values())))
+    assert len(seen[len(calls) - 1]) == len(calls)  # one stack per structure
+    assert seen[-1] == seen[len(calls) - 1]  # the second round found them again
+
+
+def test_two_task_lists_used_in_turn_do_not_talk(robots):
+    """Two problems solved in turn, step after step (two arms' task lists of the same
+    structure sharing a kept stack, and a third of another structure): each answer is
+    that of a fresh solve, whatever the other call left in the kept stack."""
+    rng = np.random.default_rng(28)
+    a, b = PinkCase(robots["pa10"], rng), PinkCase(robots["pa10"], rng)
+    d = PinkCase(robots["puma560"], rng)
+    for step in range(30):
+        for case in (a, b, d):
+            q = case.q + 0.01 * np.sin(step / 5.0 + np.arange(case.robot.n))
+            case.conf.update(q)
+            tasks = [case.frame, case.posture] if case is not b else [b.posture, b.frame]
+            v = cpink.solve_ik(case.conf, tasks, 0.01, solver="daqp", safety_break=False)
+            ref = cpink.solve_ik(
+                case.conf, tasks, 0.01, contopt.make_solver("wqp-daqp"), safety_break=False,
+                keep_stack=False,
+            )  # fmt: skip
+            np.testing.assert_allclose(v, ref, rtol=0, atol=1e-12 * (1 + np.abs(ref).max()))
+
+
+def test_bad_numbers_on_a_kept_stack_are_named_as_on_a_new_one(pink_case):
+    """A task whose error turns NaN after steps on a kept stack: the same named error
+    as on a first call (the adapter's checks run at every call)."""
+    c = pink_case
+
+    class Broken(pink.tasks.PostureTask):
+        bad = False
+
+        def compute_error(self, configuration):
+            e = super().compute_error(configuration)
+            return e * np.nan if self.bad else e
+
+    broken = Broken(cost=1e-2)
+    broken.set_target(c.robot.neutral())
+    for _ in range(3):
+        cpink.solve_ik(c.conf, [c.frame, broken], 0.01, solver="daqp", safety_break=False)
+    broken.bad = True
+    with pytest.raises(InputError, match=r"tasks\[1\]\.compute_error"):
+        cpink.solve_ik(c.conf, [c.frame, broken], 0.01, solver="daqp", safety_break=False)

@@ -121,7 +121,9 @@ the peer's package).
 from __future__ import annotations
 
 import importlib
+import threading
 import warnings
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from types import ModuleType
@@ -145,6 +147,7 @@ from contopt.exceptions import (
     SolverNotAvailable,
 )
 from contopt.interface import StackSolver
+from contopt.prepared import PreparedStack
 from contopt.solution import Solution
 from contopt.solvers import available_solvers, make_solver, missing_solvers
 from contopt.solvers import backends as qp_backends
@@ -369,6 +372,20 @@ def convert_task_parts(
 ) -> tuple[list[Task], float]:
     r""":func:`convert_task`, with the task's Levenberg-Marquardt weight
     :math:`\mu = \text{lm\_damping}\,\|W\alpha e\|^2` (0 for a task of no row)."""
+    part = task_part(peer, task, configuration, dt, where)
+    if part is None:
+        return [], 0.0
+    return task_entries(part, int(configuration.model.nv)), part[3]
+
+
+#: A peer task's numbers at a configuration (:func:`task_part`): its entries' name, the
+#: weighted rows ``W J``, the reference ``-W α e / dt`` and the LM weight μ.
+TaskPart = tuple[str, FloatArray, FloatArray, float]
+
+
+def task_part(peer: Peer, task: Any, configuration: Any, dt: float, where: str) -> TaskPart | None:
+    """The checked numbers of one peer task (None for a task of no row); see
+    :func:`convert_task` for the checks and :func:`task_entries` for its entries."""
     _check_task(peer, task, where)
     nv = int(configuration.model.nv)
     gain = _number(task.gain, f"{where}.gain", 0.0, 1.0)
@@ -387,7 +404,7 @@ def convert_task_parts(
     e = as_vector(e, f"{where}.compute_error(configuration)")
     m = e.size
     if m == 0:
-        return [], 0.0
+        return None
     J = as_matrix(J, f"{where}.compute_jacobian(configuration)")
     if J.shape != (m, nv):
         raise InputError(
@@ -397,12 +414,17 @@ def convert_task_parts(
         )
     w = _cost(task, m, where)
     r = w * (-gain * e)  # the peer's weighted error (a displacement)
-    name = f"{where} {type(task).__name__}"
-    out = [Task(w[:, None] * J, r / dt, name=name)]
-    mu = lm * float(r @ r)
+    return f"{where} {type(task).__name__}", w[:, None] * J, r / dt, lm * float(r @ r)
+
+
+def task_entries(part: TaskPart, nv: int) -> list[Task]:
+    """The contopt tasks of a :func:`task_part`: ``Task(W J, -W α e / dt)``, then
+    ``Task(sqrt(μ) I, 0)`` when μ > 0."""
+    name, WJ, ref, mu = part
+    out = [Task(WJ, ref, name=name)]
     if mu > 0.0:
         out.append(Task(np.sqrt(mu) * np.eye(nv), np.zeros(nv), name=f"{name} LM damping"))
-    return out, mu
+    return out
 
 
 def _number(x: Any, name: str, low: float, high: float = np.inf) -> float:
@@ -499,6 +521,22 @@ def convert_limit(
         ``compute_qp_inequalities``, one that fails on the configuration or returns rows
         of the wrong shape or non-finite numbers.
     """
+    part = limit_part(peer, limit, configuration, dt, band, where)
+    return None if part is None else limit_entry(part, dt)
+
+
+#: A peer limit's numbers at a configuration (:func:`limit_part`): the kind of entry
+#: (:class:`~contopt.stack.Inequality` or :class:`~contopt.stack.VelocityLimit`), its
+#: name, its rows ``A``, its bounds (divided by ``dt`` for a velocity limit) and bands
+#: (None for a velocity limit).
+LimitPart = tuple[type, str, FloatArray, FloatArray, FloatArray, FloatArray | None]
+
+
+def limit_part(
+    peer: Peer, limit: Any, configuration: Any, dt: float, band: float, where: str
+) -> LimitPart | None:
+    """The checked numbers of one peer limit (None when it has no row); see
+    :func:`convert_limit` for the checks and :func:`limit_entry` for its entry."""
     got = f"{type(limit).__module__}.{type(limit).__qualname__}"
     root = type(limit).__module__.split(".")[0]
     if root in PEERS and root != peer.name:
@@ -565,14 +603,22 @@ def convert_limit(
     if any(c.__name__ == "VelocityLimit" for c in type(limit).__mro__) and (
         (lo < 0.0).all() and (up > 0.0).all()
     ):
-        return VelocityLimit(A, lo / dt, up / dt, name=f"{where} {got}")
+        return VelocityLimit, f"{where} {got}", A, lo / dt, up / dt, None
     span = up - lo
     if (span == 0).any():
         raise InputError(where, "rows with lower < upper (an Inequality has a band)", "equal")
     buffer = np.where(np.isfinite(span), np.minimum(band, 0.5 * span), band)
-    return Inequality(
-        A, np.zeros(A.shape[0]), lo, up, buffer=buffer, gain=1.0 / dt, name=f"{where} {got}"
-    )
+    return Inequality, f"{where} {got}", A, lo, up, buffer
+
+
+def limit_entry(part: LimitPart, dt: float) -> Inequality:
+    """The contopt entry of a :func:`limit_part`: ``Inequality(A, 0, lower, upper,
+    buffer, gain=1/dt)``, or a peer's velocity limit as a
+    :class:`~contopt.stack.VelocityLimit` ``(A, lower/dt, upper/dt)``."""
+    cls, name, A, lo, up, buffer = part
+    if cls is VelocityLimit or buffer is None:
+        return VelocityLimit(A, lo, up, name=name)
+    return Inequality(A, np.zeros(A.shape[0]), lo, up, buffer=buffer, gain=1.0 / dt, name=name)
 
 
 def check_unsupported(peer: Peer, given: dict[str, Any]) -> None:
@@ -609,29 +655,79 @@ def check_unsupported(peer: Peer, given: dict[str, Any]) -> None:
 
 @dataclass(frozen=True)
 class Built:
-    """A stack built from the peer's tasks and limits, with what :func:`solve` checks.
+    """The checked numbers of the peer's tasks and limits at a configuration, with what
+    :func:`solve` checks and the structure a kept stack is found by.
 
     Attributes
     ----------
-    stack : list of list of Task / Inequality
-        The limits' level (when a limit has a row), then one level per caller's level.
+    limits : list of LimitPart
+        The limits with a row (:func:`limit_part`): the stack's top level.
+    tasks : list of list of TaskPart
+        Per caller's level, its tasks with a row (:func:`task_part`).
     levels : list of list of (str, object)
         The caller's levels (:func:`split_levels`).
     prioritised : bool
         Whether the caller gave a list of levels.
-    damping : list of list of (str, float)
-        Per caller's level, ``(label, μ)`` of each task with a Levenberg-Marquardt
-        weight μ > 0.
-    rows : list of ndarray
-        Per caller's level, its weighted task rows :math:`[W_iJ_i]` stacked (LM terms
-        left out).
+    nv : int
+        Dimension of the configuration's tangent space.
+    dt : float
+        The time step (the limits' gain is ``1 / dt``).
     """
 
-    stack: list[list[StackEntry]]
+    limits: list[LimitPart]
+    tasks: list[list[TaskPart]]
     levels: Levels
     prioritised: bool
-    damping: list[list[tuple[str, float]]]
-    rows: list[FloatArray]
+    nv: int
+    dt: float
+
+    @property
+    def stack(self) -> list[list[StackEntry]]:
+        """The limits' level (when a limit has a row), then one level per caller's level
+        (new entries, every check of their constructors)."""
+        out: list[list[StackEntry]] = []
+        if self.limits:
+            out.append([limit_entry(p, self.dt) for p in self.limits])
+        for group in self.tasks:
+            out.append([t for p in group for t in task_entries(p, self.nv)])
+        return out
+
+    @property
+    def damping(self) -> list[list[tuple[str, float]]]:
+        """Per caller's level, ``(label, μ)`` of each task with a Levenberg-Marquardt
+        weight μ > 0."""
+        out = []
+        for group, parts in zip(self.levels, self.tasks, strict=True):
+            by_name = {p[0]: p[3] for p in parts}
+            labels = ((where, f"{where} {type(task).__name__}") for where, task in group)
+            out.append([(w, by_name[n]) for w, n in labels if by_name.get(n, 0.0) > 0.0])
+        return out
+
+    @property
+    def rows(self) -> list[FloatArray]:
+        """Per caller's level, its weighted task rows :math:`[W_iJ_i]` stacked (LM terms
+        left out)."""
+        return [
+            np.vstack([p[1] for p in parts]) if parts else np.zeros((0, self.nv))
+            for parts in self.tasks
+        ]
+
+    def structure(self) -> tuple[Any, ...]:
+        """What a kept stack must share with this problem to take its numbers
+        (:class:`KeptStacks`): the level layout, each entry's kind, name and shape,
+        whether a task has an LM term, which bounds of a limit are infinite, the limits'
+        gain ``1 / dt`` and a velocity limit's bounds; never a number that moves with
+        the configuration."""
+        lim = tuple(
+            (cls, name, A.shape, lo.tobytes(), up.tobytes())
+            if cls is VelocityLimit
+            else (cls, name, A.shape, np.isinf(lo).tobytes(), np.isinf(up).tobytes())
+            for cls, name, A, lo, up, _ in self.limits
+        )
+        tasks = tuple(
+            tuple((name, WJ.shape, mu > 0.0) for name, WJ, _, mu in group) for group in self.tasks
+        )
+        return (self.nv, 1.0 / self.dt, lim, tasks)
 
 
 def assemble(
@@ -643,8 +739,8 @@ def assemble(
     limit_band: float,
     unsupported: dict[str, Any],
 ) -> Built:
-    """The contopt stack of the peer's problem (see the package docstring), with the
-    levels as the caller gave them and each level's LM weights.
+    """The checked numbers of the peer's problem (see the package docstring), with the
+    levels as the caller gave them; :attr:`Built.stack` is its contopt stack.
 
     Parameters
     ----------
@@ -674,35 +770,105 @@ def assemble(
             f"None (the defaults of {peer.name}) or a list of {peer.name} limits",
             type(limits).__name__,
         )
-    stack: list[list[StackEntry]] = []
     top = [
-        ineq
+        part
         for i, lim in enumerate(limits)
-        if (ineq := convert_limit(peer, lim, configuration, dt, band, f"limits[{i}]{suffix}"))
+        if (part := limit_part(peer, lim, configuration, dt, band, f"limits[{i}]{suffix}"))
         is not None
     ]
-    if top:
-        stack.append(list(top))
-    damping: list[list[tuple[str, float]]] = []
-    rows: list[FloatArray] = []
+    parts: list[list[TaskPart]] = []
     for k, group in enumerate(levels):
-        entries: list[StackEntry] = []
-        damped: list[tuple[str, float]] = []
-        main: list[FloatArray] = []
-        for where, task in group:
-            converted, mu = convert_task_parts(peer, module, task, configuration, dt, where)
-            entries.extend(converted)
-            if converted:
-                main.append(converted[0].J)
-            if mu > 0.0:
-                damped.append((where, mu))
-        if not entries:
+        level = [
+            tp
+            for where, task in group
+            if (tp := task_part(peer, task, configuration, dt, where)) is not None
+        ]
+        if not level:
             label = f"tasks[{k}]" if prioritised else "tasks"
             raise InputError(label, "a level with at least one task row", "0 rows")
-        stack.append(entries)
-        damping.append(damped)
-        rows.append(np.vstack(main) if main else np.zeros((0, nv)))
-    return Built(stack, levels, prioritised, damping, rows)
+        parts.append(level)
+    return Built(top, parts, levels, prioritised, nv, dt)
+
+
+class KeptStacks:
+    """The adapters' prepared stacks, kept between calls and found by the problem's
+    structure (:meth:`Built.structure`), so that a control loop calling ``solve_ik``
+    with the same tasks and limits at every step pays the stack's structure checks once.
+
+    A kept stack takes every number of the new problem at each call (the rows, the
+    references, the limits' bounds and bands, through
+    :meth:`~contopt.PreparedStack.update` and its checks): nothing of an earlier call
+    is left in it, and the answer is the one a stack built anew gives
+    (``tests/test_interop.py``). Which task objects the caller passes does not matter,
+    only the structure: two task lists of the same structure share a stack, each call
+    writing all of its numbers. One store per thread, of at most :attr:`SIZE` stacks
+    (the least recently used one is dropped).
+    """
+
+    #: Stacks kept per thread.
+    SIZE = 8
+
+    def __init__(self) -> None:
+        self._local = threading.local()
+
+    def _store(self) -> OrderedDict[Any, PreparedStack]:
+        store = getattr(self._local, "store", None)
+        if store is None:
+            store = self._local.store = OrderedDict()
+        return cast("OrderedDict[Any, PreparedStack]", store)
+
+    def clear(self) -> None:
+        """Forget this thread's kept stacks."""
+        self._store().clear()
+
+    def __len__(self) -> int:
+        return len(self._store())
+
+    def stack(self, built: Built) -> PreparedStack:
+        """A prepared stack holding ``built``'s numbers: a kept one of its structure,
+        updated, or a new one (every check of the entries and of
+        :class:`~contopt.PreparedStack`), kept."""
+        store = self._store()
+        key = built.structure()
+        prepared = store.get(key)
+        if prepared is not None:
+            try:
+                _write(prepared, built)
+            except InputError:
+                del store[key]  # the new stack below names the entry at fault
+            else:
+                store.move_to_end(key)
+                return prepared
+        prepared = PreparedStack(cast(list[StackEntry], built.stack))  # a list per level
+        store[key] = prepared
+        while len(store) > self.SIZE:
+            store.popitem(last=False)
+        return prepared
+
+
+def _write(prepared: PreparedStack, built: Built) -> None:
+    """Every number of ``built`` into ``prepared`` (of the same structure)."""
+    i = 0
+    if built.limits:
+        for k, (cls, _, A, lo, up, buffer) in enumerate(built.limits):
+            if cls is VelocityLimit or buffer is None:
+                prepared.update((0, k), J=A)
+            else:
+                prepared.update((0, k), J=A, lower=lo, upper=up, buffer=buffer)
+        i = 1
+    nv = built.nv
+    for k, group in enumerate(built.tasks, start=i):
+        j = 0
+        for _, WJ, ref, mu in group:
+            prepared.update((k, j), J=WJ, ref=ref)
+            j += 1
+            if mu > 0.0:
+                prepared.update((k, j), J=np.sqrt(mu) * np.eye(nv))
+                j += 1
+
+
+#: The stacks kept by :func:`solve` (``contopt.interop.KEPT.clear()`` forgets them).
+KEPT = KeptStacks()
 
 
 def build_stack(
@@ -780,6 +946,42 @@ def solver_of(peer: Peer, solver: Any, options: dict[str, Any], prioritised: boo
             "a solver name (contopt.available_solvers()) or a built StackSolver",
             type(solver).__name__,
         )
+    key = _law_key(solver, options, prioritised)
+    laws = _laws()
+    law = laws.get(key) if key is not None else None
+    if law is not None:
+        return law
+    law = _build_law(peer, solver, options, prioritised)
+    if key is not None:
+        laws[key] = law
+        while len(laws) > KeptStacks.SIZE:
+            del laws[next(iter(laws))]
+    return law
+
+
+_LAWS = threading.local()
+
+
+def _laws() -> dict[Any, StackSolver]:
+    """This thread's laws built by name (:func:`solver_of`)."""
+    laws = getattr(_LAWS, "laws", None)
+    if laws is None:
+        laws = _LAWS.laws = {}
+    return cast(dict[Any, StackSolver], laws)
+
+
+def _law_key(solver: str, options: dict[str, Any], prioritised: bool) -> tuple[Any, ...] | None:
+    """The key of a law built by name with ``options`` (each value's type and its repr,
+    so that ``True`` and ``1`` stay apart), or None when an option is not a plain
+    number, string, bool or None (the law is then built at each call)."""
+    plain = (bool, int, float, str, type(None))
+    if not all(type(v) in plain for v in options.values()):
+        return None
+    return (solver, prioritised, tuple(sorted((k, type(v), repr(v)) for k, v in options.items())))
+
+
+def _build_law(peer: Peer, solver: str, options: dict[str, Any], prioritised: bool) -> StackSolver:
+    """:func:`solver_of` for a name: the law built, or the refusal."""
     known = set(available_solvers()) | set(missing_solvers())
     if solver in known:
         return make_solver(solver, **options)
@@ -864,6 +1066,7 @@ def solve(
     options: dict[str, Any],
     unsupported: dict[str, Any],
     stacklevel: int = 1,
+    keep: bool = True,
 ) -> Solution:
     """Check the configuration as the peer does, build the stack and solve it.
 
@@ -878,6 +1081,10 @@ def solve(
         The peer's arguments that are not taken over (:func:`check_unsupported`).
     stacklevel : int
         Frames between the user's call and this function, for the warnings.
+    keep : bool
+        Solve on a stack kept between calls (:data:`KEPT`, found by the problem's
+        structure, every number written anew: the same answer) rather than on one
+        built for this call alone.
 
     Returns
     -------
@@ -900,4 +1107,6 @@ def solve(
             ) from exc
     built = assemble(peer, configuration, tasks, dt, limits, limit_band, unsupported)
     warn_inert_levels(built, law, nv, stacklevel + 1)
-    return law.solve_velocity(cast(list[StackEntry], built.stack))  # a list per level: accepted
+    if not keep:
+        return law.solve_velocity(cast(list[StackEntry], built.stack))  # a list per level
+    return law.solve_velocity(KEPT.stack(built))

@@ -229,6 +229,7 @@ def solve(
     limits: Sequence[Any] | None = None,
     limit_band: float = LIMIT_BAND,
     safety_break: bool = False,
+    keep_stack: bool = True,
     constraints: Sequence[Any] | None = None,
     **options: Any,
 ) -> Solution:
@@ -241,14 +242,26 @@ def solve(
         As in :func:`build_stack`.
     solver : str or StackSolver
         A solver name (``contopt.available_solvers()``: ``continuous``, ``pinv``,
-        ``hqp-*``, ``wqp-*``), built with ``options`` at each call, or a solver built
-        once with :func:`contopt.make_solver` (for a control loop). mink's own names
+        ``hqp-*``, ``wqp-*``), built with ``options`` (once per name and options,
+        then kept, see ``keep_stack``), or a solver built with
+        :func:`contopt.make_solver`. mink's own names
         (qpsolvers' backends: ``"daqp"``, ``"quadprog"``, ``"proxqp"``, ...) are read as
         ``"wqp-<name>"`` (mink's problem) with a flat list of tasks, and refused with a
         list of levels (the message names ``hqp-<name>`` and ``wqp-<name>``).
     safety_break : bool
         As mink's (default False): when True, refuse a configuration outside its joint
         limits (``configuration.check_limits``).
+    keep_stack : bool
+        Solve on a prepared stack kept between calls (default True): the stack of the
+        last calls of the same structure (the level layout, each task's kind and rows,
+        which limits and which of their bounds are finite, ``dt``) takes this call's
+        numbers -- rows, references, the limits' bounds that move with the
+        configuration -- by :meth:`~contopt.PreparedStack.update`, with its checks, and
+        is solved; the answer is that of a stack built anew (False), which costs the
+        structure's checks at every call. The kept stacks are found by structure, not
+        by the task objects (:class:`contopt.interop.KeptStacks`, one store per thread;
+        ``contopt.interop.KEPT.clear()`` forgets them); a solver given by name is built
+        once per name and options and kept the same way.
     **options
         Options of the solver named (e.g. ``damping`` for ``wqp-*``, mink's
         ``damping``); none with a built solver.
@@ -292,6 +305,7 @@ def solve(
         options,
         {"constraints": constraints},
         stacklevel=2,
+        keep=keep_stack,
     )
 
 
@@ -304,6 +318,7 @@ def solve_ik(
     limits: Sequence[Any] | None = None,
     limit_band: float = LIMIT_BAND,
     safety_break: bool = False,
+    keep_stack: bool = True,
     constraints: Sequence[Any] | None = None,
     **options: Any,
 ) -> FloatArray:
@@ -311,7 +326,7 @@ def solve_ik(
 
     Parameters
     ----------
-    configuration, tasks, dt, solver, limits, limit_band, safety_break
+    configuration, tasks, dt, solver, limits, limit_band, safety_break, keep_stack
         As in :func:`solve`. mink's call ``mink.solve_ik(configuration, tasks, dt,
         solver="daqp", damping=d)`` is the same call here, ``solve_ik(configuration,
         tasks, dt, solver="daqp", damping=d)`` (``"daqp"`` read as ``"wqp-daqp"``: the
@@ -347,6 +362,7 @@ def solve_ik(
         options,
         {"constraints": constraints},
         stacklevel=2,
+        keep=keep_stack,
     ).dq
     assert dq is not None  # a velocity-level solution has its dq
     return dq
