@@ -339,10 +339,16 @@ def test_peers_bench_matches_pink_and_mink() -> None:
     res = run_peers(BenchConfig.tiny())
     calls = {r["call"] for r in res.records}
     assert {"pink.solve_ik", "mink.solve_ik", "wqp-daqp, solve only"} <= calls
+    # the adapters are timed in the peers' own call, and their ratio is printed
+    assert {
+        "contopt.interop.pink.solve_ik (wqp-daqp)",
+        "contopt.interop.mink.solve_ik (wqp-daqp)",
+    } <= calls
+    assert any("contopt.interop.pink.solve_ik / pink.solve_ik = " in n for n in res.notes)
     agreement = next(n for n in res.notes if n.startswith("agreement with pink"))
-    # the three answer the same problem: the numbers in the note are below 1e-9
-    values = [float(x.rstrip(",")) for x in agreement.split() if "e-" in x]
-    assert len(values) == 2 and max(values) < 1e-9, agreement
+    # all answer the same problem: the numbers in the note are below 1e-9
+    values = [float(x.rstrip(",;")) for x in agreement.split() if "e-" in x]
+    assert len(values) == 4 and max(values) < 1e-9, agreement
     # each peer's settings are printed, its defaults read from its own signature
     for peer in ("pink.solve_ik(", "mink.solve_ik("):
         line = next(s for s in res.setup if s.startswith(peer))

@@ -15,7 +15,10 @@ with pink's own errors and Jacobians (body-frame error, :math:`J_{log6}` applied
 ``wqp-daqp`` answers :math:`\dot q = \Delta q / dt` (the agreement is in the notes).
 Timed per control step, in one process, in turn: ``pink.solve_ik`` (after
 ``Configuration.update(q)``: the forward kinematics it needs); ``mink.solve_ik`` on the
-MuJoCo model of the same arm (after ``Configuration.update(q)``); contopt's
+MuJoCo model of the same arm (after ``Configuration.update(q)``); the adapters
+``contopt.interop.pink.solve_ik`` and ``contopt.interop.mink.solve_ik`` in the peers'
+own call (the same task objects at every step, ``solver="daqp"``, read as
+``wqp-daqp``; their stack kept between calls), after the same update; contopt's
 ``wqp-daqp`` with the stack built from pink's tasks at each step (kinematics, errors,
 Jacobians, the ``Task`` and ``Inequality`` objects: the work pink's call does), and
 the same with a :class:`~contopt.PreparedStack` updated from pink's tasks, and
@@ -82,6 +85,32 @@ class Matched:
 
     def q(self, t: int) -> np.ndarray:
         return self.q0 + 0.01 * np.sin(2 * np.pi * t / 200 + self.phase)
+
+    def pink_adapter_step(self, q: np.ndarray) -> np.ndarray:
+        """``contopt.interop.pink.solve_ik`` in pink's call, as a pink user's loop has
+        it (the same task objects, the configuration updated, ``solver="daqp"``)."""
+        from contopt.interop import pink as cpink
+
+        self.config.update(q)
+        dq = cpink.solve_ik(
+            self.config,
+            [self.pose, self.posture],
+            DT,
+            solver="daqp",
+            limits=self.limits,
+            safety_break=False,
+        )
+        return np.asarray(dq)
+
+    def mink_adapter_step(self, q: np.ndarray) -> np.ndarray:
+        """``contopt.interop.mink.solve_ik`` in mink's call, as a mink user's loop."""
+        from contopt.interop import mink as cmink
+
+        self.mconfig.update(q)
+        dq = cmink.solve_ik(
+            self.mconfig, [self.mpose, self.mposture], DT, solver="daqp", limits=self.mlimits
+        )
+        return np.asarray(dq)
 
     def pink_step(self, q: np.ndarray) -> np.ndarray:
         self.config.update(q)
@@ -168,7 +197,7 @@ def run_peers(config: BenchConfig, repeat: int | None = None) -> BenchResult:
     prob = Matched(config.seed)
     wqp = contopt.make_solver("wqp-daqp")
     # agreement on a few steps (untimed)
-    dmink = dwqp = 0.0
+    dmink = dwqp = dapink = damink = 0.0
     for t in range(0, 50, 5):
         q = prob.q(t)
         ref = prob.pink_step(q)
@@ -177,11 +206,17 @@ def run_peers(config: BenchConfig, repeat: int | None = None) -> BenchResult:
         dwqp = max(
             dwqp, float(np.abs(wqp.solve_velocity(prob.contopt_stack(q)).dq - ref).max()) / scale
         )
+        mref = prob.mink_step(q)
+        dapink = max(dapink, float(np.abs(prob.pink_adapter_step(q) - ref).max()) / scale)
+        mscale = 1.0 + float(np.abs(mref).max())
+        damink = max(damink, float(np.abs(prob.mink_adapter_step(q) - mref).max()) / mscale)
     stacks = [prob.contopt_stack(prob.q(t)) for t in range(config.warmup + steps)]
     prepared = contopt.PreparedStack(prob.contopt_stack(prob.q(0)))
     calls = {
         "pink.solve_ik": lambda t: prob.pink_step(prob.q(t)),
         "mink.solve_ik": lambda t: prob.mink_step(prob.q(t)),
+        "contopt.interop.pink.solve_ik (wqp-daqp)": lambda t: prob.pink_adapter_step(prob.q(t)),
+        "contopt.interop.mink.solve_ik (wqp-daqp)": lambda t: prob.mink_adapter_step(prob.q(t)),
         "wqp-daqp, stack built from pink's tasks": lambda t: wqp.solve_velocity(
             prob.contopt_stack(prob.q(t))
         ),
@@ -210,10 +245,15 @@ def run_peers(config: BenchConfig, repeat: int | None = None) -> BenchResult:
         table.rows.append(
             [k, f"{c.median_us:.1f}", f"{c.q25_us:.1f}", f"{c.q75_us:.1f}", fmt_ratio(c, pink_cell)]
         )
-    built, prep, only = (cells[k] for k in list(calls)[2:5])
+    apink, amink, built, prep, only = (cells[k] for k in list(calls)[2:7])
     notes = [
         f"agreement with pink (max abs difference of dq over 10 steps, relative to 1 + "
-        f"max |dq|): mink {dmink:.1e}, contopt wqp-daqp {dwqp:.1e}",
+        f"max |dq|): mink {dmink:.1e}, contopt wqp-daqp {dwqp:.1e}; the adapters with their "
+        f"peer: pink {dapink:.1e}, mink {damink:.1e}",
+        f"adapters in the peers' own call (same task objects every step, the configuration "
+        f"updated, solver='daqp', a kept stack): contopt.interop.pink.solve_ik / "
+        f"pink.solve_ik = {fmt_ratio(apink, pink_cell)}; contopt.interop.mink.solve_ik / "
+        f"mink.solve_ik = {fmt_ratio(amink, cells['mink.solve_ik'])}",
         f"ratios: wqp-daqp with its stack built / pink.solve_ik = {fmt_ratio(built, pink_cell)}; "
         f"with a prepared stack / pink = {fmt_ratio(prep, pink_cell)}; solve only / pink = "
         f"{fmt_ratio(only, pink_cell)}; mink / pink = "
@@ -223,7 +263,7 @@ def run_peers(config: BenchConfig, repeat: int | None = None) -> BenchResult:
         "PA-10, pose task on the camera frame (costs 1, 1), posture task (cost 1e-2), "
         "ConfigurationLimit gain 0.5, dt = 1 ms, DAQP via qpsolvers, damping 1e-12",
         *peer_settings(prob),
-        f"{config.warmup} warm-up then {steps} timed steps, the four calls in turn at each "
+        f"{config.warmup} warm-up then {steps} timed steps, the {len(calls)} calls in turn at each "
         f"step; q = q0 + 0.01 sin(2 pi t / 200 + phase); seed {config.seed}",
     ]
     return BenchResult(
