@@ -333,8 +333,8 @@ def test_exp2_at_the_limit_then_away_from_it() -> None:
     tr = ({"t": t, "activations": a, "task_error": np.ones((t.size, 2))}, meta)
     held, away = claims["exp2-at-limit"], claims["exp2-leaves-limits"]
     assert held.measure({}, tr) == 0.8 and away.measure({}, tr) == 0.0
-    a[t >= 5.8, 2] = 0.3  # still in its band at the end
-    assert away.measure({}, tr) == 0.3
+    a[t >= 5.4, 2] = 0.6  # still held at the end: it has not moved away
+    assert math.isclose(away.measure({}, tr), 0.75) and away.limit(1.0) == 0.5
     a[(t >= 3.5) & (t < 4.0), 2] = 0.2  # slips out of the hold before the return
     assert held.measure({}, tr) == 0.2
     closest = claims["exp2-closest"]

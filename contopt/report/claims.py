@@ -276,14 +276,21 @@ def _held_before_return(m: dict[str, Any], tr: Trace | None) -> float | None:
 
 
 def _activation_at_end(m: dict[str, Any], tr: Trace | None) -> float | None:
-    """Largest activation of any limit row over the last 10 % of a run whose target
-    returned (0: every joint out of its band)."""
-    if tr is None or _before_return(tr) is None:
+    """The activation of the row held while the target was infeasible (the row most
+    active over the last 20 % before the return), mean over the last 10 % of the run
+    over its mean over that window: below 1 when the robot moves away from that limit
+    (0: out of its band); None when no row was active before the return."""
+    if tr is None or (k := _before_return(tr)) is None:
         return None
     a = np.nan_to_num(tr[0]["activations"], nan=0.0)
     if a.size == 0:
         return None
-    return float(a[int(0.9 * a.shape[0]) :].max())
+    window = a[int(0.8 * k) : k + 1]
+    row = int(np.argmax(window.mean(axis=0)))
+    before = float(window[:, row].mean())
+    if before <= 0.0:
+        return None
+    return float(a[int(0.9 * a.shape[0]) :, row].mean()) / before
 
 
 def _returned(m: dict[str, Any], tr: Trace | None) -> float | None:
@@ -653,9 +660,10 @@ CLAIMS: tuple[Claim, ...] = (
         "velocity",
         "Once the target is back inside the domain, the robot moves away from its limits",
         "Fig. 7",
-        "largest activation of a limit row over the last 10 % of the run",
+        "activation of the row held before the return, over the last 10 % of the run "
+        "over its value before the return (0: out of its band)",
         _activation_at_end,
-        0.0,
+        0.5,
         False,
         {"continuous": True},
     ),
