@@ -44,7 +44,17 @@ def _verdicts(
     m = res.metrics
     spec = RunSpec(sc.name, RUNS[scenario], solver, "velocity", m["duration"], scale, sc.text)
     rec = RunRecord(spec, m, out)
-    return {c.key: verdict(c, rec) for c in CLAIMS if c.scenario == scenario}, m
+    # the velocity-level claims of one run (those read off other runs, the hierarchical
+    # QPs' optimum or a counterfactual run, are judged by evaluate over the report)
+    mine = [
+        c
+        for c in CLAIMS
+        if c.scenario == scenario
+        and c.level == "velocity"
+        and not c.optimum
+        and c.counterfactual is None
+    ]
+    return {c.key: verdict(c, rec) for c in mine}, m
 
 
 @pytest.mark.parametrize("scenario", sorted(RUNS))

@@ -541,7 +541,9 @@ def test_a_failed_backend_call_is_rescued_only_when_certified(
         Task(np.eye(3), 3.0 * np.ones(3)),
     ]
     ref = contopt.make_solver(name).solve_velocity(stack)
-    solver = contopt.make_solver(name, rescue=True)
+    # the stalled backend stands for the backend itself: the last try with its own
+    # defaults through qpsolvers (defaults_fallback) would go around the stall
+    solver = contopt.make_solver(name, rescue=True, defaults_fallback=False)
     real = solver.backend.solve
 
     def stalled(slot: Any, qp: Any, retry: bool = False) -> Any:
@@ -566,7 +568,7 @@ def test_a_failed_backend_call_is_rescued_only_when_certified(
     else:  # the weighted QP has no such point: the failure stands
         with pytest.raises(contopt.SolverError, match="exitflag -4"):
             solver.solve_velocity(stack)
-    plain = contopt.make_solver(name)  # off by default: the stalled call is an error
+    plain = contopt.make_solver(name, defaults_fallback=False)  # rescue off by default
     monkeypatch.setattr(plain.backend, "solve", stalled)
     with pytest.raises(contopt.SolverError, match="exitflag -4"):
         plain.solve_velocity(stack)

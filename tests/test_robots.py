@@ -219,30 +219,32 @@ def test_reach_runs_on_other_arms(robot: str) -> None:
 
 def test_fig8_sequence_on_the_puma() -> None:
     """puma_force (quick scale) with the continuous law: the paper's Fig. 8 story, as
-    the claim rows read it; "J4 then takes over from J6" is the departure the scenario
-    file documents (J4 is already moving, and held, before J6 is)."""
-    from contopt.report.claims import CLAIMS
+    the claim rows read it (their value and mechanism, judged as the report does; the
+    counterfactual of "resists" needs the report's run without limits). "J4 then takes
+    over from J6" and "the resistance starts when J6 is held" are the departures the
+    scenario file documents (J4 is held before J6, and J3 stops before J6 is held)."""
+    from contopt.report.claims import CLAIMS, judge
     from contopt.sim import quick
 
     sc = quick("puma_force")
     res = simulate(sc, "continuous")
     assert not res.metrics["diverged"] and res.metrics["contact_steps"] == 0
-    arrays = {k: getattr(res.trace, k) for k in ("t", "q", "dq", "activations")}
-    tr = (arrays, res.meta)
-    got = {c.key: c.measure(res.metrics, tr) for c in CLAIMS if c.scenario == "puma_force"}
-    holds = {
-        c.key: (got[c.key] >= c.threshold if c.above else got[c.key] <= c.threshold)
-        for c in CLAIMS
-        if c.scenario == "puma_force"
-    }
+    keys = ("t", "q", "dq", "activations", "task_error")
+    tr = ({k: getattr(res.trace, k) for k in keys}, res.meta)
+    scale = float(res.metrics["time_scale"])
+    got = {c.key: judge(c, res.metrics, tr, scale) for c in CLAIMS if c.scenario == "puma_force"}
+    holds = {k: v.holds for k, v in got.items()}
     assert holds == {
         "puma-free": True,
         "puma-wrist": True,
         "puma-wrist-limit": True,
         "puma-takeover": False,
         "puma-resists": True,
+        "puma-task-kept": True,
+        "puma-resists-after-j6": False,
         "puma-recovers": True,
     }, got
+    assert got["puma-resists"].condition is True  # J3 and J4 in their bands
 
 
 # ------------------------------------------------ wrapping models already built (issue 26)

@@ -138,11 +138,23 @@ def _patch_result(solver: Any) -> Callable[[], None]:
             return (st, np.full_like(x, np.nan), *rest)
 
         _hqp_kernel.cascade = lying_cascade  # type: ignore[assignment]
+        # the last try with the backend's own defaults (through qpsolvers) is the same
+        # backend: it lies too
+        from contopt.solvers import replay as replay_
+
+        saved_defaults = replay_.solve_with_defaults
+
+        def lying_defaults(qp: Any, name: str) -> Any:
+            x, found, status = saved_defaults(qp, name)
+            return (None if x is None else np.full_like(x, np.nan)), found, status
+
+        replay_.solve_with_defaults = lying_defaults  # type: ignore[assignment]
 
         def undo_qp() -> None:
             delattr(backend, "solve")
             hqp_._free_least_squares = saved_ls
             _hqp_kernel.cascade = saved_cascade
+            replay_.solve_with_defaults = saved_defaults
 
         return undo_qp
     from contopt.solvers import compiled as compiled_
