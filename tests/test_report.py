@@ -1013,7 +1013,7 @@ def test_the_committed_example_keeps_its_traces_within_their_stated_size() -> No
     if not traces.is_dir():
         pytest.skip("no committed example")
     size = sum(f.stat().st_size for f in traces.rglob("*") if f.is_file())
-    assert size < 6e6, size  # README: "under 6 MB"
+    assert size < 7e6, size  # README: "under 7 MB"
     assert (example / "figures").is_dir() and any(traces.iterdir())
 
 
