@@ -488,9 +488,10 @@ CLAIMS: tuple[Claim, ...] = (
         "torque",
         "The wrist (Joint 6) moves to compensate the motion and execute the task",
         "Fig. 8",
-        "J6's motion in the first half of the push [deg]",
-        push.free_motion("J6"),
-        5.0,
+        "J6's motion in the first half of the push over J3's (the pushed joint's)",
+        push.relative_motion("J6", pushed="J3"),
+        0.25,  # a quarter of the pushed joint's motion (an absolute 5 deg sat between
+        # the laws' values: continuous 6.0, hqp-daqp 4.3, pinv 1.1 deg)
         True,
         {"continuous": True},
     ),

@@ -241,3 +241,18 @@ def stop_after_held(joint: str, after: str) -> Any:
         return float(t[stop] - t[k])
 
     return measure
+
+
+def relative_motion(joint: str, pushed: str) -> Any:
+    """``measure``: ``joint``'s motion in the first half of the push over the pushed
+    joint's (both [deg]): how much of the push's motion ``joint`` takes up, whatever the
+    push's size."""
+    own, ref = free_motion(joint), free_motion(pushed)
+
+    def measure(m: dict[str, Any], tr: Trace | None) -> float | None:
+        a, b = own(m, tr), ref(m, tr)
+        if a is None or b is None or b <= 0.0:
+            return None
+        return a / b
+
+    return measure
