@@ -392,42 +392,46 @@ class QPStackSolver(StackSolver):
         A failed attempt is retried once with the backend's robust settings
         (``retry=True``; every attempt starts cold, see :class:`~.backends.base.Backend`):
         OSQP stops "inaccurate" at its iteration limit on degenerate levels; quadprog calls
-        some feasible sets "inconsistent". A second failure is tried once more with the
-        backend's own defaults, through ``qpsolvers`` as its users would call it
-        (:attr:`defaults_fallback`; the answer passes the same checks): DAQP at
+        some feasible sets "inconsistent". A second failure is rescued when asked
+        (:meth:`_rescue`), else tried once more with the backend's own defaults, through
+        ``qpsolvers`` as its users would call it (:attr:`defaults_fallback`; the answer
+        passes the same checks and is a KKT point to the tolerance): DAQP at
         ``primal_tol`` 1e-9 calls the least-norm level of an undamped exp2 step
         infeasible (exit flag -1, 6 iterations) that its default 1e-6 solves to a
         residual of 4e-17, so a failure that the backend's own settings would not have
         stays out of the comparison (issue 27: no failure of contopt's making).
-        A call that still fails is rescued when its optimum can be certified
-        (:meth:`_rescue`; ``start``: a feasible point of the QP to polish from as well).
+        ``start``: a feasible point of the QP for the rescue to polish from as well.
         """
         res, reason = self._attempt(slot, qp, what, False)
         if reason is not None:
             res, reason = self._attempt(slot, qp, what, True)
-        if reason is not None and self.defaults_fallback:
-            alt = self._with_defaults(qp)
-            if alt is not None:
-                return alt
         if reason is not None:
             rescued = self._rescue(qp, res, start) if self.rescue else None
             if rescued is not None:
                 return rescued
+            alt = self._with_defaults(qp) if self.defaults_fallback else None
+            if alt is not None:
+                return alt
             raise diagnose(f"{self.name}: {what}", level, qp, res, reason)
         return res
 
     def _with_defaults(self, qp: LevelQP) -> QPResult | None:
         """``qp`` solved with the backend's own defaults through qpsolvers, when the
-        answer passes contopt's checks (:meth:`_check`); None otherwise."""
+        answer passes contopt's checks (:meth:`_check`) *and* is a KKT point of the QP to
+        the tolerance (:func:`.qp.kkt_error`, whatever ``check_kkt``: a backend's
+        defaults may stop at feasible points that are not the optimum, OSQP's and
+        ProxQP's looser tolerances); None otherwise. Its status says it came from the
+        backend's defaults."""
         from contopt.solvers.replay import solve_with_defaults
 
         x, found, status = solve_with_defaults(qp, self.backend.name)
         if x is None or not found:
             return None
-        res = QPResult(
-            np.asarray(x, dtype=float), True, False, 0, f"{status} (backend's defaults)", None
-        )
-        return res if self._check(qp, res) is None else None
+        z = np.asarray(x, dtype=float)
+        res = QPResult(z, True, False, 0, f"{status} (backend's defaults)", None)
+        if self._check(qp, res) is not None or not kkt_error(qp, z, self.tol) <= self.tol:
+            return None
+        return res
 
     def _rescue(
         self, qp: LevelQP, res: QPResult, start: FloatArray | None = None

@@ -110,6 +110,6 @@ def test_task_kept_band_left_and_resistance_after_the_wrist() -> None:
     assert push.activation_at_end("J3")({}, tr) == 0.0
     # J3 stops at 2.2 s, J6 held from 1.5 s: the resistance follows the wrist's limit
     assert math.isclose(push.stop_after_held("J3", after="J6")({}, tr), 0.7, abs_tol=2e-3)
-    # J6 never held: -inf; J3 never stops: None
+    # J6 never held, or J3 never stops: -inf (no resistance after the wrist's limit)
     assert push.stop_after_held("J3", after="J6")({}, _trace(j6_band=False)) == -math.inf
-    assert push.stop_after_held("J3", after="J6")({}, _trace(j3_stops=False)) is None
+    assert push.stop_after_held("J3", after="J6")({}, _trace(j3_stops=False)) == -math.inf

@@ -104,3 +104,26 @@ def test_a_qp_the_backends_defaults_solve_is_solved_by_the_law() -> None:
     with pytest.raises(SolverError) as info:
         strict._solve_qp(("test",), qp, 2, "level 2")
     assert replay.explain(info.value, strict)["failure_cause"] == "contopt settings"
+
+
+def test_the_defaults_fallback_keeps_only_an_optimum() -> None:
+    """The last try with the backend's own defaults keeps its answer only at a KKT point
+    of the QP (a feasible point a looser default stops at is not the level's answer),
+    whatever the law's check_kkt."""
+    import contopt
+    from contopt.solvers.qp import kkt_error
+
+    rng = np.random.default_rng(3)
+    law = contopt.make_solver("hqp-osqp")
+    assert not law.check_kkt
+    taken = 0
+    for _ in range(40):
+        F = rng.standard_normal((6, 5))
+        G = rng.standard_normal((4, 5))
+        qp = make_qp(F, rng.standard_normal(6), np.zeros((0, 5)), np.zeros(0), G,
+                     -0.1 * np.ones(4), 0.1 * np.ones(4))  # fmt: skip
+        res = law._with_defaults(qp)
+        if res is not None:
+            taken += 1
+            assert kkt_error(qp, res.z, law.tol) <= law.tol
+    assert taken < 40  # OSQP's defaults stop short of the optimum on some of them

@@ -1100,3 +1100,20 @@ def test_torque_jump_claims_in_newton_metres_scale_as_an_acceleration() -> None:
     assert math.isclose(claims["exp1-jumps"].limit(0.5), 2 * claims["exp1-jumps"].limit(1.0))
     twins = {c.key for c in CLAIMS if c.key.endswith("-torque")}
     assert {"exp1-task-torque", "exp2-returns-torque", "exp2-closest-torque"} <= twins
+
+
+def test_a_failing_claim_stays_failed_whatever_its_counterfactual(tmp_path: Path) -> None:
+    """A counterfactual can only make a claim fail: a verdict that fails on its own run
+    (here the mechanism is missing) is not turned into "not tested" by a missing or
+    unusable counterfactual run."""
+    from contopt.report.claims import CLAIMS, Verdict, with_counterfactual
+    from contopt.report.runs import RunRecord, RunSpec
+
+    claim = {c.key: c for c in CLAIMS}["force-locked"]
+    fails = Verdict(0.05, False, "", False, True)
+    assert with_counterfactual(claim, fails, None) is fails
+    spec = RunSpec("force:limits_priority=none", "force", "continuous", "torque", 4.0, 1.0, "")
+    broken = RunRecord(spec, {"failed": "SolverError", "diverged": False}, None)
+    assert with_counterfactual(claim, fails, broken).holds is False
+    held = Verdict(0.05, True, "", True, True)
+    assert with_counterfactual(claim, held, None).holds is None

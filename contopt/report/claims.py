@@ -556,7 +556,7 @@ CLAIMS: tuple[Claim, ...] = (
         "The resistance starts when Joint 6 reaches its limit",
         "Fig. 8",
         "when J3 stops (speed under 10 % of its peak) minus when J6 is held (h > 0.5) "
-        "[s] (-inf: J6 never is)",
+        "[s] (-inf: J3 never stops or J6 is never held)",
         push.stop_after_held("J3", after="J6"),
         0.0,
         True,
@@ -862,10 +862,11 @@ def counterfactual_of(scenario: str, override: str, names: Sequence[str]) -> str
 
 
 def with_counterfactual(claim: Claim, v: Verdict, cf: RunRecord | None) -> Verdict:
-    """``v`` with the claim's counterfactual run ``cf`` read: the claim holds only when
-    the effect does not appear without the limit (no run: not tested, said so)."""
-    if claim.counterfactual is None or v.holds is None:
-        return v
+    """``v`` with the claim's counterfactual run ``cf`` read: a claim that holds on its
+    own run holds only when the effect does not appear without the limit (no usable
+    counterfactual run: not tested, said so); a claim that fails stays failed."""
+    if claim.counterfactual is None or v.holds is not True:
+        return v  # a counterfactual can only make a claim fail: a fail stays a fail
     if cf is None:
         return replace(v, holds=None, note=_join(v.note, "no counterfactual run"))
     w = verdict(replace(claim, counterfactual=None, requires=None), cf)

@@ -114,10 +114,14 @@ def page(
             "unlike it (highlighted: as the paper). A claim that names the paper's "
             "mechanism (joints in their bands) shows the value and the mechanism apart. "
             "A run that diverged or whose law failed tests only the claims about its "
-            "smoothness (not tested otherwise). Thresholds on command "
-            "jumps are divided by the run's time scale: the gains of a time-scaled run are "
-            "divided by it, so its velocity commands and their jumps grow in proportion. "
-            "The full numbers are under each scenario."
+            'smoothness (not tested otherwise). A claim that says "because of the '
+            "limit\" also reads the same law's run without the joint-limit level (the "
+            'counterfactual), and "as close as possible" is a ratio to the '
+            "hierarchical QPs' smallest error (at the scenario's damping). Jumps are the "
+            "command's discontinuity (a step's change minus its neighbours' trend, which "
+            "a steep ramp does not fake); their thresholds are divided by the run's time "
+            "scale, a torque's by its square (a time-scaled run's gains are divided by "
+            "it). The full numbers are under each scenario."
         ),
         *_preview_note(plan),
         Para(

@@ -216,7 +216,8 @@ def stop_after_held(joint: str, after: str) -> Any:
     """``measure``: when ``joint`` stops (its speed under :data:`STOPPED` of its peak in
     the push, for good) minus when ``after`` is held by its limit (activation above
     :data:`HELD`) [s]: >= 0 when the resistance starts once ``after`` is at its limit;
-    -inf when ``after`` is never held, None when ``joint`` never stops."""
+    -inf when ``after`` is never held or ``joint`` never stops (no resistance: the claim
+    fails); None without a push."""
 
     def measure(m: dict[str, Any], tr: Trace | None) -> float | None:
         if tr is None or (w := push_window(tr)) is None:
@@ -233,7 +234,7 @@ def stop_after_held(joint: str, after: str) -> Any:
         moving = np.flatnonzero(speed >= STOPPED * peak)
         stop = k0 + int(moving[-1]) + 1
         if stop >= k1:
-            return None
+            return -math.inf  # it never stops: no resistance
         k = band_entry(tr, after, HELD)
         if k is None:
             return -math.inf

@@ -363,7 +363,9 @@ code{background:#f3f3f3;padding:0 .2em}
 """
 
 #: A cell that holds a number alone (right-aligned; prose is left-aligned).
-_NUMBER = re.compile(r"^\s*(?:[-+]?(?:\d[\d,]*\.?\d*|\.\d+)(?:e[-+]?\d+)?%?|-|inf|nan)\s*$", re.I)
+_NUMBER = re.compile(
+    r"^\s*(?:[-+]?(?:\d[\d,]*\.?\d*|\.\d+)(?:e[-+]?\d+)?%?|-|[-+]?inf|nan)\s*$", re.I
+)
 _LINK = re.compile(r"\[([^\]]+)\]\(([^)]+)\)")
 _CODE = re.compile(r"`([^`]+)`")
 _BOLD = re.compile(r"\*\*([^*]+)\*\*")
