@@ -353,3 +353,19 @@ def test_peers_bench_matches_pink_and_mink() -> None:
     for peer in ("pink.solve_ik(", "mink.solve_ik("):
         line = next(s for s in res.setup if s.startswith(peer))
         assert "damping=1e-12" in line and "daqp 0." in line and "defaults" in line
+
+
+def test_transition_bench_times_every_k_and_states_the_growth(tmp_path: Path) -> None:
+    """Issue 28 item 6: continuous against the rows in transition, both levels, the
+    growth per added row and the k = 8 target's verdict in the notes."""
+    from contopt.bench.common import BenchConfig, Cell
+    from contopt.bench.transition import growth, run_transition
+
+    cfg = BenchConfig.tiny()
+    res = run_transition(cfg)
+    assert {r["level"] for r in res.records} == {"velocity", "torque"}
+    assert {r["k"] for r in res.records} == set(cfg.transition_ks)
+    assert all(r["status"] == "ok" for r in res.records)
+    assert any("per added row in transition" in n for n in res.notes)
+    cells = {0: Cell("ok", 10.0), 1: Cell("ok", 20.0), 2: Cell("ok", 40.0), 3: Cell("error")}
+    assert growth(cells) == 2.0 and growth({0: Cell("ok", 1.0)}) is None

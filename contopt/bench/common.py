@@ -43,6 +43,9 @@ class BenchConfig:
     scaling_ns: tuple[int, ...] = (7, 14, 28, 56)
     scaling_in_band: int = 2
     scaling_steps: int = 100
+    transition_ns: tuple[int, ...] = (7, 14, 28)
+    transition_ks: tuple[int, ...] = tuple(range(13))
+    transition_steps: int = 40
     warmup: int = 20
     runs_duration: float | None = 1.0
     runs_repeat: int = 1
@@ -65,6 +68,9 @@ class BenchConfig:
             stack_steps=3,
             scaling_ns=(4, 7),
             scaling_steps=3,
+            transition_ns=(4,),
+            transition_ks=(0, 1, 2),
+            transition_steps=3,
             warmup=1,
             runs_duration=0.05,
             stall_timeout=5.0,

@@ -41,12 +41,13 @@ from contopt.runtime.provenance import BASE_PACKAGES, machine_info
 from contopt.runtime.threads import blas_threads
 from contopt.solvers import backends
 
-NAMES = ("inverse", "stack", "scaling", "runs", "peers")
+NAMES = ("inverse", "stack", "scaling", "transition", "runs", "peers")
 DEFAULT = NAMES
 TITLES = {
     "inverse": "continuous inverse: library vs literal 2^m vs pinv",
     "stack": "one control step of every solver, 7 joints",
     "scaling": "velocity step against the number of joints",
+    "transition": "a continuous step against the rows in transition",
     "runs": "whole simulated runs",
     "peers": "pink and mink against wqp-daqp on a matched IK problem",
 }
@@ -78,7 +79,8 @@ def main(
     Parameters
     ----------
     what : sequence of str
-        Names among ``inverse``, ``stack``, ``scaling``, ``runs``; empty for all.
+        Names among ``inverse``, ``stack``, ``scaling``, ``transition``, ``runs``,
+        ``peers``; empty for all.
     out : str
         Output folder (created).
     repeat : int, optional
@@ -140,6 +142,8 @@ def _run_one(name: str, cfg: BenchConfig, repeat: int | None) -> BenchResult:
         from contopt.bench.inverse import run_inverse as runner
     elif name == "stack":
         from contopt.bench.stack import run_stack as runner
+    elif name == "transition":
+        from contopt.bench.transition import run_transition as runner
     else:
         from contopt.bench.stack import run_scaling as runner
     return runner(cfg, repeat)
