@@ -784,6 +784,13 @@ def base_name(scenario: str) -> str:
 IDENTITY_OVERRIDES = ("limits_priority",)
 
 
+def _split(name: str) -> tuple[str, dict[str, str]]:
+    """A report scenario's base name and its overrides, values unquoted."""
+    base, _, rest = name.partition(":")
+    ov = dict(p.split("=", 1) for p in rest.split(",") if "=" in p)
+    return base, {k: v.strip("'\"") for k, v in ov.items()}
+
+
 def applies(claim: Claim, scenario: str) -> bool:
     """Whether ``claim`` is tested on the report scenario ``scenario`` (a name with its
     overrides): the same base scenario and the same identity overrides
@@ -791,13 +798,11 @@ def applies(claim: Claim, scenario: str) -> bool:
     scale, the control period) is a variant of the same experiment and keeps its
     claim rows."""
 
-    def split(name: str) -> tuple[str, dict[str, str]]:
-        base, _, rest = name.partition(":")
-        ov = dict(p.split("=", 1) for p in rest.split(",") if "=" in p)
-        ident = {k: v.strip("'\"") for k, v in ov.items() if k in IDENTITY_OVERRIDES}
-        return base, ident
+    def identity(name: str) -> tuple[str, dict[str, str]]:
+        base, ov = _split(name)
+        return base, {k: v for k, v in ov.items() if k in IDENTITY_OVERRIDES}
 
-    return split(claim.scenario) == split(scenario)
+    return identity(claim.scenario) == identity(scenario)
 
 
 def judge(claim: Claim, m: dict[str, Any], trace: Trace | None, time_scale: float) -> Verdict:
@@ -827,12 +832,20 @@ def judge(claim: Claim, m: dict[str, Any], trace: Trace | None, time_scale: floa
     return Verdict(value, holds, note, cond, meets, aside=aside)
 
 
-def verdict(claim: Claim, rec: RunRecord) -> Verdict:
-    """``claim`` tested on the run ``rec`` (:func:`judge`)."""
+def verdict(claim: Claim, rec: RunRecord, traces: dict[int, Trace | None] | None = None) -> Verdict:
+    """``claim`` tested on the run ``rec`` (:func:`judge`); ``traces``: the traces read
+    so far, by ``id`` of their record (each run's trace is read once for all claims)."""
     m = rec.metrics
     if m.get("run_error"):
         return Verdict(None, None, "not run")
-    trace = rec.load_trace() if claim.needs_trace or claim.requires is not None else None
+    trace = None
+    if claim.needs_trace or claim.requires is not None:
+        if traces is None:
+            trace = rec.load_trace()
+        else:
+            if id(rec) not in traces:
+                traces[id(rec)] = rec.load_trace()
+            trace = traces[id(rec)]
     return judge(claim, m, trace, float(m.get("time_scale") or 1.0))
 
 
@@ -846,12 +859,6 @@ class ClaimRow:
     verdicts: dict[str, Verdict]
 
 
-def _split(name: str) -> tuple[str, dict[str, str]]:
-    base, _, rest = name.partition(":")
-    ov = dict(p.split("=", 1) for p in rest.split(",") if "=" in p)
-    return base, {k: v.strip("'\"") for k, v in ov.items()}
-
-
 def counterfactual_of(scenario: str, override: str, names: Sequence[str]) -> str | None:
     """The report scenario among ``names`` that is ``scenario`` with ``override``
     (``"limits_priority=none"``) applied and every other override kept."""
@@ -861,7 +868,12 @@ def counterfactual_of(scenario: str, override: str, names: Sequence[str]) -> str
     return next((n for n in names if _split(n) == (base, want)), None)
 
 
-def with_counterfactual(claim: Claim, v: Verdict, cf: RunRecord | None) -> Verdict:
+def with_counterfactual(
+    claim: Claim,
+    v: Verdict,
+    cf: RunRecord | None,
+    traces: dict[int, Trace | None] | None = None,
+) -> Verdict:
     """``v`` with the claim's counterfactual run ``cf`` read: a claim that holds on its
     own run holds only when the effect does not appear without the limit (no usable
     counterfactual run: not tested, said so); a claim that fails stays failed."""
@@ -869,7 +881,7 @@ def with_counterfactual(claim: Claim, v: Verdict, cf: RunRecord | None) -> Verdi
         return v  # a counterfactual can only make a claim fail: a fail stays a fail
     if cf is None:
         return replace(v, holds=None, note=_join(v.note, "no counterfactual run"))
-    w = verdict(replace(claim, counterfactual=None, requires=None), cf)
+    w = verdict(replace(claim, counterfactual=None, requires=None), cf, traces)
     if w.value is None or w.meets is None:
         return replace(v, holds=None, note=_join(v.note, "counterfactual run not usable"))
     holds = bool(v.holds and not w.meets)
@@ -909,28 +921,31 @@ def evaluate(
 ) -> list[ClaimRow]:
     """Every claim on every scenario variant of the report that it applies to (with,
     for a claim with a counterfactual, the same law's run of the counterfactual
-    variant)."""
-    rows = []
-    for claim in CLAIMS:
-        for (scenario, level), recs in groups.items():
+    variant), claim by claim. The variants are judged one at a time, each run's trace
+    read once for all its claims and let go before the next variant."""
+    found: dict[tuple[int, tuple[str, str]], ClaimRow] = {}
+    for (scenario, level), recs in groups.items():
+        traces: dict[int, Trace | None] = {}
+        by = {r.spec.solver: r for r in recs}
+        scale = next((float(r.metrics.get("time_scale") or 1.0) for r in recs), 1.0)
+        for i, claim in enumerate(CLAIMS):
             if level != claim.level or not applies(claim, scenario):
                 continue
-            by = {r.spec.solver: r for r in recs}
             cf_by: dict[str, RunRecord] = {}
             if claim.counterfactual is not None:
                 names = [sc for sc, lv in groups if lv == level]
                 cf = counterfactual_of(scenario, claim.counterfactual, names)
                 cf_by = {r.spec.solver: r for r in groups[(cf, level)]} if cf else {}
-            scale = next((float(r.metrics.get("time_scale") or 1.0) for r in recs), 1.0)
             verdicts = {
-                s: with_counterfactual(claim, verdict(claim, by[s]), cf_by.get(s))
+                s: with_counterfactual(claim, verdict(claim, by[s], traces), cf_by.get(s), traces)
                 for s in solvers
                 if s in by
             }
             if claim.optimum:
                 verdicts = relative_to_optimum(claim, verdicts, by)
-            rows.append(ClaimRow(claim, scenario, scale, verdicts))
-    return rows
+            found[(i, (scenario, level))] = ClaimRow(claim, scenario, scale, verdicts)
+    order = {key: j for j, key in enumerate(groups)}
+    return [found[k] for k in sorted(found, key=lambda k: (k[0], order[k[1]]))]
 
 
 def _agrees(v: Verdict, claim: Claim, solver: str) -> bool | None:
