@@ -346,12 +346,19 @@ def _error_axes(ax: Any, runs: list[Run], level: int) -> None:
     ax.set_ylabel("task error")
 
 
+#: Width of a paper figure [in] (two columns), and of its one-column variant.
+WIDTH = 6.6
+COLUMN = 3.5
+#: Resolution of the paper figures' PNG files [dpi] (print: 9 pt text stays 9 pt).
+PAPER_DPI = 300
+
+
 def paper_figure(
     spec: PaperFigure,
     recs: Sequence[RunRecord],
     path: Path,
     dpi: int,
-    width: float = 6.6,
+    width: float = WIDTH,
 ) -> Path | None:
     """Draw ``spec`` from the runs ``recs`` of its scenario and level (None: no trace),
     ``width`` inches wide (:data:`WIDTH`; :data:`COLUMN` for a one-column variant)."""
@@ -434,13 +441,6 @@ def paper_figure(
         hspace=0.12 / hk,
     )
     return figs._save(fig, path, dpi)
-
-
-#: Width of a paper figure [in] (two columns), and of its one-column variant.
-WIDTH = 6.6
-COLUMN = 3.5
-#: Resolution of the paper figures' PNG files [dpi] (print: 9 pt text stays 9 pt).
-PAPER_DPI = 300
 
 
 def run_label(rec: RunRecord) -> str:
